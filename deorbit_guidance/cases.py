@@ -1,0 +1,75 @@
+"""Case catalogue: thesis Table 4.1 (circular-1..28) and Table 5.1 (elliptic-1..30).
+
+States are generated from the orbital elements (the printed velocities are truncated to
+1 m/s), in ECI, SI units, at t = 0 of each case.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .constants import MU_WGS84_M3PS2, R_REF_M
+
+CIRCULAR_ALTITUDES_KM = [200 + 10 * k for k in range(21)] + [500 + 100 * k for k in range(7)]
+ELLIPTIC_PERIGEES_KM = [200, 250, 300, 350, 400, 500]
+ELLIPTIC_ECCENTRICITIES = [0.02, 0.04, 0.06, 0.08, 0.10]
+INCLINATION_DEG = 50.0
+RAAN_DEG = 240.0
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    perigee_altitude_m: float
+    eccentricity: float
+    inclination_deg: float
+    raan_deg: float
+    arg_perigee_deg: float
+    true_anomaly_deg: float
+
+    def state(self, mu_m3ps2: float = MU_WGS84_M3PS2):
+        """ECI (r m, v m/s) at t = 0."""
+        return elements_to_state(R_REF_M + self.perigee_altitude_m, self.eccentricity,
+                                 self.inclination_deg, self.raan_deg, self.arg_perigee_deg,
+                                 self.true_anomaly_deg, mu_m3ps2)
+
+
+def elements_to_state(rp_m, e, i_deg, raan_deg, argp_deg, nu_deg, mu):
+    p = rp_m * (1.0 + e)
+    i, raan, argp, nu = map(math.radians, (i_deg, raan_deg, argp_deg, nu_deg))
+    r = p / (1.0 + e * math.cos(nu))
+    r_pf = np.array([r * math.cos(nu), r * math.sin(nu), 0.0])
+    v_pf = math.sqrt(mu / p) * np.array([-math.sin(nu), e + math.cos(nu), 0.0])
+    cO, sO, ci, si, cw, sw = (math.cos(raan), math.sin(raan), math.cos(i), math.sin(i),
+                              math.cos(argp), math.sin(argp))
+    rot = np.array([
+        [cO * cw - sO * sw * ci, -cO * sw - sO * cw * ci, sO * si],
+        [sO * cw + cO * sw * ci, -sO * sw + cO * cw * ci, -cO * si],
+        [sw * si, cw * si, ci],
+    ])
+    return rot @ r_pf, rot @ v_pf
+
+
+def _build():
+    cat = {}
+    for k, h in enumerate(CIRCULAR_ALTITUDES_KM, start=1):
+        # circular: argument of latitude 60 deg (argp 0, nu 60)
+        cat[f"circular-{k}"] = Case(f"circular-{k}", h * 1e3, 0.0, INCLINATION_DEG, RAAN_DEG, 0.0, 60.0)
+    k = 0
+    for hp in ELLIPTIC_PERIGEES_KM:
+        for e in ELLIPTIC_ECCENTRICITIES:
+            k += 1
+            cat[f"elliptic-{k}"] = Case(f"elliptic-{k}", hp * 1e3, e, INCLINATION_DEG, RAAN_DEG, 0.0, 60.0)
+    return cat
+
+
+CASES = _build()
+
+
+def get_case(name: str) -> Case:
+    try:
+        return CASES[name]
+    except KeyError:
+        raise ValueError(f"unknown case {name!r}; known: circular-1..28, elliptic-1..30") from None

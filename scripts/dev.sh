@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# One entry point for a fresh machine: set up .venv (idempotent), then run a job.
+#   scripts/dev.sh run   -> closed-loop run of the default case
+#   scripts/dev.sh test  -> the whole test suite
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+venv="$root/.venv"
+stamp="$venv/.setup-stamp"
+want="$(cat requirements.txt setup.py 2>/dev/null | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+  "$venv/bin/pip" install -q --disable-pip-version-check -r requirements.txt
+  "$venv/bin/pip" install -q --disable-pip-version-check --no-deps -e .
+  echo "$want" > "$stamp"
+fi
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$root/.ros_log}"
+case "${1:-test}" in
+  run)  shift; exec "$venv/bin/deorbit" solve --case circular-15 --targets set3 --sequence CBC "$@" ;;
+  test) shift; exec "$venv/bin/python" -m pytest -q "$@" ;;
+  *) echo "usage: scripts/dev.sh run|test [args]" >&2; exit 2 ;;
+esac

@@ -1,0 +1,11 @@
+from setuptools import find_packages, setup
+
+setup(
+    name="deorbit_guidance",
+    version="0.1.0",
+    description="Autonomous optimal finite-thrust deorbit guidance (Baldwin 2010) for ROS 2",
+    packages=find_packages(include=["deorbit_guidance", "deorbit_guidance.*", "sim_node", "sim_node.*"]),
+    python_requires=">=3.10",
+    install_requires=["numpy", "scipy"],
+    entry_points={"console_scripts": ["deorbit = deorbit_guidance.cli:main"]},
+)
