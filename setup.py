@@ -7,5 +7,10 @@ setup(
     packages=find_packages(include=["deorbit_guidance", "deorbit_guidance.*", "sim_node", "sim_node.*"]),
     python_requires=">=3.10",
     install_requires=["numpy", "scipy"],
+    data_files=[
+        # ament index marker and manifest, so a ROS install (colcon / ros2 run) finds the package
+        ("share/ament_index/resource_index/packages", ["resource/deorbit_guidance"]),
+        ("share/deorbit_guidance", ["package.xml"]),
+    ],
     entry_points={"console_scripts": ["deorbit = deorbit_guidance.cli:main"]},
 )

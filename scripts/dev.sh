@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# One entry point for a fresh machine: set up .venv (idempotent), then run a job.
+# One entry point for a fresh machine: set up .venv (idempotent: pinned wheels incl. ROS 2 Jazzy,
+# then the deorbit_msgs interfaces via scripts/build_msgs.sh), then run a job.
 #   scripts/dev.sh run   -> closed-loop run of the default case
 #   scripts/dev.sh test  -> the whole test suite
 set -euo pipefail
@@ -14,6 +15,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   "$venv/bin/pip" install -q --disable-pip-version-check --no-deps -e .
   echo "$want" > "$stamp"
 fi
+# ROS 2 interfaces (msg_defs/ -> deorbit_msgs installed into .venv); skips itself when up to date.
+DEORBIT_VENV="$venv" bash "$root/scripts/build_msgs.sh"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$root/.ros_log}"
 case "${1:-test}" in
   run)  shift; exec "$venv/bin/deorbit" solve --case circular-15 --targets set3 --sequence CBC "$@" ;;

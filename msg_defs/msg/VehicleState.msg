@@ -1,0 +1,17 @@
+# Vehicle state published by the plant (simulator) to the guidance.
+# header.stamp: simulation time of this state; header.frame_id: "eci"
+# (Earth-centred inertial frame).
+std_msgs/Header header
+
+# Position in ECI, metres.
+geometry_msgs/Vector3 position_m
+# Velocity in ECI, metres per second.
+geometry_msgs/Vector3 velocity_mps
+# Current total vehicle mass, kilograms.
+float64 mass_kg
+# True while the engine is firing.
+bool engine_on
+# Current thrust magnitude, newtons (0 when the engine is off).
+float64 thrust_n
+# Monotonic counter of published states.
+uint32 sequence
