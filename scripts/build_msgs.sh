@@ -23,6 +23,13 @@ stamp="$venv/share/deorbit_msgs/.deorbit-build-stamp"
 force=0
 [ "${1:-}" = "--force" ] && force=1
 
+# One build at a time per tree (two dev.sh runs at once would clobber build/ and the install).
+mkdir -p "$root/build"
+if command -v flock >/dev/null; then
+  exec 9>"$root/build/.build_msgs.lock"
+  flock 9
+fi
+
 # Up to date: stamp exists, the generated module and its C type support are
 # installed, and no file of msg_defs/ (nor requirements.txt: the ROS wheels it links
 # against) is newer than the stamp.
