@@ -1,0 +1,83 @@
+"""Burn and coast arcs of the shooting problem (nondimensional, batched, complex-safe).
+
+Burn arcs: linear ("Schuler") gravity g = -ω² r (thesis 3.4) with the closed-form costate
+(3.15) and state (3.18)-(3.20, with x = (r; +V/ω), digest §20), the thrust integrals by
+Boole's 5-point rule (3.21). Long burns are split into equal segments, each with its own
+ω taken at the predicted mid-segment radius, so 2,000 s burns stay accurate.
+Coast arcs: exact Kepler state with the exact adjoint costate (conserves H0).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .kepler import propagate, adjoint_costate
+
+_BOOLE = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0
+_NODES = np.linspace(0.0, 1.0, 5)
+BURN_SEGMENT_S = 40.0          # longest burn segment (dimensional), see docs/arcs.md
+
+
+def _norm(a):
+    return np.sqrt(np.sum(a * a, axis=-1))
+
+
+def burn_segment(r, v, m, pr, pv, h, engine):
+    """One linear-gravity burn segment of nondimensional length h.
+
+    Returns (r, v, m, pr, pv, j) at its end, j = ∫ T|p_V|/m² dτ (mass-costate rate).
+    """
+    e = lambda a: np.asarray(a)[..., None]
+    rn = _norm(r)
+    rdot = np.sum(r * v, axis=-1) / rn
+    rddot = (np.sum(v * v, axis=-1) - rdot * rdot) / rn - 1.0 / (rn * rn) \
+        + engine.thrust / m * np.sum(pv * r, axis=-1) / (_norm(pv) * rn)
+    rbar = rn + rdot * (0.5 * h) + rddot * (0.125 * h * h)      # predicted mid-segment radius
+    w = rbar ** -1.5
+    zeta = e(h) * _NODES                                      # (..., 5)
+    cz, sz = np.cos(e(w) * zeta), np.sin(e(w) * zeta)
+    pvz = cz[..., None] * pv[..., None, :] - (sz / e(w))[..., None] * pr[..., None, :]
+    pvn = _norm(pvz)                                          # (..., 5)
+    mz = e(m) - engine.q * zeta
+    acc = engine.thrust / mz                                  # (..., 5)
+    wts = e(h) * _BOOLE
+    dirs = pvz / pvn[..., None]
+    # inverse-square minus linear gravity on the Taylor-predicted path (first-order
+    # perturbation correction: takes the segment error from O(h^3) to O(h^4))
+    a0 = -r / e(rn ** 3) + engine.thrust / e(m) * pv / e(_norm(pv))
+    zz = zeta[..., None]
+    rz = r[..., None, :] + v[..., None, :] * zz + 0.5 * a0[..., None, :] * zz * zz
+    rzn = _norm(rz)
+    dg = rz * (w[..., None, None] ** 2 - (rzn ** -3)[..., None])
+    fz = acc[..., None] * dirs + dg
+    ic = np.sum((wts * cz)[..., None] * fz, axis=-2)
+    is_ = np.sum((wts * sz)[..., None] * fz, axis=-2)
+    j = np.sum(wts * engine.thrust * pvn / (mz * mz), axis=-1)
+    c, s = np.cos(w * h), np.sin(w * h)
+    c3, s3, w3 = e(c), e(s), e(w)
+    r1 = c3 * r + s3 * v / w3 + (s3 * ic - c3 * is_) / w3
+    v1 = -w3 * s3 * r + c3 * v + c3 * ic + s3 * is_
+    pv1 = c3 * pv - s3 * pr / w3
+    pr1 = w3 * s3 * pv + c3 * pr
+    return r1, v1, m - engine.q * h, pr1, pv1, j
+
+
+def burn_arc(r, v, m, pr, pv, duration, n_seg, engine):
+    """A burn of `duration` as n_seg equal linear-gravity segments; also returns ∫ ṗ_m."""
+    h = duration / n_seg
+    jt = 0.0
+    for _ in range(n_seg):
+        r, v, m, pr, pv, j = burn_segment(r, v, m, pr, pv, h, engine)
+        jt = jt + j
+    return r, v, m, pr, pv, jt
+
+
+def coast_arc(r, v, pr, pv, duration):
+    """Exact two-body coast of the state and the adjoint costate."""
+    r1, v1, stm = propagate(r, v, duration)
+    pr1, pv1 = adjoint_costate(stm, pr, pv)
+    return r1, v1, pr1, pv1
+
+
+def segments_for(duration_s: float) -> int:
+    """Number of burn segments for a burn of about duration_s seconds."""
+    return max(2, int(np.ceil(duration_s / BURN_SEGMENT_S)))

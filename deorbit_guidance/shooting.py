@@ -1,0 +1,183 @@
+"""Analytical multiple shooting for burn/coast sequences (thesis Appendix C, completed).
+
+Unknowns z = (p0, [x_i, λ_i] for each interior node, arc durations): 13(N-1)+7 for N arcs.
+Equations: state and costate continuity (12 per node), the 6 terminal conditions of the
+target set, H(τ_f) = 0 (3.54), and one switching condition S(τ_i) = 0 per node with the
+mass costate carried explicitly (digest §13.3); S is scaled by the mass flow.
+The Jacobian is exact to round-off by complex step through the closed-form arcs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import time
+
+import numpy as np
+
+from .arcs import burn_arc, coast_arc
+
+SEQUENCES = ("BC", "CBC", "BCB", "BCBC")
+_CSTEP = 1e-30
+_DEBUG = False
+
+
+def _norm(a):
+    return np.sqrt(np.sum(a * a, axis=-1))
+
+
+@dataclass
+class ArcEnd:
+    r: np.ndarray
+    v: np.ndarray
+    m: float
+    pr: np.ndarray
+    pv: np.ndarray
+
+
+class ShootingProblem:
+    """The square nonlinear system for one sequence from a fixed initial state."""
+
+    def __init__(self, r0, v0, m0, engine, sequence, terminal, n_seg):
+        if any(c not in "BC" for c in sequence) or not sequence:
+            raise ValueError(f"bad sequence {sequence!r}")
+        self.r0, self.v0, self.m0 = np.asarray(r0, float), np.asarray(v0, float), float(m0)
+        self.engine, self.seq, self.terminal = engine, sequence, terminal
+        self.N = len(sequence)
+        self.n_seg = list(n_seg)
+        self.n = 13 * (self.N - 1) + 7
+
+    # --- layout -------------------------------------------------------------------------
+    def pack(self, p0, nodes, durations):
+        parts = [np.asarray(p0, float)]
+        for x, lam in nodes:
+            parts += [np.asarray(x, float), np.asarray(lam, float)]
+        parts.append(np.asarray(durations, float))
+        return np.concatenate(parts)
+
+    def unpack(self, z):
+        p0 = z[..., :6]
+        nodes = []
+        for i in range(self.N - 1):
+            o = 6 + 12 * i
+            nodes.append((z[..., o:o + 6], z[..., o + 6:o + 12]))
+        return p0, nodes, z[..., -self.N:]
+
+    # --- model --------------------------------------------------------------------------
+    def arcs(self, z):
+        """Propagate every arc from its own node; returns starts, ends and ∫ṗ_m per arc."""
+        p0, nodes, d = self.unpack(z)
+        shape = z.shape[:-1]
+        r = np.broadcast_to(self.r0, shape + (3,))
+        v = np.broadcast_to(self.v0, shape + (3,))
+        pr, pv = p0[..., :3], p0[..., 3:]
+        m = np.full(shape, self.m0) + 0 * d[..., 0]
+        starts, ends, js = [], [], []
+        for a, kind in enumerate(self.seq):
+            if a > 0:
+                x, lam = nodes[a - 1]
+                r, v, pr, pv = x[..., :3], x[..., 3:], lam[..., :3], lam[..., 3:]
+            starts.append(ArcEnd(r, v, m, pr, pv))
+            if kind == "C":
+                r1, v1, pr1, pv1 = coast_arc(r, v, pr, pv, d[..., a])
+                m1, j = m, 0.0 * m
+            else:
+                r1, v1, m1, pr1, pv1, j = burn_arc(r, v, m, pr, pv, d[..., a], self.n_seg[a], self.engine)
+            ends.append(ArcEnd(r1, v1, m1, pr1, pv1))
+            js.append(j)
+            m = m1
+        return starts, ends, js
+
+    def residual(self, z):
+        starts, ends, js = self.arcs(z)
+        _, nodes, _ = self.unpack(z)
+        eng = self.engine
+        out = []
+        for a in range(self.N - 1):
+            x, lam = nodes[a]
+            e = ends[a]
+            out += [np.concatenate([e.r, e.v], -1) - x, np.concatenate([e.pr, e.pv], -1) - lam]
+        f = ends[-1]
+        out.append(self.terminal.residual(f.r, f.v, f.pr, f.pv))
+        rn = _norm(f.r)
+        h = np.sum(f.pr * f.v, -1) - np.sum(f.pv * f.r, -1) / rn ** 3
+        if self.seq[-1] == "B":       # burn ends at EI: H includes the thrust term, p_m(τf) = 0
+            h = h + eng.thrust * _norm(f.pv) / f.m - eng.q
+        out.append(h[..., None])
+        # switching conditions at the start of arcs 1..N-1: S/q = T|p_V|/(m q) - (1 + p_m)
+        for i in range(1, self.N):
+            pm = -sum(js[a] for a in range(i, self.N) if self.seq[a] == "B")
+            s = starts[i]
+            out.append((eng.thrust * _norm(s.pv) / (s.m * eng.q) - (1.0 + pm))[..., None])
+        return np.concatenate(out, -1)
+
+    def jacobian(self, z):
+        """Residual and its exact Jacobian by one batched complex-step evaluation."""
+        n = z.size
+        Z = z[None, :] + 1j * _CSTEP * np.eye(n)
+        R = self.residual(Z)
+        return self.residual(z), (R.imag / _CSTEP).T
+
+
+@dataclass
+class NewtonResult:
+    z: np.ndarray
+    converged: bool
+    iterations: int
+    residual_norm: float
+    reason: str
+    wall_ms: float
+
+
+def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, duration_floor=0.0):
+    """Levenberg-Marquardt with the exact Jacobian and bound-clamped durations.
+
+    The damping keeps steps bounded along directions in which the optimum is a family
+    (e.g. the free initial coast on a circular orbit with fixed EI conditions, where
+    S(τ1) = 0 becomes redundant) and vanishes near a regular root, where the iteration
+    is Newton's and converges quadratically.
+    """
+    t0 = time.perf_counter()
+    z = np.array(z0, float)
+    nd = problem.N
+    F, J = problem.jacobian(z)
+    f2 = float(F @ F)
+    A = J.T @ J
+    mu = 1e-6 * float(np.max(np.diag(A)))
+    nu = 2.0
+    it = nfail = 0
+    ok, reason = False, "max iterations"
+    while it < max_iter:
+        if not np.isfinite(f2):
+            reason = "non-finite residual"
+            break
+        if np.max(np.abs(F)) < tol:
+            ok, reason = True, ""
+            break
+        it += 1
+        g = J.T @ F
+        D = np.diag(A) + 1e-12
+        s = -np.linalg.solve(A + mu * np.diag(D), g)
+        zt = z + s
+        zt[-nd:] = np.maximum(zt[-nd:], duration_floor)
+        s = zt - z
+        Ft = problem.residual(zt)
+        ft2 = float(Ft @ Ft) if np.all(np.isfinite(Ft)) else np.inf
+        pred = f2 - float(np.sum((F + J @ s) ** 2))
+        rho = (f2 - ft2) / pred if pred > 0 else -1.0
+        if _DEBUG: print(it, f2, ft2, rho, mu)
+        if rho > 1e-4:
+            z, F = zt, Ft
+            F, J = problem.jacobian(z)
+            f2 = float(F @ F)
+            A = J.T @ J
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            nfail = 0
+        else:
+            mu *= nu
+            nu *= 2.0
+            nfail += 1
+            if nfail > 30:
+                reason = "no progress"
+                break
+    return NewtonResult(z, ok, it, float(np.max(np.abs(F))) if np.all(np.isfinite(F)) else float("inf"),
+                        reason, (time.perf_counter() - t0) * 1e3)

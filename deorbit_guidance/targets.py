@@ -1,0 +1,184 @@
+"""EI target sets 1-5 (thesis Sec. 3.3) and their multiplier-free transversality conditions.
+
+Each set is k terminal constraints ψ(r_f, V_f) = 0 (k = 4 for Sets 1-2, 3 for Sets 3-5).
+Transversality λ_f = G ν (G = ∇ψ, 6×k) is imposed without multipliers as (P λ_f)_idx = 0,
+P = I - G (GᵀG)⁻¹ Gᵀ the projector onto range(G)⊥ and idx 6-k well-conditioned rows
+chosen once per solve. This is one derivation for every set (docs/targets.md), has no
+division by R_hᵀV_f, and so stays well-posed at zero crossrange, unlike (3.76)-(3.97).
+Everything here is nondimensional, batched and complex-step safe.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .constants import EI_ALTITUDE_M, SHUTTLE_TARGETING, FT_M, TargetingFunctions, R_REF_M
+
+SET_NAMES = ("set1", "set2", "set3", "set4", "set5")
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    """Public (SI) description of the EI targets.
+
+    set1: V*(Θ), γ*(Θ) and zero crossrange; set2: Θ = Θ*, f(V, γ) = 0, zero crossrange;
+    set3: V*(Θ), γ*(Θ); set4: Θ = Θ*, f(V, γ) = 0; set5: fixed speed and γ.
+    f(V, γ) = V - relation_slope_mps_per_deg·γ_deg - relation_offset_mps (thesis 3.104 with
+    the corrected constant 25937.43 ft/s).
+    """
+    name: str = "set3"
+    ei_altitude_m: float = EI_ALTITUDE_M
+    speed_mps: float = 7879.5
+    fpa_deg: float = -1.0
+    range_angle_rad: float = 1.3265
+    functions: TargetingFunctions = field(default_factory=lambda: SHUTTLE_TARGETING)
+    relation_slope_mps_per_deg: float = 85.5849 * FT_M
+    relation_offset_mps: float = 25937.43 * FT_M
+
+    def __post_init__(self):
+        if self.name not in SET_NAMES:
+            raise ValueError(f"unknown target set {self.name!r}; use one of {', '.join(SET_NAMES)}")
+        if not (0.0 < self.ei_altitude_m < 1.0e6):
+            raise ValueError("ei_altitude_m must be in (0, 1000 km)")
+        if self.name == "set5" and not (1000.0 < self.speed_mps < 12000.0 and -30.0 < self.fpa_deg < 0.0):
+            raise ValueError("set5 needs 1000 < speed_mps < 12000 and -30 < fpa_deg < 0")
+
+    @property
+    def uses_site(self) -> bool:
+        return self.name != "set5"
+
+    def ideal(self, theta_rad: float):
+        """(γ deg, V m/s) the set asks for at range angle Θ (for reports)."""
+        if self.name in ("set1", "set3"):
+            g, _, v, _ = self.functions.evaluate(theta_rad)
+            return math.degrees(g), v
+        if self.name == "set5":
+            return self.fpa_deg, self.speed_mps
+        return None, None
+
+
+def _dot(a, b):
+    return np.sum(a * b, axis=-1)
+
+
+def _cross(a, b):
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+class TerminalConditions:
+    """Nondimensional terminal constraints, gradients and transversality for one spec."""
+
+    def __init__(self, spec: TargetSpec, velocity_unit_mps: float, u_hac=None, length_unit_m=R_REF_M):
+        self.spec = spec
+        self.k = 4 if spec.name in ("set1", "set2") else 3
+        self.r_ei = (length_unit_m + spec.ei_altitude_m) / length_unit_m
+        self.vu = velocity_unit_mps
+        if spec.uses_site:
+            if u_hac is None:
+                raise ValueError(f"{spec.name} needs the targeted landing-site unit vector")
+            u = np.asarray(u_hac, float)
+            self.u = u / np.linalg.norm(u)
+        else:
+            self.u = None
+        tf = spec.functions
+        self._g = (math.radians(tf.gamma_slope_deg_per_rad), math.radians(tf.gamma_offset_deg))
+        self._v = (tf.speed_slope_ftps_per_rad * FT_M / velocity_unit_mps,
+                   tf.speed_offset_ftps * FT_M / velocity_unit_mps)
+        self._lo, self._hi, self._w = tf.theta_lo_rad, tf.theta_hi_rad, tf.smooth_rad
+        self._rel = (spec.relation_slope_mps_per_deg * 180.0 / math.pi / velocity_unit_mps,
+                     spec.relation_offset_mps / velocity_unit_mps)
+        self.idx = None
+
+    # --- targeting functions, batched ---------------------------------------------------
+    def _sat(self, th):
+        lo, hi, w = self._lo, self._hi, self._w
+        x = np.real(th)
+        if w <= 0:
+            return (np.where(x < lo, lo, np.where(x > hi, hi, th)),
+                    np.where((x < lo) | (x > hi), 0.0, 1.0))
+        s_lo = (th - (lo - w)) / (2 * w)
+        s_hi = ((hi + w) - th) / (2 * w)
+        val = np.where(x <= lo - w, lo, np.where(x < lo + w, lo + w * s_lo * s_lo,
+              np.where(x <= hi - w, th, np.where(x < hi + w, hi - w * s_hi * s_hi, hi))))
+        der = np.where(x <= lo - w, 0.0, np.where(x < lo + w, s_lo,
+              np.where(x <= hi - w, 1.0, np.where(x < hi + w, s_hi, 0.0))))
+        return val, der
+
+    def functions(self, th):
+        """γ*(Θ) rad, γ*', V*(Θ) (nondim), V*'."""
+        ts, d = self._sat(th)
+        return (self._g[0] * ts + self._g[1], self._g[0] * d,
+                self._v[0] * ts + self._v[1], self._v[0] * d)
+
+    def theta(self, r):
+        rn = np.sqrt(_dot(r, r))
+        return np.arccos(_dot(r, self.u) / rn)
+
+    # --- constraints --------------------------------------------------------------------
+    def psi_grad(self, r, v):
+        """ψ (..., k) and G = ∇ψ (..., 6, k) with respect to (r, V)."""
+        name = self.spec.name
+        zero = np.zeros_like(r)
+        rn = np.sqrt(_dot(r, r))
+        vn = np.sqrt(_dot(v, v))
+        e = lambda a: a[..., None]
+        psis = [0.5 * (_dot(r, r) - self.r_ei ** 2)]
+        grads = [np.concatenate([r, zero], -1)]
+        if name in ("set1", "set2"):
+            rh = _cross(r, self.u)
+            psis.append(_dot(v, rh))
+            grads.append(np.concatenate([_cross(self.u, v), rh], -1))
+        if name in ("set1", "set3", "set4", "set2"):
+            cth = _dot(r, self.u) / rn
+            th = np.arccos(cth)
+            sth = np.sqrt(1 - cth * cth)
+            dth_dr = -(self.u - e(cth) * r / e(rn)) / e(rn * sth)
+        if name in ("set1", "set3"):
+            g, gp, vs, vp = self.functions(th)
+            psis.append(_dot(r, v) - vn * self.r_ei * np.sin(g))
+            grads.append(np.concatenate([v - e(vn * self.r_ei * np.cos(g) * gp) * dth_dr,
+                                         r - v / e(vn) * e(self.r_ei * np.sin(g))], -1))
+            psis.append(0.5 * (_dot(v, v) - vs * vs))
+            grads.append(np.concatenate([-e(vs * vp) * dth_dr, v], -1))
+        elif name in ("set2", "set4"):
+            psis.append(_dot(r, self.u) - self.r_ei * math.cos(self.spec.range_angle_rad))
+            grads.append(np.concatenate([np.broadcast_to(self.u, r.shape), zero], -1))
+            # f = V - a γ - b, γ = asin(r·V / (|r||V|))
+            a, b = self._rel
+            sg = _dot(r, v) / (rn * vn)
+            cg = np.sqrt(1 - sg * sg)
+            gam = np.arcsin(sg)
+            dg_dr = (v / e(vn) - e(sg) * r / e(rn)) / e(rn * cg)
+            dg_dv = (r / e(rn) - e(sg) * v / e(vn)) / e(vn * cg)
+            psis.append(vn - a * gam - b)
+            grads.append(np.concatenate([-a * dg_dr, v / e(vn) - a * dg_dv], -1))
+        elif name == "set5":
+            V = self.spec.speed_mps / self.vu
+            psis.append(0.5 * (_dot(v, v) - V * V))
+            grads.append(np.concatenate([zero, v], -1))
+            psis.append(_dot(r, v) - V * self.r_ei * math.sin(math.radians(self.spec.fpa_deg)))
+            grads.append(np.concatenate([v, r], -1))
+        return np.stack(psis, -1), np.stack(grads, -1)
+
+    def residual(self, r, v, pr, pv):
+        """ψ (k) followed by the 6-k transversality conditions."""
+        psi, G = self.psi_grad(r, v)
+        lam = np.concatenate([pr, pv], -1)
+        GtG = np.swapaxes(G, -1, -2) @ G
+        Gtl = np.einsum("...ik,...i->...k", G, lam)
+        nu = np.linalg.solve(GtG, Gtl[..., None])[..., 0]
+        perp = lam - np.einsum("...ik,...k->...i", G, nu)
+        if self.idx is None:
+            self.choose_rows(np.real(G.reshape(-1, 6, self.k)[0]))
+        return np.concatenate([psi, perp[..., self.idx]], -1)
+
+    def choose_rows(self, G):
+        """Pick 6-k rows of P that span range(G)⊥ best (pivoted Gram-Schmidt on P)."""
+        from scipy.linalg import qr
+        P = np.eye(6) - G @ np.linalg.solve(G.T @ G, G.T)
+        _, _, piv = qr(P, pivoting=True)
+        self.idx = np.sort(piv[: 6 - self.k])
