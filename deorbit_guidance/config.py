@@ -1,0 +1,123 @@
+"""Guidance configuration: one validated object built from CLI options or ROS parameters.
+
+`GuidanceConfig.from_params(flat_dict)` / `.to_params()` use flat, unit-carrying names so
+the same keys work as ROS parameters (config/*.yaml), CLI options and bag metadata.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace, asdict
+import math
+
+from .constants import (VEHICLES, SITES, PROFILES, Vehicle, Site, Profile, GuidanceLimits,
+                        TargetingFunctions)
+from .targets import TargetSpec, SET_NAMES
+
+SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
+GRAVITY_CHOICES = ("kepler", "j2")
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range or unknown (message says which)."""
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    vehicle: Vehicle = field(default_factory=lambda: VEHICLES["shuttle-oms"])
+    site: Site = field(default_factory=lambda: SITES["ksc"])
+    profile: Profile = field(default_factory=lambda: PROFILES["standard"])
+    targets: TargetSpec = field(default_factory=TargetSpec)
+    sequence: str = "CBC"
+    limits: GuidanceLimits = field(default_factory=GuidanceLimits)
+    gravity: str = "kepler"
+
+    def __post_init__(self):
+        if self.sequence not in SEQUENCE_CHOICES:
+            raise ConfigError(f"sequence must be one of {', '.join(SEQUENCE_CHOICES)}, got {self.sequence!r}")
+        if self.gravity not in GRAVITY_CHOICES:
+            raise ConfigError(f"guidance gravity must be one of {', '.join(GRAVITY_CHOICES)}, got {self.gravity!r}")
+        v = self.vehicle
+        for name, val in (("thrust_n", v.thrust_n), ("mass_flow_kgps", v.mass_flow_kgps),
+                          ("mass_kg", v.mass_kg), ("isp_s", v.isp_s)):
+            if not (math.isfinite(val) and val > 0):
+                raise ConfigError(f"vehicle.{name} must be a positive finite number, got {val!r}")
+        if not (0 <= v.dry_mass_kg < v.mass_kg):
+            raise ConfigError("vehicle.dry_mass_kg must be in [0, mass_kg)")
+        if not (-90 <= self.site.lat_deg <= 90 and -180 <= self.site.lon_deg <= 360):
+            raise ConfigError("site latitude must be in [-90, 90] deg and longitude in [-180, 360] deg")
+        lim = self.limits
+        if not (lim.crossrange_tol_m > 0 and 0 < lim.burn_time_min_s < lim.burn_time_max_s):
+            raise ConfigError("limits: crossrange_tol_m > 0 and 0 < burn_time_min_s < burn_time_max_s required")
+        if self.profile.crossrange not in ("plane", "target"):
+            raise ConfigError("profile.crossrange must be 'plane' or 'target'")
+        if not (self.profile.mu_m3ps2 > 0):
+            raise ConfigError("profile.mu_m3ps2 must be positive")
+
+    # --- flat parameters (ROS / CLI / bag metadata) ----------------------------------------
+    def to_params(self) -> dict:
+        v, s, p, t, lim, tf = self.vehicle, self.site, self.profile, self.targets, self.limits, self.targets.functions
+        return {
+            "vehicle.name": v.name, "vehicle.thrust_n": v.thrust_n, "vehicle.mass_flow_kgps": v.mass_flow_kgps,
+            "vehicle.mass_kg": v.mass_kg, "vehicle.isp_s": v.isp_s, "vehicle.dry_mass_kg": v.dry_mass_kg,
+            "site.name": s.name, "site.lat_deg": s.lat_deg, "site.lon_deg": s.lon_deg,
+            "profile.name": p.name, "profile.mu_m3ps2": p.mu_m3ps2, "profile.earth_angle_deg": p.earth_angle_deg,
+            "profile.crossrange": p.crossrange,
+            "targets.set": t.name, "targets.ei_altitude_m": t.ei_altitude_m, "targets.speed_mps": t.speed_mps,
+            "targets.fpa_deg": t.fpa_deg, "targets.range_angle_rad": t.range_angle_rad,
+            "targets.gamma_slope_deg_per_rad": tf.gamma_slope_deg_per_rad,
+            "targets.gamma_offset_deg": tf.gamma_offset_deg,
+            "targets.speed_slope_ftps_per_rad": tf.speed_slope_ftps_per_rad,
+            "targets.speed_offset_ftps": tf.speed_offset_ftps,
+            "targets.theta_lo_rad": tf.theta_lo_rad, "targets.theta_hi_rad": tf.theta_hi_rad,
+            "targets.smooth_rad": tf.smooth_rad,
+            "targets.relation_slope_mps_per_deg": t.relation_slope_mps_per_deg,
+            "targets.relation_offset_mps": t.relation_offset_mps,
+            "guidance.sequence": self.sequence, "guidance.gravity": self.gravity,
+            "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
+            "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
+        }
+
+    @classmethod
+    def from_params(cls, params: dict, base: "GuidanceConfig | None" = None) -> "GuidanceConfig":
+        """Build from flat parameters; unknown keys raise ConfigError; missing keys keep `base`."""
+        base = base or cls()
+        known = base.to_params()
+        unknown = sorted(set(params) - set(known))
+        if unknown:
+            raise ConfigError(f"unknown parameter(s): {', '.join(unknown)}")
+        p = dict(known)
+        p.update(params)
+        try:
+            if "vehicle.name" in params and params["vehicle.name"] in VEHICLES and not any(
+                    k.startswith("vehicle.") and k != "vehicle.name" for k in params):
+                vehicle = VEHICLES[params["vehicle.name"]]
+            else:
+                vehicle = Vehicle(str(p["vehicle.name"]), float(p["vehicle.thrust_n"]),
+                                  float(p["vehicle.mass_flow_kgps"]), float(p["vehicle.mass_kg"]),
+                                  float(p["vehicle.isp_s"]), float(p["vehicle.dry_mass_kg"]))
+            site = Site(str(p["site.name"]), float(p["site.lat_deg"]), float(p["site.lon_deg"]))
+            if "profile.name" in params and params["profile.name"] not in PROFILES and not any(
+                    k.startswith("profile.") and k != "profile.name" for k in params):
+                raise ConfigError(f"unknown profile {params['profile.name']!r}; known: {', '.join(PROFILES)}")
+            pbase = PROFILES.get(str(p["profile.name"]), base.profile)
+            if "profile.name" in params and params["profile.name"] in PROFILES:
+                # choosing a named profile resets its fields unless they are given too
+                for key, val in (("profile.mu_m3ps2", pbase.mu_m3ps2), ("profile.earth_angle_deg", pbase.earth_angle_deg),
+                                 ("profile.crossrange", pbase.crossrange)):
+                    if key not in params:
+                        p[key] = val
+            profile = Profile(str(p["profile.name"]), float(p["profile.mu_m3ps2"]),
+                              float(p["profile.earth_angle_deg"]), str(p["profile.crossrange"]))
+            tf = TargetingFunctions(float(p["targets.gamma_slope_deg_per_rad"]), float(p["targets.gamma_offset_deg"]),
+                                    float(p["targets.speed_slope_ftps_per_rad"]), float(p["targets.speed_offset_ftps"]),
+                                    float(p["targets.theta_lo_rad"]), float(p["targets.theta_hi_rad"]),
+                                    float(p["targets.smooth_rad"]))
+            targets = TargetSpec(str(p["targets.set"]), float(p["targets.ei_altitude_m"]), float(p["targets.speed_mps"]),
+                                 float(p["targets.fpa_deg"]), float(p["targets.range_angle_rad"]), tf,
+                                 float(p["targets.relation_slope_mps_per_deg"]), float(p["targets.relation_offset_mps"]))
+            limits = GuidanceLimits(float(p["limits.crossrange_tol_m"]), float(p["limits.burn_time_min_s"]),
+                                    float(p["limits.burn_time_max_s"]), float(p["limits.search_step_s"]))
+            return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]))
+        except ConfigError:
+            raise
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(str(exc)) from None
