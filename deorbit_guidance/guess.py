@@ -1,14 +1,14 @@
 """Cold-start initial guess for the shooting problem (better than thesis 3.98-3.99).
 
-1. Trajectory: fly each burn with a constant inertial thrust direction (the closed-form
-   burn with p_r = 0) and solve the small reduced problem for the burn durations and
-   in-plane pitch angles that meet the EI conditions.
-2. Costate: on that trajectory, λ_f = G ν satisfies transversality for every ν; propagate
-   it back (exact adjoints), impose H(τ_f) = 0, and choose ν so that the primer vector
-   is as parallel as possible to the flown thrust direction (a small eigenproblem).
-   The scale follows from S = 0 at the end of the last burn.
-The result meets continuity, the terminal set and H = 0 exactly; Newton then only has
-to correct the steering and switching conditions.
+1. Trajectory: each burn is flown with a constant inertial direction (the closed-form
+   burn with p_r = 0). Its duration and in-plane pitch are sized from the impulsive
+   solution (thesis 2.1-2.5) and then solved so the EI conditions hold (a small reduced
+   problem, several starts, the shortest total burn wins). Two-burn sequences scan the
+   first burn (sized to a set of intermediate perigees).
+2. Costate: on that trajectory λ_f = G ν meets transversality for every ν. Each column of
+   G is propagated back with the exact adjoints; ν is then chosen on a grid so that the
+   primer is as parallel as possible to the flown thrust and the switching conditions
+   hold; H(τ_f) = 0 and S = 0 at the last burn end fix the rest exactly.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .arcs import burn_segment
+from .arcs import burn_segment, segments_for
 from .kepler import propagate, time_to_radius
 
 
@@ -25,188 +25,386 @@ def _unit(a):
 
 
 def _frame(r, v):
-    """In-plane unit vectors: along -V and its in-plane normal pointing up."""
+    """In-plane unit vectors: along -V and its in-plane normal on the +radial side."""
     back = -_unit(v)
     h = np.cross(r, v)
-    up = _unit(np.cross(h, back))      # ⊥ back, in plane, +radial side
+    up = _unit(np.cross(h, back))
     if np.dot(up, r) < 0:
         up = -up
     return back, up
 
 
+def impulsive_burn(r, v, m, engine, energy, ang_mom):
+    """Finite burn (duration, pitch from -V towards up) equivalent to the impulse that puts
+    (r, v) on the orbit with the given specific energy and angular momentum. Above the
+    transfer-orbit apogee no impulse exists (thesis Sec. 4.1): the radial part is dropped.
+    Returns (duration, pitch, exists)."""
+    rn = np.linalg.norm(r)
+    up = r / rn
+    along = np.cross(_unit(np.cross(r, v)), up)
+    speed2 = 2.0 * (energy + 1.0 / rn)
+    vh = ang_mom / rn
+    vr2 = speed2 - vh * vh
+    best = None
+    for sgn in (1.0, -1.0):
+        dv = vh * along + sgn * math.sqrt(max(vr2, 0.0)) * up - v
+        if best is None or np.linalg.norm(dv) < np.linalg.norm(best):
+            best = dv
+    duration = m / engine.q * (1.0 - math.exp(-np.linalg.norm(best) * engine.q / engine.thrust))
+    back, upv = _frame(r, v)
+    return duration, math.atan2(best @ upv, best @ back), vr2 > 0
+
+
 class ReducedTrajectory:
-    """A sequence flown with constant-direction burns; records what the costate fit needs."""
+    """A burn/coast sequence flown with constant-direction burns (pitch from -V)."""
 
-    def __init__(self, r0, v0, m0, engine, sequence, n_seg):
+    def __init__(self, r0, v0, m0, engine, sequence, r_ei):
         self.r0, self.v0, self.m0 = np.asarray(r0, float), np.asarray(v0, float), m0
-        self.engine, self.seq, self.n_seg = engine, sequence, n_seg
+        self.engine, self.seq, self.r_ei = engine, sequence, r_ei
 
-    def fly(self, durations, pitches, r_ei):
-        """Propagate; the final arc (if a coast) is flown to EI. Returns dict or None."""
+    def fly(self, durations, pitches):
+        """Propagate; a final coast is flown to the descending EI crossing. None if none."""
         r, v, m = self.r0, self.v0, self.m0
-        nodes, dirs = [], []
-        ib = 0
+        nodes, dirs, omegas = [], [], []
         d = list(durations)
+        ib = 0
         for a, kind in enumerate(self.seq):
             nodes.append((r, v, m))
             if kind == "C":
                 if a == len(self.seq) - 1:
-                    tof = time_to_radius(r, v, r_ei, descending=True)
-                    if not np.isfinite(tof):
+                    d[a] = time_to_radius(r, v, self.r_ei, descending=True)
+                    if not np.isfinite(d[a]):
                         return None
-                    d[a] = tof
+                elif d[a] < 0:
+                    return None
                 r, v, _ = propagate(r, v, d[a], want_stm=False)
                 dirs.append(None)
+                omegas.append(None)
             else:
+                if d[a] <= 0 or m - self.engine.q * d[a] <= 0.05:
+                    return None
                 back, up = _frame(r, v)
                 u = math.cos(pitches[ib]) * back + math.sin(pitches[ib]) * up
                 ib += 1
-                pv, pr = u.copy(), np.zeros(3)
-                h = d[a] / self.n_seg[a]
-                for _ in range(self.n_seg[a]):
-                    r, v, m, pr, pv, _ = burn_segment(r, v, m, pr, pv, h, self.engine)
+                n = segments_for_nd(d[a], self.engine)
+                h = d[a] / n
+                ws = []
+                for _ in range(n):
+                    ws.append(_segment_omega(r, v, m, u, h, self.engine))
+                    r, v, m, _, _, _ = burn_segment(r, v, m, np.zeros(3), u, h, self.engine)
                 dirs.append(u)
-        return {"durations": d, "nodes": nodes, "end": (r, v, m), "dirs": dirs}
+                omegas.append(ws)
+        return {"durations": d, "nodes": nodes, "end": (r, v, m), "dirs": dirs, "omegas": omegas}
 
 
-def impulsive_burn(r, v, m, engine, energy, ang_mom):
-    """Finite burn (duration, in-plane pitch from -V) equivalent to the impulse that puts
-    (r, v) on the orbit with the given specific energy and angular momentum.
-
-    Above the transfer-orbit apogee no impulse exists (thesis Sec. 4.1); the radial part
-    is then dropped, which still gives a usable start for the finite-burn solve.
-    """
+def _segment_omega(r, v, m, pv, h, engine):
+    """The ω that arcs.burn_segment uses (predicted mid-segment radius)."""
     rn = np.linalg.norm(r)
-    up = r / rn
-    h_dir = _unit(np.cross(r, v))
-    along = np.cross(h_dir, up)
-    speed2 = 2.0 * (energy + 1.0 / rn)
-    vh = ang_mom / rn
-    vr2 = max(speed2 - vh * vh, 0.0)
-    best = None
-    for sgn in (1.0, -1.0):
-        vnew = vh * along + sgn * math.sqrt(vr2) * up
-        dv = vnew - v
-        if best is None or np.linalg.norm(dv) < np.linalg.norm(best):
-            best = dv
-    dvn = np.linalg.norm(best)
-    duration = m / engine.q * (1.0 - math.exp(-dvn * engine.q / engine.thrust))
-    back, upv = _frame(r, v)
-    pitch = math.atan2(best @ upv, best @ back)
-    return duration, pitch
+    rdot = r @ v / rn
+    rddot = (v @ v - rdot * rdot) / rn - 1 / rn ** 2 + engine.thrust / m * (pv @ r) / (np.linalg.norm(pv) * rn)
+    return (rn + rdot * 0.5 * h + rddot * 0.125 * h * h) ** -1.5
 
 
-def solve_reduced(traj: ReducedTrajectory, terminal, durations, pitches, free, max_iter=30):
-    """Newton (finite differences) on the free entries of [durations..., pitches...] so
-    the EI conditions other than the radius hold. Returns (durations, pitches) or None."""
+_TIME_UNIT_S = [806.8]        # refreshed by the planner for segment sizing
+
+
+def segments_for_nd(duration, engine):
+    return segments_for(duration * _TIME_UNIT_S[0])
+
+
+def _conditions(traj, terminal, xv, nd):
+    out = traj.fly(xv[:nd], xv[nd:])
+    if out is None:
+        return None, None
+    r, v, _ = out["end"]
+    psi = np.real(terminal.psi_grad(r[None], v[None])[0][0])
+    rows = [i for i in range(terminal.k) if not (terminal.k == 4 and i == 1)]  # no crossrange in-plane
+    if traj.seq[-1] == "C":
+        rows = rows[1:]                                   # radius met by construction
+    return psi[rows], out
+
+
+def solve_reduced(traj, terminal, durations, pitches, free, max_iter=30):
+    """Newton (forward differences, trust region) on the free entries of
+    [durations..., pitches...]. Returns (x, fly output) or None."""
     x = np.array(list(durations) + list(pitches), float)
     nd = len(durations)
     free = list(free)
-
-    def conds(xv):
-        out = traj.fly(xv[:nd], xv[nd:], terminal.r_ei)
-        if out is None:
-            return None, None
-        r, v, _ = out["end"]
-        psi = np.real(terminal.psi_grad(r[None], v[None])[0][0])
-        rows = [1, 2] if terminal.k == 3 else [1, 2, 3]
-        return psi[rows][: len(free)], out
-
+    f, out = _conditions(traj, terminal, x, nd)
     for _ in range(max_iter):
-        f, out = conds(x)
         if f is None:
             return None
         if np.max(np.abs(f)) < 1e-11:
-            return x[:nd], x[nd:], out
+            return x, out
         J = np.zeros((len(f), len(free)))
         for c, j in enumerate(free):
-            hstep = 1e-6 * max(1.0, abs(x[j]))
+            hstep = 1e-7 * max(1.0, abs(x[j]))
             xp = x.copy()
             xp[j] += hstep
-            fp, _ = conds(xp)
+            fp, _ = _conditions(traj, terminal, xp, nd)
             if fp is None:
                 return None
             J[:, c] = (fp - f) / hstep
         step = np.linalg.lstsq(J, -f, rcond=None)[0]
-        # trust region: pitch changes <= 0.2 rad, durations <= 30 % (or 0.05 if near zero)
-        lim = np.array([0.2 if j >= nd else max(0.3 * x[j], 0.05) for j in free])
+        lim = np.array([0.2 if j >= nd else max(0.3 * x[j], 0.02) for j in free])
         t = min(1.0, float(np.min(lim / np.maximum(np.abs(step), 1e-300))))
         fn = np.linalg.norm(f)
         while t > 1e-3:
             xt = x.copy()
             xt[free] += t * step
-            if np.all(xt[:nd] >= 0):
-                ft, _ = conds(xt)
-                if ft is not None and np.linalg.norm(ft) < fn:
-                    break
+            ft, outt = _conditions(traj, terminal, xt, nd)
+            if ft is not None and np.linalg.norm(ft) < fn:
+                break
             t *= 0.5
         else:
             return None
-        x = xt
+        x, f, out = xt, ft, outt
     return None
 
 
-def fit_costate(traj_out, seq, n_seg, engine, terminal):
-    """Costate at every arc start consistent with transversality and H = 0 (see module)."""
-    durations = traj_out["durations"]
-    r_f, v_f, m_f = traj_out["end"]
-    _, G = terminal.psi_grad(r_f[None], v_f[None])
-    G = np.real(G[0])                                # (6, k): λ_f = G ν
-    k = G.shape[1]
-    lam = G.copy()                                   # columns propagate linearly
-    rn = np.linalg.norm(r_f)
-    # H0 = p_r·V + p_V·g(r), linear in ν
-    hrow = v_f @ lam[:3] - (r_f / rn ** 3) @ lam[3:]
-    if seq[-1] == "B":
-        raise NotImplementedError
-    starts = [None] * len(seq)
-    samples = []                                     # (M (3,k), direction) pairs
-    for a in range(len(seq) - 1, -1, -1):
-        r, v, m = traj_out["nodes"][a]
-        if seq[a] == "C":
-            _, _, stm = propagate(r, v, durations[a])
-            lam = stm.T @ lam                        # λ(t0) = Φᵀ λ(t)
+def duration_for_fpa(traj, terminal, durations, pitches, ib):
+    """Length of burn `ib` (others fixed) that meets the flight-path-angle condition.
+
+    That residual decreases with burn length; 'EI not reached' counts as positive.
+    Bracket by growing the burn, then regula falsi (Illinois). Returns (x, f, out) or None.
+    """
+    nd = len(durations)
+
+    def f_of(d):
+        x = np.array(list(durations) + list(pitches), float)
+        x[ib] = d
+        f, out = _conditions(traj, terminal, x, nd)
+        return x, f, out
+
+    lo, flo, hi, fhi = 0.0, None, None, None
+    d = durations[ib]
+    for _ in range(16):
+        x, f, out = f_of(d)
+        if f is None or f[0] > 0:
+            lo, flo = d, (None if f is None else f[0])
+            d = d * 1.3 if hi is None else 0.5 * (lo + hi)
         else:
-            lam = _back_burn(traj_out, a, lam, n_seg, engine, samples)
-        starts[a] = lam.copy()
-    # constraint hrow·ν = 0: null-space basis
-    Nb = np.linalg.svd(hrow[None, :])[2][1:].T       # (k, k-1)
-    A = np.zeros((k - 1, k - 1))
-    for M, d in samples:
-        P = np.eye(3) - np.outer(d, d)
-        B = P @ M @ Nb
-        A += B.T @ B
-    w, V = np.linalg.eigh(A)
-    nu = Nb @ V[:, 0]
-    s = sum(d @ (M @ nu) for M, d in samples)
-    if s < 0:
-        nu = -nu
-    # scale: |p_V| at the end of the last burn = m q / T
-    last_b = max(i for i, c in enumerate(seq) if c == "B")
-    lam_end = starts[last_b + 1] @ nu
-    m_end = traj_out["nodes"][last_b + 1][2]
-    scale = m_end * engine.q / engine.thrust / np.linalg.norm(lam_end[3:])
-    return [st @ nu * scale for st in starts]
+            hi, fhi, best = d, f[0], (x, f, out)
+            if lo > 0 or flo is not None:
+                break
+            d *= 0.8
+    if hi is None:
+        return None
+    side = 0
+    for _ in range(80):
+        if flo is None:
+            m = 0.5 * (lo + hi)
+        else:
+            m = hi - fhi * (hi - lo) / (fhi - flo)
+        x, f, out = f_of(m)
+        if f is not None and abs(f[0]) < 1e-13:
+            return x, f, out
+        if f is None or f[0] > 0:
+            lo, flo = m, (None if f is None else f[0])
+            if side == -1 and fhi is not None:
+                fhi *= 0.5
+            side = -1
+        else:
+            hi, fhi, best = m, f[0], (x, f, out)
+            if side == 1 and flo is not None:
+                flo *= 0.5
+            side = 1
+        if hi - lo < 1e-14:
+            break
+    return best
 
 
-def _back_burn(traj_out, a, lam, n_seg, engine, samples):
-    """Propagate costate columns backwards through burn a (linear-gravity segments)."""
-    r, v, m = traj_out["nodes"][a]
-    h = traj_out["durations"][a] / n_seg[a]
-    d = traj_out["dirs"][a]
-    # forward pass to recover each segment's ω (same rule as arcs.burn_segment)
-    ws = []
-    pv, pr = d.copy(), np.zeros(3)
-    for _ in range(n_seg[a]):
+def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0):
+    """Best constant-direction trajectory for the sequence, or None."""
+    tu = _TIME_UNIT_S[0]
+    e_t, h_t = _target_orbit(terminal, r, v)
+    best = None
+    if sequence in ("BC", "CBC"):
+        lead = [coast_s / tu] if sequence == "CBC" else []
+        rb, vb = (propagate(r, v, lead[0], want_stm=False)[:2]) if lead else (r, v)
+        d0, p0, exists = impulsive_burn(rb, vb, m, engine, e_t, h_t)
+        traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei)
+        ib = len(lead)
+        dur = lead + [d0, 0.0]
+        if exists:
+            best = solve_reduced(traj, terminal, dur, [p0], free=[ib, len(dur)])
+        if best is None:
+            # above the transfer-apogee limit no constant-direction burn meets both
+            # conditions: meet the angle and let the caller continue in EI speed
+            # (away from zero pitch: that is the fork where the two branches meet)
+            for p in (p0 + 0.3, p0 - 0.3):
+                res = duration_for_fpa(traj, terminal, dur, [p], ib)
+                if res is not None:
+                    return res[0], res[2]
+            return None
+        return best
+    if sequence in ("BCBC", "BCB"):
         rn = np.linalg.norm(r)
-        rdot = r @ v / rn
-        rddot = (v @ v - rdot * rdot) / rn - 1 / rn ** 2 + engine.thrust / m * (pv @ r) / (np.linalg.norm(pv) * rn)
-        ws.append((rn + rdot * 0.5 * h + rddot * 0.125 * h * h) ** -1.5)
-        r, v, m, pr, pv, _ = burn_segment(r, v, m, pr, pv, h, engine)
-    pr_c, pv_c = lam[:3], lam[3:]
-    for w in reversed(ws):
-        samples.append((pv_c.copy(), d))
-        c, s = math.cos(w * h), math.sin(w * h)
-        pv_c, pr_c = c * pv_c + s * pr_c / w, -w * s * pv_c + c * pr_c
-    samples.append((pv_c.copy(), d))
-    return np.vstack([pr_c, pv_c])
+        traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei)
+        perigees = (1.035, 1.027, 1.02, 1.012) if sequence == "BCBC" else (1.012, 1.006, 1.0)
+        for rp in perigees:
+            a_new = 0.5 * (rn + rp)
+            dv = np.linalg.norm(v) - math.sqrt(max(2 / rn - 1 / a_new, 1e-9))
+            if dv <= 0:
+                continue
+            d1 = m / engine.q * (1 - math.exp(-dv * engine.q / engine.thrust))
+            r1, v1, m1 = _after_burn(r, v, m, engine, d1)
+            tp = _time_to_perigee(r1, v1)
+            if sequence == "BCBC":
+                dc = 0.8 * tp
+                rc, vc = propagate(r1, v1, dc, want_stm=False)[:2]
+                d2, p2, ok = impulsive_burn(rc, vc, m1, engine, *_target_orbit(terminal, rc, vc))
+                res = solve_reduced(traj, terminal, [d1, dc, d2, 0.0], [0.0, p2], free=[2, 5]) if ok else None
+                if res is None:
+                    res = duration_for_fpa(traj, terminal, [d1, dc, d2, 0.0], [0.0, p2], 2)
+                    res = None if res is None else (res[0], res[2])
+                if res and (best is None or _burn_total(res, sequence) < _burn_total(best, sequence)):
+                    best = res
+            else:
+                t_ei = time_to_radius(r1, v1, terminal.r_ei, descending=True)
+                if not np.isfinite(t_ei):
+                    continue
+                for frac in (0.05, 0.1):
+                    d2 = max(frac * d1, 60.0 / tu)
+                    dc = max(t_ei - d2, 0.05)
+                    res = solve_reduced(traj, terminal, [d1, dc, d2], [0.0, 0.0], free=[1, 2, 4])
+                    if res and (best is None or _burn_total(res, sequence) < _burn_total(best, sequence)):
+                        best = res
+                        break
+        return best
+    raise ValueError(f"no reduced guess for sequence {sequence!r}")
+
+
+def _burn_total(res, seq):
+    return sum(d for d, c in zip(res[1]["durations"], seq) if c == "B")
+
+
+def _after_burn(r, v, m, engine, d):
+    back = -_unit(v)
+    n = segments_for_nd(d, engine)
+    for _ in range(n):
+        r, v, m, _, _, _ = burn_segment(r, v, m, np.zeros(3), back, d / n, engine)
+    return r, v, m
+
+
+def _time_to_perigee(r, v):
+    h = np.cross(r, v)
+    rn = np.linalg.norm(r)
+    e_vec = np.cross(v, h) - r / rn
+    a = 1.0 / (2 / rn - v @ v)
+    e = np.linalg.norm(e_vec)
+    nu = math.atan2(np.cross(e_vec, r) @ h / (e * np.linalg.norm(h)), e_vec @ r / e)
+    E = 2 * math.atan2(math.sqrt(1 - e) * math.sin(nu / 2), math.sqrt(1 + e) * math.cos(nu / 2))
+    M = E - e * math.sin(E)
+    return ((-M) % (2 * math.pi)) * a ** 1.5
+
+
+def _target_orbit(terminal, r, v):
+    """(energy, angular momentum) of the EI targets, with Θ estimated one third of an
+    orbit ahead for the range-dependent sets."""
+    name = terminal.spec.name
+    if name == "set5":
+        V = terminal.spec.speed_mps / terminal.vu
+        g = math.radians(terminal.spec.fpa_deg)
+    else:
+        if name in ("set1", "set3"):
+            ahead = propagate(r, v, 0.33 * 2 * math.pi * np.linalg.norm(r) ** 1.5, want_stm=False)[0]
+            th = float(np.real(terminal.theta(ahead[None]))[0])
+            gs, _, vs, _ = terminal.functions(np.array(th))
+            g, V = float(gs), float(vs)
+        else:
+            g = math.radians(-1.2)
+            V = (terminal._rel[0] * g + terminal._rel[1])
+    return 0.5 * V * V - 1.0 / terminal.r_ei, terminal.r_ei * V * math.cos(g)
+
+
+def fit_costate(out, seq, engine, terminal, grid=720):
+    """Costate (6,) at every arc start for the flown trajectory `out` (see module doc)."""
+    d = out["durations"]
+    r_f, v_f, m_f = out["end"]
+    _, G = terminal.psi_grad(r_f[None], v_f[None])
+    G0 = np.real(G[0])                                     # (6, k)
+    lam = G0.copy()
+    k = lam.shape[1]
+    rn = np.linalg.norm(r_f)
+    starts = [None] * len(seq)
+    samples, bounds = [], {}
+    last_w = None
+    for a in range(len(seq) - 1, -1, -1):
+        r, v, m = out["nodes"][a]
+        if seq[a] == "C":
+            _, _, stm = propagate(r, v, d[a])
+            lam = stm.T @ lam                              # λ(t0) = Φᵀ λ(t)
+        else:
+            ws = out["omegas"][a]
+            if last_w is None:
+                last_w = ws[-1]
+            h = d[a] / len(ws)
+            pr, pv = lam[:3], lam[3:]
+            mm = out["nodes"][a + 1][2] if a + 1 < len(seq) else m_f
+            bounds[("end", a)] = (pv.copy(), mm)
+            for w in reversed(ws):
+                samples.append((pv.copy(), out["dirs"][a], mm, h, a))
+                c, s = math.cos(w * h), math.sin(w * h)
+                pv, pr = c * pv + s * pr / w, -w * s * pv + c * pr
+                mm += engine.q * h
+            samples.append((pv.copy(), out["dirs"][a], mm, 0.0, a))
+            bounds[("start", a)] = (pv.copy(), mm)
+            lam = np.vstack([pr, pv])
+        starts[a] = lam.copy()
+    # candidate ν directions
+    if seq[-1] == "C":
+        hrow = v_f @ G0[:3] - (r_f / rn ** 3) @ G0[3:]
+        basis = np.linalg.svd(hrow[None, :])[2][1:].T     # (k, k-1): H0 = 0 exactly
+    else:
+        basis = np.eye(k)
+    cand = _sphere(basis.shape[1], grid)                  # (C, k-1 or k)
+    nus = cand @ basis.T                                  # (C, k)
+    # scale per candidate
+    if seq[-1] == "C":
+        lb = max(i for i, c in enumerate(seq) if c == "B")
+        pv_end, m_end = bounds[("end", lb)]
+        mag = np.linalg.norm(nus @ pv_end.T, axis=1)
+        scale = m_end * engine.q / (engine.thrust * np.maximum(mag, 1e-300))
+    else:
+        h0 = nus @ (G0[:3].T @ v_f) - last_w ** 2 * nus @ (G0[3:].T @ r_f)
+        thr = engine.thrust * np.linalg.norm(nus @ G0[3:].T, axis=1) / m_f
+        hh = h0 + thr
+        scale = np.where(hh > 0, engine.q / np.maximum(hh, 1e-300), np.nan)
+    cost = np.zeros(len(nus))
+    for pvM, u, _, _, _ in samples:
+        p = nus @ pvM.T                                   # (C, 3)
+        pn = np.linalg.norm(p, axis=1)
+        cosang = (p @ u) / np.maximum(pn, 1e-300)
+        cost += 1.0 - cosang                              # ~ angle²/2, penalises reversal
+    # switching conditions at every burn boundary (p_m from the trapezoid of T|p_V|/m²)
+    jsum = np.zeros(len(nus))
+    for a in range(len(seq) - 1, -1, -1):
+        if seq[a] != "B":
+            continue
+        seg = [s for s in samples if s[4] == a]
+        vals = [(scale * np.linalg.norm(nus @ s[0].T, axis=1), s[2], s[3]) for s in seg]
+        for (p1, m1, h1), (p0, m0, _) in zip(vals[:-1], vals[1:]):
+            jsum += 0.5 * h1 * engine.thrust * (p1 / m1 ** 2 + p0 / m0 ** 2)
+        for key in (("end", a), ("start", a)):
+            pvM, mm = bounds[key]
+            sval = engine.thrust * scale * np.linalg.norm(nus @ pvM.T, axis=1) / (mm * engine.q) - 1.0
+            if key[0] == "start":
+                sval = sval + jsum
+            cost += sval ** 2
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    i = int(np.argmin(cost))
+    nu = nus[i] * scale[i]
+    return [st @ nu for st in starts]
+
+
+def _sphere(dim, n):
+    """Roughly uniform unit vectors in R^dim (dim 1..4) for the ν search."""
+    if dim == 1:
+        return np.array([[1.0], [-1.0]])
+    if dim == 2:
+        t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        return np.stack([np.cos(t), np.sin(t)], 1)
+    rng = np.random.default_rng(12345)
+    x = rng.normal(size=(n * (4 if dim == 3 else 12), dim))
+    return x / np.linalg.norm(x, axis=1, keepdims=True)

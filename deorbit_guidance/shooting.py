@@ -9,9 +9,11 @@ The Jacobian is exact to round-off by complex step through the closed-form arcs.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import time
 
 import numpy as np
+from scipy.optimize import root
 
 from .arcs import burn_arc, coast_arc
 
@@ -127,7 +129,63 @@ class NewtonResult:
     wall_ms: float
 
 
-def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, duration_floor=0.0):
+def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60):
+    """Powell's hybrid method (MINPACK hybrj, as the thesis) with the exact Jacobian;
+    Levenberg-Marquardt as the fallback. Durations must come out non-negative."""
+    t0 = time.perf_counter()
+    nd = problem.N
+    z, F, its = _newton(problem, np.array(z0, float), tol, 8)
+    if z is not None and np.max(np.abs(F)) < tol and np.all(z[-nd:] >= 0):
+        return NewtonResult(z, True, its, float(np.max(np.abs(F))), "", (time.perf_counter() - t0) * 1e3)
+    calls = [its]
+
+    def jac(z):
+        calls[0] += 1
+        return problem.jacobian(z)[1]
+
+    with np.errstate(all="ignore"):
+        sol = root(problem.residual, z0, jac=jac, method="hybr",
+                   options={"xtol": 1e-13, "maxfev": 20 * max_iter})
+    F = sol.fun
+    ok = bool(np.all(np.isfinite(F)) and np.max(np.abs(F)) < tol and np.all(sol.x[-nd:] >= 0))
+    if ok:
+        return NewtonResult(sol.x, True, calls[0], float(np.max(np.abs(F))), "",
+                            (time.perf_counter() - t0) * 1e3)
+    res = levenberg_marquardt(problem, z0, tol, max_iter)
+    res.iterations += calls[0]
+    res.wall_ms = (time.perf_counter() - t0) * 1e3
+    return res
+
+
+def _newton(problem, z, tol, max_iter):
+    """Plain Newton with backtracking; quadratic from a warm start. (z, F, iterations)."""
+    F = problem.residual(z)
+    fn = np.linalg.norm(F)
+    for it in range(max_iter):
+        if not np.isfinite(fn):
+            return None, F, it
+        if np.max(np.abs(F)) < tol:
+            return z, F, it
+        J = problem.jacobian(z)[1]
+        try:
+            step = np.linalg.solve(J, -F)
+        except np.linalg.LinAlgError:
+            return None, F, it
+        t = 1.0
+        while t > 1e-3:
+            zt = z + t * step
+            Ft = problem.residual(zt)
+            ft = np.linalg.norm(Ft)
+            if np.isfinite(ft) and ft < (1 - 0.5 * t) * fn + 1e-300:
+                break
+            t *= 0.5
+        else:
+            return z, F, it + 1
+        z, F, fn = zt, Ft, ft
+    return z, F, max_iter
+
+
+def levenberg_marquardt(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, duration_floor=0.0):
     """Levenberg-Marquardt with the exact Jacobian and bound-clamped durations.
 
     The damping keeps steps bounded along directions in which the optimum is a family
@@ -153,9 +211,10 @@ def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, duration_floor=0
             ok, reason = True, ""
             break
         it += 1
-        g = J.T @ F
-        D = np.diag(A) + 1e-12
-        s = -np.linalg.solve(A + mu * np.diag(D), g)
+        D = np.sqrt(np.diag(A) + 1e-24)
+        # augmented least squares [J; √μ D] s = [-F; 0] (no normal equations: J is ill-conditioned)
+        s = np.linalg.lstsq(np.vstack([J, np.diag(math.sqrt(mu) * D)]),
+                            np.concatenate([-F, np.zeros(F.size)]), rcond=None)[0]
         zt = z + s
         zt[-nd:] = np.maximum(zt[-nd:], duration_floor)
         s = zt - z

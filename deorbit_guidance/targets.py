@@ -92,6 +92,7 @@ class TerminalConditions:
         self._rel = (spec.relation_slope_mps_per_deg * 180.0 / math.pi / velocity_unit_mps,
                      spec.relation_offset_mps / velocity_unit_mps)
         self.idx = None
+        self.speed_offset = 0.0      # continuation parameter: EI speed target + offset (nondim)
 
     # --- targeting functions, batched ---------------------------------------------------
     def _sat(self, th):
@@ -139,6 +140,7 @@ class TerminalConditions:
             dth_dr = -(self.u - e(cth) * r / e(rn)) / e(rn * sth)
         if name in ("set1", "set3"):
             g, gp, vs, vp = self.functions(th)
+            vs = vs + self.speed_offset
             psis.append(_dot(r, v) - vn * self.r_ei * np.sin(g))
             grads.append(np.concatenate([v - e(vn * self.r_ei * np.cos(g) * gp) * dth_dr,
                                          r - v / e(vn) * e(self.r_ei * np.sin(g))], -1))
@@ -154,15 +156,31 @@ class TerminalConditions:
             gam = np.arcsin(sg)
             dg_dr = (v / e(vn) - e(sg) * r / e(rn)) / e(rn * cg)
             dg_dv = (r / e(rn) - e(sg) * v / e(vn)) / e(vn * cg)
-            psis.append(vn - a * gam - b)
+            psis.append(vn - a * gam - b - self.speed_offset)
             grads.append(np.concatenate([-a * dg_dr, v / e(vn) - a * dg_dv], -1))
         elif name == "set5":
             V = self.spec.speed_mps / self.vu
-            psis.append(0.5 * (_dot(v, v) - V * V))
-            grads.append(np.concatenate([zero, v], -1))
             psis.append(_dot(r, v) - V * self.r_ei * math.sin(math.radians(self.spec.fpa_deg)))
             grads.append(np.concatenate([v, r], -1))
+            Vo = V + self.speed_offset
+            psis.append(0.5 * (_dot(v, v) - Vo * Vo))
+            grads.append(np.concatenate([zero, v], -1))
         return np.stack(psis, -1), np.stack(grads, -1)
+
+    def offset_for(self, r, v) -> float:
+        """The speed_offset that makes (r, v) meet the speed-type condition exactly."""
+        r = np.asarray(np.real(r), float)
+        v = np.asarray(np.real(v), float)
+        vn = float(np.linalg.norm(v))
+        name = self.spec.name
+        if name == "set5":
+            return vn - self.spec.speed_mps / self.vu
+        if name in ("set1", "set3"):
+            _, _, vs, _ = self.functions(np.array(float(self.theta(r[None])[0])))
+            return vn - float(vs)
+        a, b = self._rel
+        gam = math.asin(float(r @ v) / (np.linalg.norm(r) * vn))
+        return vn - a * gam - b
 
     def residual(self, r, v, pr, pv):
         """ψ (k) followed by the 6-k transversality conditions."""

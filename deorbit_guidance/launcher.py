@@ -1,0 +1,420 @@
+"""`deorbit sim`: fly a case in closed loop - over ROS 2 (separate processes) or in-process.
+
+Over DDS (default) it starts, as separate processes of this Python:
+    python -m sim_node.node                              (plant, /clock, lockstep)
+    python -m deorbit_guidance.nodes.guidance_node       (guidance)
+    python -m deorbit_guidance.recording.recorder_node --bag DIR   (with --bag, if present)
+with their parameters written as rclpy parameter files into the run directory, in a domain
+of their own (ROS_DOMAIN_ID from the pid or --domain-id, discovery on localhost, ROS logs in
+the run directory). The launcher subscribes to the (transient-local) EntryInterfaceReport,
+shows progress from GuidanceStatus on stderr, prints the report and shuts the children down
+(SIGINT, then SIGTERM / kill after a grace period). Exit 0 = EI reached, 1 = run failed
+(timeout, child crash, EI not reached), 2 = bad input.
+
+`--in-process` runs deorbit_guidance.closed_loop.fly (same Plant, Guidance, step order) with
+no ROS at all; both give the same EI report.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .cli import UsageError
+from .closed_loop import DEFAULT_MAX_TIME_S, EI_KEYS, achieved_ei, fly, guidance_step, roundtrip_s
+from .config import GRAVITY_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
+from .constants import PROFILES, SITES, VEHICLES
+from .targets import SET_NAMES
+
+PLANT_GRAVITIES = ("kepler", "j2", "j2j3j4")
+PHASE_NAMES = {0: "IDLE", 1: "MANUAL_COAST", 2: "COAST", 3: "BURN", 4: "FINAL_COAST",
+               5: "DONE", 6: "FAULT"}
+RECORDER_MODULE = "deorbit_guidance.recording.recorder_node"
+SIM_MODULE = "sim_node.node"
+GUIDANCE_MODULE = "deorbit_guidance.nodes.guidance_node"
+GRACE_S = 5.0
+RECORDER_GRACE_S = 15.0
+PROGRESS_EVERY_S = 2.0
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "sim", help="fly a case in closed loop (sim + guidance nodes over ROS 2, or in-process)",
+        description=__doc__.split("\n\n")[0])
+    p.add_argument("--case", default="circular-15", help="case name (default circular-15)")
+    p.add_argument("--state", metavar="x,y,z,vx,vy,vz",
+                   help="initial ECI state instead of a case (m, m/s)")
+    p.add_argument("--mass", type=float, metavar="KG", help="initial mass (default: vehicle's)")
+    p.add_argument("--vehicle", default="shuttle-oms", choices=sorted(VEHICLES))
+    p.add_argument("--site", metavar="LAT,LON",
+                   help=f"landing site, degrees, or a name ({', '.join(SITES)}; default ksc)")
+    p.add_argument("--targets", default="set3", choices=SET_NAMES)
+    p.add_argument("--sequence", default="CBC", choices=SEQUENCE_CHOICES)
+    p.add_argument("--plant-gravity", default="kepler", choices=PLANT_GRAVITIES)
+    p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES)
+    p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
+    p.add_argument("--bag", metavar="DIR", help="record the run (recorder node) into DIR")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--in-process", action="store_true",
+                   help="no ROS: run the same loop in this process")
+    p.add_argument("--timeout-s", type=float, default=900.0,
+                   help="wall-clock limit of the run (default 900)")
+    p.add_argument("--max-sim-time-s", type=float, default=DEFAULT_MAX_TIME_S,
+                   help="stop if EI is not reached within this simulated time")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: from the pid, 1..100)")
+    p.add_argument("--pacing", default="lockstep", choices=("lockstep", "realtime"))
+    p.add_argument("--speed-factor", type=float, default=1.0,
+                   help="realtime pacing: simulated seconds per wall second")
+    p.add_argument("--command-timeout-s", type=float, default=10.0,
+                   help="lockstep: wall seconds the plant waits for each command")
+    p.add_argument("--run-dir", metavar="DIR",
+                   help="where parameter files and node logs go (default: a temp dir)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    # test hook: a replacement guidance node command line (e.g. a scripted fake)
+    p.add_argument("--guidance-node-cmd", help=argparse.SUPPRESS)
+    p.set_defaults(func=run)
+
+
+# --- input ------------------------------------------------------------------------------
+@dataclass
+class Setup:
+    config: GuidanceConfig
+    case_name: str
+    r0: list
+    v0: list
+    mass_kg: float
+    plant_gravity: str
+
+
+def _floats(text, n, what):
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{what} must be {n} comma-separated numbers, got {text!r}") from None
+    if len(vals) != n or not all(math.isfinite(x) for x in vals):
+        raise UsageError(f"{what} must be {n} finite comma-separated numbers, got {text!r}")
+    return vals
+
+
+def build_setup(args) -> Setup:
+    params = {"targets.set": args.targets, "guidance.sequence": args.sequence,
+              "guidance.gravity": args.guidance_gravity, "profile.name": args.profile,
+              "vehicle.name": args.vehicle}
+    if args.site:
+        if args.site in SITES:
+            s = SITES[args.site]
+            params.update({"site.name": s.name, "site.lat_deg": s.lat_deg, "site.lon_deg": s.lon_deg})
+        else:
+            lat, lon = _floats(args.site, 2, "--site")
+            params.update({"site.name": "custom", "site.lat_deg": lat, "site.lon_deg": lon})
+    try:
+        config = GuidanceConfig.from_params(params)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    mu = config.profile.mu_m3ps2
+    if args.state:
+        x = _floats(args.state, 6, "--state")
+        r0, v0, case_name = x[:3], x[3:], "state"
+    else:
+        from .cases import get_case
+        try:
+            r, v = get_case(args.case).state(mu)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        r0, v0, case_name = [float(c) for c in r], [float(c) for c in v], args.case
+    mass = config.vehicle.mass_kg if args.mass is None else args.mass
+    if not (math.isfinite(mass) and config.vehicle.dry_mass_kg <= mass <= 1e7):
+        raise UsageError(f"--mass must be between the dry mass {config.vehicle.dry_mass_kg:g} kg "
+                         f"and 1e7 kg, got {mass:g}")
+    if not (math.sqrt(sum(c * c for c in r0)) > config.profile.r_ref_m + config.targets.ei_altitude_m):
+        raise UsageError("the initial state must be above the entry interface")
+    for name, val, lo in (("--timeout-s", args.timeout_s, 0.0),
+                          ("--max-sim-time-s", args.max_sim_time_s, 1.0),
+                          ("--speed-factor", args.speed_factor, 1e-3),
+                          ("--command-timeout-s", args.command_timeout_s, 1e-3)):
+        if not (math.isfinite(val) and val > lo):
+            raise UsageError(f"{name} must be a finite number > {lo:g}, got {val}")
+    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
+        raise UsageError(f"--domain-id must be in 0..101, got {args.domain_id}")
+    return Setup(config, case_name, r0, v0, float(mass), args.plant_gravity)
+
+
+# --- parameter files ----------------------------------------------------------------------
+def _yaml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, float):
+        s = repr(v)
+        return s if any(c in s for c in ".en") else s + ".0"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_yaml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def params_yaml(node_name: str, params: dict) -> str:
+    lines = [f"{node_name}:", "  ros__parameters:"]
+    lines += [f"    {k}: {_yaml_value(v)}" for k, v in params.items()]
+    return "\n".join(lines) + "\n"
+
+
+def guidance_params(config: GuidanceConfig) -> dict:
+    """The guidance node parameters that reproduce `config` (differences from defaults)."""
+    defaults = GuidanceConfig().to_params()
+    diff = {k: v for k, v in config.to_params().items() if v != defaults[k]}
+    if GuidanceConfig.from_params(diff) != config:
+        raise RuntimeError("internal error: guidance parameters do not reproduce the config")
+    return diff
+
+
+def sim_params(setup: Setup, args, min_subscribers: int) -> dict:
+    return {"case": setup.case_name, "initial_state": list(setup.r0) + list(setup.v0),
+            "mass_kg": setup.mass_kg, "vehicle": setup.config.vehicle.name,
+            "plant.gravity": setup.plant_gravity, "plant.mu_m3ps2": setup.config.profile.mu_m3ps2,
+            "pacing": args.pacing, "speed_factor": float(args.speed_factor),
+            "command_timeout_s": float(args.command_timeout_s), "step_s": 1.0,
+            "max_time_s": float(args.max_sim_time_s),
+            "startup_timeout_s": float(min(60.0, max(5.0, args.timeout_s / 2))),
+            "min_state_subscribers": int(min_subscribers)}
+
+
+def target_point_of(setup: Setup):
+    """The target point the guidance picks at its first update (deterministic replay)."""
+    from .guidance import Guidance
+    g = Guidance(setup.config)
+    guidance_step(g, roundtrip_s(0.0), setup.r0, setup.v0, setup.mass_kg)
+    return getattr(g, "target_point", None)
+
+
+# --- output --------------------------------------------------------------------------------
+def print_report(rep: dict, as_json: bool, out=sys.stdout):
+    if as_json:
+        print(json.dumps(rep, indent=2, allow_nan=True), file=out)
+        return
+    units = {"time_s": "s", "altitude_m": "m", "speed_mps": "m/s", "fpa_deg": "deg",
+             "range_angle_rad": "rad", "crossrange_km": "km", "burn_time_s": "s",
+             "propellant_kg": "kg", "sim_time_s": "s", "wall_time_s": "s", "mass_kg": "kg"}
+    print(f"EI {'reached' if rep.get('reached') else 'NOT reached'} ({rep.get('case', '')})", file=out)
+    for k, v in rep.items():
+        if k in ("reached", "case"):
+            continue
+        val = f"{v:.6f}" if isinstance(v, float) else str(v)
+        print(f"  {k:<18} {val} {units.get(k, '')}".rstrip(), file=out)
+
+
+class _Progress:
+    def __init__(self, enabled):
+        self.enabled = enabled
+        self.t0 = time.monotonic()
+        self.last = self.t0
+        self.shown = False
+
+    def __call__(self, sim_t, phase, reason=""):
+        now = time.monotonic()
+        if not self.enabled or now - self.last < PROGRESS_EVERY_S:
+            return
+        self.last = now
+        self.shown = True
+        extra = f" ({reason})" if phase == 6 and reason else ""
+        print(f"[deorbit sim] wall {now - self.t0:6.1f} s  sim t {sim_t:8.1f} s  phase "
+              f"{PHASE_NAMES.get(phase, phase)}{extra}", file=sys.stderr, flush=True)
+
+
+# --- running ---------------------------------------------------------------------------------
+def run(args):
+    setup = build_setup(args)
+    if args.in_process:
+        return run_in_process(setup, args)
+    return run_dds(setup, args)
+
+
+def run_in_process(setup: Setup, args):
+    if args.bag:
+        raise UsageError("--bag needs the ROS run (drop --in-process)")
+    prog = _Progress(not args.quiet)
+    rep = fly(setup.config, setup.r0, setup.v0, setup.mass_kg, setup.plant_gravity,
+              max_time_s=args.max_sim_time_s, case_name=setup.case_name,
+              progress=lambda t, out: prog(t, 6 if out is None else int(out.phase)))
+    rep["bag"] = None
+    print_report(rep, args.json)
+    return 0 if rep["reached"] else 1
+
+
+class _Child:
+    def __init__(self, name, cmd, env, log_path, grace_s):
+        self.name, self.cmd, self.log_path, self.grace_s = name, cmd, log_path, grace_s
+        self.log = open(log_path, "w")
+        self.proc = subprocess.Popen(cmd, env=env, stdout=self.log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def poll(self):
+        return self.proc.poll()
+
+    def tail(self, n=8):
+        try:
+            lines = Path(self.log_path).read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(lines[-n:])
+
+
+def _stop_children(children):
+    """SIGINT all, wait their grace period, then SIGTERM, then kill. Returns {name: rc}."""
+    alive = [c for c in children if c.poll() is None]
+    for c in alive:
+        c.proc.send_signal(signal.SIGINT)
+    for sig, extra in ((signal.SIGTERM, 0.0), (signal.SIGKILL, 3.0)):
+        for c in alive:
+            deadline = time.monotonic() + (c.grace_s if sig == signal.SIGTERM else extra)
+            while c.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+        alive = [c for c in alive if c.poll() is None]
+        for c in alive:
+            print(f"[deorbit sim] {c.name} did not stop; sending {sig.name}", file=sys.stderr)
+            c.proc.send_signal(sig)
+    for c in children:
+        try:
+            c.proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
+        c.log.close()
+    return {c.name: c.poll() for c in children}
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _env_for(domain_id, log_dir):
+    env = dict(os.environ)
+    env.pop("ROS_LOCALHOST_ONLY", None)     # deprecated; conflicts with the discovery range
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(log_dir), PYTHONUNBUFFERED="1")
+    return env
+
+
+def run_dds(setup: Setup, args):
+    domain_id = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
+    run_dir = Path(args.run_dir) if args.run_dir else Path(tempfile.mkdtemp(prefix="deorbit-sim-"))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log_dir = run_dir / "ros_log"
+    env = _env_for(domain_id, log_dir)
+    want_bag = bool(args.bag)
+    have_recorder = importlib.util.find_spec(RECORDER_MODULE) is not None if want_bag else False
+    if want_bag and not have_recorder:
+        raise UsageError(f"--bag needs {RECORDER_MODULE}, which is not installed")
+
+    gpath, spath = run_dir / "guidance.yaml", run_dir / "sim.yaml"
+    gpar = dict(guidance_params(setup.config), use_sim_time=True)
+    gpath.write_text(params_yaml("guidance_node", gpar))
+    spath.write_text(params_yaml("sim_node", sim_params(setup, args, 2 if have_recorder else 1)))
+
+    # the launcher's own ROS context, in the run's domain (env set before init: logging)
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                            "ROS_LOG_DIR", "ROS_LOCALHOST_ONLY")}
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                            "ROS_LOG_DIR")})
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    import rclpy
+    from rclpy.context import Context
+    from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus
+    from sim_node.node import EI_QOS, EI_TOPIC, STATE_QOS, STATUS_TOPIC
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node(f"deorbit_launcher_{os.getpid()}", context=ctx)
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    got = {}
+    prog = _Progress(not args.quiet)
+
+    def on_ei(msg):
+        got.setdefault("ei", msg)
+
+    def on_status(msg):
+        got["status"] = msg
+        prog(msg.state_stamp.sec + msg.state_stamp.nanosec * 1e-9, msg.phase, msg.reason)
+
+    node.create_subscription(EntryInterfaceReport, EI_TOPIC, on_ei, EI_QOS)
+    node.create_subscription(GuidanceStatus, STATUS_TOPIC, on_status, STATE_QOS)
+
+    py = sys.executable
+    children = []
+    failure = None
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    wall0 = time.monotonic()
+    try:
+        if have_recorder:
+            children.append(_Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag)],
+                                   env, run_dir / "recorder.log", RECORDER_GRACE_S))
+        gcmd = (shlex.split(args.guidance_node_cmd) if args.guidance_node_cmd
+                else [py, "-m", GUIDANCE_MODULE])
+        children.append(_Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],
+                               env, run_dir / "guidance_node.log", GRACE_S))
+        children.append(_Child("sim_node", [py, "-m", SIM_MODULE, "--ros-args", "--params-file",
+                                            str(spath)], env, run_dir / "sim_node.log", GRACE_S))
+        deadline = wall0 + args.timeout_s
+        while "ei" not in got:
+            executor.spin_once(timeout_sec=0.1)
+            for c in children:
+                rc = c.poll()
+                if rc is not None and "ei" not in got:
+                    executor.spin_once(timeout_sec=0.2)   # it may have just sent the report
+                    if "ei" not in got:
+                        failure = f"{c.name} exited with code {rc} before EI:\n{c.tail()}"
+                        break
+            if failure:
+                break
+            if time.monotonic() > deadline:
+                st = got.get("status")
+                where = (f" (sim t {st.state_stamp.sec} s, phase {PHASE_NAMES.get(st.phase)})"
+                         if st is not None else " (no guidance status seen)")
+                failure = f"timeout: no EI report within {args.timeout_s:g} s{where}"
+                break
+    except KeyboardInterrupt:
+        failure = "interrupted"
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        codes = _stop_children(children)
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=ctx)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    wall = time.monotonic() - wall0
+    if failure:
+        print(f"deorbit sim: failed: {failure}", file=sys.stderr)
+        print(f"deorbit sim: logs in {run_dir}", file=sys.stderr)
+        return 130 if failure == "interrupted" else 1
+    m = got["ei"]
+    pos = [m.position_m.x, m.position_m.y, m.position_m.z]
+    vel = [m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z]
+    try:
+        tp = target_point_of(setup) if not args.guidance_node_cmd else None
+    except ModuleNotFoundError:
+        tp = None
+    rep = achieved_ei(pos, vel, m.time_s, setup.config, tp)
+    rep.update(burn_time_s=m.burn_time_s, propellant_kg=m.propellant_used_kg, sim_time_s=m.time_s,
+               wall_time_s=wall, command_timeouts=int(m.command_timeouts), reached=bool(m.reached),
+               mass_kg=m.mass_kg, case=m.case_name, bag=str(args.bag) if want_bag else None,
+               domain_id=domain_id, run_dir=str(run_dir))
+    bad = {n: rc for n, rc in codes.items() if rc not in (0, -signal.SIGINT)}
+    if bad:
+        print(f"deorbit sim: warning: child exit codes {bad} (logs in {run_dir})", file=sys.stderr)
+    print_report(rep, args.json)
+    return 0 if m.reached else 1

@@ -1,0 +1,295 @@
+"""Recorder node: records deorbit topics (raw CDR) into a rosbag2-compatible MCAP bag.
+
+    python -m deorbit_guidance.recording.recorder_node --bag DIR [--clock] [--stop-on-ei]
+        [--topics T ...] [--all] [--duration-s N] [--metadata-json JSON_OR_FILE]
+
+- Topics: by default the deorbit topics (``/deorbit/vehicle_state``, ``/deorbit/thrust_command``,
+  ``/deorbit/guidance_status``, ``/deorbit/entry_interface_report``), ``/clock`` too with
+  ``--clock``; or the ``--topics`` given; or with ``--all`` every topic but ``/rosout`` and
+  ``/parameter_events``. Names are stored fully qualified (``/deorbit/vehicle_state``).
+- Topics are discovered from the graph (``get_topic_names_and_types`` every 0.2 s), so topics
+  that appear later are recorded too. A topic is subscribed once it has a publisher, with a QoS
+  compatible with all its publishers (reliable if all offer reliable, transient-local if all offer
+  it; keep-last 1000) -- rosbag2's adaptive QoS -- and the publishers' QoS is stored as
+  ``offered_qos_profiles``. Subscriptions are ``raw=True``: the CDR bytes are stored unchanged.
+- Time stamps (rosbag2 semantics): ``log_time`` = receive time, the middleware's
+  ``received_timestamp`` (system clock, ns since the epoch); ``publish_time`` = the publisher's
+  ``source_timestamp``. Header stamps (simulation time) stay inside the messages.
+- Stops and closes the bag cleanly (summary, footer, metadata.yaml) on SIGINT / SIGTERM, after
+  ``--duration-s``, or with ``--stop-on-ei`` when an EntryInterfaceReport has been recorded
+  (messages already delivered are drained for up to 0.3 s first).
+- Crash safety: chunks are closed every 0.5 s, so SIGKILL loses at most ~0.6 s of messages;
+  ``deorbit bag repair DIR`` makes such a bag readable.
+- ``--metadata-json``: run configuration (a JSON object, inline or a file), stored as the MCAP
+  metadata record ``deorbit_run_config`` (strings; non-strings as JSON) with ``package_version``
+  and ``git_revision`` added.
+
+Exit codes: 0 closed cleanly, 2 bad arguments / bag directory.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Dict, List, Optional
+
+from .bagfile import BagError, BagWriter, qos_profile, run_config, type_description_hash
+
+DEFAULT_TOPICS: Dict[str, str] = {
+    "/deorbit/vehicle_state": "deorbit_msgs/msg/VehicleState",
+    "/deorbit/thrust_command": "deorbit_msgs/msg/ThrustCommand",
+    "/deorbit/guidance_status": "deorbit_msgs/msg/GuidanceStatus",
+    "/deorbit/entry_interface_report": "deorbit_msgs/msg/EntryInterfaceReport",
+}
+CLOCK_TOPIC = "/clock"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+EI_TYPE = "deorbit_msgs/msg/EntryInterfaceReport"
+EXCLUDED_WITH_ALL = {"/rosout", "/parameter_events"}
+DISCOVERY_PERIOD_S = 0.2
+DRAIN_S = 0.3
+
+
+def _abs(topic: str) -> str:
+    topic = topic.strip()
+    return topic if topic.startswith("/") else "/" + topic
+
+
+def load_metadata_json(value: Optional[str]) -> dict:
+    """--metadata-json: an inline JSON object or the path of a file holding one."""
+    if not value:
+        return {}
+    text = value
+    if not value.lstrip().startswith("{"):
+        p = Path(value)
+        if not p.is_file():
+            raise BagError(f"--metadata-json: neither a JSON object nor a file: {value!r}")
+        text = p.read_text(encoding="utf-8")
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise BagError(f"--metadata-json: invalid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise BagError("--metadata-json: must be a JSON object")
+    return data
+
+
+def _duration_dict(d) -> dict:
+    ns = int(d.nanoseconds)
+    if ns >= 2**63 - 1 or ns < 0:
+        return {"sec": 9223372036854775807, "nsec": 4294967295}
+    return {"sec": ns // 10**9, "nsec": ns % 10**9}
+
+
+def qos_to_dict(q) -> dict:
+    """rclpy QoSProfile -> rosbag2 (version 9) offered QoS profile dict."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
+
+    def name(enum, v):
+        try:
+            return enum(int(v)).name.lower()
+        except ValueError:
+            return "unknown"
+    return qos_profile(history=name(HistoryPolicy, q.history), depth=q.depth,
+                       reliability=name(ReliabilityPolicy, q.reliability),
+                       durability=name(DurabilityPolicy, q.durability),
+                       liveliness=name(LivelinessPolicy, q.liveliness),
+                       deadline=_duration_dict(q.deadline), lifespan=_duration_dict(q.lifespan),
+                       lease=_duration_dict(q.liveliness_lease_duration),
+                       avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions)
+
+
+def adapted_qos(offered):
+    """Subscription QoS compatible with every offered publisher QoS (rosbag2's approach)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                    for q in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+class Recorder:
+    """Records topics of a running ROS graph into a BagWriter (single-threaded executor)."""
+
+    def __init__(self, node, writer: BagWriter, topics: Optional[Dict[str, Optional[str]]] = None,
+                 all_topics: bool = False, stop_on_ei: bool = False, log=None):
+        self.node = node
+        self.writer = writer
+        # topic -> expected type (None: take it from the graph)
+        self.wanted: Dict[str, Optional[str]] = dict(topics or {})
+        self.all_topics = all_topics
+        self.stop_on_ei = stop_on_ei
+        self.stop_reason: Optional[str] = None
+        self.subscriptions = {}
+        self.received = 0
+        self._log = log or (lambda text: print(text, flush=True))
+        self._timer = node.create_timer(DISCOVERY_PERIOD_S, self.discover)
+        self.discover()
+
+    def _wants(self, name: str) -> bool:
+        if name in self.wanted:
+            return True
+        return self.all_topics and name not in EXCLUDED_WITH_ALL
+
+    def discover(self):
+        from .reader import message_class
+        for name, types in self.node.get_topic_names_and_types():
+            if name in self.subscriptions or not self._wants(name) or not types:
+                continue
+            infos = [i for i in self.node.get_publishers_info_by_topic(name)
+                     if i.node_name != self.node.get_name()]
+            if not infos:
+                continue  # wait for a publisher: its QoS decides ours
+            want_type = self.wanted.get(name)
+            if want_type is not None and want_type not in types:
+                self._log(f"recorder: {name} has type {types}, expected {want_type}: skipped")
+                self.subscriptions[name] = None
+                continue
+            type_name = want_type or types[0]
+            if len(types) > 1:
+                self._log(f"recorder: {name} has several types {types}; recording {type_name}")
+            try:
+                cls = message_class(type_name)
+            except BagError as exc:
+                self._log(f"recorder: {name}: {exc}: skipped")
+                self.subscriptions[name] = None
+                continue
+            offered = [i.qos_profile for i in infos if i.topic_type == type_name]
+            thash = type_description_hash(type_name)
+            if not thash and infos:
+                thash = str(getattr(infos[0], "topic_type_hash", "") or "")
+            self.writer.add_topic(name, type_name, [qos_to_dict(q) for q in offered], thash)
+            is_ei = type_name == EI_TYPE
+
+            def callback(data, info, _name=name, _is_ei=is_ei):
+                self._on_message(_name, data, info, _is_ei)
+
+            self.subscriptions[name] = self.node.create_subscription(
+                cls, name, callback, adapted_qos(offered), raw=True)
+            self._log(f"recorder: recording {name} [{type_name}]")
+
+    def _on_message(self, name, data, info, is_ei):
+        recv = (info or {}).get("received_timestamp") or time.time_ns()
+        src = (info or {}).get("source_timestamp") or recv
+        seq = (info or {}).get("publication_sequence_number") or 0
+        self.writer.write(name, data, recv, src, seq)
+        self.received += 1
+        if is_ei and self.stop_on_ei and self.stop_reason is None:
+            self.stop_reason = "entry interface report"
+
+
+def wanted_topics(topics: Optional[List[str]], clock: bool) -> Dict[str, Optional[str]]:
+    if topics:
+        out = {_abs(t): DEFAULT_TOPICS.get(_abs(t)) for t in topics}
+        if _abs(CLOCK_TOPIC) in out:
+            out[CLOCK_TOPIC] = CLOCK_TYPE
+    else:
+        out = dict(DEFAULT_TOPICS)
+    if clock:
+        out[CLOCK_TOPIC] = CLOCK_TYPE
+    return out
+
+
+def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
+        all_topics: bool = False, stop_on_ei: bool = False, duration_s: Optional[float] = None,
+        metadata: Optional[dict] = None, compression: str = "zstd", log=None) -> int:
+    """Records until SIGINT/SIGTERM, duration_s, or (stop_on_ei) an EI report; closes the bag.
+
+    Raises BagError for a bad bag directory. Returns the number of messages recorded.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    log = log or (lambda text: print(text, flush=True))
+    if duration_s is not None and duration_s <= 0:
+        raise BagError("--duration-s must be positive")
+    writer = BagWriter(bag, run_config=run_config(metadata), compression=compression)
+    stop = {"signal": None}
+
+    def on_signal(signum, _frame):
+        stop["signal"] = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = rclpy.create_node(f"deorbit_recorder_{os.getpid()}", context=context)
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        rec = Recorder(node, writer, wanted_topics(topics, clock), all_topics, stop_on_ei, log)
+        log(f"recorder: started, bag {writer.bag_dir}")
+        deadline = None if duration_s is None else time.monotonic() + duration_s
+        while stop["signal"] is None and rec.stop_reason is None:
+            if deadline is not None and time.monotonic() >= deadline:
+                rec.stop_reason = "duration"
+                break
+            executor.spin_once(timeout_sec=0.1)
+            writer.tick()
+        reason = stop["signal"] or rec.stop_reason
+        # drain what the middleware has already delivered
+        end = time.monotonic() + DRAIN_S
+        last = -1
+        while time.monotonic() < end and rec.received != last:
+            last = rec.received
+            executor.spin_once(timeout_sec=0.05)
+        info = writer.close()
+        log(f"recorder: stopped ({reason}); closed bag {writer.bag_dir}: "
+            f"{info['message_count']} messages")
+        return info["message_count"]
+    finally:
+        if not getattr(writer, "_closed", True):
+            writer.close()
+        if node is not None:
+            node.destroy_node()
+        if context.ok():
+            rclpy.shutdown(context=context)
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def add_arguments(p: argparse.ArgumentParser, bag_required=True):
+    p.add_argument("--bag", required=bag_required, help="bag directory to create (must not exist "
+                   "or be empty)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC",
+                   help="topics to record (default: the deorbit topics)")
+    p.add_argument("--all", action="store_true", dest="all_topics",
+                   help="record every topic (except /rosout, /parameter_events)")
+    p.add_argument("--clock", action="store_true", help="record /clock too")
+    p.add_argument("--stop-on-ei", action="store_true",
+                   help="stop after the first EntryInterfaceReport")
+    p.add_argument("--duration-s", type=float, default=None, help="stop after N seconds")
+    p.add_argument("--metadata-json", default=None,
+                   help="run configuration: a JSON object, inline or a file")
+    p.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
+
+
+def run_from_args(args) -> int:
+    return run(args.bag, topics=args.topics, clock=args.clock, all_topics=args.all_topics,
+               stop_on_ei=args.stop_on_ei, duration_s=args.duration_s,
+               metadata=load_metadata_json(args.metadata_json), compression=args.compression)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m deorbit_guidance.recording.recorder_node",
+                                description="Record deorbit topics into an MCAP bag")
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        run_from_args(args)
+    except BagError as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
