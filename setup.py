@@ -12,5 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/deorbit_guidance"]),
         ("share/deorbit_guidance", ["package.xml"]),
     ],
-    entry_points={"console_scripts": ["deorbit = deorbit_guidance.cli:main"]},
+    entry_points={"console_scripts": ["deorbit = deorbit_guidance.cli:main",
+                                     "sim_node = sim_node.node:main",
+                                     "guidance_node = deorbit_guidance.nodes.guidance_node:main"]},
 )

@@ -1,0 +1,369 @@
+"""ROS 2 sim node: a thin rclpy wrapper around the ROS-free Plant.
+
+Publishes /clock (rosgraph_msgs/Clock) and deorbit/vehicle_state (deorbit_msgs/VehicleState,
+header.stamp = simulation time, frame_id 'eci') once per step_s of simulation time, and
+subscribes deorbit/thrust_command. At EI it publishes deorbit/entry_interface_report
+(reliable, transient-local: late subscribers get it) and stops stepping.
+
+pacing:
+  lockstep (default)  after publishing the state at t, wait for the ThrustCommand with
+                      state_stamp == t (or command_timeout_s of wall time: counted as a
+                      command timeout, the last valid command is held), then advance step_s.
+  realtime            advance step_s every step_s / speed_factor seconds of wall time with the
+                      latest valid command.
+Invalid commands (valid=False, NaN, non-unit direction, wrong frame) are rejected with a
+logged reason and counted; the last valid command is held. The command logic is the one of
+the in-process loop (deorbit_guidance.closed_loop), so both give the same trajectory.
+
+    python -m sim_node.node --ros-args --params-file config/sim.yaml
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rosgraph_msgs.msg import Clock
+
+from deorbit_msgs.msg import EntryInterfaceReport, ThrustCommand, VehicleState
+
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.closed_loop import (FRAME_ID, Command, CommandHolder, report, s_to_stamp,
+                                          stamp_to_s)
+from deorbit_guidance.config import ConfigError, GuidanceConfig
+from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES
+
+from .gravity import GRAVITY_MODELS
+from .plant import Plant
+
+STATE_TOPIC = "deorbit/vehicle_state"
+COMMAND_TOPIC = "deorbit/thrust_command"
+EI_TOPIC = "deorbit/entry_interface_report"
+STATUS_TOPIC = "deorbit/guidance_status"
+PACINGS = ("lockstep", "realtime")
+
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+EI_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _frange(lo, hi):
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+class SimNode(Node):
+    """Plant + lockstep/realtime stepping. Construct, then call run(executor)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("sim_node", **kwargs)
+        ro = dict(read_only=True)
+        self.declare_parameter("case", "circular-15", ParameterDescriptor(
+            description="case name (deorbit_guidance.cases); used unless initial_state is set", **ro))
+        self.declare_parameter("initial_state", [0.0], ParameterDescriptor(
+            description="ECI x,y,z [m], vx,vy,vz [m/s] at t=0; [0.0] = use the case", **ro))
+        self.declare_parameter("mass_kg", 0.0, ParameterDescriptor(
+            description="initial mass [kg]; 0 = vehicle default",
+            floating_point_range=_frange(0.0, 1e7), **ro))
+        self.declare_parameter("vehicle", "shuttle-oms", ParameterDescriptor(
+            description=f"vehicle: {', '.join(VEHICLES)}", **ro))
+        self.declare_parameter("plant.gravity", "kepler", ParameterDescriptor(
+            description=f"plant gravity model: {', '.join(GRAVITY_MODELS)}", **ro))
+        self.declare_parameter("plant.mu_m3ps2", MU_WGS84_M3PS2, ParameterDescriptor(
+            description="gravitational parameter of the plant and case [m^3/s^2]",
+            floating_point_range=_frange(1e13, 1e15), **ro))
+        self.declare_parameter("pacing", "lockstep", ParameterDescriptor(
+            description="lockstep | realtime", **ro))
+        self.declare_parameter("speed_factor", 1.0, ParameterDescriptor(
+            description="realtime pacing: simulated seconds per wall second",
+            floating_point_range=_frange(1e-3, 1e4)))
+        self.declare_parameter("command_timeout_s", 10.0, ParameterDescriptor(
+            description="lockstep: wall seconds to wait for the command answering a state",
+            floating_point_range=_frange(1e-3, 3600.0)))
+        self.declare_parameter("step_s", 1.0, ParameterDescriptor(
+            description="simulation step = state period [s]",
+            floating_point_range=_frange(1e-3, 60.0), **ro))
+        self.declare_parameter("max_time_s", 6.0 * 3600.0, ParameterDescriptor(
+            description="stop (EI not reached) after this much simulated time [s]",
+            floating_point_range=_frange(1.0, 1e7), **ro))
+        self.declare_parameter("startup_timeout_s", 60.0, ParameterDescriptor(
+            description="wall seconds to wait for the guidance (and recorder) to match",
+            floating_point_range=_frange(0.0, 3600.0), **ro))
+        self.declare_parameter("min_state_subscribers", 1, ParameterDescriptor(
+            description="subscribers of the state topic to wait for before the first state",
+            integer_range=[IntegerRange(from_value=0, to_value=100, step=1)], **ro))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        p = self.get_parameter
+        self.case_name = p("case").value
+        self.pacing = p("pacing").value
+        if self.pacing not in PACINGS:
+            raise ConfigError(f"pacing must be one of {', '.join(PACINGS)}, got {self.pacing!r}")
+        gravity = p("plant.gravity").value
+        if gravity not in GRAVITY_MODELS:
+            raise ConfigError(f"plant.gravity must be one of {', '.join(GRAVITY_MODELS)}, "
+                              f"got {gravity!r}")
+        vname = p("vehicle").value
+        if vname not in VEHICLES:
+            raise ConfigError(f"unknown vehicle {vname!r}; known: {', '.join(VEHICLES)}")
+        vehicle = VEHICLES[vname]
+        mu = p("plant.mu_m3ps2").value
+        x0 = list(p("initial_state").value)
+        if len(x0) == 6:
+            r0, v0 = x0[:3], x0[3:]
+            self.case_name = self.case_name if self.case_name else "state"
+        elif len(x0) == 1 and x0[0] == 0.0:
+            try:
+                r0, v0 = get_case(self.case_name).state(mu)
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
+        else:
+            raise ConfigError(f"initial_state needs 6 values (x,y,z,vx,vy,vz), got {len(x0)}")
+        mass = p("mass_kg").value or None
+        try:
+            self.plant = Plant(r0, v0, t_s=0.0, mass_kg=mass, vehicle=vehicle,
+                               gravity_model=gravity, mu_m3ps2=mu)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self.step_s = p("step_s").value
+        self.t_end = p("max_time_s").value
+        self.holder = CommandHolder()
+        self.command_timeouts = 0
+        self.stale_commands = 0
+        self.sequence = 0
+        self.finished = False
+        self._awaited = None        # (sec, nanosec) of the state waiting for its command
+        self._answer = None
+        self._timer = None
+        # EI report fields that need the guidance's target: filled by whoever knows it
+        # (the launcher recomputes the full report); here the config only gives r_ref.
+        self._report_config = GuidanceConfig()
+
+        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.state_pub = self.create_publisher(VehicleState, STATE_TOPIC, STATE_QOS)
+        self.ei_pub = self.create_publisher(EntryInterfaceReport, EI_TOPIC, EI_QOS)
+        self.cmd_sub = self.create_subscription(ThrustCommand, COMMAND_TOPIC, self._on_command,
+                                                STATE_QOS)
+        self.get_logger().info(
+            f"case {self.case_name}, plant gravity {gravity}, mass {self.plant.mass_kg:.3f} kg, "
+            f"pacing {self.pacing}, step {self.step_s} s")
+
+    # --- parameters ------------------------------------------------------------------
+    def _on_set_parameters(self, params):
+        for prm in params:
+            if prm.name in ("speed_factor", "command_timeout_s"):
+                if not (isinstance(prm.value, float) and math.isfinite(prm.value)
+                        and prm.value > 0.0):
+                    return SetParametersResult(successful=False,
+                                               reason=f"{prm.name} must be a finite float > 0")
+        return SetParametersResult(successful=True)
+
+    # --- messages ----------------------------------------------------------------------
+    def _publish_state(self):
+        pl = self.plant
+        sec, nsec = s_to_stamp(pl.t_s)
+        clk = Clock()
+        clk.clock.sec, clk.clock.nanosec = sec, nsec
+        self.clock_pub.publish(clk)
+        m = VehicleState()
+        m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+        m.header.frame_id = FRAME_ID
+        r, v = pl.r_m, pl.v_mps
+        m.position_m.x, m.position_m.y, m.position_m.z = (float(c) for c in r)
+        m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z = (float(c) for c in v)
+        m.mass_kg = float(pl.mass_kg)
+        on, _, _ = self.holder.controls(pl.t_s)
+        burning = on and pl.mass_kg > pl.dry_mass_kg
+        m.engine_on = bool(burning)
+        m.thrust_n = float(pl.thrust_n) if burning else 0.0
+        m.sequence = self.sequence & 0xFFFFFFFF
+        self.sequence += 1
+        self.state_pub.publish(m)
+        return sec, nsec
+
+    @staticmethod
+    def _to_command(msg: ThrustCommand) -> Command:
+        d = msg.direction_eci
+        return Command(bool(msg.engine_on), (d.x, d.y, d.z), float(msg.switch_after_s),
+                       stamp_to_s(msg.state_stamp.sec, msg.state_stamp.nanosec),
+                       valid=bool(msg.valid), plan_id=int(msg.plan_id), hold_s=float(msg.hold_s),
+                       frame_id=msg.header.frame_id)
+
+    def _offer(self, cmd: Command):
+        reason = self.holder.offer(cmd)
+        if reason is not None:
+            self.get_logger().warn(
+                f"rejected ThrustCommand for t={cmd.stamp_s:.3f} s: {reason} "
+                f"(rejected {self.holder.rejected}); holding the last valid command")
+
+    def _on_command(self, msg: ThrustCommand):
+        stamp = (msg.state_stamp.sec, msg.state_stamp.nanosec)
+        if self.pacing == "lockstep":
+            if self._awaited is not None and stamp == self._awaited and self._answer is None:
+                self._answer = msg
+            else:
+                self.stale_commands += 1
+                self.get_logger().debug(f"ignored ThrustCommand for stamp {stamp}")
+            return
+        # realtime: take the newest command that is not older than the one held
+        cmd = self._to_command(msg)
+        cur = self.holder.current
+        if cur is not None and cmd.stamp_s < cur.stamp_s:
+            self.stale_commands += 1
+            return
+        self._offer(cmd)
+
+    def _publish_ei(self):
+        pl = self.plant
+        rep = report(pl, self._report_config, None, self.command_timeouts, 0.0, self.case_name)
+        st = pl.ei_state if pl.ei_state is not None else pl.state
+        m = EntryInterfaceReport()
+        m.header.stamp.sec, m.header.stamp.nanosec = s_to_stamp(st.t_s)
+        m.header.frame_id = FRAME_ID
+        m.time_s = float(st.t_s)
+        m.altitude_m = rep["altitude_m"]
+        m.speed_mps = rep["speed_mps"]
+        m.fpa_deg = rep["fpa_deg"]
+        m.range_angle_rad = rep["range_angle_rad"]
+        m.crossrange_km = rep["crossrange_km"]
+        m.propellant_used_kg = float(pl.propellant_used_kg)
+        m.burn_time_s = float(pl.total_burn_time_s)
+        m.mass_kg = float(st.mass_kg)
+        m.position_m.x, m.position_m.y, m.position_m.z = (float(c) for c in st.r_m)
+        m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z = (float(c) for c in st.v_mps)
+        m.case_name = self.case_name
+        m.command_timeouts = self.command_timeouts
+        m.reached = bool(pl.done)
+        self.get_logger().info(
+            f"{'EI reached' if pl.done else 'stopped before EI'} at t={st.t_s:.3f} s: "
+            f"h={rep['altitude_m']:.1f} m V={rep['speed_mps']:.3f} m/s "
+            f"fpa={rep['fpa_deg']:.4f} deg, burn {m.burn_time_s:.3f} s, "
+            f"{m.propellant_used_kg:.3f} kg, command timeouts {self.command_timeouts}, "
+            f"rejected commands {self.holder.rejected}")
+        self.ei_pub.publish(m)
+
+    def _advance(self):
+        on, d, sw = self.holder.controls(self.plant.t_s)
+        self.plant.advance(self.step_s, on, d, sw)
+
+    def _finished(self):
+        return self.plant.done or self.plant.t_s >= self.t_end
+
+    # --- running -----------------------------------------------------------------------
+    def wait_for_peers(self, executor):
+        """Wait (bounded by startup_timeout_s) until the guidance (and recorder) matched."""
+        need = self.get_parameter("min_state_subscribers").value
+        timeout = self.get_parameter("startup_timeout_s").value
+        t0 = time.monotonic()
+        while rclpy.ok(context=self.context):
+            subs = self.state_pub.get_subscription_count()
+            pubs = self.cmd_sub.get_publisher_count()
+            if subs >= need and (pubs >= 1 or need == 0):
+                self.get_logger().info(f"peers matched after {time.monotonic() - t0:.2f} s "
+                                       f"({subs} state subscriber(s), {pubs} command publisher(s))")
+                return True
+            if time.monotonic() - t0 > timeout:
+                self.get_logger().warn(f"startup: only {subs} state subscriber(s), {pubs} "
+                                       f"command publisher(s) after {timeout:.1f} s; starting")
+                return False
+            executor.spin_once(timeout_sec=0.02)
+        return False
+
+    def run_lockstep(self, executor):
+        while not self._finished() and rclpy.ok(context=self.context):
+            self._answer = None
+            self._awaited = self._publish_state()
+            timeout = self.get_parameter("command_timeout_s").value
+            deadline = time.monotonic() + timeout
+            while self._answer is None and rclpy.ok(context=self.context):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    break
+                executor.spin_once(timeout_sec=min(remaining, 0.5))
+            if self._answer is None:
+                if not rclpy.ok(context=self.context):
+                    return
+                self.command_timeouts += 1
+                self.get_logger().warn(
+                    f"no ThrustCommand for t={self.plant.t_s:.3f} s within {timeout:.3f} s "
+                    f"(command timeouts {self.command_timeouts}); holding the last valid command")
+            else:
+                self._offer(self._to_command(self._answer))
+            self._awaited = None
+            self._advance()
+        self._end()
+
+    def _realtime_tick(self):
+        if self._finished():
+            return
+        self._advance()
+        if self._finished():
+            self._end()
+        else:
+            self._publish_state()
+
+    def run_realtime(self, executor):
+        period = self.step_s / self.get_parameter("speed_factor").value
+        self._publish_state()
+        self._timer = self.create_timer(period, self._realtime_tick)
+        while not self.finished and rclpy.ok(context=self.context):
+            executor.spin_once(timeout_sec=0.5)
+            want = self.step_s / self.get_parameter("speed_factor").value
+            if self._timer is not None and abs(want - period) > 1e-12 and not self.finished:
+                period = want
+                self._timer.cancel()
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(period, self._realtime_tick)
+
+    def _end(self):
+        if self.finished:
+            return
+        self.finished = True
+        if self._timer is not None:
+            self._timer.cancel()
+        self._publish_ei()
+
+    def run(self, executor):
+        self.wait_for_peers(executor)
+        if self.pacing == "lockstep":
+            self.run_lockstep(executor)
+        else:
+            self.run_realtime(executor)
+        # stop stepping; keep serving the (transient-local) EI report until shut down
+        while rclpy.ok(context=self.context):
+            executor.spin_once(timeout_sec=0.5)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = SimNode()
+        except ConfigError as exc:
+            rclpy.logging.get_logger("sim_node").fatal(f"bad parameters: {exc}")
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
