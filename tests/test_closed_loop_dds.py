@@ -1,0 +1,73 @@
+"""Closed loop over DDS (`deorbit sim`: sim node + guidance node as separate processes)
+against the in-process loop (`closed_loop.fly`): the EI report must agree to 1e-6 relative.
+
+Runs in CI (no marks to skip it): circular-15 with set5, whose solves are quick. The
+launcher puts the nodes in a domain of their own (--domain-id), waits for matching (the sim
+node does not publish its first state before the guidance matched) and for the
+transient-local EntryInterfaceReport; no fixed sleeps anywhere.
+"""
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
+
+from fake_guidance import FakeGuidance  # noqa: E402
+from ros_harness import PY, REPO, domain_id, ros_env  # noqa: E402
+
+from deorbit_guidance.cases import get_case  # noqa: E402
+from deorbit_guidance.closed_loop import EI_KEYS, fly  # noqa: E402
+from deorbit_guidance.config import GuidanceConfig  # noqa: E402
+
+COMPARE = EI_KEYS + ("burn_time_s", "propellant_kg", "sim_time_s")
+FAKE = str(REPO / "tests" / "helpers" / "fake_guidance.py")
+
+
+def _same(a, b, rel=1e-6):
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return math.isclose(a, b, rel_tol=rel, abs_tol=1e-9)
+
+
+def _launch(tmp_path, offset, extra, timeout_s):
+    cmd = [PY, "-m", "deorbit_guidance.cli", "sim", "--json", "--quiet",
+           "--domain-id", str(domain_id(offset)), "--run-dir", str(tmp_path / "run"),
+           "--timeout-s", str(timeout_s)] + extra
+    res = subprocess.run(cmd, env=ros_env(tmp_path, domain_id(offset)), cwd=REPO,
+                         capture_output=True, text=True, timeout=timeout_s + 60)
+    logs = "".join(f"\n--- {p.name} ---\n{p.read_text(errors='replace')[-3000:]}"
+                   for p in sorted((tmp_path / "run").glob("*.log")))
+    info = f"rc {res.returncode}\n--- stdout ---\n{res.stdout}\n--- stderr ---\n{res.stderr}{logs}"
+    assert res.returncode == 0, info
+    return json.loads(res.stdout), info
+
+
+def _compare(dds, local, info):
+    assert dds["reached"] and local["reached"], info
+    assert dds["command_timeouts"] == 0, info
+    bad = {k: (dds[k], local[k]) for k in COMPARE if not _same(dds[k], local[k])}
+    assert not bad, f"DDS vs in-process differ: {bad}\n{info}"
+
+
+def test_plumbing_with_scripted_guidance_matches_in_process(tmp_path):
+    """Launcher + nodes with a scripted guidance (no solver): same report as fly()."""
+    dds, info = _launch(tmp_path, 11, ["--case", "circular-15",
+                                       "--guidance-node-cmd", f"{PY} {FAKE}"], 60)
+    cfg = GuidanceConfig()
+    r, v = get_case("circular-15").state(cfg.profile.mu_m3ps2)
+    local = fly(cfg, r, v, guidance=FakeGuidance(cfg))
+    _compare(dds, local, info)
+    assert dds["burn_time_s"] > 100.0
+
+
+def test_closed_loop_dds_matches_in_process(tmp_path):
+    """The real guidance: circular-15, set5, CBC over DDS vs in-process."""
+    args = ["--case", "circular-15", "--targets", "set5", "--sequence", "CBC"]
+    dds, info = _launch(tmp_path, 12, args, 120)
+    cfg = GuidanceConfig.from_params({"targets.set": "set5", "guidance.sequence": "CBC"})
+    r, v = get_case("circular-15").state(cfg.profile.mu_m3ps2)
+    local = fly(cfg, r, v, cfg.vehicle.mass_kg)
+    _compare(dds, local, info)
+    assert abs(dds["altitude_m"] - 120e3) < 1.0, info
