@@ -18,7 +18,7 @@ BURN_SEGMENT_S = 40.0          # longest burn segment (dimensional), see docs/ar
 
 
 def _norm(a):
-    return np.sqrt(np.sum(a * a, axis=-1))
+    return np.sqrt((a * a).sum(-1))
 
 
 def burn_segment(r, v, m, pr, pv, h, engine):
@@ -28,9 +28,9 @@ def burn_segment(r, v, m, pr, pv, h, engine):
     """
     e = lambda a: np.asarray(a)[..., None]
     rn = _norm(r)
-    rdot = np.sum(r * v, axis=-1) / rn
-    rddot = (np.sum(v * v, axis=-1) - rdot * rdot) / rn - 1.0 / (rn * rn) \
-        + engine.thrust / m * np.sum(pv * r, axis=-1) / (_norm(pv) * rn)
+    rdot = (r * v).sum(-1) / rn
+    rddot = ((v * v).sum(-1) - rdot * rdot) / rn - 1.0 / (rn * rn) \
+        + engine.thrust / m * (pv * r).sum(-1) / (_norm(pv) * rn)
     rbar = rn + rdot * (0.5 * h) + rddot * (0.125 * h * h)      # predicted mid-segment radius
     w = rbar ** -1.5
     zeta = e(h) * _NODES                                      # (..., 5)

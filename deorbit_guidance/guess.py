@@ -230,13 +230,10 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0):
             best = solve_reduced(traj, terminal, dur, [p0], free=[ib, len(dur)])
         if best is None:
             # above the transfer-apogee limit no constant-direction burn meets both
-            # conditions: meet the angle and let the caller continue in EI speed
-            # (away from zero pitch: that is the fork where the two branches meet)
-            for p in (p0 + 0.3, p0 - 0.3):
-                res = duration_for_fpa(traj, terminal, dur, [p], ib)
-                if res is not None:
-                    return res[0], res[2]
-            return None
+            # conditions: meet the angle with a pure braking burn; the caller continues
+            # in the EI speed from the speed that burn reaches
+            res = duration_for_fpa(traj, terminal, dur, [p0], ib)
+            return None if res is None else (res[0], res[2])
         return best
     if sequence in ("BCBC", "BCB"):
         rn = np.linalg.norm(r)

@@ -7,6 +7,8 @@ differentiated by complex step through it.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _SERIES_Z = 0.5          # |z| below which Stumpff functions use their series
@@ -14,52 +16,67 @@ _SERIES_Z = 0.5          # |z| below which Stumpff functions use their series
 
 def _dot(a, b):
     """Dot product over the last axis without conjugation (complex-step safe)."""
-    return np.sum(a * b, axis=-1)
+    return (a * b).sum(-1)
 
 
-def stumpff(z):
-    """Stumpff functions c2..c5 of z = αχ² (elementwise, real or complex)."""
+def stumpff(z, high=True):
+    """Stumpff functions c2, c3 (and c4, c5 if high) of z = αχ² (real or complex)."""
     z = np.asarray(z)
     small = np.abs(z) < _SERIES_Z
-    zs = np.where(small, 1.0, z)
-    pos = np.real(zs) > 0
-    sq = np.sqrt(np.where(pos, zs, -zs))
-    c2 = np.where(pos, (1 - np.cos(sq)) / zs, (np.cosh(sq) - 1) / -zs)
-    c3 = np.where(pos, (sq - np.sin(sq)) / (sq ** 3), (np.sinh(sq) - sq) / (sq ** 3))
-    c4 = (0.5 - c2) / zs
-    c5 = (1.0 / 6.0 - c3) / zs
-    # series c_n = sum_k (-z)^k / (2k+n)!, 8 terms is ample for |z| < 0.5
-    zz = np.where(small, z, 0.0)
-    s = [0.0] * 4
-    for n_idx, n in enumerate((2, 3, 4, 5)):
-        term = np.ones_like(zz) / float(np.prod(np.arange(1, n + 1)))
-        acc = term
-        for k in range(1, 9):
-            term = term * (-zz) / ((2 * k + n - 1) * (2 * k + n))
-            acc = acc + term
-        s[n_idx] = acc
-    return (np.where(small, s[0], c2), np.where(small, s[1], c3),
-            np.where(small, s[2], c4), np.where(small, s[3], c5))
+    any_small = bool(small.any())
+    zs = np.where(small, 1.0, z) if any_small else z
+    pos = zs.real > 0
+    if pos.all():
+        sq = np.sqrt(zs)
+        c2 = (1 - np.cos(sq)) / zs
+        c3 = (sq - np.sin(sq)) / (sq * sq * sq)
+    else:
+        sq = np.sqrt(np.where(pos, zs, -zs))
+        c2 = np.where(pos, (1 - np.cos(sq)) / zs, (np.cosh(sq) - 1) / -zs)
+        c3 = np.where(pos, (sq - np.sin(sq)) / (sq ** 3), (np.sinh(sq) - sq) / (sq ** 3))
+    out = [c2, c3]
+    if high:
+        out += [(0.5 - c2) / zs, (1.0 / 6.0 - c3) / zs]
+    if any_small:
+        # series c_n = sum_k (-z)^k / (2k+n)!, 8 terms is ample for |z| < 0.5
+        zz = np.where(small, z, 0.0)
+        for i, n in enumerate((2, 3, 4, 5)[:len(out)]):
+            term = np.ones_like(zz) / math.factorial(n)
+            acc = term
+            for k in range(1, 9):
+                term = term * (-zz) / ((2 * k + n - 1) * (2 * k + n))
+                acc = acc + term
+            out[i] = np.where(small, acc, out[i])
+    return tuple(out)
 
 
-def solve_chi(r0n, sigma0, alpha, dt, iters=60, chi0=None):
-    """Universal anomaly χ with r0 U1 + σ0 U2 + U3 = Δt (μ = 1), by Newton."""
-    chi = alpha * dt if chi0 is None else chi0
-    # hyperbolic/near-parabolic start is not needed here (bound orbits); keep a safe guess
-    chi = np.where(np.real(alpha) > 1e-6, chi, dt / r0n)
+def solve_chi(r0n, sigma0, alpha, dt, iters=60):
+    """Universal anomaly χ with r0 U1 + σ0 U2 + U3 = Δt (μ = 1), by Newton.
+
+    For complex (complex-step) input the real problem is solved first; two more Newton
+    steps then converge the first-order imaginary part exactly.
+    """
+    if np.iscomplexobj(r0n) or np.iscomplexobj(sigma0) or np.iscomplexobj(alpha) or np.iscomplexobj(dt):
+        chi = solve_chi(np.real(r0n), np.real(sigma0), np.real(alpha), np.real(dt), iters).astype(complex)
+        chi = np.broadcast_to(chi, np.broadcast(r0n, sigma0, alpha, dt).shape).copy()
+        return _chi_newton(r0n, sigma0, alpha, dt, chi, 2)
+    alpha_pos = alpha > 1e-6
+    chi = np.where(alpha_pos, alpha * dt, dt / r0n)
+    return _chi_newton(r0n, sigma0, alpha, dt, chi, iters, check=True)
+
+
+def _chi_newton(r0n, sigma0, alpha, dt, chi, iters, check=False):
     for _ in range(iters):
         z = alpha * chi * chi
-        c2, c3, _, _ = stumpff(z)
-        u1 = chi * (1 - z * c3)
-        u2 = chi * chi * c2
-        u3 = chi ** 3 * c3
-        u0 = 1 - z * c2
-        f = r0n * u1 + sigma0 * u2 + u3 - dt
-        fp = r0n * u0 + sigma0 * u1 + u2
-        step = f / fp
+        c2, c3 = stumpff(z, high=False)
+        chi2 = chi * chi
+        u2 = chi2 * c2
+        u3 = chi2 * chi * c3
+        u1 = chi - alpha * u3
+        u0 = 1 - alpha * u2
+        step = (r0n * u1 + sigma0 * u2 + u3 - dt) / (r0n * u0 + sigma0 * u1 + u2)
         chi = chi - step
-        if np.all(np.abs(np.real(step)) < 1e-15 * (1 + np.abs(np.real(chi)))) and \
-                np.all(np.abs(np.imag(step)) <= 1e-15 * (1 + np.abs(np.imag(chi)) + np.abs(np.real(chi)))):
+        if check and np.all(np.abs(step) <= 1e-15 * (1 + np.abs(chi))):
             break
     return chi
 

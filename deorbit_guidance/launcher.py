@@ -75,7 +75,7 @@ def register(subparsers):
     p.add_argument("--pacing", default="lockstep", choices=("lockstep", "realtime"))
     p.add_argument("--speed-factor", type=float, default=1.0,
                    help="realtime pacing: simulated seconds per wall second")
-    p.add_argument("--command-timeout-s", type=float, default=10.0,
+    p.add_argument("--command-timeout-s", type=float, default=30.0,
                    help="lockstep: wall seconds the plant waits for each command")
     p.add_argument("--run-dir", metavar="DIR",
                    help="where parameter files and node logs go (default: a temp dir)")

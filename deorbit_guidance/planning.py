@@ -19,11 +19,12 @@ from . import guess as _guess
 from .arcs import burn_arc, coast_arc, segments_for
 from .config import GuidanceConfig
 from .kepler import propagate, time_to_radius
-from .shooting import ShootingProblem, solve as lm_solve
+from .shooting import ShootingProblem, solve as lm_solve, solve
 from .site import crossrange_rad, range_angle_rad, plane_intersections
 from .targets import TerminalConditions
 from .units import Scales, Engine
 
+_DEBUG_CONT = False
 S_TOL = 1e-8              # |S(τ1)|/q below which the initial coast is taken as optimal
 
 
@@ -170,53 +171,41 @@ class Solver:
         for a in range(1, len(seq)):
             rr, vv, _ = out["nodes"][a]
             nodes.append((np.r_[rr, vv], lams[a]))
-        term.speed_offset = 0.0
-        delta = term.offset_for(*out["end"][:2])
-        return prob.pack(lams[0], nodes, out["durations"]), prob, delta
+        return prob.pack(lams[0], nodes, out["durations"]), prob
+
+    def _problem(self, r, v, m0, eng, term, seq, z):
+        d = z[-len(seq):]
+        nseg = [segments_for(di * _guess._TIME_UNIT_S[0]) if c == "B" else 1 for di, c in zip(d, seq)]
+        return ShootingProblem(r, v, m0, eng, seq, term, nseg)
 
     def _solve_cold(self, r, v, m0, eng, term, seq):
-        """Cold solve: reduced guess, then continuation in the EI speed offset if the
-        guess could not meet the speed condition (above the transfer-apogee limit)."""
-        z0, prob, delta = self._cold_z(r, v, m0, eng, term, seq)
+        """Cold solve from the reduced guess. Above the transfer-orbit apogee limit the
+        guess meets only the flight-path angle; the solve then starts at the EI speed it
+        reaches and is continued (pseudo-arclength) to the target speed."""
+        z0, prob = self._cold_z(r, v, m0, eng, term, seq)
         if z0 is None:
             return None, 0, "no initial trajectory meets the EI conditions"
-        iters = 0
-        lam, step = 1.0, 1.0
-        z = z0
-        if abs(delta) < 1e-12:
-            lam = 0.0
-        term.speed_offset = lam * delta
-        res = lm_solve(prob, z)
-        iters += res.iterations
-        if not res.converged:
-            term.speed_offset = 0.0
-            return None, iters, f"shooting did not converge ({res.reason}, |F| = {res.residual_norm:.1e})"
-        z = res.z
-        while lam > 0:
-            lt = max(lam - step, 0.0)
-            term.speed_offset = lt * delta
-            prob = self._problem(r, v, m0, eng, term, seq, z)
-            res = lm_solve(prob, z)
-            iters += res.iterations
-            if res.converged:
-                z, lam, step = res.z, lt, min(1.0, step * 2.0)
-            else:
-                step *= 0.35
-                if step < 1e-3:
-                    term.speed_offset = 0.0
-                    return None, iters, "continuation in EI speed stalled"
+        starts, ends, _ = prob.arcs(z0)
+        delta = term.offset_for(ends[-1].r, ends[-1].v) if abs(
+            term.offset_for(ends[-1].r, ends[-1].v)) > 1e-9 else 0.0
+        term.speed_offset = delta
+        res = lm_solve(prob, z0)
+        iters = res.iterations
+        z = res.z if res.converged else None
+        if z is not None and delta != 0.0:
+            def set_param(_prob, d):
+                term.speed_offset = d
+
+            z = _continue(lambda zz: self._problem(r, v, m0, eng, term, seq, zz), set_param, z, delta, 0.0)
         term.speed_offset = 0.0
+        if z is None:
+            return None, iters, f"shooting did not converge ({res.reason}, |F| = {res.residual_norm:.1e})"
         prob = self._problem(r, v, m0, eng, term, seq, z)      # segments for the final lengths
         res = lm_solve(prob, z)
         iters += res.iterations
         if not res.converged:
             return None, iters, f"shooting did not converge ({res.reason})"
         return res.z, iters, ""
-
-    def _problem(self, r, v, m0, eng, term, seq, z):
-        d = z[-len(seq):]
-        nseg = [segments_for(di * _guess._TIME_UNIT_S[0]) if c == "B" else 1 for di, c in zip(d, seq)]
-        return ShootingProblem(r, v, m0, eng, seq, term, nseg)
 
     def _warm_z(self, warm: Plan, t_s, seq, eng):
         """Shift the previous solution to the new state time (nodes are absolute in time)."""
@@ -342,6 +331,73 @@ class Solver:
         reason = _validity(plan, prob, z, starts, ends, js, d, term, sc, cfg, lead, r, v)
         plan.converged = reason == ""
         plan.reason = reason
+
+
+def _continue(make_problem, set_param, z, p0, p1, max_steps=150):
+    """Pseudo-arclength continuation of F(z; p) = 0 from p = p0 to p = p1.
+
+    Arclength (not p) is the step parameter, so turning points do not stop it; p is
+    scaled so both parts of the tangent weigh alike. Returns z at p1 or None.
+    """
+    W = None
+    p = float(p0)
+    direction = np.sign(p1 - p0)
+    tan_prev = None
+    ds = 0.25
+
+    def fz_fp(prob, zz, pp):
+        set_param(prob, pp)
+        F, J = prob.jacobian(zz)
+        set_param(prob, pp + 1e-7)
+        Fp = (prob.residual(zz) - F) / 1e-7
+        set_param(prob, pp)
+        return F, J, Fp
+
+    for _ in range(max_steps):
+        prob = make_problem(z)
+        F0, J, Fp = fz_fp(prob, z, p)
+        if W is None:
+            W = max(np.linalg.norm(np.linalg.solve(J, -Fp)), 1.0)
+        t = np.linalg.svd(np.hstack([J, (Fp / W)[:, None]]))[2][-1]
+        if tan_prev is None:
+            t = t if t[-1] * direction > 0 else -t
+        elif t @ tan_prev < 0:
+            t = -t
+        X0 = np.concatenate([z, [p * W]])
+        for _ in range(12):
+            Xp = X0 + ds * t
+            X = Xp.copy()
+            ok = False
+            for it in range(8):
+                Fz, Jz, Fpz = fz_fp(prob, X[:-1], X[-1] / W)
+                if not np.all(np.isfinite(Fz)):
+                    break
+                if np.max(np.abs(Fz)) < 1e-10 and it > 0:
+                    ok = True
+                    break
+                M = np.vstack([np.hstack([Jz, (Fpz / W)[:, None]]), t[None, :]])
+                try:
+                    X = X - np.linalg.solve(M, np.concatenate([Fz, [t @ (X - Xp)]]))
+                except np.linalg.LinAlgError:
+                    break
+            if ok and np.all(X[-(prob.N + 1):-1] >= 0):
+                break
+            ds *= 0.5
+        else:
+            return None
+        znew, pnew = X[:-1], X[-1] / W
+        if _DEBUG_CONT:
+            print("arc", p, pnew, ds, znew[-prob.N:] * 806.8)
+        if (pnew - p1) * direction >= 0:
+            w = (p1 - p) / (pnew - p)
+            zz = z + w * (znew - z)
+            prob = make_problem(zz)
+            set_param(prob, p1)
+            res = solve(prob, zz)
+            return res.z if res.converged else None
+        z, p, tan_prev = znew, pnew, t
+        ds = ds * (2.0 if it <= 3 else (1.0 if it <= 5 else 0.6))
+    return None
 
 
 def _validity(plan, prob, z, starts, ends, js, d, term, sc, cfg, lead, r, v):

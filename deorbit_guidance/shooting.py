@@ -116,7 +116,7 @@ class ShootingProblem:
         n = z.size
         Z = z[None, :] + 1j * _CSTEP * np.eye(n)
         R = self.residual(Z)
-        return self.residual(z), (R.imag / _CSTEP).T
+        return R[0].real.copy(), (R.imag / _CSTEP).T
 
 
 @dataclass
@@ -143,11 +143,13 @@ def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60):
         calls[0] += 1
         return problem.jacobian(z)[1]
 
-    with np.errstate(all="ignore"):
+    try:
         sol = root(problem.residual, z0, jac=jac, method="hybr",
                    options={"xtol": 1e-13, "maxfev": 20 * max_iter})
-    F = sol.fun
-    ok = bool(np.all(np.isfinite(F)) and np.max(np.abs(F)) < tol and np.all(sol.x[-nd:] >= 0))
+        F = sol.fun
+        ok = bool(np.all(np.isfinite(F)) and np.max(np.abs(F)) < tol and np.all(sol.x[-nd:] >= 0))
+    except (np.linalg.LinAlgError, ValueError):
+        ok = False
     if ok:
         return NewtonResult(sol.x, True, calls[0], float(np.max(np.abs(F))), "",
                             (time.perf_counter() - t0) * 1e3)

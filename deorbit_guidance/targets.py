@@ -188,7 +188,10 @@ class TerminalConditions:
         lam = np.concatenate([pr, pv], -1)
         GtG = np.swapaxes(G, -1, -2) @ G
         Gtl = np.einsum("...ik,...i->...k", G, lam)
-        nu = np.linalg.solve(GtG, Gtl[..., None])[..., 0]
+        try:
+            nu = np.linalg.solve(GtG, Gtl[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            return np.full(lam.shape[:-1] + (6,), np.nan)
         perp = lam - np.einsum("...ik,...k->...i", G, nu)
         if self.idx is None:
             self.choose_rows(np.real(G.reshape(-1, 6, self.k)[0]))

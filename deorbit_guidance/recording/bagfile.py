@@ -594,6 +594,28 @@ def _parse_record(opcode: int, body: bytes) -> list:
     return []  # indexes, attachments, statistics: rebuilt by the writer
 
 
+def scan_counts(bag_dir) -> Dict[str, int]:
+    """Messages per topic in the complete records of a bag's MCAP -- also while it is being
+    written or after a crash (what `repair` would recover). {} if there is no MCAP yet."""
+    try:
+        files = _mcap_files(bag_dir)
+    except BagError:
+        return {}
+    counts: Dict[str, int] = {}
+    for path in files:
+        scan = _Scan()
+        try:
+            for rec in _iter_records(path, scan):
+                if isinstance(rec, Channel):
+                    scan.channels[rec.id] = rec
+                    counts.setdefault(rec.topic, 0)
+                elif isinstance(rec, Message) and rec.channel_id in scan.channels:
+                    counts[scan.channels[rec.channel_id].topic] += 1
+        except BagError:
+            continue
+    return counts
+
+
 @dataclass
 class RepairResult:
     path: Path

@@ -225,8 +225,8 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
         from rclpy.executors import SingleThreadedExecutor
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        rec = Recorder(node, writer, wanted_topics(topics, clock), all_topics, stop_on_ei, log)
         log(f"recorder: started, bag {writer.bag_dir}")
+        rec = Recorder(node, writer, wanted_topics(topics, clock), all_topics, stop_on_ei, log)
         deadline = None if duration_s is None else time.monotonic() + duration_s
         while stop["signal"] is None and rec.stop_reason is None:
             if deadline is not None and time.monotonic() >= deadline:
