@@ -328,7 +328,8 @@ class BagWriter:
         self._stream = open(self.path, "wb")
         self._writer = Writer(self._stream, chunk_size=chunk_size,
                               compression=_compression(compression))
-        self._writer.start(profile="ros2", library=f"deorbit_guidance.recording/{package_version()}")
+        self._writer.start(profile="ros2",
+                           library=f"deorbit_guidance.recording/{package_version()}")
         self._schemas: Dict[str, int] = {}
         self._topics: Dict[str, _Topic] = {}
         self._stats = _Stats()
