@@ -25,6 +25,7 @@ from .targets import TerminalConditions
 from .units import Scales, Engine
 
 _DEBUG_CONT = False
+G_TOL = 1e-7              # |dBT/dc| below which the leading coast is optimal
 S_TOL = 1e-8              # |S(τ1)|/q below which the initial coast is taken as optimal
 
 
@@ -53,12 +54,7 @@ class Plan:
     manual_coast_s: float = 0.0
     target_unit: np.ndarray | None = None
     mass_kg: float = 0.0
-    # solver internals (nondimensional) for warm starts and steering
-    _z: np.ndarray | None = None
-    _seq_inner: str = ""
-    _lead_coast: float = 0.0          # CBC initial coast (nondim)
-    _scales: Scales | None = None
-    _nseg: list = field(default_factory=list)
+    _inner: object = None             # planning._Inner: the solved problem, for warm starts
 
     @property
     def valid(self) -> bool:
@@ -75,18 +71,16 @@ class Plan:
         }
 
     def thrust_at(self, dt_s: float):
-        """(engine_on, unit ECI direction) dt_s after the plan's state (first arc only)."""
+        """(engine_on, unit ECI direction) dt_s after the plan's state, in the first arc."""
         if not self.converged or not self.arcs:
             return False, None
         first = self.arcs[0]
         if first.kind != "burn" or dt_s >= first.duration_s:
             return False, None
-        sc = self._scales
-        p0 = self._z[:6]
-        tau = dt_s / sc.time_s
-        # closed-form primer at τ with the ω of the first segment (exact at τ = 0)
-        r = self._r0n
-        w = np.linalg.norm(r) ** -1.5
+        inner = self._inner
+        p0 = inner.z[:6]
+        tau = dt_s / inner.scales.time_s
+        w = np.linalg.norm(inner.r0) ** -1.5            # closed-form primer (3.15)
         pv = math.cos(w * tau) * p0[3:] - math.sin(w * tau) * p0[:3] / w
         return True, pv / np.linalg.norm(pv)
 
@@ -121,73 +115,66 @@ def _engine(config, scales):
 
 
 class Solver:
-    """Solves one sequence from states in SI; keeps the nondimensional set-up."""
+    """Solves a burn sequence from states in SI, cold or warm-started from a Plan."""
 
     def __init__(self, config: GuidanceConfig, sequence: str, target_unit):
         self.config = config
         self.sequence = sequence
         self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
 
-    # ------------------------------------------------------------------------------------
-    def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None) -> Plan:
+    def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None) -> Plan:
+        """Plan `sequence` (default: the solver's) from the state at t_s."""
         t_start = time.perf_counter()
         cfg = self.config
+        seq = sequence or self.sequence
         sc = Scales(cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg, cfg.profile.r_ref_m)
-        m0 = mass_kg / sc.mass_kg
         _guess._TIME_UNIT_S[0] = sc.time_s
-        eng = _engine(cfg, sc)
-        r = np.asarray(r_m, float) / sc.length_m
-        v = np.asarray(v_mps, float) / sc.velocity_mps
-        term = TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m)
-        seq = self.sequence
+        ctx = _Context(np.asarray(r_m, float) / sc.length_m, np.asarray(v_mps, float) / sc.velocity_mps,
+                       mass_kg / sc.mass_kg, _engine(cfg, sc),
+                       TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
+        start = _translate(warm, t_s, seq) if warm is not None else None
         try:
-            if seq == "CBC":
-                res = self._solve_cbc(r, v, m0, eng, term, sc, warm, t_s)
+            if seq[0] == "C" and len(seq) > 1:
+                z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start)
             else:
-                res = self._solve_direct(r, v, m0, eng, term, sc, seq, warm, t_s)
-        except (FloatingPointError, np.linalg.LinAlgError) as exc:
-            res = None, f"numerical failure: {exc}", 0, 0.0
-        z, reason, iters, lead = res
+                z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1])
+                lead = 0.0
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
+            z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
         plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
         plan.iterations = iters
         if z is not None:
-            self._finish(plan, z, lead, r, v, m0, eng, term, sc, t_s)
+            self._finish(plan, ctx, z, lead, seq)
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
-    # ------------------------------------------------------------------------------------
-    def _inner_seq(self, seq):
-        return seq[1:] if seq == "CBC" else seq
+    # --- direct problem (first arc is a burn, or a lone coast) ----------------------------
+    def _solve_direct(self, ctx, seq, z0):
+        iters = 0
+        if z0 is not None:
+            res = lm_solve(ctx.problem(seq, z0), z0)
+            iters += res.iterations
+            if res.converged:
+                return res.z, "", iters
+        z, it, reason = self._solve_cold(ctx, seq)
+        return z, reason, iters + it
 
-    def _cold_z(self, r, v, m0, eng, term, seq):
-        traj = _guess.reduced_plan(r, v, m0, eng, seq, term)
-        if traj is None:
-            return None, None
-        x, out = traj
-        lams = _guess.fit_costate(out, seq, eng, term)
-        nseg = [segments_for(d * _guess._TIME_UNIT_S[0]) if c == "B" else 1 for d, c in zip(out["durations"], seq)]
-        prob = ShootingProblem(r, v, m0, eng, seq, term, nseg)
-        nodes = []
-        for a in range(1, len(seq)):
-            rr, vv, _ = out["nodes"][a]
-            nodes.append((np.r_[rr, vv], lams[a]))
-        return prob.pack(lams[0], nodes, out["durations"]), prob
-
-    def _problem(self, r, v, m0, eng, term, seq, z):
-        d = z[-len(seq):]
-        nseg = [segments_for(di * _guess._TIME_UNIT_S[0]) if c == "B" else 1 for di, c in zip(d, seq)]
-        return ShootingProblem(r, v, m0, eng, seq, term, nseg)
-
-    def _solve_cold(self, r, v, m0, eng, term, seq):
+    def _solve_cold(self, ctx, seq):
         """Cold solve from the reduced guess. Above the transfer-orbit apogee limit the
         guess meets only the flight-path angle; the solve then starts at the EI speed it
         reaches and is continued (pseudo-arclength) to the target speed."""
-        z0, prob = self._cold_z(r, v, m0, eng, term, seq)
-        if z0 is None:
+        traj = _guess.reduced_plan(ctx.r, ctx.v, ctx.m0, ctx.eng, seq, ctx.term)
+        if traj is None:
             return None, 0, "no initial trajectory meets the EI conditions"
-        starts, ends, _ = prob.arcs(z0)
-        delta = term.offset_for(ends[-1].r, ends[-1].v) if abs(
-            term.offset_for(ends[-1].r, ends[-1].v)) > 1e-9 else 0.0
+        _, out = traj
+        lams = _guess.fit_costate(out, seq, ctx.eng, ctx.term)
+        nodes = [(np.r_[out["nodes"][a][0], out["nodes"][a][1]], lams[a]) for a in range(1, len(seq))]
+        prob = ctx.problem(seq, np.asarray(out["durations"]))
+        z0 = prob.pack(lams[0], nodes, out["durations"])
+        term = ctx.term
+        delta = term.offset_for(*out["end"][:2])
+        if abs(delta) < 1e-9:
+            delta = 0.0
         term.speed_offset = delta
         res = lm_solve(prob, z0)
         iters = res.iterations
@@ -196,141 +183,207 @@ class Solver:
             def set_param(_prob, d):
                 term.speed_offset = d
 
-            z = _continue(lambda zz: self._problem(r, v, m0, eng, term, seq, zz), set_param, z, delta, 0.0)
+            z = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0)
         term.speed_offset = 0.0
         if z is None:
             return None, iters, f"shooting did not converge ({res.reason}, |F| = {res.residual_norm:.1e})"
-        prob = self._problem(r, v, m0, eng, term, seq, z)      # segments for the final lengths
-        res = lm_solve(prob, z)
+        res = lm_solve(ctx.problem(seq, z), z)                # segments for the final lengths
         iters += res.iterations
         if not res.converged:
             return None, iters, f"shooting did not converge ({res.reason})"
         return res.z, iters, ""
 
-    def _warm_z(self, warm: Plan, t_s, seq, eng):
-        """Shift the previous solution to the new state time (nodes are absolute in time)."""
-        if warm is None or not warm.converged or warm._z is None or warm._seq_inner != seq:
-            return None
-        sc = warm._scales
-        dt = (t_s - warm.t0_s) / sc.time_s - (warm._lead_coast if warm.sequence == "CBC" else 0.0)
-        z = warm._z.copy()
-        n = len(seq)
-        if dt < 0 or dt > z[-n] + 1e-12:
-            return None
-        p0 = z[:6]
-        if seq[0] == "C":
-            _, _, pr, pv = coast_arc(warm._r0n, warm._v0n, p0[:3], p0[3:], dt)
-        else:
-            _, _, _, pr, pv, _ = burn_arc(warm._r0n, warm._v0n, warm._m0n, p0[:3], p0[3:], dt, 1, eng)
-        z[:6] = np.r_[pr, pv]
-        z[-n] -= dt
-        return z
+    # --- coast first: outer secant on the coast length, inner direct solves ----------------
+    def _solve_coast_first(self, ctx, inner_seq, start):
+        """Leading coast c that minimises the total burn time: Newton on g(c) = dBT/dc,
+        with g exact from the implicit-function theorem at each inner solution and each
+        inner solve started from the prediction z + Δc·dz/dc.
 
-    def _solve_direct(self, r, v, m0, eng, term, sc, seq, warm, t_s):
-        z0 = self._warm_z(warm, t_s, seq, eng) if warm is not None else None
+        (g plays the role of the switching condition S(τ1) = 0 of the thesis, but unlike S
+        it inherits the exact rotational symmetry of the model: on circular orbits with
+        fixed EI conditions every coast is optimal and g vanishes to round-off.)
+        """
+        sc = ctx.sc
         iters = 0
-        if z0 is not None:
-            prob = self._problem(r, v, m0, eng, term, seq, z0)
-            res = lm_solve(prob, z0)
-            iters += res.iterations
-            if res.converged:
-                return res.z, "", iters, 0.0
-        z, it, reason = self._solve_cold(r, v, m0, eng, term, seq)
-        return z, reason, iters + it, 0.0
-
-    def _s1(self, z, prob):
-        """Burn-start switching function S/q of a BC-type solution (T|p_V|/(m q) - 1 + J)."""
-        starts, ends, js = prob.arcs(z)
-        pv = z[3:6]
-        jb = sum(j for j, c in zip(js, prob.seq) if c == "B")
-        return float(prob.engine.thrust * np.linalg.norm(pv) / (prob.m0 * prob.engine.q) - 1.0 + jb)
-
-    def _solve_cbc(self, r, v, m0, eng, term, sc, warm, t_s):
-        """Outer secant on the initial coast c (S(τ1) = 0), inner BC solves."""
-        iters = 0
-        c0 = 0.0
-        zin = None
-        if warm is not None and warm.converged and warm._seq_inner == "BC" and warm._z is not None:
-            c0 = warm._lead_coast - (t_s - warm.t0_s) / sc.time_s
-            zin = warm._z.copy() if c0 >= 0 else self._warm_z(warm, t_s, "BC", eng)
-            c0 = max(c0, 0.0)
-
-        def inner(c, zstart):
-            nonlocal iters
-            rc, vc, _ = propagate(r, v, c, want_stm=False) if c > 0 else (r, v, None)
-            if zstart is not None:
-                prob = self._problem(rc, vc, m0, eng, term, "BC", zstart)
-                res = lm_solve(prob, zstart)
-                iters += res.iterations
-                if res.converged:
-                    return res.z, prob
-            z, it, _ = self._solve_cold(rc, vc, m0, eng, term, "BC")
-            iters += it
-            return (z, self._problem(rc, vc, m0, eng, term, "BC", z)) if z is not None else (None, None)
-
-        z, prob = inner(c0, zin)
+        c, z = (start if start is not None else (0.0, None))
+        z, reason, it = self._solve_direct(ctx.coasted(c), inner_seq, z)
+        iters += it
         if z is None:
-            return None, "BC from the coasted state did not converge", iters, 0.0
-        s = self._s1(z, prob)
-        c = c0
-        if abs(s) < S_TOL:
-            return z, "", iters, c
-        # secant on S1(c); S1 > 0 means the burn should start earlier
-        step = -math.copysign(20.0 / sc.time_s, s)
-        c_prev, s_prev, z_prev = c, s, z
-        for _ in range(25):
-            c_new = max(c + step, 0.0)
-            if c_new == c:          # at the bound and it wants to go below: BC is optimal
-                return z, "", iters, c
-            z_new, prob_new = inner(c_new, z)
-            if z_new is None:
-                step *= 0.5
-                continue
-            s_new = self._s1(z_new, prob_new)
-            c_prev, s_prev = c, s
-            c, s, z = c_new, s_new, z_new
-            if abs(s) < S_TOL or abs(c - c_prev) < 1e-6 / sc.time_s:
-                return z, "", iters, c
-            ds = s - s_prev
-            step = -s * (c - c_prev) / ds if ds != 0 else step
+            return None, f"{inner_seq} after the coast did not converge: {reason}", iters, 0.0
+        burns = np.array([ch == "B" for ch in inner_seq])
+        hc = 1.0 / sc.time_s
+
+        def grad(cc, zz):
+            prob = ctx.coasted(cc).problem(inner_seq, zz)
+            _, J = prob.jacobian(zz)
+            # ∂F/∂c by complex step through the coast of the initial state
+            rc, vc, _ = propagate(ctx.r, ctx.v, cc + 1e-30j, want_stm=False)
+            pc = ShootingProblem(rc, vc, ctx.m0, ctx.eng, inner_seq, ctx.term, prob.n_seg)
+            Fc = pc.residual(zz.astype(complex)).imag / 1e-30
+            dz = np.linalg.solve(J, -Fc)
+            return float(dz[-len(inner_seq):][burns].sum()), dz
+
+        def resolve(cc, zp):
+            nonlocal iters
+            res = lm_solve(ctx.coasted(cc).problem(inner_seq, zp), zp)
+            iters += res.iterations
+            return res.z if res.converged else None
+
+        g, dz = grad(c, z)
+        for _ in range(15):
+            if _DEBUG_CONT:
+                print("coast", c * sc.time_s, g)
+            if abs(g) < G_TOL:
+                break
+            zh = resolve(c + hc, z + hc * dz)
+            if zh is None:
+                break
+            gh, _ = grad(c + hc, zh)
+            gp = (gh - g) / hc
+            step = -g / gp if gp > 0 else -math.copysign(60.0 / sc.time_s, g)
             step = float(np.clip(step, -600.0 / sc.time_s, 600.0 / sc.time_s))
+            if c + step < 0:
+                step = -c
+                if step == 0:           # the optimum wants a negative coast: none
+                    break
+            for _h in range(6):
+                zn = resolve(c + step, z + step * dz)
+                if zn is not None:
+                    break
+                step *= 0.5
+            else:
+                break
+            c, z = c + step, zn
+            g, dz = grad(c, z)
+            if abs(step) < 1e-4 / sc.time_s:
+                break
         return z, "", iters, c
 
-    # ------------------------------------------------------------------------------------
-    def _finish(self, plan, z, lead, r, v, m0, eng, term, sc, t_s):
-        cfg = self.config
-        seq_in = self._inner_seq(plan.sequence)
-        if lead > 0:
-            r0, v0, _ = propagate(r, v, lead, want_stm=False)
-        else:
-            r0, v0 = r, v
-        prob = self._problem(r0, v0, m0, eng, term, seq_in, z)
+    # --- results -------------------------------------------------------------------------
+    def _finish(self, plan, ctx, z, lead, seq):
+        cfg, sc = self.config, ctx.sc
+        inner_seq = seq[1:] if (seq[0] == "C" and len(seq) > 1) else seq
+        sub = ctx.coasted(lead)
+        prob = sub.problem(inner_seq, z)
         starts, ends, js = prob.arcs(z)
-        d = z[-len(seq_in):]
+        d = z[-len(inner_seq):]
         arcs, t = [], 0.0
-        if plan.sequence == "CBC":
+        if inner_seq is not seq:
             arcs.append(Arc("coast", 0.0, lead * sc.time_s))
             t = lead * sc.time_s
-        for di, c in zip(d, seq_in):
+        for di, c in zip(d, inner_seq):
             arcs.append(Arc("burn" if c == "B" else "coast", t, di * sc.time_s))
             t += di * sc.time_s
         plan.arcs = arcs
-        plan._z, plan._seq_inner, plan._lead_coast, plan._scales = z, seq_in, lead, sc
-        plan._nseg = prob.n_seg
-        plan._r0n, plan._v0n, plan._m0n = r0, v0, m0
+        plan._inner = _Inner(inner_seq, z, lead, sub.r, sub.v, sub.m0, sc, prob.n_seg, plan.t0_s + lead * sc.time_s)
         burn_s = sum(a.duration_s for a in arcs if a.kind == "burn")
         plan.burn_time_s = burn_s
         plan.propellant_kg = burn_s * cfg.vehicle.mass_flow_kgps
         m_end = plan.mass_kg - plan.propellant_kg
         plan.delta_v_mps = cfg.vehicle.delta_v_mps(plan.mass_kg, m_end) if m_end > 0 else float("inf")
         f = ends[-1]
-        r_ei_m, v_ei_m = f.r * sc.length_m, f.v * sc.velocity_mps
-        t_ei = t_s + t
-        plan.ei = ei_conditions(r_ei_m, v_ei_m, t_ei - t_s, t_ei, cfg, self.target_unit)
-        # validity: durations, switching signs, path constraint, propellant
-        reason = _validity(plan, prob, z, starts, ends, js, d, term, sc, cfg, lead, r, v)
+        plan.ei = ei_conditions(f.r * sc.length_m, f.v * sc.velocity_mps, t, plan.t0_s + t, cfg, self.target_unit)
+        reason = _validity(plan, prob, starts, ends, d, ctx.term, cfg, lead, ctx.r, ctx.v)
         plan.converged = reason == ""
         plan.reason = reason
+
+
+@dataclass
+class _Inner:
+    """The solved direct problem behind a plan (nondimensional), for warm starts."""
+    seq: str
+    z: np.ndarray
+    lead: float
+    r0: np.ndarray
+    v0: np.ndarray
+    m0: float
+    scales: Scales
+    n_seg: list
+    t0_s: float               # absolute time of the inner problem's start
+
+
+class _Context:
+    """Nondimensional problem data for one solve."""
+
+    def __init__(self, r, v, m0, eng, term, sc):
+        self.r, self.v, self.m0, self.eng, self.term, self.sc = r, v, m0, eng, term, sc
+
+    def coasted(self, c):
+        if c <= 0:
+            return self
+        rc, vc, _ = propagate(self.r, self.v, c, want_stm=False)
+        return _Context(rc, vc, self.m0, self.eng, self.term, self.sc)
+
+    def problem(self, seq, z_or_d):
+        d = np.asarray(z_or_d)[-len(seq):]
+        nseg = [segments_for(di * self.sc.time_s) if c == "B" else 1 for di, c in zip(d, seq)]
+        return ShootingProblem(self.r, self.v, self.m0, self.eng, seq, self.term, nseg)
+
+
+def _switching(z, prob):
+    """S/q at the start of the first (burn) arc: T|p_V|/(m q) - 1 + ∫ T|p_V|/m² (p_m)."""
+    _, _, js = prob.arcs(z)
+    jb = sum(j for j, c in zip(js, prob.seq) if c == "B")
+    return float(prob.engine.thrust * np.linalg.norm(z[3:6]) / (prob.m0 * prob.engine.q) - 1.0 + jb)
+
+
+def remaining_sequence(plan: Plan, t_s: float) -> str:
+    """The part of the plan's sequence still ahead at t_s ('' once the last burn is over)."""
+    seq = ""
+    for a in plan.arcs:
+        if plan.t0_s + a.start_s + a.duration_s > t_s + 1e-9:
+            seq += "B" if a.kind == "burn" else "C"
+    return seq if "B" in seq else ""
+
+
+def _translate(warm: Plan, t_s, seq):
+    """Warm start for `seq` at t_s from a previous plan: (lead coast, z) or None.
+
+    Node states and costates are at absolute times, so they carry over; only the arc in
+    progress is shortened (and, for a burn, its costate is advanced to t_s).
+    """
+    inner = getattr(warm, "_inner", None)
+    if inner is None or not warm.converged:
+        return None
+    sc = inner.scales
+    e = (t_s - inner.t0_s) / sc.time_s
+    iseq, z = inner.seq, inner.z
+    N = len(iseq)
+    coast_first = seq[0] == "C" and len(seq) > 1
+    if e < 0:
+        return (-e, z.copy()) if coast_first and seq[1:] == iseq else None
+    p0, nodes, d = _unpack(z, N)
+    cum = np.concatenate([[0.0], np.cumsum(d)])
+    k = int(np.searchsorted(cum, e, side="right") - 1)
+    if k >= N:
+        return None
+    into = e - cum[k]
+    if iseq[k] == "C":
+        # inside a coast: a coast-first problem whose inner part starts at arc k+1
+        if not coast_first or k + 1 >= N or seq[1:] != iseq[k + 1:]:
+            return None
+        return d[k] - into, _pack(nodes[k][1], nodes[k + 1:], d[k + 1:])
+    if coast_first or seq != iseq[k:]:
+        return None
+    lam_k = p0 if k == 0 else nodes[k - 1][1]
+    x_k = np.r_[inner.r0, inner.v0] if k == 0 else nodes[k - 1][0]
+    # advance the burn costate by `into` with the closed-form solution (3.15)
+    w = np.linalg.norm(x_k[:3]) ** -1.5
+    c, s_ = math.cos(w * into), math.sin(w * into)
+    pr, pv = lam_k[:3], lam_k[3:]
+    dd = d[k:].copy()
+    dd[0] -= into
+    return 0.0, _pack(np.r_[w * s_ * pv + c * pr, c * pv - s_ * pr / w], nodes[k:], dd)
+
+
+def _unpack(z, N):
+    p0 = z[:6]
+    nodes = [(z[6 + 12 * i:12 + 12 * i], z[12 + 12 * i:18 + 12 * i]) for i in range(N - 1)]
+    return p0, nodes, z[-N:]
+
+
+def _pack(p0, nodes, d):
+    return np.concatenate([p0] + [np.r_[x, lam] for x, lam in nodes] + [np.asarray(d)])
 
 
 def _continue(make_problem, set_param, z, p0, p1, max_steps=150):
@@ -400,7 +453,7 @@ def _continue(make_problem, set_param, z, p0, p1, max_steps=150):
     return None
 
 
-def _validity(plan, prob, z, starts, ends, js, d, term, sc, cfg, lead, r, v):
+def _validity(plan, prob, starts, ends, d, term, cfg, lead, r, v):
     if np.any(d < -1e-9) or lead < 0:
         return "negative arc duration"
     if plan.mass_kg - plan.propellant_kg < cfg.vehicle.dry_mass_kg:

@@ -41,7 +41,7 @@ class ShootingProblem:
     def __init__(self, r0, v0, m0, engine, sequence, terminal, n_seg):
         if any(c not in "BC" for c in sequence) or not sequence:
             raise ValueError(f"bad sequence {sequence!r}")
-        self.r0, self.v0, self.m0 = np.asarray(r0, float), np.asarray(v0, float), float(m0)
+        self.r0, self.v0, self.m0 = np.asarray(r0), np.asarray(v0), float(m0)
         self.engine, self.seq, self.terminal = engine, sequence, terminal
         self.N = len(sequence)
         self.n_seg = list(n_seg)
