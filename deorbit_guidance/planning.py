@@ -16,11 +16,11 @@ import time
 import numpy as np
 
 from . import guess as _guess
-from .arcs import burn_arc, coast_arc, segments_for
+from .arcs import burn_segment, segments_for
 from .config import GuidanceConfig
 from .kepler import propagate, time_to_radius
 from .shooting import ShootingProblem, solve as lm_solve, solve
-from .site import crossrange_rad, range_angle_rad, plane_intersections
+from .site import crossrange_rad, range_angle_rad, plane_intersections, site_unit_vector
 from .targets import TerminalConditions
 from .units import Scales, Engine
 
@@ -70,19 +70,30 @@ class Plan:
             "solve_time_ms": self.solve_time_ms,
         }
 
-    def thrust_at(self, dt_s: float):
-        """(engine_on, unit ECI direction) dt_s after the plan's state, in the first arc."""
-        if not self.converged or not self.arcs:
-            return False, None
-        first = self.arcs[0]
-        if first.kind != "burn" or dt_s >= first.duration_s:
-            return False, None
+    def direction_at(self, dt_s: float):
+        """Unit ECI thrust direction (primer vector) dt_s after the plan's state, or None
+        outside burns. Uses the same burn segments as the solution."""
         inner = self._inner
-        p0 = inner.z[:6]
-        tau = dt_s / inner.scales.time_s
-        w = np.linalg.norm(inner.r0) ** -1.5            # closed-form primer (3.15)
-        pv = math.cos(w * tau) * p0[3:] - math.sin(w * tau) * p0[:3] / w
-        return True, pv / np.linalg.norm(pv)
+        if inner is None:
+            return None
+        sc = inner.scales
+        tau = dt_s / sc.time_s - inner.lead
+        p0, nodes, d = _unpack(inner.z, len(inner.seq))
+        cum = np.concatenate([[0.0], np.cumsum(d)])
+        k = int(np.searchsorted(cum, tau, side="right") - 1)
+        if tau < 0 or k >= len(inner.seq) or inner.seq[k] != "B":
+            return None
+        lam = p0 if k == 0 else nodes[k - 1][1]
+        x = np.r_[inner.r0, inner.v0] if k == 0 else nodes[k - 1][0]
+        m = inner.m0 - inner.eng_q * sum(d[a] for a in range(k) if inner.seq[a] == "B")
+        r, v, pr, pv = x[:3], x[3:], lam[:3], lam[3:]
+        h = d[k] / inner.n_seg[k]
+        left = tau - cum[k]
+        while left > 1e-15:
+            step = min(h, left)
+            r, v, m, pr, pv, _ = burn_segment(r, v, m, pr, pv, step, inner.eng)
+            left -= step
+        return pv / np.linalg.norm(pv)
 
 
 class PlanError(ValueError):
@@ -275,7 +286,8 @@ class Solver:
             arcs.append(Arc("burn" if c == "B" else "coast", t, di * sc.time_s))
             t += di * sc.time_s
         plan.arcs = arcs
-        plan._inner = _Inner(inner_seq, z, lead, sub.r, sub.v, sub.m0, sc, prob.n_seg, plan.t0_s + lead * sc.time_s)
+        plan._inner = _Inner(inner_seq, z, lead, sub.r, sub.v, sub.m0, sc, prob.n_seg,
+                             plan.t0_s + lead * sc.time_s, ctx.eng)
         burn_s = sum(a.duration_s for a in arcs if a.kind == "burn")
         plan.burn_time_s = burn_s
         plan.propellant_kg = burn_s * cfg.vehicle.mass_flow_kgps
@@ -300,6 +312,11 @@ class _Inner:
     scales: Scales
     n_seg: list
     t0_s: float               # absolute time of the inner problem's start
+    eng: Engine = None
+
+    @property
+    def eng_q(self):
+        return self.eng.q
 
 
 class _Context:
@@ -505,3 +522,118 @@ def ei_conditions(r_m, v_mps, time_s, t_abs_s, config, target_unit) -> dict:
         out["crossrange_km"] = crossrange_rad(r, v, t_abs_s, config.site, config.profile,
                                               target_unit) * config.profile.r_ref_m / 1e3
     return out
+
+
+# --- outer loop (thesis Sec. 3.4) ------------------------------------------------------------
+
+def choose_target(t_s, r_m, v_mps, config: GuidanceConfig, other: bool = False):
+    """The targeted point 1_HAC (thesis selection rule) and its site-arrival time t_k."""
+    mu = config.profile.mu_m3ps2
+    p1, p2 = plane_intersections(r_m, v_mps, config.site, config.profile, t_s, mu)
+    first = p1 if (p1.vehicle_time_s - t_s) < (p1.site_time_s - t_s) else p2
+    if other:
+        first = p2 if first is p1 else p1
+    return first
+
+
+def orbital_period_s(r_m, v_mps, mu):
+    a = 1.0 / (2.0 / np.linalg.norm(r_m) - (np.asarray(v_mps) @ v_mps) / mu)
+    return 2 * math.pi * math.sqrt(a ** 3 / mu)
+
+
+def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str | None = None) -> Plan:
+    """Full plan from a state: pick the target point, coast manually (whole orbits, then
+    search-step increments) until the plan's EI crossrange is within tolerance and its
+    burn time within bounds; try the other point, then wider burn-time bounds (Sec. 3.4).
+
+    The search jumps straight to the first search step whose predicted EI time puts the
+    site within tolerance (the crossrange depends only on the EI time for a given plan
+    shape), then confirms by solving there; this replaces the thesis's solve at every
+    5-s step. Returns the plan from the state at the end of the manual coast.
+    """
+    r, v = check_state(r_m, v_mps, mass_kg, config)
+    t_start = time.perf_counter()
+    seq = sequence or config.sequence
+    mu = config.profile.mu_m3ps2
+    lim = config.limits
+    P = orbital_period_s(r, v, mu)
+    last = None
+    total_iters = 0
+    for widen in (1.0, 1.5, 2.5):
+        bmax = lim.burn_time_max_s * widen
+        for other in (False, True):
+            pt = choose_target(t_s, r, v, config, other)
+            t_k = pt.site_time_s - t_s
+            c = max((math.floor(t_k / P) - 1) * P, 0.0)
+            solver = Solver(config, seq, pt.unit)
+            warm = None
+            tried = set()
+            while c <= t_k + 3 * P:
+                key = round(c, 3)
+                if key in tried:
+                    break
+                tried.add(key)
+                rc, vc = _coast_si(r, v, c, mu)
+                plan = solver.solve(t_s + c, rc, vc, mass_kg)
+                total_iters += plan.iterations
+                plan.manual_coast_s = c
+                last = plan
+                if not plan.converged:
+                    c += lim.search_step_s
+                    continue
+                cr_ok = plan.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m
+                if cr_ok and plan.burn_time_s <= bmax:
+                    # the first acceptable step: make sure the previous one was not
+                    if c - lim.search_step_s >= 0 and round(c - lim.search_step_s, 3) not in tried:
+                        c_back = c - lim.search_step_s
+                        rb, vb = _coast_si(r, v, c_back, mu)
+                        pb = solver.solve(t_s + c_back, rb, vb, mass_kg)
+                        tried.add(round(c_back, 3))
+                        if pb.converged and pb.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m \
+                                and pb.burn_time_s <= bmax:
+                            pb.manual_coast_s = c_back
+                            plan = pb
+                    plan.iterations = total_iters
+                    plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+                    return plan
+                c = _next_search_coast(plan, c, t_s, config, pt.unit, lim)
+    if last is None:
+        last = Plan(False, "no plan", seq, config.targets.name, t_s)
+    last.converged = False
+    last.reason = last.reason or "no plan meets the crossrange tolerance and burn-time bounds"
+    last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+    return last
+
+
+def _coast_si(r, v, dt_s, mu):
+    if dt_s <= 0:
+        return np.asarray(r, float), np.asarray(v, float)
+    L = np.linalg.norm(r)
+    T = math.sqrt(L ** 3 / mu)
+    rr, vv, _ = propagate(np.asarray(r) / L, np.asarray(v) * T / L, dt_s / T, want_stm=False)
+    return rr * L, vv * L / T
+
+
+def _next_search_coast(plan, c, t_s, config, target_unit, lim):
+    """Smallest later search step whose EI time (same plan shape) meets the tolerance."""
+    t_ei_rel = plan.ei["time_s"]                   # EI time after the plan's state
+    step = lim.search_step_s
+    tol = lim.crossrange_tol_m * 0.98
+    prof, site = config.profile, config.site
+    # crossrange as a function of EI time only: site vs the target point, or vs the plane
+    inner = plan._inner
+    n = None
+    if prof.crossrange == "plane":
+        n = np.cross(inner.r0, inner.v0)
+        n = n / np.linalg.norm(n)
+    for k in range(1, 40000):
+        cc = c + k * step
+        t_ei = t_s + cc + t_ei_rel
+        s = site_unit_vector(site, prof, t_ei)
+        if n is None:
+            cr = math.acos(max(-1.0, min(1.0, float(s @ target_unit))))
+        else:
+            cr = abs(math.asin(max(-1.0, min(1.0, float(s @ n)))))
+        if cr * prof.r_ref_m <= tol:
+            return cc
+    return c + 1e9

@@ -1,0 +1,139 @@
+"""Closed-loop guidance: the 1 Hz cycle around the planner (ROS-free).
+
+`Guidance.update(state)` returns the thrust command for the next hold interval. The first
+call runs the outer loop (target point, manual coast); after that each call re-solves the
+part of the sequence still ahead, warm-started from the previous plan. After the last
+burn the vehicle coasts to EI without further solves (thesis Sec. 7: the last command is
+given at the end of the burn). A solve that fails keeps flying the last valid plan and
+says so; with no valid plan the command is flagged invalid (engine off).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+import math
+
+import numpy as np
+
+from .config import GuidanceConfig
+from .planning import (Plan, PlanError, Solver, check_state, ei_conditions, plan_deorbit,
+                       remaining_sequence)
+
+HOLD_S = 1.0
+
+
+class Phase(IntEnum):
+    """Same numbers as deorbit_msgs/GuidanceStatus PHASE_*."""
+    IDLE = 0
+    MANUAL_COAST = 1
+    COAST = 2
+    BURN = 3
+    FINAL_COAST = 4
+    DONE = 5
+    FAULT = 6
+
+
+@dataclass
+class GuidanceOutput:
+    engine_on: bool = False
+    direction_eci: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    switch_after_s: float = -1.0
+    valid: bool = False
+    phase: Phase = Phase.IDLE
+    converged: bool = False
+    reason: str = ""
+    iterations: int = 0
+    solve_time_ms: float = 0.0
+    plan_id: int = 0
+    arcs: list = field(default_factory=list)          # (kind, start_s from t_s, duration_s)
+    ei: dict | None = None
+    propellant_to_go_kg: float = 0.0
+    burn_time_to_go_s: float = 0.0
+
+
+class Guidance:
+    """One vehicle's guidance state across cycles."""
+
+    def __init__(self, config: GuidanceConfig):
+        self.config = config
+        self.plan: Plan | None = None
+        self.target_point = None
+        self.manual_end_s = None
+        self.plan_id = 0
+        self._solver = None
+        self._last_dir = np.array([1.0, 0.0, 0.0])
+
+    def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
+        try:
+            r, v = check_state(r_m, v_mps, mass_kg, self.config)
+        except PlanError as exc:
+            return GuidanceOutput(phase=Phase.FAULT, reason=str(exc), plan_id=self.plan_id,
+                                  direction_eci=self._last_dir.copy())
+        t_s = float(t_s)
+        if self.plan is None:
+            return self._first(t_s, r, v, mass_kg)
+        if self.manual_end_s is not None and t_s + 1e-9 < self.manual_end_s:
+            return self._command(t_s, self.plan, Phase.MANUAL_COAST, solved=None)
+        seq = remaining_sequence(self.plan, t_s)
+        if not seq:
+            out = self._command(t_s, self.plan, Phase.FINAL_COAST, solved=None)
+            return out
+        new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq)
+        if new.converged:
+            self.plan = new
+            self.plan_id += 1
+            return self._command(t_s, new, None, solved=new)
+        out = self._command(t_s, self.plan, None, solved=new)
+        return out
+
+    # ------------------------------------------------------------------------------------
+    def _first(self, t_s, r, v, mass_kg):
+        plan = plan_deorbit(t_s, r, v, mass_kg, self.config)
+        if not plan.converged:
+            return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
+                                  solve_time_ms=plan.solve_time_ms)
+        self.plan = plan
+        self.plan_id = 1
+        self.target_point = plan.target_unit
+        self.manual_end_s = t_s + plan.manual_coast_s
+        self._solver = Solver(self.config, plan.sequence, plan.target_unit)
+        phase = Phase.MANUAL_COAST if plan.manual_coast_s > 0 else None
+        return self._command(t_s, plan, phase, solved=plan)
+
+    def _command(self, t_s, plan: Plan, phase, solved: Plan | None) -> GuidanceOutput:
+        """Command for [t_s, t_s + HOLD_S) from `plan` (made at plan.t0_s <= t_s)."""
+        dt = t_s - plan.t0_s
+        arcs = [(a.kind, a.start_s - dt, a.duration_s) for a in plan.arcs
+                if a.start_s + a.duration_s > dt + 1e-9]
+        on, switch, direction = False, -1.0, None
+        if arcs:
+            kind, start, dur = arcs[0]
+            if kind == "burn":
+                on = True
+                direction = plan.direction_at(dt + min(0.5 * HOLD_S, 0.5 * (start + dur)))
+                if start + dur < HOLD_S:
+                    switch = max(start + dur, 0.0)
+            elif len(arcs) > 1 and start + dur < HOLD_S:
+                switch = max(start + dur, 0.0)      # ignition within this interval
+                direction = plan.direction_at(dt + start + dur + 1e-9)
+        if direction is not None:
+            self._last_dir = direction
+        if phase is None:
+            phase = Phase.BURN if on else (Phase.COAST if "burn" in [a[0] for a in arcs] else Phase.FINAL_COAST)
+        burn_to_go = sum(max(0.0, d + min(s, 0.0)) for k, s, d in arcs if k == "burn")
+        ei = dict(plan.ei) if plan.ei else None
+        if ei:
+            ei["time_s"] = ei["time_s"] - dt
+        src = solved if solved is not None else plan
+        return GuidanceOutput(
+            engine_on=on, direction_eci=self._last_dir.copy(), switch_after_s=switch,
+            valid=plan.converged, phase=phase, converged=src.converged if solved is not None else True,
+            reason=src.reason if solved is not None else "", iterations=src.iterations if solved is not None else 0,
+            solve_time_ms=src.solve_time_ms if solved is not None else 0.0, plan_id=self.plan_id,
+            arcs=arcs, ei=ei, burn_time_to_go_s=burn_to_go,
+            propellant_to_go_kg=burn_to_go * self.config.vehicle.mass_flow_kgps)
+
+
+def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
+    """Achieved EI conditions in the same keys as the plan's `ei` (time is absolute)."""
+    return ei_conditions(r_m, v_mps, t_s, t_s, config, target_point)
