@@ -1,0 +1,153 @@
+"""`deorbit solve`: plan a deorbit from a catalogue case or a given state.
+
+Also holds the option parsing shared with `deorbit sim` (case/state/vehicle/site/targets).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from .cases import get_case
+from .config import GuidanceConfig, ConfigError, SEQUENCE_CHOICES
+from .constants import PROFILES, SITES, VEHICLES, Site, with_overrides
+from .targets import SET_NAMES, TargetSpec
+
+
+def add_common_options(p):
+    """Options shared by solve and sim."""
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--case", help="catalogue case: circular-1..28, elliptic-1..30")
+    src.add_argument("--state", help="ECI state x,y,z,vx,vy,vz in m and m/s")
+    p.add_argument("--mass", type=float, help="mass in kg (default: the vehicle's)")
+    p.add_argument("--vehicle", default="shuttle-oms", help="vehicle name (shuttle-oms)")
+    p.add_argument("--site", help="landing site LAT,LON in degrees (default KSC)")
+    p.add_argument("--targets", default="set3", help="EI target set: " + ", ".join(SET_NAMES))
+    p.add_argument("--sequence", default="CBC", help="burn sequence: " + ", ".join(SEQUENCE_CHOICES))
+    p.add_argument("--profile", default="standard", help="conventions: " + ", ".join(PROFILES))
+    p.add_argument("--ei-speed", type=float, help="set5 EI speed in m/s (default 7879.5)")
+    p.add_argument("--ei-fpa", type=float, help="set5 EI flight-path angle in deg (default -1)")
+    p.add_argument("--crossrange-tol-km", type=float, help="crossrange tolerance (default 1000 km)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def config_from_args(args, usage_error) -> GuidanceConfig:
+    """GuidanceConfig from parsed options; raises usage_error(msg) on bad input."""
+    try:
+        if args.vehicle not in VEHICLES:
+            raise usage_error(f"unknown vehicle {args.vehicle!r}; known: {', '.join(VEHICLES)}")
+        if args.profile not in PROFILES:
+            raise usage_error(f"unknown profile {args.profile!r}; known: {', '.join(PROFILES)}")
+        site = SITES["ksc"]
+        if args.site:
+            lat, lon = _floats(args.site, 2, "--site", usage_error)
+            site = Site("custom", lat, lon)
+        kw = {}
+        if args.ei_speed is not None:
+            kw["speed_mps"] = args.ei_speed
+        if args.ei_fpa is not None:
+            kw["fpa_deg"] = args.ei_fpa
+        if args.targets not in SET_NAMES:
+            raise usage_error(f"unknown target set {args.targets!r}; use one of {', '.join(SET_NAMES)}")
+        targets = TargetSpec(args.targets, **kw)
+        base = GuidanceConfig()
+        limits = with_overrides(base.limits, crossrange_tol_m=None if args.crossrange_tol_km is None
+                                else args.crossrange_tol_km * 1e3)
+        return GuidanceConfig(vehicle=VEHICLES[args.vehicle], site=site, profile=PROFILES[args.profile],
+                              targets=targets, sequence=args.sequence, limits=limits)
+    except (ConfigError, ValueError) as exc:
+        if isinstance(exc, usage_error):
+            raise
+        raise usage_error(str(exc)) from None
+
+
+def state_from_args(args, config, usage_error):
+    """(r_m, v_mps, mass_kg, case name) from --case/--state/--mass."""
+    if args.case:
+        try:
+            r, v = get_case(args.case).state(config.profile.mu_m3ps2)
+        except ValueError as exc:
+            raise usage_error(str(exc)) from None
+        name = args.case
+    elif args.state:
+        vals = _floats(args.state, 6, "--state", usage_error)
+        r, v = np.array(vals[:3]), np.array(vals[3:])
+        name = "state"
+    else:
+        raise usage_error("give --case or --state")
+    mass = config.vehicle.mass_kg if args.mass is None else args.mass
+    if not math.isfinite(mass) or mass <= 0:
+        raise usage_error(f"--mass must be a positive number, got {mass}")
+    return r, v, mass, name
+
+
+def _floats(text, n, opt, usage_error):
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise usage_error(f"{opt} needs {n} comma-separated numbers, got {text!r}") from None
+    if len(vals) != n or not all(math.isfinite(x) for x in vals):
+        raise usage_error(f"{opt} needs {n} finite comma-separated numbers, got {text!r}")
+    return vals
+
+
+def register(sub):
+    p = sub.add_parser("solve", help="plan the optimal deorbit burn(s) from a state")
+    add_common_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from .cli import UsageError
+    from .planning import PlanError, plan_deorbit
+
+    config = config_from_args(args, UsageError)
+    r, v, mass, name = state_from_args(args, config, UsageError)
+    if config.sequence == "auto":
+        raise UsageError("--sequence auto is not available yet; choose BC, CBC, BCB or BCBC")
+    try:
+        plan = plan_deorbit(0.0, r, v, mass, config)
+    except PlanError as exc:
+        raise UsageError(str(exc)) from None
+    out = plan.as_dict()
+    out["case"] = name
+    # arc start times from the input state (the manual coast comes first)
+    for a in out["arcs"]:
+        a["start_s"] += plan.manual_coast_s
+    if out["ei"]:
+        out["ei"]["time_s"] += plan.manual_coast_s
+    if args.json:
+        print(json.dumps(_clean(out)))
+    else:
+        _print_summary(out)
+    return 0
+
+
+def _clean(o):
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        f = float(o)
+        return f if math.isfinite(f) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    return o
+
+
+def _print_summary(o):
+    w = sys.stdout.write
+    w(f"{o['case']}: {o['sequence']} to {o['targets']}: {'converged' if o['converged'] else 'NOT converged'}"
+      f"{'' if o['converged'] else ' (' + o['reason'] + ')'}\n")
+    w(f"  manual coast {o['manual_coast_s']:.1f} s\n")
+    for a in o["arcs"]:
+        w(f"  {a['kind']:5s} from {a['start_s']:10.2f} s for {a['duration_s']:9.2f} s\n")
+    w(f"  burn {o['burn_time_s']:.2f} s, propellant {o['propellant_kg']:.1f} kg, dV {o['delta_v_mps']:.2f} m/s\n")
+    e = o["ei"]
+    if e:
+        w(f"  EI at {e['time_s']:.1f} s: altitude {e['altitude_m'] / 1e3:.3f} km, speed {e['speed_mps']:.2f} m/s, "
+          f"FPA {e['fpa_deg']:.4f} deg, range {e['range_angle_rad']:.4f} rad, crossrange {e['crossrange_km']:.1f} km\n")
+    w(f"  {o['iterations']} iterations, {o['solve_time_ms']:.1f} ms\n")
