@@ -367,8 +367,8 @@ def _translate(warm: Plan, t_s, seq):
     iseq, z = inner.seq, inner.z
     N = len(iseq)
     coast_first = seq[0] == "C" and len(seq) > 1
-    if e < 0:
-        return (-e, z.copy()) if coast_first and seq[1:] == iseq else None
+    if e <= 1e-12:
+        return (max(-e, 0.0), z.copy()) if coast_first and seq[1:] == iseq else None
     p0, nodes, d = _unpack(z, N)
     cum = np.concatenate([[0.0], np.cumsum(d)])
     k = int(np.searchsorted(cum, e, side="right") - 1)
@@ -566,7 +566,7 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
             t_k = pt.site_time_s - t_s
             c = max((math.floor(t_k / P) - 1) * P, 0.0)
             solver = Solver(config, seq, pt.unit)
-            warm = None
+            prev = None
             tried = set()
             while c <= t_k + 3 * P:
                 key = round(c, 3)
@@ -574,20 +574,22 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                     break
                 tried.add(key)
                 rc, vc = _coast_si(r, v, c, mu)
-                plan = solver.solve(t_s + c, rc, vc, mass_kg)
+                warm = None if prev is None else _shifted(prev, t_s + c - prev.t0_s)
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm)
                 total_iters += plan.iterations
                 plan.manual_coast_s = c
                 last = plan
                 if not plan.converged:
                     c += lim.search_step_s
                     continue
+                prev = plan
                 cr_ok = plan.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m
                 if cr_ok and plan.burn_time_s <= bmax:
                     # the first acceptable step: make sure the previous one was not
                     if c - lim.search_step_s >= 0 and round(c - lim.search_step_s, 3) not in tried:
                         c_back = c - lim.search_step_s
                         rb, vb = _coast_si(r, v, c_back, mu)
-                        pb = solver.solve(t_s + c_back, rb, vb, mass_kg)
+                        pb = solver.solve(t_s + c_back, rb, vb, mass_kg, warm=_shifted(plan, -lim.search_step_s))
                         tried.add(round(c_back, 3))
                         if pb.converged and pb.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m \
                                 and pb.burn_time_s <= bmax:
@@ -603,6 +605,29 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     last.reason = last.reason or "no plan meets the crossrange tolerance and burn-time bounds"
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+
+def _shifted(plan: Plan, dt_s: float):
+    """The plan moved dt_s later along its orbit: every vector rotated about the orbit
+    normal by the mean motion times dt_s. Exact for a circular orbit in a central field,
+    a good warm start otherwise (used by the crossrange search)."""
+    inner = plan._inner
+    if inner is None:
+        return None
+    n = np.cross(inner.r0, inner.v0)
+    n /= np.linalg.norm(n)
+    a = 1.0 / (2.0 / np.linalg.norm(inner.r0) - inner.v0 @ inner.v0)
+    th = dt_s / inner.scales.time_s * a ** -1.5
+    K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+    R = np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K
+    N = len(inner.seq)
+    z = inner.z.copy()
+    body = z[:-N].reshape(-1, 3) @ R.T
+    z[:-N] = body.ravel()
+    new = Plan(True, "", plan.sequence, plan.targets, plan.t0_s + dt_s, arcs=plan.arcs)
+    new._inner = _Inner(inner.seq, z, inner.lead, R @ inner.r0, R @ inner.v0, inner.m0, inner.scales,
+                        inner.n_seg, inner.t0_s + dt_s, inner.eng)
+    return new
 
 
 def _coast_si(r, v, dt_s, mu):
