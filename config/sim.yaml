@@ -13,6 +13,6 @@ sim_node:
     speed_factor: 1.0            # realtime: simulated seconds per wall second
     command_timeout_s: 10.0      # lockstep: wall seconds to wait for the answer to a state
     step_s: 1.0                  # state / command period (s of simulated time)
-    max_time_s: 21600.0          # stop (EI not reached) after this much simulated time
+    max_time_s: 86400.0          # stop (EI not reached) after this much simulated time
     startup_timeout_s: 60.0      # wall seconds to wait for the guidance to match
     min_state_subscribers: 1     # 2 when a recorder must see the first state

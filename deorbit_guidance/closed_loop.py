@@ -25,7 +25,7 @@ from .constants import R_REF_M
 FRAME_ID = "eci"
 DIRECTION_UNIT_TOL = 1e-6          # same tolerance as sim_node.plant
 EI_KEYS = ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km")
-DEFAULT_MAX_TIME_S = 6.0 * 3600.0
+DEFAULT_MAX_TIME_S = 24.0 * 3600.0
 
 
 # --- time stamps --------------------------------------------------------------------------
@@ -158,11 +158,12 @@ def _geometric_ei(r, v, t_s, r_ref_m=R_REF_M):
 
 def achieved_ei(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
     """EI report for the state reached: the guidance core's ei_report (same keys as solve)."""
-    if target_point is None:
+    try:
+        from .guidance import ei_report
+    except ModuleNotFoundError:      # guidance core not installed: geometry only
         return _geometric_ei(r_m, v_mps, t_s, config.profile.r_ref_m)
-    from .guidance import ei_report
-    ei = ei_report(np.asarray(r_m, float), np.asarray(v_mps, float), float(t_s), config,
-                   np.asarray(target_point, float))
+    tp = None if target_point is None else np.asarray(target_point, float)
+    ei = ei_report(np.asarray(r_m, float), np.asarray(v_mps, float), float(t_s), config, tp)
     return {k: float(ei[k]) for k in EI_KEYS}
 
 

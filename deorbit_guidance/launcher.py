@@ -189,6 +189,14 @@ def sim_params(setup: Setup, args, min_subscribers: int) -> dict:
             "min_state_subscribers": int(min_subscribers)}
 
 
+def run_metadata(setup: Setup, args, domain_id) -> dict:
+    """Run configuration stored in the bag (recorder --metadata-json)."""
+    return {"command": "deorbit sim", "case": setup.case_name, "initial_state": setup.r0 + setup.v0,
+            "mass_kg": setup.mass_kg, "plant_gravity": setup.plant_gravity,
+            "pacing": args.pacing, "speed_factor": args.speed_factor, "step_s": 1.0,
+            "ros_domain_id": domain_id, "guidance_params": setup.config.to_params()}
+
+
 def target_point_of(setup: Setup):
     """The target point the guidance picks at its first update (deterministic replay)."""
     from .guidance import Guidance
@@ -254,6 +262,7 @@ def run_in_process(setup: Setup, args):
 class _Child:
     def __init__(self, name, cmd, env, log_path, grace_s):
         self.name, self.cmd, self.log_path, self.grace_s = name, cmd, log_path, grace_s
+        self.self_stopping = False      # stops by itself at EI (recorder --stop-on-ei)
         self.log = open(log_path, "w")
         self.proc = subprocess.Popen(cmd, env=env, stdout=self.log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True)
@@ -273,7 +282,16 @@ def _stop_children(children):
     """SIGINT all, wait their grace period, then SIGTERM, then kill. Returns {name: rc}."""
     alive = [c for c in children if c.poll() is None]
     for c in alive:
-        c.proc.send_signal(signal.SIGINT)
+        if not c.self_stopping:
+            c.proc.send_signal(signal.SIGINT)
+    for c in alive:
+        if c.self_stopping:
+            # let it finish by itself (it has to see the EI report), then ask it to stop
+            deadline = time.monotonic() + c.grace_s
+            while c.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if c.poll() is None:
+                c.proc.send_signal(signal.SIGINT)
     for sig, extra in ((signal.SIGTERM, 0.0), (signal.SIGKILL, 3.0)):
         for c in alive:
             deadline = time.monotonic() + (c.grace_s if sig == signal.SIGTERM else extra)
@@ -314,6 +332,9 @@ def run_dds(setup: Setup, args):
     have_recorder = importlib.util.find_spec(RECORDER_MODULE) is not None if want_bag else False
     if want_bag and not have_recorder:
         raise UsageError(f"--bag needs {RECORDER_MODULE}, which is not installed")
+    if want_bag and Path(args.bag).exists() and (not Path(args.bag).is_dir()
+                                                 or any(Path(args.bag).iterdir())):
+        raise UsageError(f"--bag {args.bag}: exists and is not an empty directory")
 
     gpath, spath = run_dir / "guidance.yaml", run_dir / "sim.yaml"
     gpar = dict(guidance_params(setup.config), use_sim_time=True)
@@ -357,8 +378,13 @@ def run_dds(setup: Setup, args):
     wall0 = time.monotonic()
     try:
         if have_recorder:
-            children.append(_Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag)],
-                                   env, run_dir / "recorder.log", RECORDER_GRACE_S))
+            meta = run_dir / "run_config.json"
+            meta.write_text(json.dumps(run_metadata(setup, args, domain_id), indent=1))
+            rec = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag), "--clock",
+                                      "--stop-on-ei", "--metadata-json", str(meta)],
+                         env, run_dir / "recorder.log", RECORDER_GRACE_S)
+            rec.self_stopping = True
+            children.append(rec)
         gcmd = (shlex.split(args.guidance_node_cmd) if args.guidance_node_cmd
                 else [py, "-m", GUIDANCE_MODULE])
         children.append(_Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],

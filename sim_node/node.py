@@ -93,7 +93,7 @@ class SimNode(Node):
         self.declare_parameter("step_s", 1.0, ParameterDescriptor(
             description="simulation step = state period [s]",
             floating_point_range=_frange(1e-3, 60.0), **ro))
-        self.declare_parameter("max_time_s", 6.0 * 3600.0, ParameterDescriptor(
+        self.declare_parameter("max_time_s", 24.0 * 3600.0, ParameterDescriptor(
             description="stop (EI not reached) after this much simulated time [s]",
             floating_point_range=_frange(1.0, 1e7), **ro))
         self.declare_parameter("startup_timeout_s", 60.0, ParameterDescriptor(

@@ -63,11 +63,21 @@ def test_plumbing_with_scripted_guidance_matches_in_process(tmp_path):
 
 
 def test_closed_loop_dds_matches_in_process(tmp_path):
-    """The real guidance: circular-15, set5, CBC over DDS vs in-process."""
-    args = ["--case", "circular-15", "--targets", "set5", "--sequence", "CBC"]
+    """The real guidance: circular-15, set5, CBC over DDS vs in-process.
+
+    The site (28.615 N, 120 W) keeps the manual coast short (~1255 s; at KSC it is ~6 h),
+    so the whole case is ~3200 s of simulated time.
+    """
+    args = ["--case", "circular-15", "--targets", "set5", "--sequence", "CBC",
+            "--site", "28.615,-120"]
     dds, info = _launch(tmp_path, 12, args, 120)
-    cfg = GuidanceConfig.from_params({"targets.set": "set5", "guidance.sequence": "CBC"})
+    cfg = GuidanceConfig.from_params({"targets.set": "set5", "guidance.sequence": "CBC",
+                                      "site.name": "custom", "site.lat_deg": 28.615,
+                                      "site.lon_deg": -120.0})
     r, v = get_case("circular-15").state(cfg.profile.mu_m3ps2)
     local = fly(cfg, r, v, cfg.vehicle.mass_kg)
     _compare(dds, local, info)
     assert abs(dds["altitude_m"] - 120e3) < 1.0, info
+    # set5 targets reached in closed loop
+    assert abs(dds["speed_mps"] - cfg.targets.speed_mps) < 1.0, info
+    assert abs(dds["fpa_deg"] - cfg.targets.fpa_deg) < 0.01, info
