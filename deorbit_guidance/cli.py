@@ -53,4 +53,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run through the package module so exception classes are the same objects
+    from deorbit_guidance.cli import main as _main
+    sys.exit(_main())

@@ -57,6 +57,7 @@ class Guidance:
     def __init__(self, config: GuidanceConfig):
         self.config = config
         self.plan: Plan | None = None
+        self.first_plan: Plan | None = None          # the outer-loop plan (for reports)
         self.target_point = None
         self.manual_end_s = None
         self.plan_id = 0
@@ -92,7 +93,7 @@ class Guidance:
         if not plan.converged:
             return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
                                   solve_time_ms=plan.solve_time_ms)
-        self.plan = plan
+        self.plan = self.first_plan = plan
         self.plan_id = 1
         self.target_point = plan.target_unit
         self.manual_end_s = t_s + plan.manual_coast_s

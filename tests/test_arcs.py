@@ -1,0 +1,79 @@
+"""Burn arcs (linear-gravity closed form, segmented) against numerical integration."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from deorbit_guidance.arcs import burn_arc, burn_segment, coast_arc
+from deorbit_guidance.cases import CASES
+from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES
+from deorbit_guidance.units import Engine, Scales
+
+SC = Scales(MU_WGS84_M3PS2, VEHICLES["shuttle-oms"].mass_kg)
+ENG = Engine.from_vehicle(VEHICLES["shuttle-oms"], SC)
+
+
+def _start(case):
+    r, v = CASES[case].state()
+    r, v = r / SC.length_m, v / SC.velocity_mps
+    return r, v, -v / np.linalg.norm(v) * 2.5, 0.3 * r / np.linalg.norm(r) + 0.2 * v
+
+
+def _reference(r, v, pr, pv, dur, nseg):
+    """Inverse-square gravity, thrust along the same closed-form primer per segment."""
+    y = np.r_[r, v, 1.0]
+    h = dur / nseg
+    rr, vv, m, prr, pvv = r, v, 1.0, pr, pv
+    for _ in range(nseg):
+        rn = np.linalg.norm(rr)
+        rdot = rr @ vv / rn
+        rdd = (vv @ vv - rdot ** 2) / rn - 1 / rn ** 2 + ENG.thrust / m * (pvv @ rr) / (np.linalg.norm(pvv) * rn)
+        w = (rn + rdot * h / 2 + rdd * h * h / 8) ** -1.5
+        p0v, p0r = pvv.copy(), prr.copy()
+
+        def f(t, yy):
+            p = np.cos(w * t) * p0v - np.sin(w * t) * p0r / w
+            R = yy[:3]
+            return np.r_[yy[3:6], -R / np.linalg.norm(R) ** 3 + ENG.thrust / yy[6] * p / np.linalg.norm(p), -ENG.q]
+        y = solve_ivp(f, (0, h), y, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+        rr, vv, m, prr, pvv, _ = burn_segment(rr, vv, m, prr, pvv, h, ENG)
+    return y, np.r_[rr, vv]
+
+
+@pytest.mark.parametrize("case,dur_s,nseg,tol_mps", [("circular-15", 150.0, 4, 2e-3),
+                                                     ("circular-20", 600.0, 16, 1e-2),
+                                                     ("circular-28", 2500.0, 64, 0.2)])
+def test_segmented_burn_matches_integration(case, dur_s, nseg, tol_mps):
+    r, v, pv, pr = _start(case)
+    ref, ours = _reference(r, v, pr, pv, dur_s / SC.time_s, nseg)
+    dv = np.linalg.norm(ours[3:] - ref[3:6]) * SC.velocity_mps
+    assert dv < tol_mps
+
+
+def test_costate_closed_form_solves_linear_gravity_adjoint():
+    r, v, pv, pr = _start("circular-10")
+    h = 0.05
+    r1, v1, m1, pr1, pv1, _ = burn_segment(r, v, 1.0, pr, pv, h, ENG)
+    rn = np.linalg.norm(r)
+    rdot = r @ v / rn
+    rdd = (v @ v - rdot ** 2) / rn - 1 / rn ** 2 + ENG.thrust * (pv @ r) / (np.linalg.norm(pv) * rn)
+    w = (rn + rdot * h / 2 + rdd * h * h / 8) ** -1.5
+    ref = solve_ivp(lambda t, y: np.r_[w * w * y[3:], -y[:3]], (0, h), np.r_[pr, pv], rtol=1e-13, atol=1e-14).y[:, -1]
+    assert np.max(np.abs(np.r_[pr1, pv1] - ref)) < 1e-11
+    assert abs(m1 - (1.0 - ENG.q * h)) < 1e-15
+
+
+def test_burn_arc_is_complex_step_safe():
+    r, v, pv, pr = _start("circular-10")
+    h = 1e-30
+    base = burn_arc(r, v, 1.0, pr, pv, 0.2, 4, ENG)
+    pert = burn_arc(r + 1j * h * np.array([1.0, 0, 0]), v.astype(complex), 1.0, pr, pv, 0.2, 4, ENG)
+    fd = (burn_arc(r + np.array([1e-7, 0, 0]), v, 1.0, pr, pv, 0.2, 4, ENG)[1] -
+          burn_arc(r - np.array([1e-7, 0, 0]), v, 1.0, pr, pv, 0.2, 4, ENG)[1]) / 2e-7
+    assert np.max(np.abs(pert[1].imag / h - fd)) < 1e-6
+    assert np.max(np.abs(pert[1].real - base[1])) < 1e-15
+
+
+def test_coast_arc_zero_length_is_identity():
+    r, v, pv, pr = _start("circular-3")
+    r1, v1, pr1, pv1 = coast_arc(r, v, pr, pv, 0.0)
+    assert np.allclose(np.r_[r1, v1, pr1, pv1], np.r_[r, v, pr, pv], atol=1e-15)

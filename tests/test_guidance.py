@@ -1,0 +1,50 @@
+"""Closed-loop guidance with the ROS-free plant: EI on the targeting functions."""
+import numpy as np
+import pytest
+
+from deorbit_guidance.cases import CASES
+from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.guidance import Guidance, Phase, ei_report
+from deorbit_guidance.targets import TargetSpec
+from sim_node.plant import Plant
+
+
+def _fly(case, targets, seq="CBC"):
+    cfg = GuidanceConfig(targets=TargetSpec(targets), sequence=seq)
+    r, v = CASES[case].state(cfg.profile.mu_m3ps2)
+    g = Guidance(cfg)
+    plant = Plant(r, v, mass_kg=cfg.vehicle.mass_kg, mu_m3ps2=cfg.profile.mu_m3ps2)
+    phases, iters = [], []
+    while True:
+        st = plant.state
+        out = g.update(st.t_s, st.r_m, st.v_mps, st.mass_kg)
+        phases.append(out.phase)
+        if out.phase in (Phase.BURN, Phase.COAST):
+            iters.append(out.iterations)
+        assert out.valid, out.reason
+        step = plant.advance(1.0, out.engine_on, out.direction_eci, out.switch_after_s)
+        if step.ei_reached:
+            break
+    e = plant.ei_state
+    return cfg, g, plant, ei_report(e.r_m, e.v_mps, e.t_s, cfg, g.target_point), phases, iters
+
+
+def test_closed_loop_set3_reaches_the_targeting_functions():
+    cfg, g, plant, rep, phases, iters = _fly("circular-12", "set3")
+    gam, vel = cfg.targets.ideal(rep["range_angle_rad"])
+    assert abs(rep["altitude_m"] - 120e3) < 1e-3
+    assert abs(rep["fpa_deg"] - gam) < 0.01
+    assert abs(rep["speed_mps"] - vel) < 1.0
+    assert abs(plant.total_burn_time_s - g.first_plan.burn_time_s) < 0.02 * g.first_plan.burn_time_s
+    assert Phase.MANUAL_COAST in phases and Phase.BURN in phases and phases[-1] == Phase.FINAL_COAST
+    assert max(iters) <= 4          # warm re-solves: a few Newton steps
+
+
+def test_bad_state_gives_fault_and_guidance_keeps_working():
+    cfg = GuidanceConfig(targets=TargetSpec("set5"))
+    g = Guidance(cfg)
+    r, v = CASES["circular-5"].state(cfg.profile.mu_m3ps2)
+    out = g.update(0.0, r * np.nan, v, 9e4)
+    assert out.phase == Phase.FAULT and "not finite" in out.reason and not out.valid
+    out = g.update(0.0, r, v, cfg.vehicle.mass_kg)
+    assert out.valid and out.converged

@@ -1,0 +1,93 @@
+"""Planner: outer loop, EI accuracy, open-loop flight through an independent integrator,
+warm starts, path constraint and bad input."""
+import math
+
+import numpy as np
+import pytest
+
+from deorbit_guidance.cases import CASES
+from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.planning import PlanError, Solver, _coast_si, check_state, plan_deorbit, remaining_sequence
+from deorbit_guidance.targets import TargetSpec
+from validation.open_loop import fly_open_loop
+
+
+@pytest.fixture(scope="module")
+def set3_plan():
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="CBC")
+    r, v = CASES["circular-12"].state(cfg.profile.mu_m3ps2)
+    return cfg, r, v, plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+
+
+def test_set3_plan_lies_on_the_targeting_functions(set3_plan):
+    cfg, _, _, plan = set3_plan
+    assert plan.converged, plan.reason
+    e = plan.ei
+    gam, vel = cfg.targets.ideal(e["range_angle_rad"])
+    assert abs(e["altitude_m"] - 120e3) < 10.0
+    assert abs(e["fpa_deg"] - gam) < 1e-3
+    assert abs(e["speed_mps"] - vel) < 0.1
+    assert e["crossrange_km"] <= cfg.limits.crossrange_tol_m / 1e3
+    assert [a.kind for a in plan.arcs] == ["coast", "burn", "coast"]
+
+
+def test_plan_flown_open_loop_reaches_ei(set3_plan):
+    cfg, r, v, plan = set3_plan
+    rc, vc = _coast_si(r, v, plan.manual_coast_s, cfg.profile.mu_m3ps2)
+    flown = fly_open_loop(plan, rc, vc, cfg.vehicle.mass_kg, cfg)
+    assert flown is not None
+    assert abs(flown["fpa_deg"] - plan.ei["fpa_deg"]) < 5e-3
+    assert abs(flown["speed_mps"] - plan.ei["speed_mps"]) < 0.2
+    assert abs(flown["time_s"] - plan.ei["time_s"]) < 1.0
+
+
+def test_warm_restart_one_second_later_takes_few_iterations(set3_plan):
+    cfg, r, v, plan = set3_plan
+    solver = Solver(cfg, "CBC", plan.target_unit)
+    t1 = plan.t0_s + 1.0
+    r1, v1 = _coast_si(r, v, plan.manual_coast_s + 1.0, cfg.profile.mu_m3ps2)
+    seq = remaining_sequence(plan, t1)
+    again = solver.solve(t1, r1, v1, cfg.vehicle.mass_kg, warm=plan, sequence=seq)
+    assert again.converged
+    assert again.iterations <= 3
+    assert abs(again.burn_time_s - plan.burn_time_s) < 0.05
+
+
+def test_bad_states_are_rejected_with_reasons():
+    cfg = GuidanceConfig()
+    r, v = CASES["circular-1"].state()
+    with pytest.raises(PlanError, match="not finite"):
+        check_state(r * np.nan, v, 9e4, cfg)
+    with pytest.raises(PlanError, match="below EI"):
+        check_state(r * 0.9, v, 9e4, cfg)
+    with pytest.raises(PlanError, match="escape"):
+        check_state(r, v * 1.5, 9e4, cfg)
+    with pytest.raises(PlanError, match="mass must be positive"):
+        check_state(r, v, 0.0, cfg)
+    with pytest.raises(PlanError, match="dry mass"):
+        check_state(r, v, 1e4, cfg)
+
+
+def test_path_constraint_rejects_a_pass_below_ei():
+    """The same EI state one transfer-orbit period later satisfies every shooting
+    equation, but the trajectory has then passed below EI: the plan must be invalid."""
+    from deorbit_guidance.planning import Plan, _Context
+    from deorbit_guidance.targets import TerminalConditions
+    cfg = GuidanceConfig(targets=TargetSpec("set5"), sequence="BC")
+    r, v = CASES["circular-3"].state(cfg.profile.mu_m3ps2)
+    solver = Solver(cfg, "BC", None)
+    plan = solver.solve(0.0, r, v, cfg.vehicle.mass_kg)
+    assert plan.converged
+    inner = plan._inner
+    sc = inner.scales
+    ctx = _Context(inner.r0, inner.v0, inner.m0, inner.eng, TerminalConditions(cfg.targets, sc.velocity_mps), sc)
+    prob = ctx.problem("BC", inner.z)
+    _, ends, _ = prob.arcs(inner.z)
+    rb, vb = ends[0].r, ends[0].v
+    a = 1.0 / (2.0 / np.linalg.norm(rb) - vb @ vb)
+    z = inner.z.copy()
+    z[-1] += 2 * math.pi * a ** 1.5
+    assert np.max(np.abs(ctx.problem("BC", z).residual(z))) < 1e-8     # still a root
+    bad = Plan(False, "", "BC", "set5", 0.0, mass_kg=cfg.vehicle.mass_kg)
+    solver._finish(bad, ctx, z, 0.0, "BC")
+    assert not bad.converged and "below EI" in bad.reason
