@@ -1,7 +1,7 @@
 """Closed-loop throughput: simulated seconds per wall second for a whole case (start to EI).
 
 Run: .venv/bin/python benchmarks/bench_closed_loop.py [--case circular-15 --targets set5
-         --sequence CBC] [--fake] [--repeat 1]    (from the repo root)
+         --sequence CBC --site 28.615,-120] [--fake] [--repeat 1]    (from the repo root)
 
 Measures, for the same case,
   in-process  deorbit_guidance.closed_loop.fly (Plant + Guidance, no ROS)
@@ -52,14 +52,22 @@ def main():
     ap.add_argument("--case", default="circular-15")
     ap.add_argument("--targets", default="set5")
     ap.add_argument("--sequence", default="CBC")
+    ap.add_argument("--site", help="LAT,LON (default ksc)")
     ap.add_argument("--fake", action="store_true", help="scripted guidance (no solver)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--skip-dds", action="store_true")
     a = ap.parse_args()
 
-    cfg = GuidanceConfig.from_params({"targets.set": a.targets, "guidance.sequence": a.sequence})
+    params = {"targets.set": a.targets, "guidance.sequence": a.sequence}
+    site_args = []
+    if a.site:
+        lat, lon = (float(x) for x in a.site.split(","))
+        params.update({"site.name": "custom", "site.lat_deg": lat, "site.lon_deg": lon})
+        site_args = ["--site", a.site]
+    cfg = GuidanceConfig.from_params(params)
     r, v = get_case(a.case).state(cfg.profile.mu_m3ps2)
-    label = f"{a.case} {a.targets} {a.sequence}{' (scripted guidance)' if a.fake else ''}"
+    label = (f"{a.case} {a.targets} {a.sequence} site {a.site or 'ksc'}"
+             f"{' (scripted guidance)' if a.fake else ''}")
     print(f"closed loop, {label}, lockstep 1-s steps, plant kepler")
     for k in range(a.repeat):
         g = None
@@ -79,7 +87,7 @@ def main():
             cmd = [sys.executable, "-m", "deorbit_guidance.cli", "sim", "--json", "--quiet",
                    "--case", a.case, "--targets", a.targets, "--sequence", a.sequence,
                    "--run-dir", str(Path(tmp) / "run"), "--domain-id",
-                   str(1 + (os.getpid() + 53 + k) % 100)]
+                   str(1 + (os.getpid() + 53 + k) % 100)] + site_args
             if a.fake:
                 cmd += ["--guidance-node-cmd",
                         f"{sys.executable} {ROOT / 'tests' / 'helpers' / 'fake_guidance.py'}"]

@@ -374,7 +374,8 @@ def run_dds(setup: Setup, args):
     py = sys.executable
     children = []
     failure = None
-    old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    old_handlers = {sig: signal.signal(sig, _raise_interrupt)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
     try:
         if have_recorder:
@@ -412,7 +413,8 @@ def run_dds(setup: Setup, args):
     except KeyboardInterrupt:
         failure = "interrupted"
     finally:
-        signal.signal(signal.SIGTERM, old_term)
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
         codes = _stop_children(children)
         node.destroy_node()
         executor.shutdown()
