@@ -145,11 +145,12 @@ class Solver:
                        TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
         start = _translate(warm, t_s, seq) if warm is not None else None
         try:
-            if seq[0] == "C" and len(seq) > 1:
-                z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start)
-            else:
-                z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1])
-                lead = 0.0
+            with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
+                if seq[0] == "C" and len(seq) > 1:
+                    z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start)
+                else:
+                    z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1])
+                    lead = 0.0
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
         plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
