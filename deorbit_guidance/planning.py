@@ -224,6 +224,8 @@ class Solver:
             return None, f"{inner_seq} after the coast did not converge: {reason}", iters, 0.0
         burns = np.array([ch == "B" for ch in inner_seq])
         hc = 1.0 / sc.time_s
+        if start is None:
+            c, z = self._scan_coast(ctx, inner_seq, c, z, burns)
 
         def grad(cc, zz):
             prob = ctx.coasted(cc).problem(inner_seq, zz)
@@ -270,6 +272,28 @@ class Solver:
             if abs(step) < 1e-4 / sc.time_s:
                 break
         return z, "", iters, c
+
+    def _scan_coast(self, ctx, inner_seq, c0, z0, burns, n=12):
+        """Coarse global look over one orbit of leading coast (the burn-time landscape in
+        c is multimodal with the range-dependent sets), each point warm-started from the
+        previous solution rotated along the orbit; returns the best (c, z)."""
+        n_hat = np.cross(ctx.r, ctx.v)
+        n_hat /= np.linalg.norm(n_hat)
+        a = 1.0 / (2.0 / np.linalg.norm(ctx.r) - ctx.v @ ctx.v)
+        period = 2 * math.pi * a ** 1.5
+        best = (float(z0[-len(inner_seq):][burns].sum()), c0, z0)
+        zp, cp = z0, c0
+        for k in range(1, n):
+            c = c0 + k * period / n
+            zw = _rotate(zp, len(inner_seq), n_hat, (c - cp) * a ** -1.5)
+            res = lm_solve(ctx.coasted(c).problem(inner_seq, zw), zw)
+            if not res.converged:
+                continue
+            zp, cp = res.z, c
+            bt = float(res.z[-len(inner_seq):][burns].sum())
+            if bt < best[0] - 1e-9:
+                best = (bt, c, res.z)
+        return best[1], best[2]
 
     # --- results -------------------------------------------------------------------------
     def _finish(self, plan, ctx, z, lead, seq):
@@ -392,6 +416,15 @@ def _translate(warm: Plan, t_s, seq):
     dd = d[k:].copy()
     dd[0] -= into
     return 0.0, _pack(np.r_[w * s_ * pv + c * pr, c * pv - s_ * pr / w], nodes[k:], dd)
+
+
+def _rotate(z, N, axis, angle):
+    """Rotate every 3-vector of a shooting vector about `axis` (durations unchanged)."""
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    R = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+    out = z.copy()
+    out[:-N] = (z[:-N].reshape(-1, 3) @ R.T).ravel()
+    return out
 
 
 def _unpack(z, N):
@@ -543,14 +576,13 @@ def orbital_period_s(r_m, v_mps, mu):
 
 
 def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str | None = None) -> Plan:
-    """Full plan from a state: pick the target point, coast manually (whole orbits, then
-    search-step increments) until the plan's EI crossrange is within tolerance and its
-    burn time within bounds; try the other point, then wider burn-time bounds (Sec. 3.4).
-
-    The search jumps straight to the first search step whose predicted EI time puts the
-    site within tolerance (the crossrange depends only on the EI time for a given plan
-    shape), then confirms by solving there; this replaces the thesis's solve at every
-    5-s step. Returns the plan from the state at the end of the manual coast.
+    """Full plan from a state (thesis Sec. 3.4, improved): pick the target point by the
+    thesis rule and start from its manual coast (whole orbits); then, instead of taking
+    the first 5-s search step that meets the crossrange tolerance, solve on a grid of
+    burn-start times across the whole window in which the EI crossrange is within
+    tolerance (each warm-started from its neighbour rotated along the orbit) and keep the
+    least burn time. If none is acceptable try the other point, then wider burn-time
+    bounds. Returns the plan from the state at the end of the manual coast.
     """
     r, v = check_state(r_m, v_mps, mass_kg, config)
     t_start = time.perf_counter()
@@ -558,54 +590,76 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     mu = config.profile.mu_m3ps2
     lim = config.limits
     P = orbital_period_s(r, v, mu)
-    last = None
-    total_iters = 0
+    last, total_iters = None, 0
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
         for other in (False, True):
             pt = choose_target(t_s, r, v, config, other)
             t_k = pt.site_time_s - t_s
-            c = max((math.floor(t_k / P) - 1) * P, 0.0)
+            c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
             solver = Solver(config, seq, pt.unit)
-            prev = None
-            tried = set()
-            while c <= t_k + 3 * P:
-                key = round(c, 3)
-                if key in tried:
-                    break
-                tried.add(key)
+            rc, vc = _coast_si(r, v, c0, mu)
+            first = solver.solve(t_s + c0, rc, vc, mass_kg)
+            total_iters += first.iterations
+            first.manual_coast_s = c0
+            last = first
+            if not first.converged:
+                continue
+            grid = _window_grid(first, c0, t_s, config, pt.unit, P)
+            best, prev = None, first
+            for c in grid:
                 rc, vc = _coast_si(r, v, c, mu)
-                warm = None if prev is None else _shifted(prev, t_s + c - prev.t0_s)
-                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm)
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=_shifted(prev, t_s + c - prev.t0_s))
                 total_iters += plan.iterations
                 plan.manual_coast_s = c
-                last = plan
                 if not plan.converged:
-                    c += lim.search_step_s
                     continue
                 prev = plan
-                cr_ok = plan.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m
-                if cr_ok and plan.burn_time_s <= bmax:
-                    # the first acceptable step: make sure the previous one was not
-                    if c - lim.search_step_s >= 0 and round(c - lim.search_step_s, 3) not in tried:
-                        c_back = c - lim.search_step_s
-                        rb, vb = _coast_si(r, v, c_back, mu)
-                        pb = solver.solve(t_s + c_back, rb, vb, mass_kg, warm=_shifted(plan, -lim.search_step_s))
-                        tried.add(round(c_back, 3))
-                        if pb.converged and pb.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m \
-                                and pb.burn_time_s <= bmax:
-                            pb.manual_coast_s = c_back
-                            plan = pb
-                    plan.iterations = total_iters
-                    plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
-                    return plan
-                c = _next_search_coast(plan, c, t_s, config, pt.unit, lim)
+                if plan.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m and plan.burn_time_s <= bmax \
+                        and (best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
+                    best = plan
+            if best is not None:
+                best.iterations = total_iters
+                best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+                return best
     if last is None:
         last = Plan(False, "no plan", seq, config.targets.name, t_s)
     last.converged = False
-    last.reason = last.reason or "no plan meets the crossrange tolerance and burn-time bounds"
+    last.reason = (last.reason + "; " if last.reason else "") + \
+        "no plan meets the crossrange tolerance and burn-time bounds"
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+
+def _crossrange_at(t_ei, config, target_unit, normal):
+    """Crossrange (rad) of the site at EI time t_ei for a plan shape (vectorised in t)."""
+    prof, site = config.profile, config.site
+    lat = math.radians(site.lat_deg)
+    lon = math.radians(site.lon_deg + prof.earth_angle_deg) + prof.omega_earth_radps * np.asarray(t_ei)
+    s = np.stack([math.cos(lat) * np.cos(lon), math.cos(lat) * np.sin(lon), np.full_like(lon, math.sin(lat))], -1)
+    if prof.crossrange == "target":
+        return np.arccos(np.clip(s @ target_unit, -1, 1))
+    return np.abs(np.arcsin(np.clip(s @ normal, -1, 1)))
+
+
+def _window_grid(plan, c0, t_s, config, target_unit, period, n_max=16):
+    """Burn-start coasts (from t_s) across the first window, at or after c0, in which the
+    predicted EI crossrange is within tolerance (predicted with this plan's EI delay)."""
+    inner = plan._inner
+    normal = np.cross(inner.r0, inner.v0)
+    normal = normal / np.linalg.norm(normal)
+    step = config.limits.search_step_s
+    cs = c0 + np.arange(0.0, 3 * period + 86400.0, step)
+    cr = _crossrange_at(t_s + cs + plan.ei["time_s"], config, target_unit, normal)
+    ok = cr * config.profile.r_ref_m <= config.limits.crossrange_tol_m
+    if not ok.any():
+        return []
+    i0 = int(np.argmax(ok))
+    i1 = i0 + int(np.argmin(ok[i0:])) if not ok[i0:].all() else len(cs)
+    lo, hi = cs[i0], cs[i1 - 1]
+    n = int(min(n_max, max(2, math.ceil((hi - lo) / 300.0) + 1)))
+    grid = np.linspace(lo, hi, n)
+    return [float(step * round(c / step)) if c > lo else float(lo) for c in grid]
 
 
 def _shifted(plan: Plan, dt_s: float):
@@ -619,12 +673,9 @@ def _shifted(plan: Plan, dt_s: float):
     n /= np.linalg.norm(n)
     a = 1.0 / (2.0 / np.linalg.norm(inner.r0) - inner.v0 @ inner.v0)
     th = dt_s / inner.scales.time_s * a ** -1.5
+    z = _rotate(inner.z, len(inner.seq), n, th)
     K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
     R = np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K
-    N = len(inner.seq)
-    z = inner.z.copy()
-    body = z[:-N].reshape(-1, 3) @ R.T
-    z[:-N] = body.ravel()
     new = Plan(True, "", plan.sequence, plan.targets, plan.t0_s + dt_s, arcs=plan.arcs)
     new._inner = _Inner(inner.seq, z, inner.lead, R @ inner.r0, R @ inner.v0, inner.m0, inner.scales,
                         inner.n_seg, inner.t0_s + dt_s, inner.eng)
@@ -638,28 +689,3 @@ def _coast_si(r, v, dt_s, mu):
     T = math.sqrt(L ** 3 / mu)
     rr, vv, _ = propagate(np.asarray(r) / L, np.asarray(v) * T / L, dt_s / T, want_stm=False)
     return rr * L, vv * L / T
-
-
-def _next_search_coast(plan, c, t_s, config, target_unit, lim):
-    """Smallest later search step whose EI time (same plan shape) meets the tolerance."""
-    t_ei_rel = plan.ei["time_s"]                   # EI time after the plan's state
-    step = lim.search_step_s
-    tol = lim.crossrange_tol_m * 0.98
-    prof, site = config.profile, config.site
-    # crossrange as a function of EI time only: site vs the target point, or vs the plane
-    inner = plan._inner
-    n = None
-    if prof.crossrange == "plane":
-        n = np.cross(inner.r0, inner.v0)
-        n = n / np.linalg.norm(n)
-    for k in range(1, 40000):
-        cc = c + k * step
-        t_ei = t_s + cc + t_ei_rel
-        s = site_unit_vector(site, prof, t_ei)
-        if n is None:
-            cr = math.acos(max(-1.0, min(1.0, float(s @ target_unit))))
-        else:
-            cr = abs(math.asin(max(-1.0, min(1.0, float(s @ n)))))
-        if cr * prof.r_ref_m <= tol:
-            return cc
-    return c + 1e9
