@@ -128,13 +128,16 @@ def _engine(config, scales):
 class Solver:
     """Solves a burn sequence from states in SI, cold or warm-started from a Plan."""
 
-    def __init__(self, config: GuidanceConfig, sequence: str, target_unit):
+    def __init__(self, config: GuidanceConfig, sequence: str, target_unit, scan_coast: bool = False):
         self.config = config
         self.sequence = sequence
+        self.scan_coast = scan_coast        # cold CBC: look over one orbit of leading coast
         self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
 
-    def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None) -> Plan:
-        """Plan `sequence` (default: the solver's) from the state at t_s."""
+    def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
+              quick: bool = False) -> Plan:
+        """Plan `sequence` (default: the solver's) from the state at t_s. `quick`: only
+        Newton from the warm start (no fallback solvers, no cold start)."""
         t_start = time.perf_counter()
         cfg = self.config
         seq = sequence or self.sequence
@@ -146,10 +149,12 @@ class Solver:
         start = _translate(warm, t_s, seq) if warm is not None else None
         try:
             with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
-                if seq[0] == "C" and len(seq) > 1:
-                    z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start)
+                if quick and start is None:
+                    z, reason, iters, lead = None, "no warm start", 0, 0.0
+                elif seq[0] == "C" and len(seq) > 1:
+                    z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start, quick)
                 else:
-                    z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1])
+                    z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1], quick)
                     lead = 0.0
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
@@ -161,13 +166,13 @@ class Solver:
         return plan
 
     # --- direct problem (first arc is a burn, or a lone coast) ----------------------------
-    def _solve_direct(self, ctx, seq, z0):
+    def _solve_direct(self, ctx, seq, z0, quick=False):
         iters = 0
         if z0 is not None:
-            res = lm_solve(ctx.problem(seq, z0), z0)
+            res = lm_solve(ctx.problem(seq, z0), z0, quick=quick)
             iters += res.iterations
-            if res.converged:
-                return res.z, "", iters
+            if res.converged or quick:
+                return (res.z if res.converged else None), res.reason, iters
         z, it, reason = self._solve_cold(ctx, seq)
         return z, reason, iters + it
 
@@ -206,7 +211,7 @@ class Solver:
         return res.z, iters, ""
 
     # --- coast first: outer secant on the coast length, inner direct solves ----------------
-    def _solve_coast_first(self, ctx, inner_seq, start):
+    def _solve_coast_first(self, ctx, inner_seq, start, quick=False):
         """Leading coast c that minimises the total burn time: Newton on g(c) = dBT/dc,
         with g exact from the implicit-function theorem at each inner solution and each
         inner solve started from the prediction z + Δc·dz/dc.
@@ -218,13 +223,13 @@ class Solver:
         sc = ctx.sc
         iters = 0
         c, z = (start if start is not None else (0.0, None))
-        z, reason, it = self._solve_direct(ctx.coasted(c), inner_seq, z)
+        z, reason, it = self._solve_direct(ctx.coasted(c), inner_seq, z, quick)
         iters += it
         if z is None:
             return None, f"{inner_seq} after the coast did not converge: {reason}", iters, 0.0
         burns = np.array([ch == "B" for ch in inner_seq])
         hc = 1.0 / sc.time_s
-        if start is None:
+        if start is None and self.scan_coast:
             c, z = self._scan_coast(ctx, inner_seq, c, z, burns)
 
         def grad(cc, zz):
@@ -239,7 +244,7 @@ class Solver:
 
         def resolve(cc, zp):
             nonlocal iters
-            res = lm_solve(ctx.coasted(cc).problem(inner_seq, zp), zp)
+            res = lm_solve(ctx.coasted(cc).problem(inner_seq, zp), zp, quick=True)
             iters += res.iterations
             return res.z if res.converged else None
 
@@ -273,7 +278,7 @@ class Solver:
                 break
         return z, "", iters, c
 
-    def _scan_coast(self, ctx, inner_seq, c0, z0, burns, n=12):
+    def _scan_coast(self, ctx, inner_seq, c0, z0, burns, n=24):
         """Coarse global look over one orbit of leading coast (the burn-time landscape in
         c is multimodal with the range-dependent sets), each point warm-started from the
         previous solution rotated along the orbit; returns the best (c, z)."""
@@ -286,7 +291,7 @@ class Solver:
         for k in range(1, n):
             c = c0 + k * period / n
             zw = _rotate(zp, len(inner_seq), n_hat, (c - cp) * a ** -1.5)
-            res = lm_solve(ctx.coasted(c).problem(inner_seq, zw), zw)
+            res = lm_solve(ctx.coasted(c).problem(inner_seq, zw), zw, quick=True)
             if not res.converged:
                 continue
             zp, cp = res.z, c
@@ -609,7 +614,9 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
             best, prev = None, first
             for c in grid:
                 rc, vc = _coast_si(r, v, c, mu)
-                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=_shifted(prev, t_s + c - prev.t0_s))
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=_shifted(prev, t_s + c - prev.t0_s), quick=True)
+                if not plan.converged:                  # a regime change in between: start afresh
+                    plan = solver.solve(t_s + c, rc, vc, mass_kg)
                 total_iters += plan.iterations
                 plan.manual_coast_s = c
                 if not plan.converged:
@@ -642,7 +649,7 @@ def _crossrange_at(t_ei, config, target_unit, normal):
     return np.abs(np.arcsin(np.clip(s @ normal, -1, 1)))
 
 
-def _window_grid(plan, c0, t_s, config, target_unit, period, n_max=16):
+def _window_grid(plan, c0, t_s, config, target_unit, period, n_max=40):
     """Burn-start coasts (from t_s) across the first window, at or after c0, in which the
     predicted EI crossrange is within tolerance (predicted with this plan's EI delay)."""
     inner = plan._inner
@@ -657,7 +664,7 @@ def _window_grid(plan, c0, t_s, config, target_unit, period, n_max=16):
     i0 = int(np.argmax(ok))
     i1 = i0 + int(np.argmin(ok[i0:])) if not ok[i0:].all() else len(cs)
     lo, hi = cs[i0], cs[i1 - 1]
-    n = int(min(n_max, max(2, math.ceil((hi - lo) / 300.0) + 1)))
+    n = int(min(n_max, max(2, math.ceil((hi - lo) / 150.0) + 1)))
     grid = np.linspace(lo, hi, n)
     return [float(step * round(c / step)) if c > lo else float(lo) for c in grid]
 

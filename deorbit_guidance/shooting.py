@@ -129,14 +129,18 @@ class NewtonResult:
     wall_ms: float
 
 
-def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60):
-    """Powell's hybrid method (MINPACK hybrj, as the thesis) with the exact Jacobian;
-    Levenberg-Marquardt as the fallback. Durations must come out non-negative."""
+def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, quick=False):
+    """Newton from a good start; then Powell's hybrid method (MINPACK hybrj, as the
+    thesis) with the exact Jacobian; then Levenberg-Marquardt. `quick` stops after Newton
+    (for warm starts that are expected to be close). Durations must come out >= 0."""
     t0 = time.perf_counter()
     nd = problem.N
     z, F, its = _newton(problem, np.array(z0, float), tol, 8)
     if z is not None and np.max(np.abs(F)) < tol and np.all(z[-nd:] >= 0):
         return NewtonResult(z, True, its, float(np.max(np.abs(F))), "", (time.perf_counter() - t0) * 1e3)
+    if quick:
+        return NewtonResult(np.array(z0, float), False, its, float("inf"), "Newton did not converge",
+                            (time.perf_counter() - t0) * 1e3)
     calls = [its]
 
     def jac(z):
