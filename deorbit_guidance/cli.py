@@ -14,6 +14,7 @@ _COMMAND_MODULES = [
     "deorbit_guidance.solve_cli",
     "deorbit_guidance.launcher",
     "deorbit_guidance.recording.cli",
+    "deorbit_guidance.baselines.cli",
 ]
 
 
