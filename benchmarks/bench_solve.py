@@ -2,13 +2,15 @@
 
     .venv/bin/python benchmarks/bench_solve.py [--case circular-15] [--targets set3] [--repeat 20]
 
-cold:   Solver.solve from the state at the end of the manual coast, no warm start
+cold:   Solver.solve from the state after the thesis's manual coast (whole orbits, the outer
+        loop's first solve), no warm start
 outer:  plan_deorbit from the catalogue state (target choice, manual coast, crossrange search)
 warm:   every re-solve of a closed-loop run with the plant (1 s steps, previous plan as start)
 """
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 
@@ -17,7 +19,7 @@ import numpy as np
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.guidance import Guidance, Phase
-from deorbit_guidance.planning import Solver, _coast_si, plan_deorbit
+from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from sim_node.plant import Plant
 
@@ -44,14 +46,18 @@ def main(argv=None):
         t = time.perf_counter()
         plan = plan_deorbit(0.0, r, v, m, cfg)
         outer.append((time.perf_counter() - t) * 1e3)
-    rc, vc = _coast_si(r, v, plan.manual_coast_s, cfg.profile.mu_m3ps2)
+    pt = choose_target(0.0, r, v, cfg)
+    period = orbital_period_s(r, v, cfg.profile.mu_m3ps2)
+    c0 = max((math.floor(pt.site_time_s / period) - 1) * period, 0.0)
+    rc, vc = _coast_si(r, v, c0, cfg.profile.mu_m3ps2)
     solver = Solver(cfg, a.sequence, plan.target_unit)
     cold = []
     for _ in range(a.repeat):
         t = time.perf_counter()
-        p = solver.solve(plan.manual_coast_s, rc, vc, m)
+        p = solver.solve(c0, rc, vc, m)
         cold.append((time.perf_counter() - t) * 1e3)
-        assert p.converged, p.reason
+        if not p.converged:
+            raise SystemExit(f"cold solve failed: {p.reason}")
     g = Guidance(cfg)
     plant = Plant(r, v, mass_kg=m, mu_m3ps2=cfg.profile.mu_m3ps2)
     warm, iters = [], []

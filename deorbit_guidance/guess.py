@@ -214,8 +214,10 @@ def duration_for_fpa(traj, terminal, durations, pitches, ib):
     return best
 
 
-def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0):
-    """Best constant-direction trajectory for the sequence, or None."""
+def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=False, pitch=0.0):
+    """Best constant-direction trajectory for the sequence, or None. With fpa_only (and
+    always above the transfer-apogee limit) a single burn meets only the flight-path
+    angle, for a continuation in EI speed."""
     tu = _TIME_UNIT_S[0]
     e_t, h_t = _target_orbit(terminal, r, v)
     best = None
@@ -226,13 +228,13 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0):
         traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei)
         ib = len(lead)
         dur = lead + [d0, 0.0]
-        if exists:
+        if exists and not fpa_only:
             best = solve_reduced(traj, terminal, dur, [p0], free=[ib, len(dur)])
         if best is None:
             # above the transfer-apogee limit no constant-direction burn meets both
             # conditions: meet the angle with a pure braking burn; the caller continues
             # in the EI speed from the speed that burn reaches
-            res = duration_for_fpa(traj, terminal, dur, [p0], ib)
+            res = duration_for_fpa(traj, terminal, dur, [pitch if fpa_only else p0], ib)
             return None if res is None else (res[0], res[2])
         return best
     if sequence in ("BCBC", "BCB"):

@@ -179,8 +179,18 @@ class Solver:
     def _solve_cold(self, ctx, seq):
         """Cold solve from the reduced guess. Above the transfer-orbit apogee limit the
         guess meets only the flight-path angle; the solve then starts at the EI speed it
-        reaches and is continued (pseudo-arclength) to the target speed."""
-        traj = _guess.reduced_plan(ctx.r, ctx.v, ctx.m0, ctx.eng, seq, ctx.term)
+        reaches and is continued (pseudo-arclength) to the target speed. Near the limit,
+        where the full reduced solution sits at a fork, the continuation is the fallback."""
+        z, iters, reason = self._solve_cold_once(ctx, seq, False)
+        for pitch in ((0.0, 0.15, -0.15) if seq == "BC" else ()):
+            if z is not None:
+                break
+            z, it2, _ = self._solve_cold_once(ctx, seq, True, pitch)
+            iters += it2
+        return z, iters, ("" if z is not None else reason)
+
+    def _solve_cold_once(self, ctx, seq, fpa_only, pitch=0.0):
+        traj = _guess.reduced_plan(ctx.r, ctx.v, ctx.m0, ctx.eng, seq, ctx.term, fpa_only=fpa_only, pitch=pitch)
         if traj is None:
             return None, 0, "no initial trajectory meets the EI conditions"
         _, out = traj
@@ -248,7 +258,10 @@ class Solver:
             iters += res.iterations
             return res.z if res.converged else None
 
+        if start is not None and it == 0 and abs(getattr(self, "_last_g", 1.0)) < G_TOL:
+            return z, "", iters, c          # unchanged solution of an optimal coast: still optimal
         g, dz = grad(c, z)
+        self._last_g = g
         for _ in range(15):
             if _DEBUG_CONT:
                 print("coast", c * sc.time_s, g)
@@ -274,6 +287,7 @@ class Solver:
                 break
             c, z = c + step, zn
             g, dz = grad(c, z)
+            self._last_g = g
             if abs(step) < 1e-4 / sc.time_s:
                 break
         return z, "", iters, c
