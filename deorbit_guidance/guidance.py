@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from .config import GuidanceConfig
-from .planning import (Plan, PlanError, Solver, check_state, ei_conditions, plan_deorbit,
+from .planning import (Plan, PlanError, Solver, check_state, ei_conditions, plan_auto, plan_deorbit,
                        remaining_sequence)
 
 HOLD_S = 1.0
@@ -89,7 +89,7 @@ class Guidance:
 
     # ------------------------------------------------------------------------------------
     def _first(self, t_s, r, v, mass_kg):
-        plan = plan_deorbit(t_s, r, v, mass_kg, self.config)
+        plan = (plan_auto if self.config.sequence == "auto" else plan_deorbit)(t_s, r, v, mass_kg, self.config)
         if not plan.converged:
             return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
                                   solve_time_ms=plan.solve_time_ms)

@@ -55,6 +55,7 @@ class Plan:
     target_unit: np.ndarray | None = None
     mass_kg: float = 0.0
     _inner: object = None             # planning._Inner: the solved problem, for warm starts
+    candidates: list = field(default_factory=list)   # --sequence auto: every candidate
 
     @property
     def valid(self) -> bool:
@@ -68,6 +69,7 @@ class Plan:
             "burn_time_s": self.burn_time_s, "propellant_kg": self.propellant_kg,
             "delta_v_mps": self.delta_v_mps, "ei": self.ei, "iterations": self.iterations,
             "solve_time_ms": self.solve_time_ms,
+            **({"candidates": self.candidates} if self.candidates else {}),
         }
 
     def direction_at(self, dt_s: float):
@@ -710,3 +712,27 @@ def _coast_si(r, v, dt_s, mu):
     T = math.sqrt(L ** 3 / mu)
     rr, vv, _ = propagate(np.asarray(r) / L, np.asarray(v) * T / L, dt_s / T, want_stm=False)
     return rr * L, vv * L / T
+
+
+AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
+
+
+def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
+    """`--sequence auto`: plan every candidate sequence, drop the invalid ones (not
+    converged, below-EI pass, propellant), keep the least propellant. The returned plan
+    carries every candidate's numbers in `candidates`."""
+    t_start = time.perf_counter()
+    cands, best = [], None
+    for seq in AUTO_CANDIDATES:
+        p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq)
+        cands.append({"sequence": seq, "converged": p.converged, "reason": p.reason,
+                      "burn_time_s": p.burn_time_s, "propellant_kg": p.propellant_kg,
+                      "delta_v_mps": p.delta_v_mps, "manual_coast_s": p.manual_coast_s,
+                      "solve_time_ms": p.solve_time_ms})
+        if p.converged and (best is None or p.propellant_kg < best.propellant_kg):
+            best = p
+    if best is None:
+        best = Plan(False, "no candidate sequence gives a valid plan", "auto", config.targets.name, t_s)
+    best.candidates = cands
+    best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+    return best

@@ -101,14 +101,12 @@ def register(sub):
 
 def run(args):
     from .cli import UsageError
-    from .planning import PlanError, plan_deorbit
+    from .planning import PlanError, plan_auto, plan_deorbit
 
     config = config_from_args(args, UsageError)
     r, v, mass, name = state_from_args(args, config, UsageError)
-    if config.sequence == "auto":
-        raise UsageError("--sequence auto is not available yet; choose BC, CBC, BCB or BCBC")
     try:
-        plan = plan_deorbit(0.0, r, v, mass, config)
+        plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
     except PlanError as exc:
         raise UsageError(str(exc)) from None
     out = plan.as_dict()
@@ -151,3 +149,6 @@ def _print_summary(o):
         w(f"  EI at {e['time_s']:.1f} s: altitude {e['altitude_m'] / 1e3:.3f} km, speed {e['speed_mps']:.2f} m/s, "
           f"FPA {e['fpa_deg']:.4f} deg, range {e['range_angle_rad']:.4f} rad, crossrange {e['crossrange_km']:.1f} km\n")
     w(f"  {o['iterations']} iterations, {o['solve_time_ms']:.1f} ms\n")
+    for c in o.get("candidates", []):
+        w(f"  candidate {c['sequence']:5s}: " + (f"burn {c['burn_time_s']:8.2f} s, propellant {c['propellant_kg']:8.1f} kg"
+          if c["converged"] else f"invalid ({c['reason']})") + "\n")
