@@ -63,6 +63,46 @@ def test_set5_burn_time_physically_sensible(set5_c15):
         assert abs(a - 180.0) < 10.0
 
 
+def test_independent_si_repropagation(set5_c15):
+    """Re-fly the plan with a separate SI, mass-as-state integrator written here (thrust
+    direction from the reported steering law in the local horizontal frame)."""
+    from scipy.integrate import solve_ivp
+    r0, v0, res = set5_c15
+    n0 = np.cross(r0, v0)
+    n0 /= np.linalg.norm(n0)
+    tb = res.burn_times_s[0]
+
+    def rhs(t, y):
+        r, v, m = y[:3], y[3:6], y[6]
+        rn = np.linalg.norm(r)
+        acc = -MU * r / rn ** 3
+        if t < tb:
+            ur = r / rn
+            uh = np.cross(n0, ur)
+            uh /= np.linalg.norm(uh)
+            a = float(steering_angle(res.steering, res.alpha_coeffs[0], t / tb))
+            acc = acc + VEH.thrust_n / m * (math.cos(a) * uh + math.sin(a) * ur)
+            return np.concatenate([v, acc, [-VEH.mass_flow_kgps]])
+        return np.concatenate([v, acc, [0.0]])
+
+    y0 = np.concatenate([r0, v0, [VEH.mass_kg]])
+    burn = solve_ivp(rhs, (0.0, tb), y0, method="DOP853", rtol=1e-12, atol=1e-9)
+    rei = 6378e3 + 120e3
+
+    def hit(t, y):
+        return np.linalg.norm(y[:3]) - rei
+    hit.terminal, hit.direction = True, -1
+    coast = solve_ivp(rhs, (tb, tb + 6000.0), burn.y[:, -1], method="DOP853", rtol=1e-12, atol=1e-9,
+                      events=hit)
+    y = coast.y_events[0][0]
+    r, v = y[:3], y[3:6]
+    fpa = math.degrees(math.asin(r @ v / (np.linalg.norm(r) * np.linalg.norm(v))))
+    assert abs(np.linalg.norm(v) - 7879.5) < 2e-3
+    assert abs(fpa + 1.0) < 2e-5
+    assert abs(y[6] - (VEH.mass_kg - res.propellant_kg)) < 1e-6
+    assert abs(coast.t_events[0][0] - res.ei["time_s"]) < 1e-3
+
+
 def test_orderings_against_pure_braking_baseline(set5_c15):
     """Pure horizontal braking meeting only the FPA is a feasible point of the FPA-only problem,
     so the direct FPA-only optimum must not exceed it; adding the speed condition (set5) can
