@@ -48,6 +48,8 @@ def burn_segment(r, v, m, pr, pv, h, engine):
     rz = r[..., None, :] + v[..., None, :] * zz + 0.5 * a0[..., None, :] * zz * zz
     rzn = _norm(rz)
     dg = rz * (w[..., None, None] ** 2 - (rzn ** -3)[..., None])
+    if engine.j2:
+        dg = dg + j2_acceleration(rz, engine.j2)
     fz = acc[..., None] * dirs + dg
     ic = np.sum((wts * cz)[..., None] * fz, axis=-2)
     is_ = np.sum((wts * sz)[..., None] * fz, axis=-2)
@@ -59,6 +61,15 @@ def burn_segment(r, v, m, pr, pv, h, engine):
     pv1 = c3 * pv - s3 * pr / w3
     pr1 = w3 * s3 * pv + c3 * pr
     return r1, v1, m - engine.q * h, pr1, pv1, j
+
+
+def j2_acceleration(r, j2):
+    """J2 acceleration (nondimensional, μ = 1; j2 = J2·(R_eq/R0)²), batched."""
+    rn2 = (r * r).sum(-1)
+    z2 = r[..., 2] ** 2 / rn2
+    k = -1.5 * j2 / (rn2 * rn2 * np.sqrt(rn2))
+    f = np.stack([1 - 5 * z2, 1 - 5 * z2, 3 - 5 * z2], -1)
+    return k[..., None] * f * r
 
 
 def burn_arc(r, v, m, pr, pv, duration, n_seg, engine):

@@ -18,6 +18,8 @@ import numpy as np
 from . import guess as _guess
 from .arcs import burn_segment, segments_for
 from .config import GuidanceConfig
+from .constants import J2, R_EQ_J2_M
+from .perturbed import coast_to_radius_j2
 from .kepler import propagate, time_to_radius
 from .shooting import ShootingProblem, solve as lm_solve, solve
 from .site import crossrange_rad, range_angle_rad, plane_intersections, site_unit_vector
@@ -124,7 +126,8 @@ def check_state(r_m, v_mps, mass_kg, config: GuidanceConfig):
 
 
 def _engine(config, scales):
-    return Engine.from_vehicle(config.vehicle, scales)
+    j2 = J2 * (R_EQ_J2_M / scales.length_m) ** 2 if config.gravity == "j2" else 0.0
+    return Engine.from_vehicle(config.vehicle, scales, j2)
 
 
 class Solver:
@@ -149,6 +152,8 @@ class Solver:
                        mass_kg / sc.mass_kg, _engine(cfg, sc),
                        TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
         start = _translate(warm, t_s, seq) if warm is not None else None
+        if cfg.gravity == "j2" and warm is not None and getattr(warm._inner, "j2_offset", None) is not None:
+            ctx.term.state_offset = warm._inner.j2_offset.copy()
         try:
             with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
                 if quick and start is None:
@@ -160,10 +165,16 @@ class Solver:
                     lead = 0.0
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
+        if z is not None and cfg.gravity == "j2":
+            z, it2 = self._j2_offsets(ctx, seq, z, lead)
+            iters += it2
+            if z is None:
+                reason = "J2 offset iteration did not converge"
         plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
         plan.iterations = iters
         if z is not None:
             self._finish(plan, ctx, z, lead, seq)
+            plan._inner.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
@@ -316,6 +327,48 @@ class Solver:
                 best = (bt, c, res.z)
         return best[1], best[2]
 
+    def _j2_offsets(self, ctx, seq, z, lead, max_iter=12, tol=1e-8):
+        """J2-aware terminal conditions by the Shuttle's offset-target idea: the final coast
+        is flown with J2 from the end of the last burn, its EI state's difference from the
+        Keplerian one (radial/along/normal frame) shifts the terminal conditions, and the
+        plan is re-solved from the warm solution until the offset stops changing. The burns
+        carry J2 in their perturbation term (Engine.j2)."""
+        inner_seq = seq[1:] if (seq[0] == "C" and len(seq) > 1) else seq
+        if inner_seq[-1] != "C":
+            return z, 0
+        sc, term = ctx.sc, ctx.term
+        sub = ctx.coasted(lead)
+        iters = 0
+        prev = None                                     # Anderson(1) acceleration
+        for _ in range(max_iter):
+            prob = sub.problem(inner_seq, z)
+            _, ends, _ = prob.arcs(z)
+            rb, vb = np.real(ends[-2].r), np.real(ends[-2].v)
+            rk, vk = np.real(ends[-1].r), np.real(ends[-1].v)
+            hit = coast_to_radius_j2(rb * sc.length_m, vb * sc.velocity_mps, term.r_ei * sc.length_m,
+                                     sc.mu_m3ps2, float(z[-1]) * sc.time_s)
+            if hit is None:
+                return None, iters
+            _, rj, vj = hit
+            fo = term.offset_between(rk, vk, rj / sc.length_m, vj / sc.velocity_mps)
+            o = np.zeros(6) if term.state_offset is None else term.state_offset
+            g = fo - o
+            if np.max(np.abs(g)) < tol:
+                return z, iters
+            new = fo
+            if prev is not None:
+                dg = g - prev[1]
+                if dg @ dg > 0:
+                    new = fo - (dg @ g) / (dg @ dg) * (fo - prev[2])
+            prev = (o, g, fo)
+            term.state_offset = new
+            res = lm_solve(sub.problem(inner_seq, z), z)
+            iters += res.iterations
+            if not res.converged:
+                return None, iters
+            z = res.z
+        return z, iters
+
     # --- results -------------------------------------------------------------------------
     def _finish(self, plan, ctx, z, lead, seq):
         cfg, sc = self.config, ctx.sc
@@ -359,6 +412,7 @@ class _Inner:
     n_seg: list
     t0_s: float               # absolute time of the inner problem's start
     eng: Engine = None
+    j2_offset: np.ndarray | None = None     # J2-aware guidance: EI state offset (RTN, nondim)
 
     @property
     def eng_q(self):

@@ -69,6 +69,25 @@ def _cross(a, b):
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
+def _rtn(r, v):
+    """Radial, along-track, orbit-normal unit vectors of (r, v) (batched)."""
+    er = r / np.sqrt(_dot(r, r))[..., None]
+    h = _cross(r, v)
+    en = h / np.sqrt(_dot(h, h))[..., None]
+    return er, _cross(en, er), en
+
+
+def _rotate_vec(x, a1, a2, t1, t2):
+    """Rotate x by the rotation vector t1·a1 + t2·a2 (a1 ⊥ a2 unit vectors; Rodrigues)."""
+    w = t1 * a1 + t2 * a2
+    th = math.hypot(t1, t2)
+    if th == 0:
+        return x
+    k = w / th
+    kx = _cross(k, x)
+    return x * math.cos(th) + kx * math.sin(th) + k * _dot(k, x)[..., None] * (1 - math.cos(th))
+
+
 class TerminalConditions:
     """Nondimensional terminal constraints, gradients and transversality for one spec."""
 
@@ -93,6 +112,7 @@ class TerminalConditions:
                      spec.relation_offset_mps / velocity_unit_mps)
         self.idx = None
         self.speed_offset = 0.0      # continuation parameter: EI speed target + offset (nondim)
+        self.state_offset = None     # (6,) RTN offset of the EI state (J2-aware guidance)
 
     # --- targeting functions, batched ---------------------------------------------------
     def _sat(self, th):
@@ -182,8 +202,35 @@ class TerminalConditions:
         gam = math.asin(float(r @ v) / (np.linalg.norm(r) * vn))
         return vn - a * gam - b
 
+    def shifted(self, r, v):
+        """(r, v) moved by state_offset = (δr, ω_N, −ω_T, δv_R, δv_T, δv_N): a radial and
+        local-velocity change, then the rotation ω = ω_N·1_N + ω_T·1_T (along- and
+        cross-track) of the frame of (r, v). See offset_between (its exact inverse)."""
+        if self.state_offset is None:
+            return r, v
+        o = self.state_offset
+        er, et, en = _rtn(r, v)
+        r1 = r + o[0] * er
+        v1 = v + o[3] * er + o[4] * et + o[5] * en
+        return _rotate_vec(r1, en, -et, o[1], o[2]), _rotate_vec(v1, en, -et, o[1], o[2])
+
+    @staticmethod
+    def offset_between(rk, vk, rj, vj):
+        """The state_offset that takes the EI state (rk, vk) to (rj, vj) (real arrays)."""
+        er, et, en = (np.real(x) for x in _rtn(rk, vk))
+        uj = rj / np.linalg.norm(rj)
+        axis = np.cross(er, uj)
+        sn = np.linalg.norm(axis)
+        w = axis / sn * math.atan2(sn, float(er @ uj)) if sn > 0 else np.zeros(3)
+        o1, o2 = float(w @ en), float(-(w @ et))
+        back_r = _rotate_vec(rj, en, -et, -o1, -o2)
+        back_v = _rotate_vec(vj, en, -et, -o1, -o2)
+        dv = back_v - vk
+        return np.array([np.linalg.norm(rj) - np.linalg.norm(rk), o1, o2, dv @ er, dv @ et, dv @ en])
+
     def residual(self, r, v, pr, pv):
-        """ψ (k) followed by the 6-k transversality conditions."""
+        """ψ (k) followed by the 6-k transversality conditions (at the offset state)."""
+        r, v = self.shifted(r, v)
         psi, G = self.psi_grad(r, v)
         lam = np.concatenate([pr, pv], -1)
         GtG = np.swapaxes(G, -1, -2) @ G

@@ -32,11 +32,14 @@ class Scales:
 
 @dataclass(frozen=True)
 class Engine:
-    """Nondimensional engine: thrust acceleration at unit mass and mass flow (m' = -q)."""
+    """Nondimensional engine: thrust acceleration at unit mass and mass flow (m' = -q).
+
+    j2 = J2·(R_eq/R0)² when the guidance models J2 on burns (0: Keplerian)."""
     thrust: float
     q: float
+    j2: float = 0.0
 
     @staticmethod
-    def from_vehicle(vehicle: Vehicle, scales: Scales) -> "Engine":
+    def from_vehicle(vehicle: Vehicle, scales: Scales, j2: float = 0.0) -> "Engine":
         return Engine(vehicle.thrust_n / (scales.mass_kg * scales.accel_mps2),
-                      vehicle.mass_flow_kgps * scales.time_s / scales.mass_kg)
+                      vehicle.mass_flow_kgps * scales.time_s / scales.mass_kg, j2)
