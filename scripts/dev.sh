@@ -19,7 +19,13 @@ fi
 DEORBIT_VENV="$venv" bash "$root/scripts/build_msgs.sh"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$root/.ros_log}"
 case "${1:-test}" in
-  run)  shift; exec "$venv/bin/deorbit" solve --case circular-15 --targets set3 --sequence CBC "$@" ;;
+  run)  shift
+        out="$root/out/circular-15"
+        rm -rf "$out/bag"; mkdir -p "$out"
+        "$venv/bin/deorbit" sim --case circular-15 --targets set3 --sequence CBC --bag "$out/bag" "$@"
+        if "$venv/bin/deorbit" report --help >/dev/null 2>&1; then
+          exec "$venv/bin/deorbit" report "$out/bag" --out "$out/report"
+        fi ;;
   test) shift; exec "$venv/bin/python" -m pytest -q "$@" ;;
   *) echo "usage: scripts/dev.sh run|test [args]" >&2; exit 2 ;;
 esac
