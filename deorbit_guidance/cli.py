@@ -14,6 +14,9 @@ _COMMAND_MODULES = [
     "deorbit_guidance.solve_cli",
     "deorbit_guidance.launcher",
     "deorbit_guidance.recording.cli",
+    "deorbit_guidance.recording.replay",
+    "deorbit_guidance.recording.report",
+    "deorbit_guidance.recording.golden",
     "deorbit_guidance.baselines.cli",
 ]
 

@@ -1,0 +1,219 @@
+"""Golden bags: named `deorbit sim` runs over DDS, recorded into bags/ for replay tests.
+
+    deorbit bags list                          the named runs and their exact commands
+    deorbit bags regenerate [--only NAME ...]  re-record them (real DDS runs), check each EI
+                                               report, replay each new bag, then replace
+                                               bags/NAME
+
+Each run is `deorbit sim <args> --bag DIR --json --quiet` in a domain of its own (ROS_DOMAIN_ID
+from --domain-id, discovery on localhost, ROS logs in a temporary run directory). A new bag
+replaces the old one only if the run reached EI with no command timeouts, the EI report is
+sensible (`check_report`) and `deorbit replay` of the new bag passes; otherwise the old bag
+stays and the command exits 1.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import List, Optional
+
+SHORT_COAST_SITE = "28.615,-120"
+
+
+@dataclass(frozen=True)
+class GoldenRun:
+    name: str
+    args: tuple
+    description: str
+
+    def command(self, bag="bags/" + "{name}") -> List[str]:
+        return ["deorbit", "sim", *self.args, "--bag", bag.format(name=self.name)]
+
+
+GOLDEN_RUNS = (
+    GoldenRun("circular-1-cbc",
+              ("--case", "circular-1", "--sequence", "CBC", "--targets", "set3",
+               "--site", SHORT_COAST_SITE),
+              "low circular orbit (200 km), coast-burn-coast, shuttle targeting functions"),
+    GoldenRun("circular-15-cbc",
+              ("--case", "circular-15", "--sequence", "CBC", "--targets", "set3",
+               "--site", SHORT_COAST_SITE),
+              "the 340 km circular case, coast-burn-coast"),
+    GoldenRun("circular-22-bcb",
+              ("--case", "circular-22", "--sequence", "BCB", "--targets", "set3",
+               "--site", "28.615,23"),
+              "high circular orbit (410 km), two burns (burn-coast-burn)"),
+    GoldenRun("circular-15-cbc-j2",
+              ("--case", "circular-15", "--sequence", "CBC", "--targets", "set3",
+               "--site", SHORT_COAST_SITE, "--plant-gravity", "j2"),
+              "circular-15 with a J2 plant (guidance keeps its Kepler model)"),
+)
+ELLIPTIC_CANDIDATES = ()   # see bags/README.md: no elliptic case gave a converged plan in time
+
+
+def runs_by_name():
+    return {r.name: r for r in GOLDEN_RUNS}
+
+
+def default_bags_dir() -> Path:
+    """bags/ of this source tree (the package lives in <repo>/deorbit_guidance/recording)."""
+    repo = Path(__file__).resolve().parents[2]
+    if (repo / "bags").is_dir() or (repo / "deorbit_guidance").is_dir():
+        return repo / "bags"
+    return Path.cwd() / "bags"
+
+
+def check_report(rep: dict) -> List[str]:
+    """Reasons why an EI report is not fit to be golden (empty list: sensible)."""
+    bad = []
+    if not rep.get("reached"):
+        bad.append("EI not reached")
+    if int(rep.get("command_timeouts", 0)) != 0:
+        bad.append(f"{rep.get('command_timeouts')} command timeouts")
+    alt = float(rep.get("altitude_m", float("nan")))
+    if not abs(alt - 120e3) < 1.0:
+        bad.append(f"EI altitude {alt:.1f} m is not 120 km")
+    fpa = float(rep.get("fpa_deg", float("nan")))
+    if not -3.0 < fpa < 0.0:
+        bad.append(f"EI flight-path angle {fpa:.4f} deg outside (-3, 0)")
+    spd = float(rep.get("speed_mps", float("nan")))
+    if not 7000.0 < spd < 8500.0:
+        bad.append(f"EI speed {spd:.2f} m/s outside (7000, 8500)")
+    bt = float(rep.get("burn_time_s", 0.0))
+    if not 1.0 < bt < 3000.0:
+        bad.append(f"burn time {bt:.1f} s outside (1, 3000)")
+    for k in ("range_angle_rad", "crossrange_km"):
+        if not math.isfinite(float(rep.get(k, float("nan")))):
+            bad.append(f"{k} is not finite")
+    return bad
+
+
+def _domain(base: int, i: int) -> int:
+    return 1 + (base + 7 * i) % 100
+
+
+def _record(run: GoldenRun, dom: int, timeout_s: float, log):
+    """One DDS run into a temporary bag. Returns (bag, report, work dir, problem, retryable)."""
+    from .replay import ReplayError, format_table, load_recording, replay
+    work = Path(tempfile.mkdtemp(prefix=f"deorbit-golden-{run.name}-"))
+    bag = work / run.name
+    cmd = [sys.executable, "-m", "deorbit_guidance.cli", "sim", *run.args, "--bag", str(bag),
+           "--json", "--quiet", "--domain-id", str(dom), "--run-dir", str(work / "run"),
+           "--timeout-s", str(timeout_s)]
+    env = dict(os.environ)
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.update(ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(work / "ros_log"))
+    log(f"[bags] {run.name}: {' '.join(run.command())} (domain {dom})")
+    try:
+        res = subprocess.run(cmd, env=env, capture_output=True, text=True,
+                             timeout=timeout_s + 120)
+    except subprocess.TimeoutExpired:
+        return None, None, work, "deorbit sim did not finish", True
+    if res.returncode != 0:
+        return None, None, work, f"deorbit sim failed (rc {res.returncode}):\n" \
+            f"{res.stderr[-2000:]}", True
+    rep = json.loads(res.stdout)
+    problems = check_report(rep)
+    if problems:
+        return None, rep, work, f"EI report not sensible ({'; '.join(problems)})", False
+    try:
+        recd = load_recording(bag)
+    except ReplayError as exc:
+        return None, rep, work, f"new bag unreadable ({exc})", True
+    gaps, unanswered = recd.missing_states(), recd.unanswered_states()
+    if gaps or unanswered:
+        return None, rep, work, (f"incomplete recording ({gaps} states missing, {unanswered} "
+                                 f"without a command: the recorder lagged)"), True
+    try:
+        rr = replay(bag)
+    except ReplayError as exc:
+        return None, rep, work, f"new bag does not replay ({exc})", False
+    if not rr.ok:
+        return None, rep, work, f"new bag does not replay cleanly:\n{format_table(rr)}", False
+    return bag, rep, work, "", False
+
+
+def regenerate(bags_dir: Path, only: Optional[List[str]] = None, domain_base: Optional[int] = None,
+               timeout_s: float = 900.0, retries: int = 2, log=print) -> int:
+    """Re-records the named runs into bags_dir; returns the number of runs that failed."""
+    from .replay import ReplayError
+    runs = runs_by_name()
+    names = list(only) if only else list(runs)
+    unknown = [n for n in names if n not in runs]
+    if unknown:
+        raise ReplayError(f"unknown golden run(s) {', '.join(unknown)}; known: "
+                          f"{', '.join(runs)}")
+    bags_dir = Path(bags_dir)
+    bags_dir.mkdir(parents=True, exist_ok=True)
+    base = os.getpid() if domain_base is None else domain_base
+    failures = 0
+    k = 0
+    for name in names:
+        run = runs[name]
+        for attempt in range(1 + max(0, retries)):
+            bag, rep, work, problem, retryable = _record(run, _domain(base, k), timeout_s, log)
+            k += 1
+            if bag is not None or not retryable:
+                break
+            log(f"[bags] {name}: {problem}; retrying")
+            shutil.rmtree(work, ignore_errors=True)
+        if bag is None:
+            failures += 1
+            log(f"[bags] {name}: {problem}; kept the old bag")
+            shutil.rmtree(work, ignore_errors=True)
+            continue
+        dest = bags_dir / name
+        if dest.exists():
+            shutil.rmtree(dest)
+        # rosbag2 names the file after the directory: the same name, so a plain move works
+        shutil.move(str(bag), str(dest))
+        size = sum(p.stat().st_size for p in dest.iterdir())
+        log(f"[bags] {name}: EI t={rep['time_s']:.3f} s h={rep['altitude_m']:.3f} m "
+            f"V={rep['speed_mps']:.4f} m/s fpa={rep['fpa_deg']:.5f} deg "
+            f"range={rep['range_angle_rad']:.5f} rad CR={rep['crossrange_km']:.3f} km "
+            f"burn={rep['burn_time_s']:.3f} s prop={rep['propellant_kg']:.3f} kg; "
+            f"wall {rep['wall_time_s']:.1f} s; bag {size} bytes -> {dest}")
+        shutil.rmtree(work, ignore_errors=True)
+    return failures
+
+
+def _cmd_list(args):
+    for r in GOLDEN_RUNS:
+        print(f"{r.name:<22} {r.description}")
+        print(f"{'':<22} {' '.join(r.command())}")
+    return 0
+
+
+def _cmd_regenerate(args):
+    from deorbit_guidance.cli import UsageError
+    from .replay import ReplayError
+    try:
+        failed = regenerate(Path(args.dir) if args.dir else default_bags_dir(), args.only,
+                            args.domain_id, args.timeout_s, args.retries)
+    except ReplayError as exc:
+        raise UsageError(str(exc)) from None
+    return 1 if failed else 0
+
+
+def register(subparsers):
+    p = subparsers.add_parser("bags", help="golden bags: list or regenerate (real DDS runs)")
+    sub = p.add_subparsers(dest="bags_command", required=True, parser_class=type(p))
+    ls = sub.add_parser("list", help="the named golden runs and their commands")
+    ls.set_defaults(func=_cmd_list)
+    rg = sub.add_parser("regenerate", help="re-record golden bags with deorbit sim over DDS")
+    rg.add_argument("--only", nargs="+", metavar="NAME",
+                    help=f"only these runs ({', '.join(runs_by_name())})")
+    rg.add_argument("--dir", help="bags directory (default: bags/ of this source tree)")
+    rg.add_argument("--domain-id", type=int, help="base ROS_DOMAIN_ID (default: from the pid)")
+    rg.add_argument("--timeout-s", type=float, default=900.0, help="wall limit of each run")
+    rg.add_argument("--retries", type=int, default=2,
+                    help="re-record a run whose recording was incomplete (default 2)")
+    rg.set_defaults(func=_cmd_regenerate)

@@ -1,0 +1,194 @@
+"""Replayed regression tests of EI conditions: every golden bag in bags/ (recorded from
+`deorbit sim` over DDS) is replayed without DDS against the current guidance code.
+
+- each bag: open-loop commands (recorded states -> fresh Guidance) and closed-loop EI
+  (re-flown in-process from the first recorded state) within the default tolerances. With both
+  asked for, the open loop is evaluated in the closed-loop pass when the re-flown states equal
+  the recorded ones bit for bit (see replay.py); one bag is also replayed with --separate, a
+  true independent open-loop pass.
+- a patched configuration (--set) must fail with a diff that names the quantities;
+- missing, truncated, garbage, wrong-type and config-less bags exit 2.
+
+When the guidance is changed on purpose, re-record with `deorbit bags regenerate` (bags/README.md).
+"""
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from deorbit_guidance.cli import main
+from deorbit_guidance.recording import bagfile
+from deorbit_guidance.recording.golden import GOLDEN_RUNS
+from deorbit_guidance.recording.replay import DEFAULT_TOLERANCES, load_tolerances, ReplayError
+
+BAGS = Path(__file__).resolve().parents[1] / "bags"
+GOLDEN = sorted(p for p in BAGS.iterdir() if (p / "metadata.yaml").is_file()) \
+    if BAGS.is_dir() else []
+REF = BAGS / "circular-15-cbc"
+
+
+def _run(argv, capsys):
+    rc = main(argv)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_golden_bags_present_and_listed():
+    names = {p.name for p in GOLDEN}
+    assert {r.name for r in GOLDEN_RUNS} <= names, f"missing golden bags: {names}"
+    total = sum(f.stat().st_size for f in BAGS.rglob("*") if f.is_file())
+    assert total < 25 * 1024 * 1024
+
+
+# Two-burn re-solves cost ~20 ms per 1-s guidance cycle (the full BCB replay takes ~65 s on
+# one core, the CBC ones 3-7 s): by default the two-burn bag is replayed open loop over a
+# prefix (manual coast, first burn and the start of the coast between the burns);
+# DEORBIT_FULL_REPLAY=1 replays it in full, open and closed loop.
+FULL = os.environ.get("DEORBIT_FULL_REPLAY", "") not in ("", "0")
+PREFIX_ONLY = {"circular-22-bcb": 500.0}
+
+
+@pytest.mark.parametrize("bag", GOLDEN, ids=[p.name for p in GOLDEN])
+def test_golden_bag_replays(bag, capsys):
+    if bag.name in PREFIX_ONLY and not FULL:
+        rc, out, err = _run(["replay", str(bag), "--json", "--mode", "open", "--until-s",
+                             str(PREFIX_ONLY[bag.name])], capsys)
+        res = json.loads(out)
+        assert rc == 0 and res["ok"], f"{bag.name}: regression {out}\n{err}"
+        count = next(c for c in res["open_loop"] if c["quantity"] == "command.count")
+        assert count["compared"] == int(PREFIX_ONLY[bag.name]) + 1
+        on = next(c for c in res["open_loop"] if c["quantity"] == "command.engine_on")
+        assert on["mismatches"] == 0
+        return
+    rc, out, err = _run(["replay", str(bag), "--json"], capsys)
+    res = json.loads(out)
+    bad = [c for c in res["open_loop"] + res["closed_loop"] if not c["ok"]]
+    assert rc == 0 and res["ok"], f"{bag.name}: regression {json.dumps(bad, indent=1)}\n{err}"
+    names = {c["quantity"] for c in res["open_loop"] + res["closed_loop"]}
+    assert {"command.engine_on", "command.direction_deg", "command.switch_after_s",
+            "command.valid", "ei.time_s", "ei.altitude_m", "ei.speed_mps", "ei.fpa_deg",
+            "ei.range_angle_rad", "ei.crossrange_km", "ei.burn_time_s",
+            "ei.propellant_kg"} <= names
+    count = next(c for c in res["open_loop"] if c["quantity"] == "command.count")
+    assert count["compared"] > 1000 and count["mismatches"] == 0
+
+
+def test_separate_open_loop_pass(capsys):
+    rc, out, _ = _run(["replay", str(REF), "--mode", "open", "--separate"], capsys)
+    assert rc == 0, out
+    assert "separate pass" in out and "RESULT: ok" in out
+
+
+def test_patched_gamma_offset_is_a_regression(capsys):
+    rc, out, _ = _run(["replay", str(REF), "--mode", "closed",
+                       "--set", "targets.gamma_offset_deg=-4.50"], capsys)
+    assert rc == 1, out
+    assert "RESULT: REGRESSION" in out
+    line = next(l for l in out.splitlines() if l.strip().startswith("ei.fpa_deg"))
+    assert "REGRESSION" in line
+    assert "targets.gamma_offset_deg=-4.5" in out
+
+
+def test_patched_speed_offset_open_loop_json(capsys):
+    # the recorded burn is at t = 2024..2169 s
+    rc, out, _ = _run(["replay", str(REF), "--mode", "open", "--json", "--until-s", "2200",
+                       "--set", "targets.speed_offset_ftps=25561"], capsys)
+    assert rc == 1
+    res = json.loads(out)
+    assert not res["ok"]
+    d = next(c for c in res["open_loop"] if c["quantity"] == "command.direction_deg")
+    assert d["verdict"] == "REGRESSION" and d["error"] > DEFAULT_TOLERANCES[
+        "command.direction_deg"] and d["mismatches"] > 0
+
+
+def test_loose_tolerances_accept_a_small_patch(tmp_path, capsys):
+    """A tiny speed-offset patch fails at the default tolerances and passes loose ones."""
+    patch = ["--set", "targets.speed_offset_ftps=25551.01", "--mode", "closed"]
+    rc, out, _ = _run(["replay", str(REF), *patch], capsys)
+    assert rc == 1 and "ei.speed_mps" in out
+    tol = tmp_path / "tol.yaml"
+    tol.write_text("ei.speed_mps: 1.0\nei.time_s: 10.0\nei.fpa_deg: 0.01\n"
+                   "ei.range_angle_rad: 0.01\nei.crossrange_km: 10\nei.burn_time_s: 1\n"
+                   "ei.propellant_kg: 20\nei.mass_kg: 20\nei.altitude_m: 1\n")
+    rc, out, _ = _run(["replay", str(REF), *patch, "--tolerances", str(tol)], capsys)
+    assert rc == 0, out
+
+
+def test_tolerance_input_errors(tmp_path, capsys):
+    bad = tmp_path / "tol.yaml"
+    bad.write_text("ei.nonsense: 1\n")
+    with pytest.raises(ReplayError, match="unknown tolerance"):
+        load_tolerances(bad)
+    assert load_tolerances(None, ["ei.fpa_deg=0.5"])["ei.fpa_deg"] == 0.5
+    rc, _, err = _run(["replay", str(REF), "--tol", "ei.fpa_deg=-1"], capsys)
+    assert rc == 2 and ">= 0" in err
+    rc, _, err = _run(["replay", str(REF), "--set", "targets.nope=1"], capsys)
+    assert rc == 2 and "unknown guidance parameter" in err
+    rc, _, err = _run(["replay", str(REF), "--set", "targets.gamma_offset_deg=abc"], capsys)
+    assert rc == 2 and "not a number" in err
+
+
+# --- bad bags -------------------------------------------------------------------------------
+
+def _copy_ref(tmp_path):
+    dst = tmp_path / REF.name
+    shutil.copytree(REF, dst)
+    return dst
+
+
+def test_missing_bag_exits_2(tmp_path, capsys):
+    rc, _, err = _run(["replay", str(tmp_path / "nope")], capsys)
+    assert rc == 2 and "no such bag" in err
+
+
+def test_truncated_bag_exits_2_and_points_to_repair(tmp_path, capsys):
+    bag = _copy_ref(tmp_path)
+    f = bag / f"{REF.name}_0.mcap"
+    data = f.read_bytes()
+    f.write_bytes(data[: len(data) // 2])
+    rc, _, err = _run(["replay", str(bag)], capsys)
+    assert rc == 2, err
+    assert "deorbit bag repair" in err
+    # as a killed recorder leaves it: no metadata.yaml either
+    (bag / "metadata.yaml").unlink()
+    rc, _, err = _run(["replay", str(bag)], capsys)
+    assert rc == 2 and "deorbit bag repair" in err, err
+
+
+def test_garbage_bag_exits_2(tmp_path, capsys):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag_0.mcap").write_bytes(b"this is not an MCAP file at all" * 10)
+    rc, _, err = _run(["replay", str(bag)], capsys)
+    assert rc == 2 and err.startswith("deorbit: error:")
+    # MCAP magic followed by garbage
+    (bag / "bag_0.mcap").write_bytes(bagfile.MCAP_MAGIC + bytes(range(256)) * 8)
+    rc, _, err = _run(["replay", str(bag)], capsys)
+    assert rc == 2 and err.startswith("deorbit: error:")
+
+
+def test_wrong_types_exit_2(tmp_path, capsys):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    bag = tmp_path / "wrong"
+    w = bagfile.BagWriter(bag, run_config=bagfile.run_config(
+        {"case": "x", "guidance_params": {}, "plant_gravity": "kepler"}))
+    w.add_topic("/deorbit/vehicle_state", "std_msgs/msg/String")
+    w.write("/deorbit/vehicle_state", serialize_message(String(data="hi")), 1)
+    w.close()
+    rc, _, err = _run(["replay", str(bag)], capsys)
+    assert rc == 2 and "expected deorbit_msgs/msg/VehicleState" in err
+
+
+def test_bag_without_run_config_exits_2(tmp_path, capsys):
+    from rclpy.serialization import serialize_message
+    from deorbit_msgs.msg import VehicleState
+    bag = tmp_path / "noconf"
+    w = bagfile.BagWriter(bag)
+    w.add_topic("/deorbit/vehicle_state", "deorbit_msgs/msg/VehicleState")
+    w.write("/deorbit/vehicle_state", serialize_message(VehicleState()), 1)
+    w.close()
+    rc, _, err = _run(["replay", str(bag)], capsys)
+    assert rc == 2 and ("deorbit_run_config" in err or "guidance_params" in err)
