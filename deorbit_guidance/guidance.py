@@ -109,7 +109,11 @@ class Guidance:
         on, switch, direction = False, -1.0, None
         if arcs:
             kind, start, dur = arcs[0]
-            if kind == "burn":
+            if start > 1e-9:                        # before the plan's first arc (manual coast)
+                if kind == "burn" and start < HOLD_S:
+                    switch = start                  # ignition within this interval
+                    direction = plan.direction_at(dt + start + 1e-9)
+            elif kind == "burn":
                 on = True
                 direction = plan.direction_at(dt + min(0.5 * HOLD_S, 0.5 * (start + dur)))
                 if start + dur < HOLD_S:

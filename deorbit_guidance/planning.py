@@ -9,7 +9,7 @@ redundant (docs/shooting.md), which a simultaneous Newton cannot handle well.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import time
 
@@ -165,8 +165,10 @@ class Solver:
                     lead = 0.0
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
-        if z is not None and cfg.gravity == "j2":
-            z, it2 = self._j2_offsets(ctx, seq, z, lead)
+        if z is not None and cfg.gravity == "j2" and (start is None or seq[0] == "B"):
+            # (during a leading coast the offset of the last plan is held; it is updated
+            # from the first burn on, when the final coast it describes is near)
+            z, it2 = self._j2_offsets(ctx, seq, z, lead, max_iter=12 if start is None else 3)
             iters += it2
             if z is None:
                 reason = "J2 offset iteration did not converge"
@@ -275,7 +277,8 @@ class Solver:
             return z, "", iters, c          # unchanged solution of an optimal coast: still optimal
         g, dz = grad(c, z)
         self._last_g = g
-        for _ in range(15):
+        # warm (1 Hz): one Newton step on the coast per cycle, the optimisation is amortised
+        for _ in range(15 if start is None else 1):
             if _DEBUG_CONT:
                 print("coast", c * sc.time_s, g)
             if abs(g) < G_TOL:
@@ -662,6 +665,17 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     r, v = check_state(r_m, v_mps, mass_kg, config)
     t_start = time.perf_counter()
     seq = sequence or config.sequence
+    if config.gravity == "j2":
+        # search with the Keplerian model, then make the chosen plan J2-aware
+        kep = plan_deorbit(t_s, r, v, mass_kg, replace(config, gravity="kepler"), seq)
+        if not kep.converged:
+            return kep
+        rc, vc = _coast_si(r, v, kep.manual_coast_s, config.profile.mu_m3ps2)
+        plan = Solver(config, seq, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
+        plan.manual_coast_s = kep.manual_coast_s
+        plan.iterations += kep.iterations
+        plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        return plan
     mu = config.profile.mu_m3ps2
     lim = config.limits
     P = orbital_period_s(r, v, mu)

@@ -48,3 +48,26 @@ def test_bad_state_gives_fault_and_guidance_keeps_working():
     assert out.phase == Phase.FAULT and "not finite" in out.reason and not out.valid
     out = g.update(0.0, r, v, cfg.vehicle.mass_kg)
     assert out.valid and out.converged
+
+
+def test_engine_stays_off_during_the_manual_coast_of_a_burn_first_plan():
+    """BC/BCB/BCBC plans begin with a burn after the manual coast: no thrust before it."""
+    cfg = GuidanceConfig(targets=TargetSpec("set5"), sequence="BC")
+    r, v = CASES["circular-5"].state(cfg.profile.mu_m3ps2)
+    g = Guidance(cfg)
+    plant = Plant(r, v, mass_kg=cfg.vehicle.mass_kg, mu_m3ps2=cfg.profile.mu_m3ps2)
+    out = g.update(0.0, r, v, cfg.vehicle.mass_kg)
+    start = g.manual_end_s
+    assert start > 2.0 and out.phase == Phase.MANUAL_COAST and not out.engine_on
+    ignition = None
+    while ignition is None:
+        st = plant.state
+        out = g.update(st.t_s, st.r_m, st.v_mps, st.mass_kg)
+        if out.engine_on:
+            ignition = st.t_s                                       # burn starts at the cycle
+        elif out.switch_after_s >= 0:
+            ignition = st.t_s + out.switch_after_s                  # ...or inside it
+        else:
+            assert out.phase == Phase.MANUAL_COAST and st.t_s < start
+        plant.advance(1.0, out.engine_on, out.direction_eci, out.switch_after_s)
+    assert abs(ignition - start) < 1e-6
