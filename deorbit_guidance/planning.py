@@ -687,11 +687,15 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
             t_k = pt.site_time_s - t_s
             c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
             solver = Solver(config, seq, pt.unit)
-            rc, vc = _coast_si(r, v, c0, mu)
-            first = solver.solve(t_s + c0, rc, vc, mass_kg)
-            total_iters += first.iterations
-            first.manual_coast_s = c0
-            last = first
+            for k in range(8):              # a first plan (some burn starts do not converge cold)
+                c1 = c0 + k * P / 8
+                rc, vc = _coast_si(r, v, c1, mu)
+                first = solver.solve(t_s + c1, rc, vc, mass_kg)
+                total_iters += first.iterations
+                first.manual_coast_s = c1
+                last = first
+                if first.converged:
+                    break
             if not first.converged:
                 continue
             grid = _window_grid(first, c0, t_s, config, pt.unit, P)
