@@ -176,6 +176,7 @@ def main(argv=None):
     ap.add_argument("--json", default=str(ROOT / "docs" / "validation.json"))
     ap.add_argument("--no-direct", action="store_true", help="skip the direct-method column")
     ap.add_argument("--cases", help="comma list limiting the circular cases (e.g. 1,15,22)")
+    ap.add_argument("--merge", help="earlier --json results: keep the runs not recomputed now")
     a = ap.parse_args(argv)
     sel = None if not a.cases else {int(x) for x in a.cases.split(",")}
     keep = lambda n: sel is None or n in sel
@@ -203,6 +204,12 @@ def main(argv=None):
                   f"{'ok' if o['plan']['converged'] else 'FAIL'} BT {o['plan']['burn_time_s']:.1f} s "
                   f"({o['wall_s']:.1f} s)", file=sys.stderr, flush=True)
     wall = time.perf_counter() - t0
+    if a.merge and Path(a.merge).exists():
+        key = lambda o: (o["case"], o["targets"], o["sequence"])
+        new = {key(o): o for o in results}
+        old = json.loads(Path(a.merge).read_text())
+        results = [new.pop(key(o), o) for o in old] + list(new.values())
+        results.sort(key=lambda o: (o["targets"] != "set5", o["sequence"] != "CBC", int(o["case"].split("-")[1])))
     Path(a.json).write_text(json.dumps(results, indent=1, default=float))
     s5 = [o for o in results if o["targets"] == "set5"]
     s3 = [o for o in results if o["targets"] == "set3" and o["sequence"] == "CBC"]
