@@ -66,9 +66,11 @@ def run_case(job):
         from validation.direct_method import solve_direct
         dseq = sequence[1:] if sequence == "CBC" else sequence
         t = time.perf_counter()
+        burns = [x.duration_s for x in plan.arcs if x.kind == "burn"]
         with contextlib.redirect_stdout(io.StringIO()):
             d = solve_direct(rb, vb, m, cfg.vehicle, cfg.profile.mu_m3ps2, dseq, targets,
-                             u_hac=plan.target_unit if targets != "set5" else None)
+                             u_hac=plan.target_unit if targets != "set5" else None,
+                             guess={"burn_times_s": burns, "coast_times_s": []}, starts=2)
         out["direct"] = {"success": d.success, "total_burn_s": d.total_burn_s, "ei": d.ei,
                          "violation": d.constraint_violation, "wall_s": time.perf_counter() - t}
     th_fpa = opts.get("thesis_fpa")
@@ -177,6 +179,8 @@ def main(argv=None):
     ap.add_argument("--no-direct", action="store_true", help="skip the direct-method column")
     ap.add_argument("--cases", help="comma list limiting the circular cases (e.g. 1,15,22)")
     ap.add_argument("--merge", help="earlier --json results: keep the runs not recomputed now")
+    ap.add_argument("--only", choices=["set5", "set3", "high"], help="run one table's cases")
+    ap.add_argument("--render", action="store_true", help="no runs: render --json (with --merge) only")
     a = ap.parse_args(argv)
     sel = None if not a.cases else {int(x) for x in a.cases.split(",")}
     keep = lambda n: sel is None or n in sel
@@ -184,22 +188,25 @@ def main(argv=None):
     t48, t49, t410 = (thesis_table(f"baldwin_table_4_{k}.csv") for k in (8, 9, 10))
     jobs = []
     for n in range(1, 21):
-        if keep(n):
+        if keep(n) and a.only in (None, "set5"):
             jobs.append((f"circular-{n}", "set5", "CBC", {"direct": not a.no_direct}))
     for n in range(1, 21):
-        if keep(n):
+        if keep(n) and a.only in (None, "set3"):
             th = float(t44[n]["FPA at EI (deg)"]) if n in t44 else None
             jobs.append((f"circular-{n}", "set3", "CBC", {"thesis_fpa": th}))
     for n in range(21, 29):
-        if keep(n):
+        if keep(n) and a.only in (None, "high"):
             for seq, tab in (("BC", t48), ("BCB", t410), ("BCBC", t49)):
                 th = float(tab[n]["FPA at EI (deg)"]) if n in tab else None
                 jobs.append((f"circular-{n}", "set3", seq, {"thesis_fpa": th}))
     t0 = time.perf_counter()
     results = []
+    partial = Path(a.json + ".partial.jsonl")
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        for k, o in enumerate(ex.map(run_case, jobs), 1):
+        for k, o in enumerate(ex.map(run_case, [] if a.render else jobs), 1):
             results.append(o)
+            with partial.open("a") as fh:
+                fh.write(json.dumps(o, default=float) + "\n")
             print(f"[{k}/{len(jobs)}] {o['case']} {o['targets']} {o['sequence']}: "
                   f"{'ok' if o['plan']['converged'] else 'FAIL'} BT {o['plan']['burn_time_s']:.1f} s "
                   f"({o['wall_s']:.1f} s)", file=sys.stderr, flush=True)
@@ -219,7 +226,9 @@ def main(argv=None):
     with contextlib.redirect_stdout(buf):
         bench(["--case", "circular-15", "--targets", "set3", "--repeat", "20"])
         bench(["--case", "circular-15", "--targets", "set5", "--repeat", "20"])
-    text = TEMPLATE.format(set5=table_set5(s5, t45), set3=table_set3(s3, t44), high=table_high(hi, t48, t49, t410),
+    tp = ROOT / "docs" / "closed_loop_throughput.txt"
+    throughput = tp.read_text().rstrip() if tp.exists() else "(not measured)"
+    text = TEMPLATE.format(throughput=throughput, set5=table_set5(s5, t45), set3=table_set3(s3, t44), high=table_high(hi, t48, t49, t410),
                            bench=buf.getvalue().rstrip(), wall=wall, jobs=a.jobs,
                            date=time.strftime("%Y-%m-%d"), n=len(results))
     Path(a.out).write_text(text)
@@ -265,6 +274,17 @@ targeting line), to separate "different EI conditions" from "a better or worse o
 "cold solve" is one solve of the sequence from the state at the end of the manual coast, with no warm start;
 "outer loop" is `deorbit solve` from the catalogue state (target choice, manual coast, least-burn search over
 the crossrange window); "warm re-solve" is every 1 Hz re-solve of a closed-loop run from the previous plan.
+
+## Closed-loop throughput (`benchmarks/bench_closed_loop.py`)
+
+```
+{throughput}
+```
+
+Measured with `.venv/bin/python benchmarks/bench_closed_loop.py --case circular-15 --targets set3 --sequence CBC
+--site 28.615,-120 > docs/closed_loop_throughput.txt` (a site with a short manual coast, so the whole case is
+~4,000 s of simulated time). "DDS" is `deorbit sim` with the sim and guidance nodes as separate processes in
+lockstep; "whole run" includes process start-up and discovery, "loop alone" is from peer matching to EI.
 """
 
 if __name__ == "__main__":
