@@ -7,7 +7,7 @@ the `thesis` profile can reproduce Baldwin (2010) and the default stays standard
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 import math
 
 # --- Earth -----------------------------------------------------------------------------

@@ -26,9 +26,7 @@ from .site import crossrange_rad, range_angle_rad, plane_intersections, site_uni
 from .targets import TerminalConditions
 from .units import Scales, Engine
 
-_DEBUG_CONT = False
 G_TOL = 1e-7              # |dBT/dc| below which the leading coast is optimal
-S_TOL = 1e-8              # |S(τ1)|/q below which the initial coast is taken as optimal
 
 
 @dataclass
@@ -279,8 +277,6 @@ class Solver:
         self._last_g = g
         # warm (1 Hz): one Newton step on the coast per cycle, the optimisation is amortised
         for _ in range(15 if start is None else 1):
-            if _DEBUG_CONT:
-                print("coast", c * sc.time_s, g)
             if abs(g) < G_TOL:
                 break
             zh = resolve(c + hc, z + hc * dz)
@@ -568,8 +564,6 @@ def _continue(make_problem, set_param, z, p0, p1, max_steps=150):
         else:
             return None
         znew, pnew = X[:-1], X[-1] / W
-        if _DEBUG_CONT:
-            print("arc", p, pnew, ds, znew[-prob.N:] * 806.8)
         if (pnew - p1) * direction >= 0:
             w = (p1 - p) / (pnew - p)
             zz = z + w * (znew - z)

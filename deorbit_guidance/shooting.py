@@ -19,7 +19,6 @@ from .arcs import burn_arc, coast_arc
 
 SEQUENCES = ("BC", "CBC", "BCB", "BCBC")
 _CSTEP = 1e-30
-_DEBUG = False
 
 
 def _norm(a):
@@ -228,7 +227,6 @@ def levenberg_marquardt(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, du
         ft2 = float(Ft @ Ft) if np.all(np.isfinite(Ft)) else np.inf
         pred = f2 - float(np.sum((F + J @ s) ** 2))
         rho = (f2 - ft2) / pred if pred > 0 else -1.0
-        if _DEBUG: print(it, f2, ft2, rho, mu)
         if rho > 1e-4:
             z, F = zt, Ft
             F, J = problem.jacobian(z)
