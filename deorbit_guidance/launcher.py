@@ -34,6 +34,7 @@ from .cli import UsageError
 from .closed_loop import DEFAULT_MAX_TIME_S, EI_KEYS, achieved_ei, fly, guidance_step, roundtrip_s
 from .config import GRAVITY_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
 from .constants import PROFILES, SITES, VEHICLES
+from .solve_cli import parse_floats
 from .targets import SET_NAMES
 
 PLANT_GRAVITIES = ("kepler", "j2", "j2j3j4")
@@ -97,13 +98,7 @@ class Setup:
 
 
 def _floats(text, n, what):
-    try:
-        vals = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise UsageError(f"{what} must be {n} comma-separated numbers, got {text!r}") from None
-    if len(vals) != n or not all(math.isfinite(x) for x in vals):
-        raise UsageError(f"{what} must be {n} finite comma-separated numbers, got {text!r}")
-    return vals
+    return parse_floats(text, n, what, UsageError)
 
 
 def build_setup(args) -> Setup:

@@ -42,7 +42,7 @@ def config_from_args(args, usage_error) -> GuidanceConfig:
             raise usage_error(f"unknown profile {args.profile!r}; known: {', '.join(PROFILES)}")
         site = SITES["ksc"]
         if args.site:
-            lat, lon = _floats(args.site, 2, "--site", usage_error)
+            lat, lon = parse_floats(args.site, 2, "--site", usage_error)
             site = Site("custom", lat, lon)
         kw = {}
         if args.ei_speed is not None:
@@ -72,7 +72,7 @@ def state_from_args(args, config, usage_error):
             raise usage_error(str(exc)) from None
         name = args.case
     elif args.state:
-        vals = _floats(args.state, 6, "--state", usage_error)
+        vals = parse_floats(args.state, 6, "--state", usage_error)
         r, v = np.array(vals[:3]), np.array(vals[3:])
         name = "state"
     else:
@@ -83,7 +83,8 @@ def state_from_args(args, config, usage_error):
     return r, v, mass, name
 
 
-def _floats(text, n, opt, usage_error):
+def parse_floats(text, n, opt, usage_error):
+    """n finite comma-separated numbers from an option value, or usage_error(msg)."""
     try:
         vals = [float(x) for x in text.split(",")]
     except ValueError:
