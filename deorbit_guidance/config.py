@@ -14,6 +14,7 @@ from .targets import TargetSpec, SET_NAMES
 
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
 GRAVITY_CHOICES = ("kepler", "j2")
+MODE_CHOICES = ("optimal", "shuttle")     # optimal guidance | Shuttle-style targeting (Tempelman 1973)
 
 
 class ConfigError(ValueError):
@@ -29,8 +30,11 @@ class GuidanceConfig:
     sequence: str = "CBC"
     limits: GuidanceLimits = field(default_factory=GuidanceLimits)
     gravity: str = "kepler"
+    mode: str = "optimal"
 
     def __post_init__(self):
+        if self.mode not in MODE_CHOICES:
+            raise ConfigError(f"guidance mode must be one of {', '.join(MODE_CHOICES)}, got {self.mode!r}")
         if self.sequence not in SEQUENCE_CHOICES:
             raise ConfigError(f"sequence must be one of {', '.join(SEQUENCE_CHOICES)}, got {self.sequence!r}")
         if self.gravity not in GRAVITY_CHOICES:
@@ -71,7 +75,9 @@ class GuidanceConfig:
             "targets.smooth_rad": tf.smooth_rad,
             "targets.relation_slope_mps_per_deg": t.relation_slope_mps_per_deg,
             "targets.relation_offset_mps": t.relation_offset_mps,
+            "targets.line_c1_mps": t.line_c1_mps, "targets.line_c2": t.line_c2,
             "guidance.sequence": self.sequence, "guidance.gravity": self.gravity,
+            "guidance.mode": self.mode,
             "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
             "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
         }
@@ -113,10 +119,12 @@ class GuidanceConfig:
                                     float(p["targets.smooth_rad"]))
             targets = TargetSpec(str(p["targets.set"]), float(p["targets.ei_altitude_m"]), float(p["targets.speed_mps"]),
                                  float(p["targets.fpa_deg"]), float(p["targets.range_angle_rad"]), tf,
-                                 float(p["targets.relation_slope_mps_per_deg"]), float(p["targets.relation_offset_mps"]))
+                                 float(p["targets.relation_slope_mps_per_deg"]), float(p["targets.relation_offset_mps"]),
+                                 float(p["targets.line_c1_mps"]), float(p["targets.line_c2"]))
             limits = GuidanceLimits(float(p["limits.crossrange_tol_m"]), float(p["limits.burn_time_min_s"]),
                                     float(p["limits.burn_time_max_s"]), float(p["limits.search_step_s"]))
-            return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]))
+            return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]),
+                       str(p["guidance.mode"]))
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:

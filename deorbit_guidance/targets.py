@@ -1,6 +1,8 @@
-"""EI target sets 1-5 (thesis Sec. 3.3) and their multiplier-free transversality conditions.
+"""EI target sets 1-5 (thesis Sec. 3.3), the Shuttle target line, and their multiplier-free
+transversality conditions.
 
-Each set is k terminal constraints ψ(r_f, V_f) = 0 (k = 4 for Sets 1-2, 3 for Sets 3-5).
+Each set is k terminal constraints ψ(r_f, V_f) = 0 (k = 4 for Sets 1-2, 3 for Sets 3-5, 2 for
+`line`: EI radius and v_r = c1 + c2·v_h, Tempelman 1973 Sec. 1, with Θ and crossrange free).
 Transversality λ_f = G ν (G = ∇ψ, 6×k) is imposed without multipliers as (P λ_f)_idx = 0,
 P = I - G (GᵀG)⁻¹ Gᵀ the projector onto range(G)⊥ and idx 6-k well-conditioned rows
 chosen once per solve. This is one derivation for every set (docs/targets.md), has no
@@ -16,7 +18,11 @@ import numpy as np
 
 from .constants import EI_ALTITUDE_M, SHUTTLE_TARGETING, FT_M, TargetingFunctions, R_REF_M
 
-SET_NAMES = ("set1", "set2", "set3", "set4", "set5")
+SET_NAMES = ("set1", "set2", "set3", "set4", "set5", "line")
+# Shuttle-like deorbit target line (DMP local fit at V_EI = 25,700 ft/s; shuttle-targeting-
+# baseline.md Sec. 3): v_r = c1 + c2·v_h with c1 = 14,896 ft/s, c2 = -0.6001.
+LINE_C1_MPS = 14896.0 * FT_M
+LINE_C2 = -0.6001
 
 
 @dataclass(frozen=True)
@@ -27,6 +33,9 @@ class TargetSpec:
     set3: V*(Θ), γ*(Θ); set4: Θ = Θ*, f(V, γ) = 0; set5: fixed speed and γ.
     f(V, γ) = V - relation_slope_mps_per_deg·γ_deg - relation_offset_mps (thesis 3.104 with
     the corrected constant 25937.43 ft/s).
+    line: the Shuttle target line v_r = line_c1_mps + line_c2·v_h at the EI radius (radial and
+    horizontal inertial velocity, Tempelman 1973 Sec. 1); Θ and crossrange free (as set 3,
+    crossrange is met by the timing), i.e. f(V, γ) = V sin γ - c1 - c2 V cos γ = 0.
     """
     name: str = "set3"
     ei_altitude_m: float = EI_ALTITUDE_M
@@ -36,6 +45,8 @@ class TargetSpec:
     functions: TargetingFunctions = field(default_factory=lambda: SHUTTLE_TARGETING)
     relation_slope_mps_per_deg: float = 85.5849 * FT_M
     relation_offset_mps: float = 25937.43 * FT_M
+    line_c1_mps: float = LINE_C1_MPS
+    line_c2: float = LINE_C2
 
     def __post_init__(self):
         if self.name not in SET_NAMES:
@@ -44,10 +55,33 @@ class TargetSpec:
             raise ValueError("ei_altitude_m must be in (0, 1000 km)")
         if self.name == "set5" and not (1000.0 < self.speed_mps < 12000.0 and -30.0 < self.fpa_deg < 0.0):
             raise ValueError("set5 needs 1000 < speed_mps < 12000 and -30 < fpa_deg < 0")
+        if not (math.isfinite(self.line_c1_mps) and math.isfinite(self.line_c2)
+                and abs(self.line_c1_mps) < 1.0e5 and abs(self.line_c2) < 100.0):
+            raise ValueError(f"target line needs finite |line_c1_mps| < 1e5 and |line_c2| < 100, got "
+                             f"{self.line_c1_mps!r}, {self.line_c2!r}")
+        if self.name == "line":
+            g = self.line_fpa_deg(7800.0)
+            if not (-30.0 < g < 0.0):
+                raise ValueError(f"target line v_r = {self.line_c1_mps:g} m/s + {self.line_c2:g}·v_h gives "
+                                 f"no descending EI flight-path angle in (-30, 0) deg at 7,800 m/s "
+                                 f"(got {g:.3f} deg)")
 
     @property
     def uses_site(self) -> bool:
-        return self.name != "set5"
+        return self.name not in ("set5", "line")
+
+    def line_residual_mps(self, v_r_mps: float, v_h_mps: float) -> float:
+        """v_r - c1 - c2·v_h (m/s): zero on the target line."""
+        return v_r_mps - self.line_c1_mps - self.line_c2 * v_h_mps
+
+    def line_fpa_deg(self, speed_mps: float) -> float:
+        """Flight-path angle (deg) on the target line at inertial speed V: the root of
+        V sin γ = c1 + c2 V cos γ with |γ| < 90 deg, γ = atan c2 + asin(c1 / (V √(1 + c2²)));
+        NaN when the line does not reach that speed."""
+        x = self.line_c1_mps / (speed_mps * math.sqrt(1.0 + self.line_c2 ** 2))
+        if abs(x) > 1.0:
+            return float("nan")
+        return math.degrees(math.atan(self.line_c2) + math.asin(x))
 
     def ideal(self, theta_rad: float):
         """(γ deg, V m/s) the set asks for at range angle Θ (for reports)."""
@@ -93,7 +127,7 @@ class TerminalConditions:
 
     def __init__(self, spec: TargetSpec, velocity_unit_mps: float, u_hac=None, length_unit_m=R_REF_M):
         self.spec = spec
-        self.k = 4 if spec.name in ("set1", "set2") else 3
+        self.k = {"set1": 4, "set2": 4, "line": 2}.get(spec.name, 3)
         self.r_ei = (length_unit_m + spec.ei_altitude_m) / length_unit_m
         self.vu = velocity_unit_mps
         if spec.uses_site:
@@ -110,6 +144,7 @@ class TerminalConditions:
         self._lo, self._hi, self._w = tf.theta_lo_rad, tf.theta_hi_rad, tf.smooth_rad
         self._rel = (spec.relation_slope_mps_per_deg * 180.0 / math.pi / velocity_unit_mps,
                      spec.relation_offset_mps / velocity_unit_mps)
+        self._line = (spec.line_c1_mps / velocity_unit_mps, spec.line_c2)
         self.idx = None
         self.speed_offset = 0.0      # continuation parameter: EI speed target + offset (nondim)
         self.state_offset = None     # (6,) RTN offset of the EI state (J2-aware guidance)
@@ -178,6 +213,17 @@ class TerminalConditions:
             dg_dv = (r / e(rn) - e(sg) * v / e(vn)) / e(vn * cg)
             psis.append(vn - a * gam - b - self.speed_offset)
             grads.append(np.concatenate([-a * dg_dr, v / e(vn) - a * dg_dv], -1))
+        elif name == "line":
+            # v_r - c1 - c2 v_h with v_r = r·V/|r|, v_h = sqrt(V·V - v_r²) (docs/targets.md)
+            c1, c2 = self._line
+            vr = _dot(r, v) / rn
+            vh = np.sqrt(_dot(v, v) - vr * vr)
+            dvr_dr = (v - e(vr) * r / e(rn)) / e(rn)
+            dvr_dv = r / e(rn)
+            dvh_dr = -e(vr / vh) * dvr_dr
+            dvh_dv = (v - e(vr) * dvr_dv) / e(vh)
+            psis.append(vr - c1 - c2 * vh - self.speed_offset)
+            grads.append(np.concatenate([dvr_dr - c2 * dvh_dr, dvr_dv - c2 * dvh_dv], -1))
         elif name == "set5":
             V = self.spec.speed_mps / self.vu
             psis.append(_dot(r, v) - V * self.r_ei * math.sin(math.radians(self.spec.fpa_deg)))
@@ -198,6 +244,10 @@ class TerminalConditions:
         if name in ("set1", "set3"):
             _, _, vs, _ = self.functions(np.array(float(self.theta(r[None])[0])))
             return vn - float(vs)
+        if name == "line":
+            c1, c2 = self._line
+            vr = float(r @ v) / float(np.linalg.norm(r))
+            return vr - c1 - c2 * math.sqrt(max(vn * vn - vr * vr, 0.0))
         a, b = self._rel
         gam = math.asin(float(r @ v) / (np.linalg.norm(r) * vn))
         return vn - a * gam - b
