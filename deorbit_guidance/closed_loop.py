@@ -191,11 +191,11 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     """Fly the closed loop in-process until EI (or max_time_s); returns the run report.
 
     progress(t_s, out) is called after each guidance update (out None on a failed update).
-    `guidance` may be given (an object with update()/target_point); default Guidance(config).
+    `guidance` may be given (an object with update()/target_point); default make_guidance(config).
     """
     if guidance is None:
-        from .guidance import Guidance
-        guidance = Guidance(config)
+        from .shuttle import make_guidance          # Guidance, or ShuttleGuidance for mode 'shuttle'
+        guidance = make_guidance(config)
     plant = make_plant(config, r_m, v_mps, mass_kg, plant_gravity)
     holder = CommandHolder()
     wall0 = time.perf_counter()

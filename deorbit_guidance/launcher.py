@@ -32,7 +32,7 @@ from pathlib import Path
 
 from .cli import UsageError
 from .closed_loop import DEFAULT_MAX_TIME_S, EI_KEYS, achieved_ei, fly, guidance_step, roundtrip_s
-from .config import GRAVITY_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
+from .config import GRAVITY_CHOICES, MODE_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
 from .constants import PROFILES, SITES, VEHICLES
 from .solve_cli import parse_floats
 from .targets import SET_NAMES
@@ -63,6 +63,8 @@ def register(subparsers):
     p.add_argument("--sequence", default="CBC", choices=SEQUENCE_CHOICES)
     p.add_argument("--plant-gravity", default="kepler", choices=PLANT_GRAVITIES)
     p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES)
+    p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
+                   help="guidance: optimal (default) or shuttle (Tempelman 1973 targeting, target line)")
     p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
     p.add_argument("--bag", metavar="DIR", help="record the run (recorder node) into DIR")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -104,7 +106,7 @@ def _floats(text, n, what):
 def build_setup(args) -> Setup:
     params = {"targets.set": args.targets, "guidance.sequence": args.sequence,
               "guidance.gravity": args.guidance_gravity, "profile.name": args.profile,
-              "vehicle.name": args.vehicle}
+              "vehicle.name": args.vehicle, "guidance.mode": args.mode}
     if args.site:
         if args.site in SITES:
             s = SITES[args.site]
@@ -194,8 +196,8 @@ def run_metadata(setup: Setup, args, domain_id) -> dict:
 
 def target_point_of(setup: Setup):
     """The target point the guidance picks at its first update (deterministic replay)."""
-    from .guidance import Guidance
-    g = Guidance(setup.config)
+    from .shuttle import make_guidance
+    g = make_guidance(setup.config)
     guidance_step(g, roundtrip_s(0.0), setup.r0, setup.v0, setup.mass_kg)
     return getattr(g, "target_point", None)
 

@@ -68,6 +68,7 @@ _RANGES = {
 _CHOICES = {
     "guidance.sequence": SEQUENCE_CHOICES,
     "guidance.gravity": GRAVITY_CHOICES,
+    "guidance.mode": ("optimal", "shuttle"),
     "targets.set": SET_NAMES,
     "profile.crossrange": ("plane", "target"),
 }
@@ -98,8 +99,8 @@ class GuidanceNode(Node):
             self.declare_parameter(name, value, descriptor(name, value))
         self.config = GuidanceConfig.from_params(self._overrides(self._current()))
         if guidance_factory is None:
-            from deorbit_guidance.guidance import Guidance
-            guidance_factory = Guidance
+            from deorbit_guidance.shuttle import make_guidance   # by guidance.mode
+            guidance_factory = make_guidance
         self._factory = guidance_factory
         self.guidance = self._factory(self.config)
         self._pending_config = None
