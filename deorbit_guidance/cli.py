@@ -18,6 +18,7 @@ _COMMAND_MODULES = [
     "deorbit_guidance.recording.report",
     "deorbit_guidance.recording.golden",
     "deorbit_guidance.baselines.cli",
+    "deorbit_guidance.validate_cli",
 ]
 
 
