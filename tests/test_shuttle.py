@@ -193,6 +193,15 @@ def test_closed_loop_shuttle_mode_reaches_ei_on_the_target_line(case):
     assert 2 in phases and 3 in phases and phases[-1] == 4          # COAST, BURN, FINAL_COAST
 
 
+def test_closed_loop_shuttle_mode_with_j2_offset_targeting():
+    """J2 plant: guidance gravity 'j2' flies the burnout -> EI coast with J2 (offset targeting)."""
+    cfg = GuidanceConfig(mode="shuttle", gravity="j2")
+    r, v = CASES["circular-12"].state(cfg.profile.mu_m3ps2)
+    rep = fly(cfg, r, v, plant_gravity="j2")
+    assert rep["reached"]
+    assert abs(rep["fpa_deg"] - cfg.targets.line_fpa_deg(rep["speed_mps"])) < 0.005
+
+
 def test_mode_and_line_configuration():
     assert isinstance(make_guidance(GuidanceConfig()), Guidance)
     with pytest.raises(ConfigError, match="mode"):

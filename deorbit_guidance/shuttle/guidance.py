@@ -26,7 +26,7 @@ from ..config import GuidanceConfig
 from ..guidance import HOLD_S, GuidanceOutput, Phase
 from ..planning import Arc, Plan, PlanError, check_state, ei_conditions
 from .conic import coast
-from .predictor import BurnPrediction, predict_burn
+from .predictor import BurnPrediction, predict_burn, predict_burn_j2
 from .targeting import (Opportunity, ShuttleSettings, ShuttleTarget, TargetingError, shuttle_target,
                         target_burn)
 
@@ -51,6 +51,7 @@ class ShuttleGuidance:
         self._burn_over = False
         self._last_dir = np.array([1.0, 0.0, 0.0])
         self._ei_abs = None                          # predicted EI report, absolute time
+        self._offset = (0.0, 0.0)                    # J2 offset targeting (guidance gravity 'j2')
 
     # --- public ---------------------------------------------------------------------------
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
@@ -89,6 +90,7 @@ class ShuttleGuidance:
 
     def _adopt(self, tgt: ShuttleTarget, t_s):
         self.target = tgt
+        self._offset = tgt.offset
         self.plan_id += 1
         self._set_ei(tgt.prediction, tgt.t_ig_s)
         self._last_dir = tgt.prediction.direction(0.0)
@@ -136,9 +138,13 @@ class ShuttleGuidance:
                 _, vc = coast(rp, vp, t_s - tp, cfg.profile.mu_m3ps2)
                 warm = self._pred.vgo_mps - (v - vc)          # v_go minus the sensed Δv
             try:
-                pred = predict_burn(r, v, m, veh.thrust_n, veh.mass_flow_kgps, cfg.profile.mu_m3ps2,
-                                    tgt.r_ei_target_m, cfg.targets.line_c1_mps, cfg.targets.line_c2,
-                                    tgt.omega_f, vgo0=warm, i_h=tgt.prediction.i_h)
+                args = (r, v, m, veh.thrust_n, veh.mass_flow_kgps, cfg.profile.mu_m3ps2, tgt.r_ei_target_m,
+                        cfg.targets.line_c1_mps, cfg.targets.line_c2, tgt.omega_f)
+                if cfg.gravity == "j2":
+                    pred, self._offset = predict_burn_j2(*args, vgo0=warm, i_h=tgt.prediction.i_h,
+                                                         offset=self._offset, iters=2)
+                else:
+                    pred = predict_burn(*args, vgo0=warm, i_h=tgt.prediction.i_h)
                 ok, reason = pred.converged, ("" if pred.converged else
                                               f"predictor not converged (miss {pred.miss_mps:.2e} m/s)")
             except ValueError as exc:

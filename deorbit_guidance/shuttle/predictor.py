@@ -175,3 +175,41 @@ def thrust_displacement(t_s, mass_kg, thrust_n, mdot_kgps, pred: BurnPrediction)
     dv = (w * a) @ u
     dr = (w * (t_s - s) * a) @ u
     return dr, dv
+
+
+def _rotate_in_plane(x, i_h, angle):
+    return math.cos(angle) * x + math.sin(angle) * np.cross(i_h, x)
+
+
+def predict_burn_j2(r_m, v_mps, mass_kg, thrust_n, mdot_kgps, mu, r_target_m, c1_mps, c2, omega_f,
+                    vgo0=None, i_h=None, offset=(0.0, 0.0), iters=4, tol_rad=1e-8, tol_mps=1e-4):
+    """Offset targeting for a J2 coast from burnout to EI (baseline Sec. 5.5; Tempelman Sec. 2
+    phase 2, "a precision update of the trajectory from the end of the burn to the EI point").
+
+    The conic predictor aims at r_OF (r_target rotated by δθ about i_h) on the line shifted by
+    δc1; the burnout state is coasted to the EI radius with J2 (perturbed.coast_to_radius_j2)
+    and δθ, δc1 are corrected by the misses until that coast ends at r_target on the true line.
+    Returns (prediction with the J2 EI state, updated offset (δθ, δc1))."""
+    from ..perturbed import coast_to_radius_j2
+    r = np.asarray(r_m, float)
+    rt = np.asarray(r_target_m, float)
+    i_h = unit(np.cross(r, v_mps)) if i_h is None else unit(i_h)
+    d_th, d_c1 = offset
+    r_ei = float(np.linalg.norm(rt))
+    pred = None
+    for _ in range(iters):
+        pred = predict_burn(r, v_mps, mass_kg, thrust_n, mdot_kgps, mu, _rotate_in_plane(rt, i_h, d_th),
+                            c1_mps + d_c1, c2, omega_f, vgo0=vgo0, i_h=i_h)
+        hit = coast_to_radius_j2(pred.r_bo_m, pred.v_bo_mps, r_ei, mu, max(pred.coast_s, 60.0))
+        if hit is None:
+            raise ValueError("the J2 coast from the predicted burnout does not reach EI")
+        t_c, re, ve = hit
+        pred.r_ei_m, pred.v_ei_mps, pred.coast_s = re, ve, t_c
+        vr = float(re @ ve) / float(np.linalg.norm(re))
+        e_f = vr - c1_mps - c2 * math.sqrt(max(float(ve @ ve) - vr * vr, 0.0))
+        e_th = angle_about(rt, re, i_h)
+        if abs(e_th) < tol_rad and abs(e_f) < tol_mps:
+            break
+        d_th, d_c1 = d_th - e_th, d_c1 - e_f
+        vgo0 = pred.vgo_mps
+    return pred, (d_th, d_c1)

@@ -18,7 +18,10 @@ from the predicted EI time (t_land = t_EI + t_entry) on every cycle (Sec. 2).
 
 Sign of Δt_E (Tempelman's text evaluates the site at t_PLS - Δt_E; baseline erratum 2): here
 t_PLS is when the *orbit* passes over the site projection and the landing is Δt_E later.
-The guidance gravity model is two-body ('kepler'): the precise updates are conic as well.
+Guidance gravity 'kepler': every update is conic. 'j2': in phase 2 (and in flight) the coast from
+burnout to EI is flown with J2 and the conic aim point and line are offset (predict_burn_j2); the
+coasts to the ignition point stay conic (the re-targeting from the actual state before ignition
+and the closed-loop burn absorb their error).
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ import numpy as np
 from ..config import ConfigError, GuidanceConfig
 from ..site import site_unit_vector
 from .conic import angle_about, coast, in_plane, line_velocity, period_s, time_through_angle, unit
-from .predictor import BurnPrediction, predict_burn, thrust_displacement
+from .predictor import BurnPrediction, predict_burn, predict_burn_j2, thrust_displacement
 from .steering import TURNING_CHOICES, thrust_angle, turning_rate
 
 NMI_M = 1852.0
@@ -114,6 +117,7 @@ class ShuttleTarget:
     iterations: int
     history: list = field(default_factory=list)      # (t_D, α_MID deg, phase)
     opportunity: Opportunity | None = None
+    offset: tuple = (0.0, 0.0)                        # J2 offset targeting (δθ rad, δc1 m/s)
 
     @property
     def burn_time_s(self) -> float:
@@ -278,6 +282,7 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
         t_b = None
     phase, hist, prev = 1, [], None
     pred, vgo_warm, t_ei_pred = None, None, None
+    offset, j2 = (0.0, 0.0), config.gravity == "j2"
     eps1, eps2 = math.radians(settings.eps_fine_deg), math.radians(settings.eps_rough_deg)
     converged, reason = False, "α_MID iteration did not converge"
     for it in range(1, settings.max_iter + 1):
@@ -296,13 +301,17 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
             t_b = mass_kg / veh.mass_flow_kgps * (1.0 - math.exp(-dv * veh.mass_flow_kgps / veh.thrust_n))
         om_f = turning_rate(c2, theta_t - 0.5 * w * t_b, t_b, w, settings.turning)
         try:
-            pred = predict_burn(r_d, v_d, mass_kg, veh.thrust_n, veh.mass_flow_kgps, mu, r_ei, c1, c2, om_f,
-                                vgo0=vgo_warm, i_h=ih_d)
+            if j2 and phase == 2:
+                pred, offset = predict_burn_j2(r_d, v_d, mass_kg, veh.thrust_n, veh.mass_flow_kgps, mu, r_ei,
+                                               c1, c2, om_f, vgo0=vgo_warm, i_h=ih_d, offset=offset)
+            else:
+                pred = predict_burn(r_d, v_d, mass_kg, veh.thrust_n, veh.mass_flow_kgps, mu, r_ei, c1, c2, om_f,
+                                    vgo0=vgo_warm, i_h=ih_d)
         except ValueError as exc:
             reason = f"powered-flight predictor failed: {exc}"
             pred = None
             break
-        if not pred.converged:
+        if not pred.converged and not (j2 and phase == 2):
             pred = predict_burn(r_d, v_d, mass_kg, veh.thrust_n, veh.mass_flow_kgps, mu, r_ei, c1, c2, om_f,
                                 i_h=ih_d, max_iter=200)
         t_b = pred.t_go_s
@@ -332,7 +341,7 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
     res = ShuttleTarget(converged, reason, t_d, t_ei_pred, t_land, r_ei, site, pred.omega_f,
                         math.degrees(alpha_mid(pred, *coast(r0_m, v0_mps, t_d - t0_s, mu), mass_kg, config)),
                         angle_about(coast(r0_m, v0_mps, t_d - t0_s, mu)[0], r_ei, pred.i_h) % (2 * math.pi),
-                        pred, mass_kg, len(hist), hist, opp)
+                        pred, mass_kg, len(hist), hist, opp, offset)
     if converged:
         res.reason = validity(res, t0_s, config, settings)
         res.converged = res.reason == ""
