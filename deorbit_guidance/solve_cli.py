@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -97,6 +98,8 @@ def parse_floats(text, n, opt, usage_error):
 def register(sub):
     p = sub.add_parser("solve", help="plan the optimal deorbit burn(s) from a state")
     add_common_options(p)
+    p.add_argument("--mode", default="optimal", choices=("optimal", "shuttle"),
+                   help="optimal guidance (default) or the Shuttle-style targeting (Tempelman 1973)")
     p.set_defaults(func=run)
 
 
@@ -106,6 +109,8 @@ def run(args):
 
     config = config_from_args(args, UsageError)
     r, v, mass, name = state_from_args(args, config, UsageError)
+    if getattr(args, "mode", "optimal") == "shuttle":
+        return _run_shuttle(args, replace(config, mode="shuttle"), r, v, mass, name)
     try:
         plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
     except PlanError as exc:
@@ -117,6 +122,25 @@ def run(args):
         a["start_s"] += plan.manual_coast_s
     if out["ei"]:
         out["ei"]["time_s"] += plan.manual_coast_s
+    if args.json:
+        print(json.dumps(_clean(out)))
+    else:
+        _print_summary(out)
+    return 0
+
+
+def _run_shuttle(args, config, r, v, mass, name):
+    """`deorbit solve --mode shuttle`: the Shuttle-style targeting from the state (coast, burn, coast)."""
+    from .shuttle import ShuttleGuidance
+    g = ShuttleGuidance(config)
+    first = g.update(0.0, r, v, mass)
+    if g.first_plan is None:
+        out = {"converged": False, "reason": first.reason, "case": name}
+        print(json.dumps(_clean(out)) if args.json else f"{name}: shuttle targeting failed: {first.reason}")
+        return 1
+    out = g.first_plan.as_dict()
+    out["case"] = name
+    out["shuttle"] = g.first_plan.shuttle
     if args.json:
         print(json.dumps(_clean(out)))
     else:

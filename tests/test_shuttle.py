@@ -218,3 +218,13 @@ def test_mode_and_line_configuration():
         GuidanceConfig.from_params({"targets.line_c2": float("nan")})
     with pytest.raises(ConfigError, match="turning"):
         ShuttleSettings(turning="spin")
+
+
+def test_solve_cli_shuttle_mode_json(capsys):
+    from deorbit_guidance.cli import main
+    assert main(["solve", "--case", "circular-15", "--mode", "shuttle", "--json"]) == 0
+    import json
+    out = json.loads(capsys.readouterr().out)
+    assert out["converged"] and out["targets"] == "line" and [a["kind"] for a in out["arcs"]] == ["coast", "burn", "coast"]
+    assert abs(out["shuttle"]["alpha_mid_deg"]) < 0.005
+    assert abs(out["ei"]["fpa_deg"] - GuidanceConfig().targets.line_fpa_deg(out["ei"]["speed_mps"])) < 1e-6
