@@ -15,6 +15,8 @@ point: Δγ = γ_EI − γ*(Θ_EI), ΔV = V_EI − V*(Θ_EI). A row passes when 
 `--sequence auto`, "auto least" says whether the chosen plan's propellant is within 0.1 % of
 the least of the valid (converged) candidates.
 
+`--render` writes the tables from the recorded rows without running anything.
+
 Exit 0: every row reached EI and every J2-guidance row passes; 1: otherwise (the tables
 say which); 2: bad input; 130: interrupted (rerun with --resume).
 """
@@ -86,6 +88,9 @@ def register(subparsers):
                    help="reuse the rows recorded in OUT_JSON.partial.jsonl (same settings)")
     p.add_argument("--retry-failed", action="store_true",
                    help="with --resume: run again the recorded rows that did not reach EI")
+    p.add_argument("--render", action="store_true",
+                   help="run nothing: write OUT_MD/OUT_JSON from the recorded rows (like --resume; "
+                        "rows not recorded yet are left out and the tables say so)")
     p.add_argument("--json", action="store_true", help="also print the result JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=run)
@@ -181,6 +186,8 @@ def check_args(args):
             raise UsageError(f"{name} must be a finite number > 0, got {val}")
     if args.retry_failed and not args.resume:
         raise UsageError("--retry-failed needs --resume")
+    if args.render and args.retry_failed:
+        raise UsageError("--render runs nothing; drop --retry-failed")
     settings = settings_of(args)
     for g in gravities:                      # the same checks as `deorbit sim` (site, ...)
         job_setup(cases[0], g, settings)
@@ -568,7 +575,10 @@ def render_md(result) -> str:
          f"{AUTO_TOL * 100:g} % of the least valid candidate (✗ = candidate invalid). Burn time and "
          f"propellant are as flown (plant); candidate propellant is as planned.", ""]
     if not result["complete"]:
-        L += [f"**Incomplete: {len(rows)} of {result['jobs_total']} jobs recorded.**", ""]
+        have = {job_key(r["case"], r["guidance_gravity"]) for r in rows}
+        missing = [f"{c} {g}" for c in result["cases"] for g in gravities if job_key(c, g) not in have]
+        L += [f"**Incomplete: {len(rows)} of {result['jobs_total']} jobs recorded** (not yet run: "
+              f"{', '.join(missing)}).", ""]
     L += ["## Summary", "",
           f"| guidance gravity | rows | reached | pass | \\|Δγ\\| ≤ {FPA_TOL_DEG}° | \\|ΔV\\| ≤ "
           f"{SPEED_TOL_MPS:g} m/s | crossrange ok | max \\|Δγ\\| ° | max \\|ΔV\\| m/s "
@@ -681,7 +691,7 @@ def run(args):
     partial.parent.mkdir(parents=True, exist_ok=True)
     command = command_line(args, cases, gravities)
     done = {}
-    if args.resume:
+    if args.resume or args.render:
         recorded = read_partial(partial, settings, log)
         keys = {job_key(c, g) for c in cases for g in gravities}
         done = {k: r for k, r in recorded.items() if k in keys
@@ -690,7 +700,7 @@ def run(args):
         prev = partial.with_name(partial.name.replace(".partial.jsonl", ".prev.partial.jsonl"))
         os.replace(partial, prev)
         log(f"deorbit validate: earlier partial results moved to {prev} (use --resume to reuse them)")
-    jobs = [(c, g) for c in cases for g in gravities if job_key(c, g) not in done]
+    jobs = [] if args.render else [(c, g) for c in cases for g in gravities if job_key(c, g) not in done]
     n_workers = max(1, min(args.jobs or os.cpu_count() or 1, len(jobs) or 1))
     if not args.quiet:
         log(f"deorbit validate: {len(cases)} case(s) x {len(gravities)} guidance gravity: "
@@ -719,6 +729,6 @@ def run(args):
                 f"{_f(m['max_abs_fpa_err_deg'], '.4f')} deg, max |ΔV| {_f(m['max_abs_speed_err_mps'], '.2f')} m/s")
         log(f"deorbit validate: wrote {args.out_md} and {args.out_json}")
     rows = result["rows"]
-    ok = all(r["reached"] for r in rows) and all(r["passed"] for r in rows
+    ok = result["complete"] and all(r["reached"] for r in rows) and all(r["passed"] for r in rows
                                                   if r["guidance_gravity"] == "j2")
     return 0 if ok else 1

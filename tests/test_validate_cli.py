@@ -167,6 +167,16 @@ def test_real_sweep_and_resume(tmp_path):
     assert {r["guidance_gravity"]: r["wall_time_s"] for r in res2["rows"]}["kepler"] == 12345.0
     assert "12345.0" in md.read_text()
 
+    # --render: nothing runs; a case not recorded yet is reported missing, exit 1
+    proc = subprocess.run(argv[:5] + ["circular-1..2"] + argv[6:] + ["--render"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert "0 to run" in proc.stderr
+    res3 = json.loads(js.read_text())
+    assert not res3["complete"] and res3["jobs_total"] == 4 and len(res3["rows"]) == 2
+    assert "Incomplete: 2 of 4 jobs recorded" in md.read_text()
+    assert "circular-2 kepler, circular-2 j2" in md.read_text()
+
 
 def test_timeout_is_a_row(tmp_path):
     md, js = tmp_path / "v.md", tmp_path / "v.json"
