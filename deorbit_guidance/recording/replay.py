@@ -443,8 +443,8 @@ def _compare_commands(rec: Recording, produced, tol) -> List[Check]:
 def replay_open_loop(rec: Recording, config, tol) -> List[Check]:
     """Feeds the recorded states to a fresh Guidance(config), compares the commands."""
     from deorbit_guidance.closed_loop import check_state, command_from_output, guidance_step
-    from deorbit_guidance.guidance import Guidance
-    g = Guidance(config)
+    from deorbit_guidance.shuttle import make_guidance
+    g = make_guidance(config)
     produced = []
     for st in rec.states:
         reason = check_state(st.frame_id, st.r, st.v, st.mass_kg)
@@ -471,8 +471,8 @@ def _shared_commands(rec: Recording, tap: _Tap):
 
 def _target_point(config, st: State):
     from deorbit_guidance.closed_loop import guidance_step
-    from deorbit_guidance.guidance import Guidance
-    g = Guidance(config)
+    from deorbit_guidance.shuttle import make_guidance
+    g = make_guidance(config)
     guidance_step(g, st.t_s, st.r, st.v, st.mass_kg)
     tp = getattr(g, "target_point", None)
     return None if tp is None else np.array(tp, dtype=float)
@@ -560,7 +560,7 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
     until_s: open loop only, compare the commands for the states with t <= until_s (a prefix
     of the run: the guidance is stateful, so the replay always starts at the first state)."""
     from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, fly
-    from deorbit_guidance.guidance import Guidance
+    from deorbit_guidance.shuttle import make_guidance
     if mode not in MODES:
         raise ReplayError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     tol = dict(DEFAULT_TOLERANCES)
@@ -594,7 +594,7 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
         recd_t = float(rec.ei.time_s)
         max_t = (recd_t + max(600.0, 0.25 * recd_t)) if math.isfinite(recd_t) and recd_t > 0 \
             else DEFAULT_MAX_TIME_S
-        tap = _Tap(Guidance(config))
+        tap = _Tap(make_guidance(config))
         w0 = time.perf_counter()
         new = fly(config, list(first.r), list(first.v), first.mass_kg, rec.plant_gravity,
                   max_time_s=max_t, case_name=rec.case, guidance=tap)
