@@ -19,6 +19,7 @@ _COMMAND_MODULES = [
     "deorbit_guidance.recording.golden",
     "deorbit_guidance.baselines.cli",
     "deorbit_guidance.validate_cli",
+    "deorbit_guidance.compare_cli",
 ]
 
 
