@@ -20,8 +20,11 @@ Per case, all from the catalogue state at t = 0 (open loop, the `deorbit solve` 
   crossrange at EI (site at the EI time vs the orbit plane, <= 1000 km);
 * same opportunity: the optimal guidance solved from the Shuttle plan's opportunity:
   CBC from the state `SAME_OPP_MARGIN_S` before the Shuttle ignition (the leading coast
-  optimised locally, Solver.solve) and BC from the state at the Shuttle ignition itself
-  (same ignition time and state, optimal steering and burn length).
+  optimised locally, Solver.solve: the same burn-start neighbourhood), BC from the state at
+  the Shuttle ignition itself (same ignition time and state, optimal steering and burn
+  length), and CBC from half an orbit before the Shuttle ignition (same revolution: the
+  leading coast may reach the cheapest burn point of that revolution; the crossrange then
+  differs from the Shuttle plan's and is reported, not enforced).
 
 Runs one worker process per case (--jobs at a time), each killed after --case-timeout-s
 (what it had finished is kept), writes one JSON line per case to <out-json>.partial.jsonl as
@@ -55,7 +58,7 @@ SAME_OPP_MARGIN_S = 600.0
 # optimal - shuttle propellant above this counts as "the optimal used more" (solver tolerance:
 # the shooting residuals give burn times to ~1e-6 s, i.e. ~2e-5 kg; this is 0.6 ms of burn)
 TIE_TOL_KG = 0.01
-ROW_VERSION = 1
+ROW_VERSION = 2
 
 
 # --- case lists -----------------------------------------------------------------------------
@@ -199,7 +202,10 @@ def _same_opportunity(r, v, m, config, tgt):
     from .planning import Solver, _coast_si, _shifted
     mu = config.profile.mu_m3ps2
     out, cbc_plan = {}, None
-    for key, seq, t_from in (("cbc", "CBC", max(tgt.t_ig_s - SAME_OPP_MARGIN_S, 0.0)), ("bc", "BC", tgt.t_ig_s)):
+    from .planning import orbital_period_s
+    half = 0.5 * orbital_period_s(r, v, mu)
+    for key, seq, t_from in (("cbc", "CBC", max(tgt.t_ig_s - SAME_OPP_MARGIN_S, 0.0)), ("bc", "BC", tgt.t_ig_s),
+                             ("rev", "CBC", max(tgt.t_ig_s - half, 0.0))):
         t = time.perf_counter()
         rc, vc = _coast_si(r, v, t_from, mu)
         solver = Solver(config, seq, tgt.site_unit)
@@ -274,6 +280,9 @@ PARTS = ("impulsive", "shuttle", "optimal", "same_opportunity")
 
 
 def _worker(name, profile, sequence, conn):
+    import signal
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles ^C and ends the workers
     try:
         np.seterr(all="ignore")
         run_case(name, profile, sequence, send=lambda part, data: conn.send(("part", part, _clean(data))))
@@ -363,7 +372,7 @@ def derive(row):
     row["saving_pct"] = (100.0 * (sh["propellant_kg"] - op["propellant_kg"]) / sh["propellant_kg"]) if both else None
     row["optimal_minus_shuttle_kg"] = (op["propellant_kg"] - sh["propellant_kg"]) if both else None
     row["violation"] = bool(both and op["propellant_kg"] > sh["propellant_kg"] + TIE_TOL_KG)
-    for key in ("cbc", "bc"):
+    for key in ("cbc", "bc", "rev"):
         s = so.get(key) if isinstance(so, dict) else None
         ok = bool(sh.get("valid") and s and s.get("valid"))
         row[f"same_{key}_saving_pct"] = (100.0 * (sh["propellant_kg"] - s["propellant_kg"]) / sh["propellant_kg"]
@@ -402,38 +411,41 @@ def _f(x, fmt=".1f"):
     return format(x, fmt)
 
 
+SAME = (("cbc", "same neighbourhood CBC"), ("bc", "same ignition BC"), ("rev", "same revolution CBC"))
+
+
 def summary(rows, names) -> dict:
     got = [rows[n] for n in names if n in rows]
     both = [r for r in got if r["both_valid"]]
     savings = [r["saving_pct"] for r in both]
-    same = [r for r in got if r.get("same_cbc_saving_pct") is not None]
-    same_bc = [r for r in got if r.get("same_bc_saving_pct") is not None]
     so_valid = lambda r, k: bool(isinstance(r.get("same_opportunity"), dict)  # noqa: E731
                                  and (r["same_opportunity"].get(k) or {}).get("valid"))
-    return {
+    out = {
         "cases": len(names), "finished": sum(1 for r in got if r["status"] == "done"),
         "incomplete": [n for n in names if n not in rows or rows[n]["status"] != "done"],
         "valid": {"impulsive": sum(1 for r in got if r["impulsive"].get("valid")),
                   "shuttle": sum(1 for r in got if r["shuttle"].get("valid")),
                   "optimal": sum(1 for r in got if r["optimal"].get("valid")),
-                  "same_opportunity_cbc": sum(1 for r in got if so_valid(r, "cbc")),
-                  "same_opportunity_bc": sum(1 for r in got if so_valid(r, "bc")),
-                  "both": len(both)},
+                  "both": len(both),
+                  **{f"same_{k}": sum(1 for r in got if so_valid(r, k)) for k, _ in SAME}},
         "saving_pct_max": max(savings) if savings else None,
         "saving_pct_min": min(savings) if savings else None,
         "saving_pct_max_case": max(both, key=lambda r: r["saving_pct"])["case"] if both else None,
         "saving_pct_min_case": min(both, key=lambda r: r["saving_pct"])["case"] if both else None,
-        "same_cbc_saving_pct_max": max((r["same_cbc_saving_pct"] for r in same), default=None),
-        "same_cbc_saving_pct_min": min((r["same_cbc_saving_pct"] for r in same), default=None),
-        "same_bc_saving_pct_max": max((r["same_bc_saving_pct"] for r in same_bc), default=None),
-        "same_bc_saving_pct_min": min((r["same_bc_saving_pct"] for r in same_bc), default=None),
         "tie_tolerance_kg": TIE_TOL_KG,
         "optimal_never_more": not any(r["violation"] for r in both),
         "violations": [r["case"] for r in both if r["violation"]],
-        "same_cbc_violations": [r["case"] for r in got if r.get("same_cbc_violation")],
-        "same_bc_violations": [r["case"] for r in got if r.get("same_bc_violation")],
         "ties": [r["case"] for r in both if abs(r["optimal_minus_shuttle_kg"]) <= TIE_TOL_KG],
+        "impulsive_minus_optimal_kg_max": max((r["impulsive"]["propellant_kg"] - r["optimal"]["propellant_kg"]
+                                               for r in got if r["impulsive"].get("valid") and r["optimal"].get("valid")),
+                                              default=None),
     }
+    for k, _ in SAME:
+        vals = [r[f"same_{k}_saving_pct"] for r in got if r.get(f"same_{k}_saving_pct") is not None]
+        out[f"same_{k}_saving_pct_max"] = max(vals, default=None)
+        out[f"same_{k}_saving_pct_min"] = min(vals, default=None)
+        out[f"same_{k}_violations"] = [r["case"] for r in got if r.get(f"same_{k}_violation")]
+    return out
 
 
 def _reasons(r):
@@ -444,10 +456,10 @@ def _reasons(r):
             out.append(f"{label}: {p['reason']}")
     so = r.get("same_opportunity")
     if isinstance(so, dict):
-        for k in ("cbc", "bc"):
+        for k, label in SAME:
             p = so.get(k) or {}
             if not p.get("valid") and p.get("reason"):
-                out.append(f"same-opp {k.upper()}: {p['reason']}")
+                out.append(f"{label}: {p['reason']}")
     if r["status"] != "done":
         out.insert(0, f"**{r['status']}**: {r['note']}")
     return "; ".join(out).replace("|", "/")
@@ -466,22 +478,21 @@ def render_md(rows, names, settings, meta) -> str:
           + (f"; **incomplete: {', '.join(s['incomplete'])}** — resume with `{meta['command']} --resume`"
              if s["incomplete"] else "") + ").",
           f"- Valid: impulsive {v['impulsive']}, Shuttle-style mode {v['shuttle']}, optimal (`line` set, "
-          f"{settings['sequence']}) {v['optimal']}, both Shuttle and optimal {v['both']}; same-opportunity "
-          f"optimal CBC {v['same_opportunity_cbc']}, BC {v['same_opportunity_bc']}.",
+          f"{settings['sequence']}) {v['optimal']}, both Shuttle and optimal {v['both']}.",
           f"- Saving (shuttle − optimal)/shuttle on the {v['both']} cases where both are valid: "
           f"max {_f(s['saving_pct_max'], '.4f')} % ({s['saving_pct_max_case'] or '-'}), "
           f"min {_f(s['saving_pct_min'], '.4f')} % ({s['saving_pct_min_case'] or '-'}).",
-          f"- Same opportunity (optimal from the Shuttle plan's opportunity): CBC saving "
-          f"{_f(s['same_cbc_saving_pct_min'], '.4f')} … {_f(s['same_cbc_saving_pct_max'], '.4f')} %, "
-          f"BC at the Shuttle ignition {_f(s['same_bc_saving_pct_min'], '.4f')} … "
-          f"{_f(s['same_bc_saving_pct_max'], '.4f')} %.",
+          "- Same opportunity (optimal from the Shuttle plan's opportunity), saving range: " + "; ".join(
+              f"{label} {_f(s[f'same_{k}_saving_pct_min'], '.4f')} … {_f(s[f'same_{k}_saving_pct_max'], '.4f')} % "
+              f"({v[f'same_{k}']} valid)" for k, label in SAME) + ".",
           "- **Optimal never uses more propellant than the Shuttle-style mode where both are valid: "
           + ("yes" if s["optimal_never_more"] else "NO") + f"** (tolerance {TIE_TOL_KG:g} kg"
           + (f"; equal within it on {len(s['ties'])} case(s): {', '.join(s['ties'])}" if s["ties"] else "")
           + (f"; violations: {', '.join(s['violations'])}" if s["violations"] else "") + ").",
-          "- Same-opportunity violations: CBC "
-          + (", ".join(s["same_cbc_violations"]) or "none") + "; BC " + (", ".join(s["same_bc_violations"]) or "none")
-          + ".", ""]
+          "- Same-opportunity cases where the optimal uses more than the Shuttle plan: " + "; ".join(
+              f"{label} {', '.join(s[f'same_{k}_violations']) or 'none'}" for k, label in SAME) + ".",
+          f"- Impulsive estimate minus optimal finite-burn propellant: at most {_f(s['impulsive_minus_optimal_kg_max'], '+.2f')} kg "
+          "(the impulse is a lower bound up to the precision of its 1-D minimisations).", ""]
     if meta.get("notes"):
         L += ["## Findings", ""] + meta["notes"] + [""]
     L += ["## Set-up", "",
@@ -509,23 +520,27 @@ def render_md(rows, names, settings, meta) -> str:
           "elliptic orbit does.",
           f"- **Same opportunity**: the optimal guidance from the Shuttle plan's opportunity, `Solver(...).solve` "
           f"with target set `line`: CBC from the state {SAME_OPP_MARGIN_S:g} s before the Shuttle ignition (the "
-          "leading coast optimised locally; Δt_ig = its ignition minus the Shuttle's) and BC from the state at the "
-          "Shuttle ignition (same ignition state: only the steering and the burn length differ).",
+          "leading coast optimised locally, never earlier than that; Δt_ig = its ignition minus the Shuttle's: the "
+          "same burn-start neighbourhood), BC from the state at the Shuttle ignition (same ignition state: only the "
+          "steering, the burn length and the EI point on the line differ) and CBC from half an orbit before the "
+          "Shuttle ignition (same revolution: the leading coast can reach the cheapest burn point of that "
+          "revolution; its crossrange at EI is reported, not enforced).",
           "- Saving % = (shuttle − optimal)/shuttle propellant. Burn s and kg are the plans' burns "
           f"(ṁ = {cfg.vehicle.mass_flow_kgps:g} kg/s); line err = γ_EI − γ_line(V_EI).", ""]
     L += ["## Table", "",
           "| case | imp ΔV m/s | imp kg | sh ok | sh burn s | sh kg | sh V_EI m/s | sh γ_EI ° | sh line err ° "
           "| sh CR land km | sh CR EI km | opt ok | opt seq | opt burn s | opt kg | opt V_EI m/s | opt γ_EI ° "
-          "| opt CR EI km | saving % | same-opp CBC kg | saving % | Δt_ig s | same-ign BC kg | saving % | notes |",
-          "|" + "---|" * 25]
+          "| opt CR EI km | saving % | same-nbhd CBC kg | saving % | Δt_ig s | same-ign BC kg | saving % "
+          "| same-rev CBC kg | saving % | Δt_ig s | CR EI km | notes |",
+          "|" + "---|" * 29]
     for n in names:
         r = rows.get(n)
         if r is None:
-            L.append(f"| {n} |" + " |" * 23 + " **not run** |")
+            L.append(f"| {n} |" + " |" * 27 + " **not run** |")
             continue
         im, sh, op = r["impulsive"], r["shuttle"], r["optimal"]
         so = r.get("same_opportunity") if isinstance(r.get("same_opportunity"), dict) else {}
-        cb, bc = so.get("cbc") or {}, so.get("bc") or {}
+        cb, bc, rv = so.get("cbc") or {}, so.get("bc") or {}, so.get("rev") or {}
         she, ope = sh.get("ei") or {}, op.get("ei") or {}
         ok = lambda p: "-" if p.get("missing") else ("yes" if p.get("valid") else "no")  # noqa: E731
         val = lambda p, k, fmt=".1f": _f(p.get(k), fmt) if p.get("valid") else "-"    # noqa: E731
@@ -544,6 +559,8 @@ def render_md(rows, names, settings, meta) -> str:
             val(cb, "propellant_kg"), _f(r.get("same_cbc_saving_pct"), "+.4f") + (" ⚠" if r.get("same_cbc_violation") else ""),
             val(cb, "ignition_shift_s", "+.0f"),
             val(bc, "propellant_kg"), _f(r.get("same_bc_saving_pct"), "+.4f") + (" ⚠" if r.get("same_bc_violation") else ""),
+            val(rv, "propellant_kg"), _f(r.get("same_rev_saving_pct"), "+.4f") + (" ⚠" if r.get("same_rev_violation") else ""),
+            val(rv, "ignition_shift_s", "+.0f"), val(rv, "crossrange_ei_km", ".0f"),
             _reasons(r)]) + " |")
     L += ["", f"⚠ = the optimal plan uses more than {TIE_TOL_KG:g} kg more propellant than the Shuttle plan.", "",
           f"Wall time {meta['wall_s']:.0f} s for the cases run now with {meta['jobs']} worker(s) "
@@ -665,12 +682,19 @@ def run(args):
               f", optimal {_f(op.get('propellant_kg')) if op.get('valid') else 'invalid'}"
               f", saving {_f(row['saving_pct'], '+.4f')} %  ({row['wall_s']:.1f} s)", file=sys.stderr, flush=True)
 
+    import signal
+
+    def _term(*_):
+        raise KeyboardInterrupt
+    old_term = signal.signal(signal.SIGTERM, _term)
     interrupted = False
     try:
         run_pool(todo, settings, jobs, args.case_timeout_s, on_row, progress)
     except KeyboardInterrupt:
         interrupted = True
         print(f"compare: interrupted; finished rows are in {part} (rerun with --resume)", file=sys.stderr)
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
     meta = {"command": _command_line(args, names), "json_name": out_json.name, "wall_s": time.perf_counter() - t0,
             "jobs": jobs, "timeout_s": args.case_timeout_s, "notes": notes}
     doc = render_json(rows, names, settings, meta)

@@ -93,7 +93,7 @@ def _check_doc(doc, names):
         # both on the target line at EI
         assert abs(sh["line_error_deg"]) < 1e-6 and abs(op["line_error_deg"]) < 1e-6
         so = r["same_opportunity"]
-        for k in ("cbc", "bc"):
+        for k in ("cbc", "bc", "rev"):
             assert so[k]["valid"], so[k]
             assert so[k]["propellant_kg"] <= sh["propellant_kg"] + cc.TIE_TOL_KG
         assert so["bc"]["ignition_s"] == pytest.approx(sh["t_ig_s"])
