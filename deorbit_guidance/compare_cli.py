@@ -448,6 +448,31 @@ def summary(rows, names) -> dict:
     return out
 
 
+def by_kind(rows, names) -> dict:
+    """Per orbit type: cases, both valid, and (min, max) of the saving and burn columns."""
+    out = {}
+    for kind in KINDS:
+        got = [rows[n] for n in names if n in rows and n.startswith(kind + "-")]
+        if not any(n.startswith(kind + "-") for n in names):
+            continue
+        both = [r for r in got if r["both_valid"]]
+
+        def mm(vals):
+            vals = [x for x in vals if x is not None]
+            return (min(vals), max(vals)) if vals else None
+        out[kind] = {
+            "cases": sum(1 for n in names if n.startswith(kind + "-")), "both": len(both),
+            "saving_pct": mm(r["saving_pct"] for r in both),
+            **{f"same_{k}_saving_pct": mm(r.get(f"same_{k}_saving_pct") for r in got) for k, _ in SAME},
+            "shuttle_burn_s": mm(r["shuttle"]["burn_time_s"] for r in got if r["shuttle"].get("valid")),
+            "optimal_burn_s": mm(r["optimal"]["burn_time_s"] for r in got if r["optimal"].get("valid")),
+            "optimal_vs_impulsive_pct": mm(
+                100.0 * (r["optimal"]["propellant_kg"] - r["impulsive"]["propellant_kg"]) / r["impulsive"]["propellant_kg"]
+                for r in got if r["optimal"].get("valid") and r["impulsive"].get("valid")),
+        }
+    return out
+
+
 def _reasons(r):
     out = []
     for key, label in (("impulsive", "impulsive"), ("shuttle", "shuttle"), ("optimal", "optimal")):
@@ -492,7 +517,31 @@ def render_md(rows, names, settings, meta) -> str:
           "- Same-opportunity cases where the optimal uses more than the Shuttle plan: " + "; ".join(
               f"{label} {', '.join(s[f'same_{k}_violations']) or 'none'}" for k, label in SAME) + ".",
           f"- Impulsive estimate minus optimal finite-burn propellant: at most {_f(s['impulsive_minus_optimal_kg_max'], '+.2f')} kg "
-          "(the impulse is a lower bound up to the precision of its 1-D minimisations).", ""]
+          "(the best single impulse, not a strict bound on a finite burn: see By orbit type).", ""]
+    L += ["## By orbit type", "",
+          "| orbits | both valid | saving % | same-ign BC saving % | same-nbhd CBC saving % | same-rev CBC saving % "
+          "| Shuttle burn s | optimal burn s | (optimal − impulsive)/impulsive % |", "|---|---|---|---|---|---|---|---|---|"]
+    for kind, k in by_kind(rows, names).items():
+        rng = lambda key, fmt="+.4f": (f"{_f(k[key][0], fmt)} … {_f(k[key][1], fmt)}"  # noqa: E731
+                                       if k[key] else "-")
+        L.append(f"| {kind} | {k['both']}/{k['cases']} | {rng('saving_pct')} | {rng('same_bc_saving_pct')} | "
+                 f"{rng('same_cbc_saving_pct')} | {rng('same_rev_saving_pct')} | {rng('shuttle_burn_s', '.1f')} | "
+                 f"{rng('optimal_burn_s', '.1f')} | {rng('optimal_vs_impulsive_pct')} |")
+    L += ["", "Reading the numbers (what the table shows, by construction of the methods):", "",
+          "- On a circular orbit with the line as EI condition (range angle free) the least propellant does not "
+          "depend on where the burn starts, so the two methods' different opportunities do not matter; what is left "
+          "is the steering: the Shuttle's constant-turning-rate burn with ω_F from eqs. (4.1)-(4.5) against the "
+          "optimal (primer-vector) steering, and the difference grows with the burn length (altitude).",
+          "- On an elliptic orbit the Shuttle-style mode ignites where α_MID = 0 puts the burn for its EI target "
+          "(θ_E up-track of the site at the landing time of the first acceptable opportunity), wherever that is on "
+          "the orbit; the optimal outer loop searches the burn start over its crossrange window and ends near the "
+          "apoapsis, within a fraction of a per cent of the impulsive estimate there. The same-ignition BC column "
+          "(optimal from the Shuttle's own ignition state) shows how little of the saving is steering: the saving "
+          "is the burn location. The same-revolution CBC column shows what the optimal saves on the Shuttle's "
+          "revolution; its crossrange at EI is reported, not enforced.",
+          "- The impulsive estimate is the best *single* impulse; a finite burn is a continuum of impulses, so near "
+          "the apoapsis of an elliptic orbit the optimal finite burn can come out marginally below it (negative "
+          "values in the last column), on circular orbits it is above it by the gravity loss.", ""]
     if meta.get("notes"):
         L += ["## Findings", ""] + meta["notes"] + [""]
     L += ["## Set-up", "",
@@ -506,7 +555,7 @@ def render_md(rows, names, settings, meta) -> str:
           "(`baselines.impulsive.optimal_impulse_elliptic` with the line as `EIRelation`, speed free along it); "
           "propellant m0(1 − exp(−ΔV/(T/ṁ))) with the model's exhaust speed T/ṁ = "
           f"{cfg.vehicle.thrust_n / cfg.vehicle.mass_flow_kgps:.1f} m/s, the one the finite burns deplete mass with. "
-          "No timing or crossrange: a lower bound on the propellant of the finite burns, not a plan.",
+          "No timing or crossrange: the best single impulse, not a plan.",
           "- **Shuttle**: `ShuttleGuidance` first targeting (`deorbit solve --mode shuttle`): Tempelman Section 1 "
           "opportunity and Section 2 α_MID iteration, one burn with constant-turning-rate steering (PEG-4 predictor). "
           "Its opportunity is accepted by **Tempelman's crossrange: the site at the landing time "
@@ -571,6 +620,7 @@ def render_md(rows, names, settings, meta) -> str:
 
 def render_json(rows, names, settings, meta) -> dict:
     return _clean({"command": meta["command"], "settings": settings, "summary": summary(rows, names),
+                   "by_orbit_type": by_kind(rows, names),
                    "tie_tolerance_kg": TIE_TOL_KG, "same_opportunity_margin_s": SAME_OPP_MARGIN_S,
                    "notes": meta.get("notes", []),
                    "rows": [rows.get(n, {"case": n, "status": "not run"}) for n in names]})
