@@ -227,8 +227,10 @@ def job_key(case, gravity):
 
 
 def blank_row(case, gravity, settings, status, reason="", wall_time_s=0.0) -> dict:
-    row = {"case": case, "guidance_gravity": gravity, **{k: settings[k] for k in SETTING_KEYS},
-           "status": status, "reason": reason, "reached": False, "sequence": None,
+    row = {"case": case, "guidance_gravity": gravity,
+           "settings": {k: settings[k] for k in SETTING_KEYS},   # of the sweep (resume key)
+           "plant_gravity": settings["plant_gravity"], "targets": settings["targets"],
+           "sequence_requested": settings["sequence"], "status": status, "reason": reason, "reached": False, "sequence": None,
            "candidates": [], "auto_least_ok": None, "auto_excess_pct": None,
            "planned_burn_time_s": None, "planned_propellant_kg": None, "manual_coast_s": None,
            "first_solve_ms": None, "burn_time_s": None, "propellant_kg": None,
@@ -400,6 +402,15 @@ def append_partial(path: Path, row: dict):
         os.fsync(fh.fileno())
 
 
+def _row_settings(row) -> dict:
+    if isinstance(row.get("settings"), dict):
+        return row["settings"]
+    # rows of the first version: settings as flat keys, "sequence" overwritten by the chosen one
+    flat = {k: row.get(k) for k in SETTING_KEYS}
+    flat["sequence"] = "auto" if row.get("candidates") else row.get("sequence")
+    return flat
+
+
 def read_partial(path: Path, settings: dict, log=None) -> dict:
     """Recorded rows with these settings, by job key (later lines win)."""
     rows = {}
@@ -414,7 +425,7 @@ def read_partial(path: Path, settings: dict, log=None) -> dict:
             if log:
                 log(f"{path}:{i}: unreadable line skipped (interrupted write?)")
             continue
-        if isinstance(row, dict) and all(row.get(k) == settings[k] for k in SETTING_KEYS):
+        if isinstance(row, dict) and _row_settings(row) == {k: settings[k] for k in SETTING_KEYS}:
             rows[job_key(row["case"], row["guidance_gravity"])] = row
     return rows
 

@@ -115,6 +115,25 @@ def test_auto_check():
     assert vc._cands(r) == "CBC 1000.0 / BC 1000.5 / BCB ✗ / BCBC 1200.0" and vc._auto(r) == "yes"
 
 
+def test_resume_key_is_the_requested_sequence(tmp_path):
+    """With --sequence auto the chosen sequence (row["sequence"]) differs from the requested one."""
+    part = tmp_path / "p.jsonl"
+    r = _row(0.0, 0.0, 10.0, candidates=[{"sequence": "BC", "converged": True, "propellant_kg": 1.0}],
+             chosen=1.0)
+    r["sequence"] = "BC"
+    vc.append_partial(part, r)
+    other = dict(r, case="circular-2", settings=dict(r["settings"], plant_gravity="kepler"))
+    vc.append_partial(part, other)
+    got = vc.read_partial(part, SETTINGS)
+    assert list(got) == ["circular-1|j2"] and got["circular-1|j2"]["sequence"] == "BC"
+    assert vc.read_partial(part, dict(SETTINGS, sequence="BC")) == {}
+    # a row of the first version (flat settings keys, sequence = the chosen one) still matches
+    legacy = {k: v for k, v in r.items() if k != "settings"}
+    legacy.update({k: SETTINGS[k] for k in vc.SETTING_KEYS if k != "sequence"})
+    part.write_text(json.dumps(legacy) + "\n")
+    assert list(vc.read_partial(part, SETTINGS)) == ["circular-1|j2"]
+
+
 # --- a real sweep -----------------------------------------------------------------------------
 def test_real_sweep_and_resume(tmp_path):
     """circular-1, Keplerian and J2-aware guidance in the j2j3j4 plant, two workers."""
