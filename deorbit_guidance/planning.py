@@ -138,9 +138,11 @@ class Solver:
         self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
 
     def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
-              quick: bool = False) -> Plan:
+              quick: bool = False, coast_steps: int | None = None, cheap: bool = False) -> Plan:
         """Plan `sequence` (default: the solver's) from the state at t_s. `quick`: only
-        Newton from the warm start (no fallback solvers, no cold start)."""
+        Newton from the warm start (no fallback solvers, no cold start). `coast_steps`:
+        Newton steps on a leading coast (default 15 cold, 1 warm: amortised at 1 Hz).
+        `cheap`: a cold solve with a short continuation and no fallbacks (for searches)."""
         t_start = time.perf_counter()
         cfg = self.config
         seq = sequence or self.sequence
@@ -149,6 +151,7 @@ class Solver:
         ctx = _Context(np.asarray(r_m, float) / sc.length_m, np.asarray(v_mps, float) / sc.velocity_mps,
                        mass_kg / sc.mass_kg, _engine(cfg, sc),
                        TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
+        ctx.cheap = cheap
         start = _translate(warm, t_s, seq) if warm is not None else None
         if cfg.gravity == "j2" and warm is not None and getattr(warm._inner, "j2_offset", None) is not None:
             ctx.term.state_offset = warm._inner.j2_offset.copy()
@@ -157,7 +160,7 @@ class Solver:
                 if quick and start is None:
                     z, reason, iters, lead = None, "no warm start", 0, 0.0
                 elif seq[0] == "C" and len(seq) > 1:
-                    z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start, quick)
+                    z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start, quick, coast_steps)
                 else:
                     z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1], quick)
                     lead = 0.0
@@ -178,6 +181,56 @@ class Solver:
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
+    def march(self, prev: Plan, t_s: float, max_halvings: int = 3):
+        """Warm start for burning at t_s instead of at the start of `prev`'s first burn:
+        continuation of prev's solution in the burn-start time along the orbit, with the
+        tangent dz/dc from the implicit-function theorem and step halving. Exact to
+        first order for any orbit (the rotation of `_shifted` is exact only on circles)."""
+        inner = getattr(prev, "_inner", None)
+        if inner is None or not prev.converged:
+            return None
+        sc, seq = inner.scales, inner.seq
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        if self.config.gravity == "j2" and inner.j2_offset is not None:
+            term.state_offset = inner.j2_offset.copy()
+        r, v, z = inner.r0, inner.v0, inner.z
+        left = (t_s - inner.t0_s) / sc.time_s
+        step, halvings = abs(left), 0
+        with np.errstate(all="ignore"):
+            while abs(left) > 1e-12:
+                step = math.copysign(min(abs(step), abs(left)), left)
+                ctx = _Context(r, v, inner.m0, inner.eng, term, sc)
+                try:
+                    zp = z + step * _burn_start_tangent(ctx, seq, z)
+                    rn, vn, _ = propagate(r, v, step, want_stm=False)
+                    res = lm_solve(_Context(rn, vn, inner.m0, inner.eng, term, sc).problem(seq, zp), zp, quick=True)
+                except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+                    res = None
+                if res is not None and res.converged:
+                    r, v, z, left = rn, vn, res.z, left - step
+                    step *= 1.5
+                else:
+                    halvings += 1
+                    if halvings > max_halvings:
+                        return None
+                    step *= 0.5
+        new = Plan(True, "", prev.sequence, prev.targets, t_s, arcs=prev.arcs)
+        new._inner = _Inner(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset)
+        return new
+
+    def burn_time_slope(self, plan: Plan) -> float:
+        """d(total burn time)/d(burn start) of a burn-first plan (s per s)."""
+        inner = plan._inner
+        sc = inner.scales
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        if inner.j2_offset is not None:
+            term.state_offset = inner.j2_offset.copy()
+        ctx = _Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
+        burns = np.array([c == "B" for c in inner.seq])
+        with np.errstate(all="ignore"):
+            dz = _burn_start_tangent(ctx, inner.seq, inner.z)
+        return float(dz[-len(inner.seq):][burns].sum())
+
     # --- direct problem (first arc is a burn, or a lone coast) ----------------------------
     def _solve_direct(self, ctx, seq, z0, quick=False):
         iters = 0
@@ -195,7 +248,7 @@ class Solver:
         reaches and is continued (pseudo-arclength) to the target speed. Near the limit,
         where the full reduced solution sits at a fork, the continuation is the fallback."""
         z, iters, reason = self._solve_cold_once(ctx, seq, False)
-        for pitch in ((0.0, 0.15, -0.15) if seq == "BC" else ()):
+        for pitch in ((0.0, 0.15, -0.15) if seq == "BC" and not ctx.cheap else ()):
             if z is not None:
                 break
             z, it2, _ = self._solve_cold_once(ctx, seq, True, pitch)
@@ -223,7 +276,8 @@ class Solver:
             def set_param(_prob, d):
                 term.speed_offset = d
 
-            z = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0)
+            z = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0,
+                          max_steps=25 if ctx.cheap else 150)
         term.speed_offset = 0.0
         if z is None:
             return None, iters, f"shooting did not converge ({res.reason}, |F| = {res.residual_norm:.1e})"
@@ -234,7 +288,7 @@ class Solver:
         return res.z, iters, ""
 
     # --- coast first: outer secant on the coast length, inner direct solves ----------------
-    def _solve_coast_first(self, ctx, inner_seq, start, quick=False):
+    def _solve_coast_first(self, ctx, inner_seq, start, quick=False, coast_steps=None):
         """Leading coast c that minimises the total burn time: Newton on g(c) = dBT/dc,
         with g exact from the implicit-function theorem at each inner solution and each
         inner solve started from the prediction z + Δc·dz/dc.
@@ -276,7 +330,7 @@ class Solver:
         g, dz = grad(c, z)
         self._last_g = g
         # warm (1 Hz): one Newton step on the coast per cycle, the optimisation is amortised
-        for _ in range(15 if start is None else 1):
+        for _ in range(coast_steps if coast_steps is not None else (15 if start is None else 1)):
             if abs(g) < G_TOL:
                 break
             zh = resolve(c + hc, z + hc * dz)
@@ -421,19 +475,37 @@ class _Inner:
 class _Context:
     """Nondimensional problem data for one solve."""
 
-    def __init__(self, r, v, m0, eng, term, sc):
+    def __init__(self, r, v, m0, eng, term, sc, cheap=False):
         self.r, self.v, self.m0, self.eng, self.term, self.sc = r, v, m0, eng, term, sc
+        self.cheap = cheap                 # cold solves: short continuation, no fallbacks
 
     def coasted(self, c):
         if c <= 0:
             return self
         rc, vc, _ = propagate(self.r, self.v, c, want_stm=False)
-        return _Context(rc, vc, self.m0, self.eng, self.term, self.sc)
+        return _Context(rc, vc, self.m0, self.eng, self.term, self.sc, self.cheap)
 
     def problem(self, seq, z_or_d):
         d = np.asarray(z_or_d)[-len(seq):]
         nseg = [segments_for(di * self.sc.time_s) if c == "B" else 1 for di, c in zip(d, seq)]
         return ShootingProblem(self.r, self.v, self.m0, self.eng, seq, self.term, nseg)
+
+
+def _burn_start_tangent(ctx, seq, z):
+    """dz/dc: how the solution from (ctx.r, ctx.v) moves when the start slides along the
+    Keplerian orbit (dr/dc = v, dv/dc = -r/|r|³), by the implicit-function theorem."""
+    prob = ctx.problem(seq, z)
+    _, J = prob.jacobian(z)
+    h = 1e-30
+    a = -ctx.r / np.linalg.norm(ctx.r) ** 3
+    pc = ShootingProblem(ctx.r + 1j * h * ctx.v, ctx.v + 1j * h * a, ctx.m0, ctx.eng, seq, ctx.term, prob.n_seg)
+    return np.linalg.solve(J, -pc.residual(z.astype(complex)).imag / h)
+
+
+def _eccentricity(r, v, mu):
+    r, v = np.asarray(r, float), np.asarray(v, float)
+    e = ((v @ v - mu / np.linalg.norm(r)) * r - (r @ v) * v) / mu
+    return float(np.linalg.norm(e))
 
 
 def _switching(z, prob):
@@ -467,7 +539,9 @@ def _translate(warm: Plan, t_s, seq):
     N = len(iseq)
     coast_first = seq[0] == "C" and len(seq) > 1
     if e <= 1e-12:
-        return (max(-e, 0.0), z.copy()) if coast_first and seq[1:] == iseq else None
+        if coast_first and seq[1:] == iseq:
+            return max(-e, 0.0), z.copy()
+        return (0.0, z.copy()) if e > -1e-12 and seq == iseq else None
     p0, nodes, d = _unpack(z, N)
     cum = np.concatenate([[0.0], np.cumsum(d)])
     k = int(np.searchsorted(cum, e, side="right") - 1)
@@ -681,32 +755,37 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
             t_k = pt.site_time_s - t_s
             c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
             solver = Solver(config, seq, pt.unit)
-            for k in range(8):              # a first plan (some burn starts do not converge cold)
-                c1 = c0 + k * P / 8
-                rc, vc = _coast_si(r, v, c1, mu)
-                first = solver.solve(t_s + c1, rc, vc, mass_kg)
-                total_iters += first.iterations
-                first.manual_coast_s = c1
-                last = first
-                if first.converged:
-                    break
+            circular = _eccentricity(r, v, mu) < 1e-4
+            first = _first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
+            total_iters += first.iterations
+            last = first
             if not first.converged:
                 continue
-            grid = _window_grid(first, c0, t_s, config, pt.unit, P)
-            best, prev = None, first
-            for c in grid:
-                rc, vc = _coast_si(r, v, c, mu)
-                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=_shifted(prev, t_s + c - prev.t0_s), quick=True)
-                if not plan.converged:                  # a regime change in between: start afresh
-                    plan = solver.solve(t_s + c, rc, vc, mass_kg)
-                total_iters += plan.iterations
-                plan.manual_coast_s = c
-                if not plan.converged:
-                    continue
-                prev = plan
-                if plan.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m and plan.burn_time_s <= bmax \
-                        and (best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
+            # off a circle the search only seeds each revolution's local optimum: the
+            # leading coast (CBC) or the burn start (refined after) is optimised
+            grid = _window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8)
+            if circular:
+                plans = _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
+            else:
+                plans = _search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq)
+            total_iters += sum(p.iterations for p in plans)
+            best = None
+            for plan in plans:
+                if _acceptable(plan, lim, bmax) and (best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
                     best = plan
+            if best is not None and not circular and seq[0] == "B":
+                ref = _refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
+                total_iters += ref.iterations
+                if _acceptable(ref, lim, bmax) and ref.burn_time_s < best.burn_time_s:
+                    best = ref
+            if best is not None and seq[0] == "C" and len(seq) > 1:
+                # the grid took one coast step per point: finish the coast optimisation
+                rc, vc = _coast_si(r, v, best.manual_coast_s, mu)
+                pol = solver.solve(best.t0_s, rc, vc, mass_kg, warm=best, coast_steps=15)
+                total_iters += pol.iterations
+                if _acceptable(pol, lim, bmax) and pol.burn_time_s <= best.burn_time_s + 1e-9:
+                    pol.manual_coast_s = best.manual_coast_s
+                    best = pol
             if best is not None:
                 best.iterations = total_iters
                 best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
@@ -720,6 +799,142 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     return last
 
 
+def _first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
+    """A first converged plan from a burn start at or after c0 (some starts do not
+    converge cold). On an elliptic orbit the starts are tried nearest the periapsis first
+    (with the EI speed constrained the optimal deorbit point is near perigee, thesis
+    Sec. 5.3), all with cheap cold solves before any with the costly continuation."""
+    mu = solver.config.profile.mu_m3ps2
+    ks = list(range(8))
+    if not circular:
+        rc, vc = _coast_si(r, v, c0, mu)
+        t_peri = _time_to_periapsis(rc, vc, mu, period)
+        ks.sort(key=lambda k: abs(((k * period / 8 - t_peri + 0.5 * period) % period) - 0.5 * period + period / 16))
+    first = None
+    for cheap in (True, False):
+        for k in ks:
+            c1 = c0 + k * period / 8
+            rc, vc = _coast_si(r, v, c1, mu)
+            plan = solver.solve(t_s + c1, rc, vc, mass_kg, cheap=cheap)
+            plan.manual_coast_s = c1
+            if first is not None:
+                plan.iterations += first.iterations
+            first = plan
+            if plan.converged:
+                return first
+    return first
+
+
+def _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
+    """Plans at each burn start of the grid, each warm-started from its neighbour rotated
+    along the orbit (exact on a circular orbit), one coast step each; where that fails
+    (a kink of the targeting functions in between), by continuation, then a cheap cold
+    solve."""
+    plans, prev = [], first
+    for c in grid:
+        rc, vc = _coast_si(r, v, c, mu)
+        plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=_shifted(prev, t_s + c - prev.t0_s), quick=True)
+        if not plan.converged:
+            warm = solver.march(prev, t_s + c)
+            if warm is not None:
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True)
+        if not plan.converged:                  # a regime change in between: start afresh
+            plan = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
+        plan.manual_coast_s = c
+        if plan.converged:
+            plans.append(plan)
+            prev = plan
+    return plans
+
+
+def _search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq):
+    """Plans across the grid on a non-circular orbit: continuation in the burn-start time
+    outwards from the first plan in both directions (Solver.march), the leading coast of
+    CBC optimised at each point, so that points a plan coasts past are the same plan and
+    skipped. Where the continuation fails (a fold of the solution branch) one cheap cold
+    solve is tried; points where neither works are left out."""
+    coast_first = seq[0] == "C" and len(seq) > 1
+    c_first = first.t0_s - t_s
+    i0 = int(np.searchsorted(grid, c_first))
+    plans = [first]
+    for order in (range(i0, len(grid)), range(i0 - 1, -1, -1)):
+        prev = first
+        for i in order:
+            c = grid[i]
+            if coast_first and prev._inner.t0_s > t_s + c + 1e-6 and c > prev.t0_s - t_s:
+                continue                # the last plan coasts past this burn start: same plan
+            rc, vc = _coast_si(r, v, c, mu)
+            warm = solver.march(prev, t_s + c)
+            plan = None
+            if warm is not None:
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True, coast_steps=15)
+            if plan is None or not plan.converged:
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
+            plan.manual_coast_s = c
+            if plan.converged:
+                plans.append(plan)
+                prev = plan
+    return plans
+
+
+def _refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
+    """Least burn time over the burn start of a burn-first plan: Newton on
+    g(c) = dBT/dc (exact from the implicit-function theorem, Solver.burn_time_slope) with
+    a secant second derivative, each step by continuation (Solver.march)."""
+    sc = plan._inner.scales
+    h = 5.0
+
+    def at(p, dt):
+        c = p.t0_s + dt - t_s
+        if c < 0:
+            return None
+        warm = solver.march(p, p.t0_s + dt)
+        if warm is None:
+            return None
+        rc, vc = _coast_si(r, v, c, mu)
+        q = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True)
+        q.manual_coast_s = c
+        return q if q.converged else None
+
+    g = solver.burn_time_slope(plan)
+    iters = 0
+    for _ in range(max_iter):
+        ph = at(plan, h)
+        if ph is None:
+            break
+        gh = solver.burn_time_slope(ph)
+        gp = (gh - g) / h
+        step = -g / gp if gp > 0 else -math.copysign(120.0, g)
+        step = float(np.clip(step, -600.0, 600.0))
+        for _h in range(5):
+            pn = at(plan, step)
+            if pn is not None and pn.burn_time_s <= plan.burn_time_s + 1e-9:
+                break
+            step *= 0.5
+        else:
+            break
+        iters += pn.iterations
+        plan, g = pn, solver.burn_time_slope(pn)
+        if abs(step) < 1e-3 or abs(g) * sc.time_s < 1e-9:
+            break
+    plan.iterations = iters
+    return plan
+
+
+def _time_to_periapsis(r, v, mu, period):
+    r, v = np.asarray(r, float), np.asarray(v, float)
+    e_vec = ((v @ v - mu / np.linalg.norm(r)) * r - (r @ v) * v) / mu
+    e = np.linalg.norm(e_vec)
+    nu = math.atan2(np.cross(e_vec, r) @ np.cross(r, v) / np.linalg.norm(np.cross(r, v)), e_vec @ r)
+    E = 2 * math.atan2(math.sqrt(1 - e) * math.sin(nu / 2), math.sqrt(1 + e) * math.cos(nu / 2))
+    M = E - e * math.sin(E)
+    return ((-M) % (2 * math.pi)) / (2 * math.pi) * period
+
+
+def _acceptable(plan, lim, bmax):
+    return plan.converged and plan.ei["crossrange_km"] * 1e3 <= lim.crossrange_tol_m and plan.burn_time_s <= bmax
+
+
 def _crossrange_at(t_ei, config, target_unit, normal):
     """Crossrange (rad) of the site at EI time t_ei for a plan shape (vectorised in t)."""
     prof, site = config.profile, config.site
@@ -731,7 +946,7 @@ def _crossrange_at(t_ei, config, target_unit, normal):
     return np.abs(np.arcsin(np.clip(s @ normal, -1, 1)))
 
 
-def _window_grid(plan, c0, t_s, config, target_unit, period, n_max=40):
+def _window_grid(plan, c0, t_s, config, target_unit, period, n_max=40, spacing_s=150.0):
     """Burn-start coasts (from t_s) across the first window, at or after c0, in which the
     predicted EI crossrange is within tolerance (predicted with this plan's EI delay)."""
     inner = plan._inner
@@ -746,7 +961,7 @@ def _window_grid(plan, c0, t_s, config, target_unit, period, n_max=40):
     i0 = int(np.argmax(ok))
     i1 = i0 + int(np.argmin(ok[i0:])) if not ok[i0:].all() else len(cs)
     lo, hi = cs[i0], cs[i1 - 1]
-    n = int(min(n_max, max(2, math.ceil((hi - lo) / 150.0) + 1)))
+    n = int(min(n_max, max(2, math.ceil((hi - lo) / spacing_s) + 1)))
     grid = np.linspace(lo, hi, n)
     return [float(step * round(c / step)) if c > lo else float(lo) for c in grid]
 
