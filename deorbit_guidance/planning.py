@@ -56,6 +56,7 @@ class Plan:
     mass_kg: float = 0.0
     _inner: object = None             # planning._Inner: the solved problem, for warm starts
     candidates: list = field(default_factory=list)   # --sequence auto: every candidate
+    note: str = ""                    # e.g. a requested sequence that degenerated
 
     @property
     def valid(self) -> bool:
@@ -70,6 +71,7 @@ class Plan:
             "delta_v_mps": self.delta_v_mps, "ei": self.ei, "iterations": self.iterations,
             "solve_time_ms": self.solve_time_ms,
             **({"candidates": self.candidates} if self.candidates else {}),
+            **({"note": self.note} if self.note else {}),
         }
 
     def direction_at(self, dt_s: float):
@@ -217,6 +219,16 @@ class Solver:
         new = Plan(True, "", prev.sequence, prev.targets, t_s, arcs=prev.arcs)
         new._inner = _Inner(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset)
         return new
+
+    def end_switching(self, plan: Plan) -> float:
+        """S/q at EI of a plan ending in a burn: T|p_V|/(m q) - 1 (p_m = 0 there). At or
+        above 0 the engine should still be on at EI, so no final coast can be optimal."""
+        inner = plan._inner
+        sc = inner.scales
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        prob = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term, inner.n_seg)
+        f = prob.arcs(inner.z)[1][-1]
+        return float(inner.eng.thrust * np.linalg.norm(np.real(f.pv)) / (np.real(f.m) * inner.eng.q) - 1.0)
 
     def burn_time_slope(self, plan: Plan) -> float:
         """d(total burn time)/d(burn start) of a burn-first plan (s per s)."""
@@ -790,6 +802,11 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                 best.iterations = total_iters
                 best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
                 return best
+    if seq.endswith("BCBC"):
+        deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq)
+        if deg is not None:
+            deg.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+            return deg
     if last is None:
         last = Plan(False, "no plan", seq, config.targets.name, t_s)
     last.converged = False
@@ -797,6 +814,24 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
         "no plan meets the crossrange tolerance and burn-time bounds"
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+
+def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None):
+    """When `seq` (…BC) has no solution with a positive final coast: its optimum lies on
+    the bound of a zero final coast, i.e. it is the plan without that coast (BCB), if the
+    switching function there says the engine should still be on at EI. Returns that plan
+    with a note, or None."""
+    short = seq[:-1]
+    if shorter is None:
+        shorter = plan_deorbit(t_s, r, v, mass_kg, config, short)
+    if not shorter.converged:
+        return None
+    s_f = Solver(config, short, shorter.target_unit).end_switching(shorter)
+    if s_f < 0:
+        return None
+    shorter.note = (f"{seq}: no solution with a positive final coast; its optimum is the bound of a zero "
+                    f"final coast, the {short} plan (S/q at EI = {s_f:+.3g} >= 0: the engine should still be on)")
+    return shorter
 
 
 def _first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
@@ -1003,10 +1038,17 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
     converged, below-EI pass, propellant), keep the least propellant. The returned plan
     carries every candidate's numbers in `candidates`."""
     t_start = time.perf_counter()
-    cands, best = [], None
+    cands, best, plans = [], None, {}
     for seq in AUTO_CANDIDATES:
-        p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq)
+        p = None
+        if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
+            # skip the costly BCBC search when the BCB optimum already rules out a final coast
+            p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]))
+        if p is None:
+            p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq)
+        plans[seq] = p
         cands.append({"sequence": seq, "converged": p.converged, "reason": p.reason,
+                      "flown_as": p.sequence, "note": p.note,
                       "burn_time_s": p.burn_time_s, "propellant_kg": p.propellant_kg,
                       "delta_v_mps": p.delta_v_mps, "manual_coast_s": p.manual_coast_s,
                       "solve_time_ms": p.solve_time_ms})
