@@ -916,7 +916,6 @@ def _refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
     """Least burn time over the burn start of a burn-first plan: Newton on
     g(c) = dBT/dc (exact from the implicit-function theorem, Solver.burn_time_slope) with
     a secant second derivative, each step by continuation (Solver.march)."""
-    sc = plan._inner.scales
     h = 5.0
 
     def at(p, dt):
@@ -950,7 +949,7 @@ def _refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
             break
         iters += pn.iterations
         plan, g = pn, solver.burn_time_slope(pn)
-        if abs(step) < 1e-3 or abs(g) * sc.time_s < 1e-9:
+        if abs(step) < 1e-3 or abs(g) < 1e-9:
             break
     plan.iterations = iters
     return plan
