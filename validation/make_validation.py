@@ -163,7 +163,8 @@ def table_high(res, t48, t49, t410):
         coasts = [a["duration_s"] for a in p["arcs"] if a["kind"] == "coast"]
         mh, mf, mv = _miss(o)
         at = o.get("at_thesis_ei")
-        rows.append(f"| {o['case']} | {o['sequence']} | yes | {', '.join(f'{b:.1f}' for b in burns)} | "
+        conv = "yes" if p["sequence"] == o["sequence"] else f"yes, = {p['sequence']}"
+        rows.append(f"| {o['case']} | {o['sequence']} | {conv} | {', '.join(f'{b:.1f}' for b in burns)} | "
                     f"{', '.join(f'{c:.1f}' for c in coasts)} | {p['burn_time_s']:.2f} | {p['ei']['fpa_deg']:.4f} | "
                     f"{p['ei']['crossrange_km']:.0f} | {mh} / {mf} / {mv} | {_f(tbt)} | "
                     f"{t.get('FPA at EI (deg)', '-')} | {_f(None if tbt is None else p['burn_time_s'] / tbt, '{:.3f}')} | "
@@ -269,11 +270,13 @@ targeting line), to separate "different EI conditions" from "a better or worse o
 Notes. The last column (BC rows only) re-solves BC from the same burn-start state to the thesis's EI angle.
 The two-burn totals are well below the thesis's: the independent direct method, on circular-22 from the
 same kind of start, finds 290.55 s (BCB) and 290.48 s (BCBC) — see `tests/test_direct_vs_shooting.py` and
-the direct method's own report — so the thesis's two-burn solutions were local optima. Where BCBC's optimum
-collapses onto BCB (its final coast shrinking to zero) the BCBC solve does not converge (circular-21, -25).
-Rows missing from 21-28 were not reached by this run (the long single burns take minutes each). The long
-BC burns (900-2,500 s) show the open-loop miss of the linear-gravity burn model growing with burn length
-(circular-23: 0.09°, 3.9 m/s); the closed loop re-solves every second and removes it.
+the direct method's own report — so the thesis's two-burn solutions were local optima. Where BCBC has no
+solution with a positive final coast, its optimum is on the bound of a zero final coast: the BCB plan, whose
+switching function at EI is >= 0 (the engine should still be on there, so no final coast can help). Those
+rows are marked "= BCB" and carry the BCB numbers; the plan's `note` gives S/q at EI (planning.
+degenerate_final_coast). The long BC burns (900-2,500 s) show the open-loop miss of the linear-gravity burn
+model growing with burn length; the closed loop re-solves every second and removes it
+(`docs/validation_closed_loop.md`).
 
 ## Speed (`benchmarks/bench_solve.py`, this machine, 2 cores)
 
