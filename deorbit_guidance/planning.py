@@ -751,8 +751,9 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
         if not kep.converged:
             return kep
         rc, vc = _coast_si(r, v, kep.manual_coast_s, config.profile.mu_m3ps2)
-        plan = Solver(config, seq, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
-        plan.manual_coast_s = kep.manual_coast_s
+        plan = Solver(config, kep.sequence, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg,
+                                                                  warm=kep)
+        plan.manual_coast_s, plan.note = kep.manual_coast_s, kep.note
         plan.iterations += kep.iterations
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
@@ -760,27 +761,33 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     lim = config.limits
     P = orbital_period_s(r, v, mu)
     last, total_iters = None, 0
+    circular = _eccentricity(r, v, mu) < 1e-4
+    searched = {}                   # per target point: (solver, plans); bmax only filters them
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
         for other in (False, True):
-            pt = choose_target(t_s, r, v, config, other)
-            t_k = pt.site_time_s - t_s
-            c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
-            solver = Solver(config, seq, pt.unit)
-            circular = _eccentricity(r, v, mu) < 1e-4
-            first = _first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
-            total_iters += first.iterations
-            last = first
-            if not first.converged:
-                continue
-            # off a circle the search only seeds each revolution's local optimum: the
-            # leading coast (CBC) or the burn start (refined after) is optimised
-            grid = _window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8)
-            if circular:
-                plans = _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
-            else:
-                plans = _search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq)
-            total_iters += sum(p.iterations for p in plans)
+            if other and circular and not searched[False][1]:
+                searched[True] = searched[False]     # on a circle no start converged for either point
+            if other not in searched:
+                pt = choose_target(t_s, r, v, config, other)
+                t_k = pt.site_time_s - t_s
+                c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
+                solver = Solver(config, seq, pt.unit)
+                first = _first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
+                total_iters += first.iterations
+                last = first
+                plans = []
+                if first.converged:
+                    # off a circle the search only seeds each revolution's local optimum:
+                    # the leading coast (CBC) or the burn start (refined after) is optimised
+                    grid = _window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8)
+                    if circular:
+                        plans = _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
+                    else:
+                        plans = _search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq)
+                    total_iters += sum(p.iterations for p in plans)
+                searched[other] = (solver, plans)
+            solver, plans = searched[other]
             best = None
             for plan in plans:
                 if _acceptable(plan, lim, bmax) and (best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
@@ -838,7 +845,7 @@ def _first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
     """A first converged plan from a burn start at or after c0 (some starts do not
     converge cold). On an elliptic orbit the starts are tried nearest the periapsis first
     (with the EI speed constrained the optimal deorbit point is near perigee, thesis
-    Sec. 5.3), all with cheap cold solves before any with the costly continuation."""
+    Sec. 5.3), all with cheap cold solves before four with the costly continuation."""
     mu = solver.config.profile.mu_m3ps2
     ks = list(range(8))
     if not circular:
@@ -846,8 +853,8 @@ def _first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
         t_peri = _time_to_periapsis(rc, vc, mu, period)
         ks.sort(key=lambda k: abs(((k * period / 8 - t_peri + 0.5 * period) % period) - 0.5 * period + period / 16))
     first = None
-    for cheap in (True, False):
-        for k in ks:
+    for cheap, tries in ((True, ks), (False, ks[:4])):
+        for k in tries:
             c1 = c0 + k * period / 8
             rc, vc = _coast_si(r, v, c1, mu)
             plan = solver.solve(t_s + c1, rc, vc, mass_kg, cheap=cheap)
