@@ -80,18 +80,25 @@ def bench_case(case, seq, targets, repeat, plant_gravity, log):
         dt = (time.perf_counter() - t) * 1e3
         if first_ms is None:
             first_ms = dt
-            if g.first_plan is None:
-                raise SystemExit(f"{case}: no first plan: {o.reason}")
+            if g.first_plan is None:            # recorded, and the next case is run
+                out.update(error=f"no first plan: {o.reason}", outer_loop_ms=first_ms)
+                for k in ("cold_c0", "cold_burn", "warm_coast", "warm_burn", "warm_all"):
+                    out[k] = stats([])
+                log(f"case {case} {seq} {targets}, plant {plant_gravity}: NO FIRST PLAN after "
+                    f"{first_ms / 1e3:.1f} s: {o.reason}")
+                return out
         elif o.phase in (Phase.COAST, Phase.BURN):
             (burn if o.phase == Phase.BURN else coast).append(dt)
             iters.append(o.iterations)
             fails += not o.converged
         plant.advance(1.0, o.engine_on, o.direction_eci, o.switch_after_s)
         if st.t_s > 86400.0:
-            raise SystemExit(f"{case}: EI not reached in a day")
+            out["error"] = "EI not reached in a day"
+            break
     fly_wall = time.perf_counter() - wall0
     fp = g.first_plan
-    ei = achieved_ei(plant.ei_state.r_m, plant.ei_state.v_mps, plant.ei_state.t_s, cfg, g.target_point)
+    st = plant.ei_state if plant.ei_state is not None else plant.state
+    ei = achieved_ei(st.r_m, st.v_mps, st.t_s, cfg, g.target_point)
     gi, vi = cfg.targets.ideal(ei["range_angle_rad"])
     out.update(outer_loop_ms=first_ms, plan_sequence=fp.sequence, plan_burn_time_s=fp.burn_time_s,
                manual_coast_s=fp.manual_coast_s, flown_burn_time_s=plant.total_burn_time_s,
@@ -155,9 +162,16 @@ def _machine():
                                 capture_output=True, text=True, timeout=5).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = ""
+    try:
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no",
+                                "--", "deorbit_guidance", "sim_node"],
+                               capture_output=True, text=True, timeout=5).stdout
+        modified = sorted(line[3:] for line in dirty.splitlines() if line.strip())
+    except (OSError, subprocess.SubprocessError):
+        modified = []
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return {"cpu": cpu, "cores": os.cpu_count(), "load_avg_1_5_15": list(load),
-            "python": platform.python_version(), "numpy": np.__version__, "commit": commit,
+            "python": platform.python_version(), "numpy": np.__version__, "commit": commit, "modified_files": modified,
             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
 
 
@@ -176,7 +190,8 @@ def main(argv=None):
         lines.append(msg)
 
     mach = _machine()
-    log(f"J2-aware guidance speed (benchmarks/bench_j2.py), {mach['date']}, commit {mach['commit']}")
+    log(f"J2-aware guidance speed (benchmarks/bench_j2.py), {mach['date']}, commit {mach['commit']}"
+        + (f" with uncommitted changes to {', '.join(mach['modified_files'])}" if mach["modified_files"] else ""))
     log(f"machine: {mach['cpu']}, {mach['cores']} cores, load average at start "
         f"{' '.join(f'{x:.2f}' for x in mach['load_avg_1_5_15'])}; Python {mach['python']}, "
         f"numpy {mach['numpy']}")
@@ -190,6 +205,7 @@ def main(argv=None):
         case, _, seq = item.strip().partition(":")
         log("")
         results.append(bench_case(case, seq or "CBC", a.targets, a.repeat, a.plant_gravity, log))
+        _save(a.out, lines + ["", "(incomplete: more cases to come)"], mach, results, None, None)
     log("")
     log("summary (median ms): case        cold(c0)  cold(burn)  warm coast  warm burn  warm all")
     for res in results:
@@ -205,13 +221,19 @@ def main(argv=None):
         f"{'meets' if ok_cold else 'MISSES'} <= {COLD_LIMIT_MS:g} ms; warm (worst median) "
         f"{max(warms) if warms else float('nan'):.1f} ms: {'meets' if ok_warm else 'MISSES'} "
         f"<= {WARM_MEDIAN_LIMIT_MS:g} ms")
-    out = Path(a.out)
+    out = _save(a.out, lines, mach, results, ok_cold, ok_warm)
+    print(f"wrote {out} and {out.with_suffix('.json')}", file=sys.stderr)
+
+
+def _save(path, lines, mach, results, ok_cold, ok_warm):
+    """Text and JSON results (written after every case, so a long run keeps what it has)."""
+    out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     out.with_suffix(".json").write_text(json.dumps(
         {"machine": mach, "limits": {"cold_ms": COLD_LIMIT_MS, "warm_median_ms": WARM_MEDIAN_LIMIT_MS},
          "meets_cold": ok_cold, "meets_warm": ok_warm, "cases": results}, indent=1) + "\n")
-    print(f"wrote {out} and {out.with_suffix('.json')}", file=sys.stderr)
+    return out
 
 
 if __name__ == "__main__":
