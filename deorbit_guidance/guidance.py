@@ -79,7 +79,10 @@ class Guidance:
         if not seq:
             out = self._command(t_s, self.plan, Phase.FINAL_COAST, solved=None)
             return out
-        new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq)
+        # before the first burn only Newton from the warm start: a failure there keeps the
+        # last plan (its burn is still ahead) instead of a costly fallback every second
+        before_burn = seq[0] == "C" and len(seq) > 1
+        new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn)
         if new.converged:
             self.plan = new
             self.plan_id += 1
