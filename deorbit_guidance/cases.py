@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import re
 
 import numpy as np
 
@@ -73,3 +74,47 @@ def get_case(name: str) -> Case:
         return CASES[name]
     except KeyError:
         raise ValueError(f"unknown case {name!r}; known: circular-1..28, elliptic-1..30") from None
+
+
+class UnknownCaseError(ValueError):
+    """A case name in a list that is not in the catalogue (`name` says which)."""
+
+    def __init__(self, name: str):
+        super().__init__(f"--cases: unknown case {name!r}; known: circular-1..28, elliptic-1..30")
+        self.name = name
+
+
+_RANGE = re.compile(r"(circular|elliptic)-(\d+)(?:\.\.(?:(circular|elliptic)-)?(\d+))?")
+
+
+def parse_case_list(text: str) -> list:
+    """Case names from 'circular-1..28,elliptic-3,elliptic-5..elliptic-7', 'circular',
+    'elliptic' or 'all', in the given order without repeats; ValueError says what is wrong."""
+    text = str(text or "").strip()
+    if not text:
+        raise ValueError("--cases is empty; give e.g. circular-1..28,elliptic-1..30 or all")
+    out = []
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            raise ValueError(f"--cases has an empty item in {text!r}")
+        if item == "all":
+            names = list(CASES)
+        elif item in ("circular", "elliptic"):
+            names = [n for n in CASES if n.startswith(item + "-")]
+        else:
+            m = _RANGE.fullmatch(item)
+            if not m:
+                raise ValueError(f"bad case {item!r}: use circular-N, elliptic-N, NAME-A..B, circular, "
+                                 "elliptic or all (circular-1..28, elliptic-1..30)")
+            kind, a = m.group(1), int(m.group(2))
+            if m.group(3) and m.group(3) != kind:
+                raise ValueError(f"bad case range {item!r}: both ends must be {kind} cases")
+            b = int(m.group(4)) if m.group(4) else a
+            if a > b:
+                raise ValueError(f"bad case range {item!r}: start above end")
+            names = [f"{kind}-{i}" for i in range(a, b + 1)]
+            bad = [n for n in names if n not in CASES]
+            if bad:
+                raise UnknownCaseError(bad[0])
+        out += [n for n in names if n not in out]
+    return out

@@ -38,7 +38,6 @@ import math
 import multiprocessing as mp
 import os
 import platform
-import re
 import sys
 import time
 from dataclasses import replace
@@ -47,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from .cases import CASES, get_case
+from .cases import UnknownCaseError, parse_case_list
 from .config import SEQUENCE_CHOICES, GuidanceConfig
 from .constants import PROFILES
 from .targets import TargetSpec
@@ -63,40 +63,15 @@ ROW_VERSION = 2
 
 # --- case lists -----------------------------------------------------------------------------
 def parse_cases(text, usage_error=None):
-    """Case names from 'circular-1..28,elliptic-3,elliptic-5..elliptic-7', 'circular',
-    'elliptic' or 'all' (catalogue order within a range, duplicates dropped)."""
+    """Case names from a --cases list (cases.parse_case_list); bad input -> usage_error."""
     if usage_error is None:
         from .cli import UsageError as usage_error
-    text = (text or "").strip()
-    if not text:
-        raise usage_error("--cases is empty; give e.g. circular-1..28,elliptic-1..30 or all")
-    out = []
-    for item in (s.strip() for s in text.split(",")):
-        if not item:
-            raise usage_error(f"--cases has an empty item in {text!r}")
-        if item == "all":
-            names = [f"{k}-{i}" for k, n in KINDS.items() for i in range(1, n + 1)]
-        elif item in KINDS:
-            names = [f"{item}-{i}" for i in range(1, KINDS[item] + 1)]
-        else:
-            m = re.fullmatch(r"(circular|elliptic)-(\d+)(?:\.\.(?:(circular|elliptic)-)?(\d+))?", item)
-            if not m:
-                raise usage_error(f"bad case {item!r}: use circular-N, elliptic-N, NAME-A..B, circular, "
-                                  "elliptic or all (circular-1..28, elliptic-1..30)")
-            kind, a = m.group(1), int(m.group(2))
-            if m.group(3) and m.group(3) != kind:
-                raise usage_error(f"bad case range {item!r}: both ends must be {kind} cases")
-            b = int(m.group(4)) if m.group(4) else a
-            n = KINDS[kind]
-            if not (1 <= a <= n and 1 <= b <= n):
-                raise usage_error(f"case {item!r} out of range: {kind}-1..{n}")
-            if a > b:
-                raise usage_error(f"bad case range {item!r}: start above end")
-            names = [f"{kind}-{i}" for i in range(a, b + 1)]
-        for nm in names:
-            if nm not in out:
-                out.append(nm)
-    return out
+    try:
+        return parse_case_list(text)
+    except UnknownCaseError as exc:
+        raise usage_error(f"case {exc.name!r} out of range: circular-1..28, elliptic-1..30") from None
+    except ValueError as exc:
+        raise usage_error(str(exc)) from None
 
 
 # --- the target line as an EI relation for the impulsive baseline --------------------------

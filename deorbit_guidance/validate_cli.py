@@ -28,7 +28,6 @@ import math
 import multiprocessing as mp
 import multiprocessing.connection
 import os
-import re
 import shlex
 import signal
 import subprocess
@@ -97,41 +96,13 @@ def register(subparsers):
 
 
 # --- input -------------------------------------------------------------------------------
-_RANGE = re.compile(r"(circular|elliptic)-(\d+)(?:\.\.(?:(circular|elliptic)-)?(\d+))?")
-
-
 def parse_cases(text: str) -> list:
     """'circular-1..3,elliptic-5,all' -> case names in the given order, no repeats."""
-    from .cases import CASES
-    names = []
-    items = [s.strip() for s in str(text).split(",")]
-    if not any(items):
-        raise UsageError("--cases is empty")
-    for item in items:
-        if not item:
-            raise UsageError(f"--cases {text!r}: empty item")
-        if item == "all":
-            new = list(CASES)
-        elif item in ("circular", "elliptic"):
-            new = [n for n in CASES if n.startswith(item + "-")]
-        else:
-            m = _RANGE.fullmatch(item)
-            if not m:
-                raise UsageError(f"--cases: cannot read {item!r} (use names like circular-3, "
-                                 "ranges like circular-1..28, or 'all')")
-            fam, lo = m.group(1), int(m.group(2))
-            if m.group(3) and m.group(3) != fam:
-                raise UsageError(f"--cases: range {item!r} mixes circular and elliptic")
-            hi = int(m.group(4)) if m.group(4) else lo
-            if hi < lo:
-                raise UsageError(f"--cases: range {item!r} runs backwards")
-            new = [f"{fam}-{k}" for k in range(lo, hi + 1)]
-            bad = [n for n in new if n not in CASES]
-            if bad:
-                raise UsageError(f"--cases: unknown case {bad[0]!r}; known: circular-1..28, "
-                                 "elliptic-1..30")
-        names += [n for n in new if n not in names]
-    return names
+    from .cases import parse_case_list
+    try:
+        return parse_case_list(text)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def parse_gravities(text: str) -> list:
