@@ -81,12 +81,12 @@ class Guidance:
             return out
         # in a coast before a burn only Newton from the warm start: a failure keeps the last
         # plan (its burn is still ahead) instead of a costly fallback every second. The
-        # leading coast of CBC is optimised one step per cycle; an intermediate coast (after
-        # a burn) keeps the length the last solution gave it, the rest is re-solved.
+        # leading coast of CBC is optimised one step per cycle; a coast between burns is an
+        # arc of the shooting problem, ended by the switching condition.
         before_burn = seq[0] == "C" and len(seq) > 1
-        intermediate = before_burn and len(seq) < len(self.first_plan.sequence)
+        between = before_burn and len(seq) < len(self.first_plan.sequence)
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
-                                 coast_steps=0 if intermediate else None)
+                                 between_burns=between)
         if new.converged:
             self.plan = new
             self.plan_id += 1

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from . import guess as _guess
-from .arcs import burn_segment, segments_for
+from .arcs import burn_segment, coast_arc, segments_for
 from .config import GuidanceConfig
 from .constants import J2, R_EQ_J2_M
 from .perturbed import coast_to_radius_j2
@@ -27,6 +27,7 @@ from .targets import TerminalConditions
 from .units import Scales, Engine
 
 G_TOL = 1e-7              # |dBT/dc| below which the leading coast is optimal
+LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newton fails
 
 
 @dataclass
@@ -140,11 +141,15 @@ class Solver:
         self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
 
     def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
-              quick: bool = False, coast_steps: int | None = None, cheap: bool = False) -> Plan:
+              quick: bool = False, coast_steps: int | None = None, cheap: bool = False,
+              between_burns: bool = False) -> Plan:
         """Plan `sequence` (default: the solver's) from the state at t_s. `quick`: only
         Newton from the warm start (no fallback solvers, no cold start). `coast_steps`:
         Newton steps on a leading coast (default 15 cold, 1 warm: amortised at 1 Hz).
-        `cheap`: a cold solve with a short continuation and no fallbacks (for searches)."""
+        `cheap`: a cold solve with a short continuation and no fallbacks (for searches).
+        `between_burns`: the leading coast follows a burn, so it is a shooting arc ended
+        by the switching condition S = 0 (Appendix C) rather than the outer coast search;
+        this keeps the next burn's timing free to absorb disturbances."""
         t_start = time.perf_counter()
         cfg = self.config
         seq = sequence or self.sequence
@@ -154,15 +159,19 @@ class Solver:
                        mass_kg / sc.mass_kg, _engine(cfg, sc),
                        TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
         ctx.cheap = cheap
-        start = _translate(warm, t_s, seq) if warm is not None else None
+        direct = between_burns and seq[0] == "C" and len(seq) > 1
+        start = _translate(warm, t_s, seq, direct) if warm is not None else None
         if cfg.gravity == "j2" and warm is not None and getattr(warm._inner, "j2_offset", None) is not None:
             ctx.term.state_offset = warm._inner.j2_offset.copy()
         try:
             with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
                 if quick and start is None:
                     z, reason, iters, lead = None, "no warm start", 0, 0.0
-                elif seq[0] == "C" and len(seq) > 1:
+                elif seq[0] == "C" and len(seq) > 1 and not direct:
                     z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start, quick, coast_steps)
+                elif start is not None and seq in ("B", "BC"):
+                    z, reason, iters = self._solve_last_burn(ctx, seq, start[1])
+                    lead = 0.0
                 else:
                     z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1], quick)
                     lead = 0.0
@@ -178,7 +187,7 @@ class Solver:
         plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
         plan.iterations = iters
         if z is not None:
-            self._finish(plan, ctx, z, lead, seq)
+            self._finish(plan, ctx, z, lead, seq, direct)
             plan._inner.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
@@ -253,6 +262,19 @@ class Solver:
                 return (res.z if res.converged else None), res.reason, iters
         z, it, reason = self._solve_cold(ctx, seq)
         return z, reason, iters + it
+
+    def _solve_last_burn(self, ctx, seq, z0):
+        """The last burn, warm. Near its cutoff the burn can no longer steer all the
+        terminal conditions (pitch and duration act alike on them, so the costate grows
+        without bound and Newton fails); a short remaining burn then keeps the last plan,
+        made while its ignition time was still free, instead of the costly fallbacks."""
+        res = lm_solve(ctx.problem(seq, z0), z0, quick=True)
+        if res.converged:
+            return res.z, "", res.iterations
+        if z0[-len(seq)] * ctx.sc.time_s < LAST_BURN_RETARGET_S:
+            return None, "last burn too short to re-target (Newton did not converge)", res.iterations
+        z, reason, it = self._solve_direct(ctx, seq, z0)
+        return z, reason, res.iterations + it
 
     def _solve_cold(self, ctx, seq):
         """Cold solve from the reduced guess. Above the transfer-orbit apogee limit the
@@ -435,9 +457,9 @@ class Solver:
         return z, iters
 
     # --- results -------------------------------------------------------------------------
-    def _finish(self, plan, ctx, z, lead, seq):
+    def _finish(self, plan, ctx, z, lead, seq, direct=False):
         cfg, sc = self.config, ctx.sc
-        inner_seq = seq[1:] if (seq[0] == "C" and len(seq) > 1) else seq
+        inner_seq = seq[1:] if (seq[0] == "C" and len(seq) > 1 and not direct) else seq
         sub = ctx.coasted(lead)
         prob = sub.problem(inner_seq, z)
         starts, ends, js = prob.arcs(z)
@@ -536,11 +558,12 @@ def remaining_sequence(plan: Plan, t_s: float) -> str:
     return seq if "B" in seq else ""
 
 
-def _translate(warm: Plan, t_s, seq):
+def _translate(warm: Plan, t_s, seq, direct=False):
     """Warm start for `seq` at t_s from a previous plan: (lead coast, z) or None.
 
     Node states and costates are at absolute times, so they carry over; only the arc in
-    progress is shortened (and, for a burn, its costate is advanced to t_s).
+    progress is shortened (and its costate advanced to t_s). `direct`: a leading coast is
+    an arc of the shooting problem (Solver.solve between_burns), not a separate lead.
     """
     inner = getattr(warm, "_inner", None)
     if inner is None or not warm.converged:
@@ -551,7 +574,7 @@ def _translate(warm: Plan, t_s, seq):
     N = len(iseq)
     coast_first = seq[0] == "C" and len(seq) > 1
     if e <= 1e-12:
-        if coast_first and seq[1:] == iseq:
+        if coast_first and not direct and seq[1:] == iseq:
             return max(-e, 0.0), z.copy()
         return (0.0, z.copy()) if e > -1e-12 and seq == iseq else None
     p0, nodes, d = _unpack(z, N)
@@ -560,6 +583,15 @@ def _translate(warm: Plan, t_s, seq):
     if k >= N:
         return None
     into = e - cum[k]
+    lam_k = p0 if k == 0 else nodes[k - 1][1]
+    x_k = np.r_[inner.r0, inner.v0] if k == 0 else nodes[k - 1][0]
+    if direct:
+        if seq != iseq[k:] or iseq[k] != "C":
+            return None
+        _, _, pr, pv = coast_arc(x_k[:3], x_k[3:], lam_k[:3], lam_k[3:], into)
+        dd = d[k:].copy()
+        dd[0] -= into
+        return 0.0, _pack(np.r_[pr, pv], nodes[k:], dd)
     if iseq[k] == "C":
         # inside a coast: a coast-first problem whose inner part starts at arc k+1
         if not coast_first or k + 1 >= N or seq[1:] != iseq[k + 1:]:
@@ -567,8 +599,6 @@ def _translate(warm: Plan, t_s, seq):
         return d[k] - into, _pack(nodes[k][1], nodes[k + 1:], d[k + 1:])
     if coast_first or seq != iseq[k:]:
         return None
-    lam_k = p0 if k == 0 else nodes[k - 1][1]
-    x_k = np.r_[inner.r0, inner.v0] if k == 0 else nodes[k - 1][0]
     # advance the burn costate by `into` with the closed-form solution (3.15)
     w = np.linalg.norm(x_k[:3]) ** -1.5
     c, s_ = math.cos(w * into), math.sin(w * into)
