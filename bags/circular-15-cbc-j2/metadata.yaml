@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 21746125554
+    nanoseconds: 23213374254
   starting_time:
-    nanoseconds_since_epoch: 1797232688141130531
+    nanoseconds_since_epoch: 1797493972469311549
   message_count: 15925
   topics_with_message_count:
   - topic_metadata:
@@ -124,9 +124,9 @@ rosbag2_bagfile_information:
   files:
   - path: circular-15-cbc-j2_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797232688141130531
+      nanoseconds_since_epoch: 1797493972469311549
     duration:
-      nanoseconds: 21746125554
+      nanoseconds: 23213374254
     message_count: 15925
   custom_data:
     command: deorbit sim
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '22'
+    ros_domain_id: '29'
     guidance_params: '{"guidance.gravity": "kepler", "guidance.mode": "optimal", "guidance.sequence":
       "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s": 1.0, "limits.crossrange_tol_m":
       1000000.0, "limits.search_step_s": 5.0, "profile.crossrange": "plane", "profile.earth_angle_deg":
@@ -153,6 +153,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: add45028c0dc46bcd2fe3afa908a100e0e66dec3
-    recorded_at_utc: '2026-12-14T07:18:04Z'
+    git_revision: 0617fbae8a0b170afe68ecfefef02fa2f07953a5
+    recorded_at_utc: '2026-12-17T07:52:48Z'
   ros_distro: jazzy
