@@ -91,3 +91,31 @@ def test_path_constraint_rejects_a_pass_below_ei():
     bad = Plan(False, "", "BC", "set5", 0.0, mass_kg=cfg.vehicle.mass_kg)
     solver._finish(bad, ctx, z, 0.0, "BC")
     assert not bad.converged and "below EI" in bad.reason
+
+
+def test_coast_between_burns_keeps_the_ignition_time_free():
+    """A disturbed state in the coast of BCB re-solves in a few Newton steps when the
+    coast is a shooting arc ended by S = 0 (the final burn's timing absorbs the error)."""
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BCB")
+    r, v = CASES["circular-12"].state(cfg.profile.mu_m3ps2)
+    plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert plan.converged, plan.reason
+    burn1, coast, burn2 = plan.arcs
+    assert (burn1.kind, coast.kind, burn2.kind) == ("burn", "coast", "burn")
+    t1 = coast.start_s + 100.0
+    inner, sc = plan._inner, plan._inner.scales
+    x = inner.z[6:12]                                   # node: state at the start of the coast
+    r1, v1 = _coast_si(x[:3] * sc.length_m, x[3:] * sc.velocity_mps, 100.0, cfg.profile.mu_m3ps2)
+    v1 = v1 + 0.02 * v1 / np.linalg.norm(v1)            # 2 cm/s along track (about 2 s of J2)
+    m1 = cfg.vehicle.mass_kg - burn1.duration_s * cfg.vehicle.mass_flow_kgps
+    seq = remaining_sequence(plan, plan.t0_s + t1)
+    assert seq == "CB"
+    solver = Solver(cfg, "BCB", plan.target_unit)
+    again = solver.solve(plan.t0_s + t1, r1, v1, m1, warm=plan, sequence=seq, quick=True, between_burns=True)
+    assert again.converged, again.reason
+    assert again.iterations <= 4
+    gam, vel = cfg.targets.ideal(again.ei["range_angle_rad"])
+    assert abs(again.ei["fpa_deg"] - gam) < 1e-3 and abs(again.ei["speed_mps"] - vel) < 0.1
+    # the ignition moved (the coast is free), by well under a minute
+    ign = again.t0_s + again.arcs[1].start_s
+    assert 1e-3 < abs(ign - (plan.t0_s + burn2.start_s)) < 60.0
