@@ -28,6 +28,7 @@ from .units import Scales, Engine
 
 G_TOL = 1e-7              # |dBT/dc| below which the leading coast is optimal
 LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newton fails
+KINK_BLEND_RAD = 0.05         # kinks of the targeting functions blended on a stopped continuation
 
 
 @dataclass
@@ -184,7 +185,13 @@ class Solver:
             iters += it2
             if z is None:
                 reason = "J2 offset iteration did not converge"
-        plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
+        note = ""
+        if z is not None and getattr(ctx, "solved_seq", seq) != seq:
+            # BC ended as B: no BC with a positive final coast; later solves continue as B
+            seq = self.sequence = ctx.solved_seq
+            note = f"BC has no solution with a positive final coast here: its zero-coast bound, B (burn to EI)"
+        plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg,
+                    note=note)
         plan.iterations = iters
         if z is not None:
             self._finish(plan, ctx, z, lead, seq, direct)
@@ -305,21 +312,63 @@ class Solver:
         term.speed_offset = delta
         res = lm_solve(prob, z0)
         iters = res.iterations
-        z = res.z if res.converged else None
-        if z is not None and delta != 0.0:
-            def set_param(_prob, d):
-                term.speed_offset = d
-
-            z = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0,
-                          max_steps=25 if ctx.cheap else 150)
+        if not res.converged:
+            term.speed_offset = 0.0
+            return None, iters, f"shooting did not converge ({res.reason}, |F| = {res.residual_norm:.1e})"
+        z = res.z
+        if delta != 0.0:
+            z, seq = self._continue_speed(ctx, seq, z, delta)
+            if z is not None and seq == "B":
+                ctx.solved_seq = seq
         term.speed_offset = 0.0
         if z is None:
-            return None, iters, f"shooting did not converge ({res.reason}, |F| = {res.residual_norm:.1e})"
+            return None, iters, "the EI-speed continuation did not reach the target speed"
         res = lm_solve(ctx.problem(seq, z), z)                # segments for the final lengths
         iters += res.iterations
         if not res.converged:
             return None, iters, f"shooting did not converge ({res.reason})"
         return res.z, iters, ""
+
+    def _continue_speed(self, ctx, seq, z, delta):
+        """Continue a solution at EI speed target + delta to the target: (z, seq) or (None, seq).
+
+        Two events can stop the path of BC (costly solves only): a kink of the targeting
+        functions, where the transversality conditions jump (the path is then followed with
+        the kinks blended, KINK_BLEND_RAD, and the blend removed at the end), and the final
+        coast shrinking to zero, past which no BC exists: the path goes on as B (burn to EI;
+        the plan is BC's zero-coast bound, as `degenerate_final_coast` for BCBC)."""
+        term = ctx.term
+
+        def set_param(_prob, d):
+            term.speed_offset = d
+        last = {}
+        z1 = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0,
+                       max_steps=25 if ctx.cheap else 150, last=last)
+        if z1 is not None or ctx.cheap or seq != "BC" or term._w != 0.0:
+            return z1, seq
+        term._w = KINK_BLEND_RAD
+        try:
+            last = {}
+            z1 = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0, last=last)
+            if z1 is None and last and last["z"][-1] * ctx.sc.time_s < 1.0:
+                seq = "B"
+                zb = np.r_[last["z"][:6], last["z"][-2]]
+                z1 = _continue(lambda zz: ctx.problem(seq, zz), set_param, zb, last["p"], 0.0)
+        finally:
+            term._w = 0.0
+        if z1 is None:
+            return None, seq
+        term.speed_offset = 0.0
+        res = lm_solve(ctx.problem(seq, z1), z1)
+        if res.converged:
+            return res.z, seq
+        # the blend mattered at the end: remove it by continuation
+
+        def set_blend(_prob, w):
+            term._w = w
+        z1 = _continue(lambda zz: ctx.problem(seq, zz), set_blend, z1, KINK_BLEND_RAD, 0.0)
+        term._w = 0.0
+        return z1, seq
 
     # --- coast first: outer secant on the coast length, inner direct solves ----------------
     def _solve_coast_first(self, ctx, inner_seq, start, quick=False, coast_steps=None):
@@ -627,11 +676,12 @@ def _pack(p0, nodes, d):
     return np.concatenate([p0] + [np.r_[x, lam] for x, lam in nodes] + [np.asarray(d)])
 
 
-def _continue(make_problem, set_param, z, p0, p1, max_steps=150):
+def _continue(make_problem, set_param, z, p0, p1, max_steps=150, last=None):
     """Pseudo-arclength continuation of F(z; p) = 0 from p = p0 to p = p1.
 
     Arclength (not p) is the step parameter, so turning points do not stop it; p is
-    scaled so both parts of the tangent weigh alike. Returns z at p1 or None.
+    scaled so both parts of the tangent weigh alike. Returns z at p1 or None; `last`
+    (a dict) receives the last point reached, z and p.
     """
     W = None
     p = float(p0)
@@ -688,6 +738,8 @@ def _continue(make_problem, set_param, z, p0, p1, max_steps=150):
             res = solve(prob, zz)
             return res.z if res.converged else None
         z, p, tan_prev = znew, pnew, t
+        if last is not None:
+            last["z"], last["p"] = z, p
         ds = ds * (2.0 if it <= 3 else (1.0 if it <= 5 else 0.6))
     return None
 
@@ -838,6 +890,9 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
             if best is not None:
                 best.iterations = total_iters
                 best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+                if best.sequence != seq and not best.note:
+                    best.note = (f"{seq} has no solution with a positive final coast: its zero-coast bound "
+                                 f"{best.sequence} (S/q at EI = {solver.end_switching(best):+.4f})")
                 return best
     if seq.endswith("BCBC"):
         deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq)

@@ -119,3 +119,27 @@ def test_coast_between_burns_keeps_the_ignition_time_free():
     # the ignition moved (the coast is free), by well under a minute
     ign = again.t0_s + again.arcs[1].start_s
     assert 1e-3 < abs(ign - (plan.t0_s + burn2.start_s)) < 60.0
+
+
+def test_bc_whose_final_coast_vanishes_ends_as_burn_to_ei():
+    """circular-28 (1100 km), thesis profile: the EI-speed continuation of BC crosses the
+    kink of γ*(Θ) (blended) and the final coast shrinks to zero; the solve goes on as B,
+    whose switching function at EI is >= 0 (no final coast could save propellant)."""
+    from deorbit_guidance.constants import PROFILES
+    from deorbit_guidance.planning import choose_target, orbital_period_s
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC", profile=PROFILES["thesis"])
+    mu = cfg.profile.mu_m3ps2
+    r, v = CASES["circular-28"].state(mu)
+    pt = choose_target(0.0, r, v, cfg)
+    period = orbital_period_s(r, v, mu)
+    c = (math.floor(pt.site_time_s / period) - 1) * period + period / 8
+    rc, vc = _coast_si(r, v, c, mu)
+    solver = Solver(cfg, "BC", pt.unit)
+    plan = solver.solve(c, rc, vc, cfg.vehicle.mass_kg)
+    assert plan.converged, plan.reason
+    assert plan.sequence == "B" and solver.sequence == "B"
+    assert "zero-coast bound" in plan.note
+    assert solver.end_switching(plan) >= 0.0
+    gam, vel = cfg.targets.ideal(plan.ei["range_angle_rad"])
+    assert abs(plan.ei["fpa_deg"] - gam) < 1e-3 and abs(plan.ei["speed_mps"] - vel) < 0.1
+    assert abs(plan.ei["altitude_m"] - 120e3) < 10.0
