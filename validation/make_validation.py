@@ -229,7 +229,9 @@ def main(argv=None):
         bench(["--case", "circular-15", "--targets", "set5", "--repeat", "20"])
     tp = ROOT / "docs" / "closed_loop_throughput.txt"
     throughput = tp.read_text().rstrip() if tp.exists() else "(not measured)"
-    text = TEMPLATE.format(throughput=throughput, set5=table_set5(s5, t45), set3=table_set3(s3, t44), high=table_high(hi, t48, t49, t410),
+    bj = ROOT / "docs" / "bench_j2.txt"
+    bench_j2 = bj.read_text().rstrip() if bj.exists() else "(not measured)"
+    text = TEMPLATE.format(throughput=throughput, bench_j2=bench_j2, set5=table_set5(s5, t45), set3=table_set3(s3, t44), high=table_high(hi, t48, t49, t410),
                            bench=buf.getvalue().rstrip(),
                            how=("tables re-rendered from the saved runs in docs/validation.json" if a.render
                                 else f"{wall:.0f} s on {a.jobs} processes"),
@@ -274,9 +276,12 @@ the direct method's own report — so the thesis's two-burn solutions were local
 solution with a positive final coast, its optimum is on the bound of a zero final coast: the BCB plan, whose
 switching function at EI is >= 0 (the engine should still be on there, so no final coast can help). Those
 rows are marked "= BCB" and carry the BCB numbers; the plan's `note` gives S/q at EI (planning.
-degenerate_final_coast). The long BC burns (900-2,500 s) show the open-loop miss of the linear-gravity burn
-model growing with burn length; the closed loop re-solves every second and removes it
-(`docs/validation_closed_loop.md`).
+degenerate_final_coast). Likewise BC on circular-28: its EI-speed continuation crosses the kink of γ*(Θ)
+and its final coast shrinks to zero, so the plan is BC's zero-coast bound, B (burn to EI), marked "= B"
+(docs/shooting.md, cold start item 5). The long BC burns (900-2,500 s) show the open-loop miss of the
+linear-gravity burn model growing with burn length; `docs/long_burns.md` sets it beside the thesis's
+single-arc model for the same steering, and the closed loop re-solves every second and removes it
+(`docs/validation_closed_loop.md`: all 58 cases flown in a J2-J4 world).
 
 ## Speed (`benchmarks/bench_solve.py`, this machine, 2 cores)
 
@@ -287,6 +292,15 @@ model growing with burn length; the closed loop re-solves every second and remov
 "cold solve" is one solve of the sequence from the state at the end of the manual coast, with no warm start;
 "outer loop" is `deorbit solve` from the catalogue state (target choice, manual coast, least-burn search over
 the crossrange window); "warm re-solve" is every 1 Hz re-solve of a closed-loop run from the previous plan.
+
+## J2-aware guidance speed (`benchmarks/bench_j2.py`)
+
+```
+{bench_j2}
+```
+
+Copied from `docs/bench_j2.txt` (written by `.venv/bin/python benchmarks/bench_j2.py`; it carries its
+own date, commit and machine load).
 
 ## Closed-loop throughput (`benchmarks/bench_closed_loop.py`)
 
