@@ -189,7 +189,7 @@ class Solver:
         if z is not None and getattr(ctx, "solved_seq", seq) != seq:
             # BC ended as B: no BC with a positive final coast; later solves continue as B
             seq = self.sequence = ctx.solved_seq
-            note = f"BC has no solution with a positive final coast here: its zero-coast bound, B (burn to EI)"
+            note = "BC has no solution with a positive final coast here: its zero-coast bound, B (burn to EI)"
         plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg,
                     note=note)
         plan.iterations = iters
@@ -360,11 +360,10 @@ class Solver:
             return None, seq
         term.speed_offset = 0.0
         res = lm_solve(ctx.problem(seq, z1), z1)
-        if res.converged:
+        if res.converged:                 # the final Θ lies outside the blend
             return res.z, seq
-        # the blend mattered at the end: remove it by continuation
 
-        def set_blend(_prob, w):
+        def set_blend(_prob, w):          # else remove the blend by continuation
             term._w = w
         z1 = _continue(lambda zz: ctx.problem(seq, zz), set_blend, z1, KINK_BLEND_RAD, 0.0)
         term._w = 0.0
