@@ -279,7 +279,7 @@ rows are marked "= BCB" and carry the BCB numbers; the plan's `note` gives S/q a
 degenerate_final_coast). Likewise BC on circular-28: its EI-speed continuation crosses the kink of γ*(Θ)
 and its final coast shrinks to zero, so the plan is BC's zero-coast bound, B (burn to EI), marked "= B"
 (docs/shooting.md, cold start item 5). The long BC burns (900-2,500 s) show the open-loop miss of the
-linear-gravity burn model growing with burn length; `docs/long_burns.md` sets it beside the thesis's
+linear-gravity burn model growing with burn length; `validation/long_burns.py` sets it beside the thesis's
 single-arc model for the same steering, and the closed loop re-solves every second and removes it
 (`docs/validation_closed_loop.md`: all 58 cases flown in a J2-J4 world).
 
