@@ -160,6 +160,7 @@ class Solver:
                        mass_kg / sc.mass_kg, _engine(cfg, sc),
                        TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
         ctx.cheap = cheap
+        ctx.may_end_as_b = seq == "BC"
         direct = between_burns and seq[0] == "C" and len(seq) > 1
         start = _translate(warm, t_s, seq, direct) if warm is not None else None
         if cfg.gravity == "j2" and warm is not None and getattr(warm._inner, "j2_offset", None) is not None:
@@ -170,11 +171,17 @@ class Solver:
                     z, reason, iters, lead = None, "no warm start", 0, 0.0
                 elif seq[0] == "C" and len(seq) > 1 and not direct:
                     z, reason, iters, lead = self._solve_coast_first(ctx, seq[1:], start, quick, coast_steps)
-                elif start is not None and seq in ("B", "BC"):
-                    z, reason, iters = self._solve_last_burn(ctx, seq, start[1])
-                    lead = 0.0
                 else:
-                    z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1], quick)
+                    # near its cutoff the last burn can no longer steer all the terminal
+                    # conditions (pitch and duration act alike, the costate grows without
+                    # bound and Newton fails): a short one keeps the last plan, made while its
+                    # ignition time was still free, instead of the costly fallbacks
+                    last_burn = start is not None and seq in ("B", "BC")
+                    short_last = last_burn and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S
+                    z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1],
+                                                          short_last if last_burn else quick)
+                    if z is None and short_last:
+                        reason = f"last burn too short to re-target ({reason})"
                     lead = 0.0
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
@@ -186,7 +193,7 @@ class Solver:
             if z is None:
                 reason = "J2 offset iteration did not converge"
         note = ""
-        if z is not None and getattr(ctx, "solved_seq", seq) != seq:
+        if z is not None and ctx.solved_seq not in (None, seq):
             # BC ended as B: no BC with a positive final coast; later solves continue as B
             seq = self.sequence = ctx.solved_seq
             note = "BC has no solution with a positive final coast here: its zero-coast bound, B (burn to EI)"
@@ -270,19 +277,6 @@ class Solver:
         z, it, reason = self._solve_cold(ctx, seq)
         return z, reason, iters + it
 
-    def _solve_last_burn(self, ctx, seq, z0):
-        """The last burn, warm. Near its cutoff the burn can no longer steer all the
-        terminal conditions (pitch and duration act alike on them, so the costate grows
-        without bound and Newton fails); a short remaining burn then keeps the last plan,
-        made while its ignition time was still free, instead of the costly fallbacks."""
-        res = lm_solve(ctx.problem(seq, z0), z0, quick=True)
-        if res.converged:
-            return res.z, "", res.iterations
-        if z0[-len(seq)] * ctx.sc.time_s < LAST_BURN_RETARGET_S:
-            return None, "last burn too short to re-target (Newton did not converge)", res.iterations
-        z, reason, it = self._solve_direct(ctx, seq, z0)
-        return z, reason, res.iterations + it
-
     def _solve_cold(self, ctx, seq):
         """Cold solve from the reduced guess. Above the transfer-orbit apogee limit the
         guess meets only the flight-path angle; the solve then starts at the EI speed it
@@ -341,16 +335,15 @@ class Solver:
 
         def set_param(_prob, d):
             term.speed_offset = d
-        last = {}
         z1 = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0,
-                       max_steps=25 if ctx.cheap else 150, last=last)
+                       max_steps=25 if ctx.cheap else 150)
         if z1 is not None or ctx.cheap or seq != "BC" or term._w != 0.0:
             return z1, seq
         term._w = KINK_BLEND_RAD
         try:
             last = {}
             z1 = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0, last=last)
-            if z1 is None and last and last["z"][-1] * ctx.sc.time_s < 1.0:
+            if z1 is None and ctx.may_end_as_b and last and last["z"][-1] * ctx.sc.time_s < 1.0:
                 seq = "B"
                 zb = np.r_[last["z"][:6], last["z"][-2]]
                 z1 = _continue(lambda zz: ctx.problem(seq, zz), set_param, zb, last["p"], 0.0)
@@ -560,6 +553,8 @@ class _Context:
     def __init__(self, r, v, m0, eng, term, sc, cheap=False):
         self.r, self.v, self.m0, self.eng, self.term, self.sc = r, v, m0, eng, term, sc
         self.cheap = cheap                 # cold solves: short continuation, no fallbacks
+        self.may_end_as_b = False          # a burn-first BC solve (not CBC's inner BC)
+        self.solved_seq = None             # set when such a solve ended as B
 
     def coasted(self, c):
         if c <= 0:

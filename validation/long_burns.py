@@ -12,7 +12,8 @@ coast to the EI radius (the model's predicted EI):
   radius, first-order perturbation correction.
 
 Each model's own steering law (its primer vector) is then flown through DOP853 with
-inverse-square gravity (validation/open_loop.py); the miss is flown EI minus predicted EI.
+inverse-square gravity, and the coast from its end by validation/open_loop.py; the miss is
+flown EI minus predicted EI.
 This is what the plan would miss open loop had it been solved with that model.
 """
 from __future__ import annotations
@@ -27,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from deorbit_guidance.arcs import burn_arc
+from deorbit_guidance.arcs import _BOOLE, burn_arc
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES
@@ -37,7 +38,6 @@ from deorbit_guidance.targets import TargetSpec
 from validation.open_loop import fly_open_loop
 
 ROOT = Path(__file__).resolve().parents[1]
-_BOOLE = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0
 # (case, sequence, profile): burns from 145 s to 1,880 s
 JOBS = [("circular-15", "CBC", "standard"), ("elliptic-10", "BC", "standard"),
         ("circular-21", "BC", "thesis"), ("circular-24", "BC", "thesis"), ("circular-27", "BC", "thesis")]
@@ -59,19 +59,16 @@ def thesis_burn(r, v, m, pr, pv, h, eng):
     return r1, v1, w
 
 
-class _Steering:
-    """A duck-typed plan for fly_open_loop: one burn then the coast to EI."""
+class _CoastToEI:
+    """A duck-typed plan for fly_open_loop: the coast from a burn's end to EI."""
 
-    def __init__(self, t0_s, target_unit, burn_s, direction):
-        self.arcs = [Arc("burn", 0.0, burn_s), Arc("coast", burn_s, 1.0e5)]
-        self.t0_s, self.target_unit, self._dir = t0_s, target_unit, direction
-
-    def direction_at(self, dt_s):
-        return self._dir(dt_s)
+    def __init__(self, t0_s, target_unit):
+        self.arcs = [Arc("coast", 0.0, 1.0e5)]
+        self.t0_s, self.target_unit = t0_s, target_unit
 
 
 def _burn_end(r_m, v_mps, m_kg, burn_s, direction, cfg):
-    """Burn-end state flown by DOP853 with the given steering (SI)."""
+    """Burn-end state and mass flown by DOP853 with the given steering (SI)."""
     mu, veh = cfg.profile.mu_m3ps2, cfg.vehicle
 
     def rhs(t, y):
@@ -80,7 +77,7 @@ def _burn_end(r_m, v_mps, m_kg, burn_s, direction, cfg):
         return np.r_[y[3:6], a, -veh.mass_flow_kgps]
     sol = solve_ivp(rhs, (0.0, burn_s), np.r_[r_m, v_mps, m_kg], method="DOP853", rtol=1e-12, atol=1e-6,
                     max_step=20.0)
-    return sol.y[:3, -1], sol.y[3:6, -1]
+    return sol.y[:3, -1], sol.y[3:6, -1], sol.y[6, -1]
 
 
 def _predicted_ei(r1, v1, t_burn_s, sc, cfg, t0_s, target_unit):
@@ -132,15 +129,16 @@ def run(job):
         return pv / np.linalg.norm(pv)
     ends = {"ours": (r1, v1), "thesis": (r1t, v1t)}
     for name, fn in (("ours", ours_dir), ("thesis", thesis_dir)):
-        flown = fly_open_loop(_Steering(t_burn0, plan.target_unit, burn_s, fn), rc, vc, m, cfg)
+        rf, vf, mf = _burn_end(rc, vc, m, burn_s, fn, cfg)
+        flown = fly_open_loop(_CoastToEI(t_burn0 + burn_s, plan.target_unit), rf, vf, mf, cfg)
         p = pred[name]
         if flown is None or p is None:
             out[name] = None
             continue
-        rf, vf = _burn_end(rc, vc, m, burn_s, fn, cfg)
         rm, vm = ends[name]
         out[name] = {"burn_end_pos_err_m": float(np.linalg.norm(rf - rm * sc.length_m)),
-                     "burn_end_vel_err_mps": float(np.linalg.norm(vf - vm * sc.velocity_mps)),"fpa_miss_deg": flown["fpa_deg"] - p["fpa_deg"],
+                     "burn_end_vel_err_mps": float(np.linalg.norm(vf - vm * sc.velocity_mps)),
+                     "fpa_miss_deg": flown["fpa_deg"] - p["fpa_deg"],
                      "speed_miss_mps": flown["speed_mps"] - p["speed_mps"],
                      "range_miss_km": (flown["range_angle_rad"] - p["range_angle_rad"]) * cfg.profile.r_ref_m / 1e3}
     return out
