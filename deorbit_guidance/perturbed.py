@@ -21,6 +21,16 @@ def _rhs(t, y, mu):
     return np.r_[y[3:], a]
 
 
+def coast_j2(r_m, v_mps, dt_s, mu):
+    """State (r, v) after coasting dt_s under J2 (the J2-aware guidance's manual coast)."""
+    if dt_s <= 0:
+        return np.asarray(r_m, float), np.asarray(v_mps, float)
+    sol = solve_ivp(_rhs, (0.0, dt_s), np.r_[r_m, v_mps], method="DOP853", rtol=1e-11, atol=1e-5,
+                    args=(mu,))
+    y = sol.y[:, -1]
+    return y[:3], y[3:]
+
+
 def coast_to_radius_j2(r_m, v_mps, radius_m, mu, t_guess_s):
     """State (t, r, v) at the first descending crossing of `radius_m` under J2, or None."""
     def ev(t, y, mu):

@@ -19,7 +19,7 @@ from . import guess as _guess
 from .arcs import burn_segment, coast_arc, segments_for
 from .config import GuidanceConfig
 from .constants import J2, R_EQ_J2_M
-from .perturbed import coast_to_radius_j2
+from .perturbed import coast_j2, coast_to_radius_j2
 from .kepler import propagate, time_to_radius
 from .shooting import ShootingProblem, solve as lm_solve, solve
 from .site import crossrange_rad, range_angle_rad, plane_intersections, site_unit_vector
@@ -520,8 +520,8 @@ class Solver:
         plan.propellant_kg = burn_s * cfg.vehicle.mass_flow_kgps
         m_end = plan.mass_kg - plan.propellant_kg
         plan.delta_v_mps = cfg.vehicle.delta_v_mps(plan.mass_kg, m_end) if m_end > 0 else float("inf")
-        f = ends[-1]
-        plan.ei = ei_conditions(f.r * sc.length_m, f.v * sc.velocity_mps, t, plan.t0_s + t, cfg, self.target_unit)
+        r_ei, v_ei = ctx.term.shifted(ends[-1].r, ends[-1].v)    # J2-aware: the J2-predicted EI state
+        plan.ei = ei_conditions(r_ei * sc.length_m, v_ei * sc.velocity_mps, t, plan.t0_s + t, cfg, self.target_unit)
         reason = _validity(plan, prob, starts, ends, d, ctx.term, cfg, lead, ctx.r, ctx.v)
         plan.converged = reason == ""
         plan.reason = reason
@@ -822,17 +822,7 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     t_start = time.perf_counter()
     seq = sequence or config.sequence
     if config.gravity == "j2":
-        # search with the Keplerian model, then make the chosen plan J2-aware
-        kep = plan_deorbit(t_s, r, v, mass_kg, replace(config, gravity="kepler"), seq)
-        if not kep.converged:
-            return kep
-        rc, vc = _coast_si(r, v, kep.manual_coast_s, config.profile.mu_m3ps2)
-        plan = Solver(config, kep.sequence, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg,
-                                                                  warm=kep)
-        plan.manual_coast_s, plan.note = kep.manual_coast_s, kep.note
-        plan.iterations += kep.iterations
-        plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
-        return plan
+        return _plan_j2(t_s, r, v, mass_kg, config, seq, t_start)
     mu = config.profile.mu_m3ps2
     lim = config.limits
     P = orbital_period_s(r, v, mu)
@@ -900,6 +890,45 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
         "no plan meets the crossrange tolerance and burn-time bounds"
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+
+J2_CROSSRANGE_MARGIN_M = 5e3
+
+
+def _plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
+    """J2-aware outer loop: search with the Keplerian model, fly its manual coast with J2
+    and make the chosen plan J2-aware from there. The Keplerian search does not see the
+    nodal regression over the manual coast, so when the J2 plan's EI crossrange exceeds the
+    tolerance the search is repeated with the tolerance tightened by J2's change of the
+    crossrange (and a margin), at most three times."""
+    mu = config.profile.mu_m3ps2
+    tol = config.limits.crossrange_tol_m
+    kcfg = replace(config, gravity="kepler")
+    iters = 0
+    for _ in range(4):
+        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq)
+        iters += kep.iterations
+        if not kep.converged:
+            kep.iterations = iters
+            return kep
+        rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
+        plan = Solver(config, kep.sequence, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg,
+                                                                  warm=kep)
+        plan.manual_coast_s, plan.note = kep.manual_coast_s, kep.note
+        iters += plan.iterations
+        plan.iterations = iters
+        plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        if not plan.converged or plan.ei["crossrange_km"] * 1e3 <= tol:
+            return plan
+        shift = (plan.ei["crossrange_km"] - kep.ei["crossrange_km"]) * 1e3     # J2's change of the crossrange
+        tighter = min(kcfg.limits.crossrange_tol_m, tol - shift) - J2_CROSSRANGE_MARGIN_M
+        if tighter <= 0:
+            break
+        kcfg = replace(kcfg, limits=replace(kcfg.limits, crossrange_tol_m=tighter))
+    plan.converged = False
+    plan.reason = (f"J2 EI crossrange {plan.ei['crossrange_km']:.1f} km exceeds the tolerance "
+                   f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
+    return plan
 
 
 def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None):
