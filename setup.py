@@ -6,7 +6,7 @@ setup(
     description="Autonomous optimal finite-thrust deorbit guidance (Baldwin 2010) for ROS 2",
     packages=find_packages(include=["deorbit_guidance", "deorbit_guidance.*", "sim_node", "sim_node.*"]),
     python_requires=">=3.10",
-    install_requires=["numpy", "scipy"],
+    install_requires=["numpy", "scipy", "numba"],
     data_files=[
         # ament index marker and manifest, so a ROS install (colcon / ros2 run) finds the package
         ("share/ament_index/resource_index/packages", ["resource/deorbit_guidance"]),

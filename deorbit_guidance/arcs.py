@@ -8,9 +8,11 @@ Coast arcs: exact Kepler state with the exact adjoint costate (conserves H0).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .kepler import propagate, adjoint_costate
+from .arc_kernels import burn_arc_kernel, coast_arc_kernel
 
 _BOOLE = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0
 _NODES = np.linspace(0.0, 1.0, 5)
@@ -72,21 +74,35 @@ def j2_acceleration(r, j2):
     return k[..., None] * f * r
 
 
+def _rows(vecs, scalars):
+    """Batch inputs as contiguous rows of one dtype (complex if any is): (B, 3) and (B,)."""
+    vecs = [np.asarray(x) for x in vecs]
+    scalars = [np.asarray(x) for x in scalars]
+    shape = np.broadcast_shapes(*(x.shape[:-1] for x in vecs), *(x.shape for x in scalars))
+    dtype = np.result_type(*vecs, *scalars, float)
+    n = math.prod(shape)
+
+    def row(x, tail):
+        out = np.empty(shape + tail, dtype)
+        out[...] = x
+        return out.reshape((n,) + tail)
+    return shape, [row(x, (3,)) for x in vecs], [row(x, ()) for x in scalars]
+
+
 def burn_arc(r, v, m, pr, pv, duration, n_seg, engine):
-    """A burn of `duration` as n_seg equal linear-gravity segments; also returns ∫ ṗ_m."""
-    h = duration / n_seg
-    jt = 0.0
-    for _ in range(n_seg):
-        r, v, m, pr, pv, j = burn_segment(r, v, m, pr, pv, h, engine)
-        jt = jt + j
-    return r, v, m, pr, pv, jt
+    """A burn of `duration` as n_seg equal burn_segments (batched); also returns ∫ ṗ_m.
+    Runs the compiled arc_kernels.burn_arc_kernel."""
+    shape, (r, v, pr, pv), (m, d) = _rows((r, v, pr, pv), (m, duration))
+    out = burn_arc_kernel(r, v, m, pr, pv, d, int(n_seg), engine.thrust, engine.q, engine.j2)
+    return tuple(x.reshape(shape + x.shape[1:]) for x in out)
 
 
 def coast_arc(r, v, pr, pv, duration):
-    """Exact two-body coast of the state and the adjoint costate."""
-    r1, v1, stm = propagate(r, v, duration)
-    pr1, pv1 = adjoint_costate(stm, pr, pv)
-    return r1, v1, pr1, pv1
+    """Exact two-body coast of the state and the adjoint costate (batched; the compiled
+    arc_kernels.coast_arc_kernel, equal to kepler.propagate + kepler.adjoint_costate)."""
+    shape, vecs, (d,) = _rows((r, v, pr, pv), (duration,))
+    out = coast_arc_kernel(*vecs, d)
+    return tuple(x.reshape(shape + (3,)) for x in out)
 
 
 def segments_for(duration_s: float) -> int:

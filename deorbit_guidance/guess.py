@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .arcs import burn_segment, segments_for
+from .arcs import burn_arc, segments_for
 from .kepler import propagate, time_to_radius
 
 
@@ -91,7 +91,7 @@ class ReducedTrajectory:
                 ws = []
                 for _ in range(n):
                     ws.append(_segment_omega(r, v, m, u, h, self.engine))
-                    r, v, m, _, _, _ = burn_segment(r, v, m, np.zeros(3), u, h, self.engine)
+                    r, v, m, _, _, _ = burn_arc(r, v, m, _ZERO3, u, h, 1, self.engine)
                 dirs.append(u)
                 omegas.append(ws)
         return {"durations": d, "nodes": nodes, "end": (r, v, m), "dirs": dirs, "omegas": omegas}
@@ -105,6 +105,7 @@ def _segment_omega(r, v, m, pv, h, engine):
     return (rn + rdot * 0.5 * h + rddot * 0.125 * h * h) ** -1.5
 
 
+_ZERO3 = np.zeros(3)
 _TIME_UNIT_S = [806.8]        # refreshed by the planner for segment sizing
 
 
@@ -282,7 +283,7 @@ def _after_burn(r, v, m, engine, d):
     back = -_unit(v)
     n = segments_for_nd(d, engine)
     for _ in range(n):
-        r, v, m, _, _, _ = burn_segment(r, v, m, np.zeros(3), back, d / n, engine)
+        r, v, m, _, _, _ = burn_arc(r, v, m, _ZERO3, back, d / n, 1, engine)
     return r, v, m
 
 

@@ -691,14 +691,17 @@ def _continue(make_problem, set_param, z, p0, p1, max_steps=150, last=None):
         set_param(prob, pp)
         return F, J, Fp
 
+    jac = None                          # (J, F_p) from the last corrector pass, for the tangent
     for _ in range(max_steps):
         prob = make_problem(z)
-        F0, J, Fp = fz_fp(prob, z, p)
+        J, Fp = jac if jac is not None else fz_fp(prob, z, p)[1:]
         if W is None:
             W = max(np.linalg.norm(np.linalg.solve(J, -Fp)), 1.0)
         t = np.linalg.svd(np.hstack([J, (Fp / W)[:, None]]))[2][-1]
         if tan_prev is None:
             t = t if t[-1] * direction > 0 else -t
+            if abs(t[-1]) > 1e-12:      # first step: the linear prediction of the whole way, at most
+                ds = max(ds, min(abs(p1 - p0) * W / abs(t[-1]), 4.0))
         elif t @ tan_prev < 0:
             t = -t
         X0 = np.concatenate([z, [p * W]])
@@ -719,6 +722,7 @@ def _continue(make_problem, set_param, z, p0, p1, max_steps=150, last=None):
                 except np.linalg.LinAlgError:
                     break
             if ok and np.all(X[-(prob.N + 1):-1] >= 0):
+                jac = (Jz, Fpz)
                 break
             ds *= 0.5
         else:

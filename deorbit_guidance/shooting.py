@@ -63,8 +63,24 @@ class ShootingProblem:
         return p0, nodes, z[..., -self.N:]
 
     # --- model --------------------------------------------------------------------------
+    _last = (None, None)         # (key, arcs) of the last real evaluation, shared by all problems
+
     def arcs(self, z):
-        """Propagate every arc from its own node; returns starts, ends and ∫ṗ_m per arc."""
+        """Propagate every arc from its own node; returns starts, ends and ∫ṗ_m per arc.
+        A real z equal to the last one evaluated (e.g. the plan read back after a solve)
+        reuses that result."""
+        key = None
+        if z.ndim == 1 and not np.iscomplexobj(z):
+            key = (z.tobytes(), self.r0.tobytes(), self.v0.tobytes(), self.m0, self.seq, tuple(self.n_seg),
+                   id(self.engine))
+            if ShootingProblem._last[0] == key:
+                return ShootingProblem._last[1]
+        out = self._arcs(z)
+        if key is not None:
+            ShootingProblem._last = (key, out)
+        return out
+
+    def _arcs(self, z):
         p0, nodes, d = self.unpack(z)
         shape = z.shape[:-1]
         r = np.broadcast_to(self.r0, shape + (3,))
@@ -118,6 +134,12 @@ class ShootingProblem:
         return R[0].real.copy(), (R.imag / _CSTEP).T
 
 
+class _Converged(Exception):
+    def __init__(self, z, F):
+        super().__init__()
+        self.z, self.F = z, F
+
+
 @dataclass
 class NewtonResult:
     z: np.ndarray
@@ -134,7 +156,7 @@ def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, quick=False):
     (for warm starts that are expected to be close). Durations must come out >= 0."""
     t0 = time.perf_counter()
     nd = problem.N
-    z, F, its = _newton(problem, np.array(z0, float), tol, 8)
+    z, F, its = _newton(problem, np.array(z0, float), tol, 8, max_damped=None if quick else 3)
     if z is not None and np.max(np.abs(F)) < tol and np.all(z[-nd:] >= 0):
         return NewtonResult(z, True, its, float(np.max(np.abs(F))), "", (time.perf_counter() - t0) * 1e3)
     if quick:
@@ -146,15 +168,21 @@ def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, quick=False):
         calls[0] += 1
         return problem.jacobian(z)[1]
 
+    def fun(z):                 # MINPACK stops on its step size only: stop it once |F| is small
+        F = problem.residual(z)
+        if np.max(np.abs(F)) < 0.1 * tol and np.all(z[-nd:] >= 0):
+            raise _Converged(z.copy(), F)
+        return F
+
     try:
-        sol = root(problem.residual, z0, jac=jac, method="hybr",
-                   options={"xtol": 1e-13, "maxfev": 20 * max_iter})
-        F = sol.fun
-        ok = bool(np.all(np.isfinite(F)) and np.max(np.abs(F)) < tol and np.all(sol.x[-nd:] >= 0))
+        sol = root(fun, z0, jac=jac, method="hybr", options={"xtol": 1e-13, "maxfev": 20 * max_iter})
+        x, F = sol.x, sol.fun
+    except _Converged as done:
+        x, F = done.z, done.F
     except (np.linalg.LinAlgError, ValueError):
-        ok = False
-    if ok:
-        return NewtonResult(sol.x, True, calls[0], float(np.max(np.abs(F))), "",
+        x, F = None, None
+    if x is not None and np.all(np.isfinite(F)) and np.max(np.abs(F)) < tol and np.all(x[-nd:] >= 0):
+        return NewtonResult(x, True, calls[0], float(np.max(np.abs(F))), "",
                             (time.perf_counter() - t0) * 1e3)
     res = levenberg_marquardt(problem, z0, tol, max_iter)
     res.iterations += calls[0]
@@ -162,16 +190,20 @@ def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, quick=False):
     return res
 
 
-def _newton(problem, z, tol, max_iter):
-    """Plain Newton with backtracking; quadratic from a warm start. (z, F, iterations)."""
-    F = problem.residual(z)
+def _newton(problem, z, tol, max_iter, max_damped=None):
+    """Plain Newton with backtracking; quadratic from a warm start. (z, F, iterations).
+    Stops early (as not converged) after `max_damped` damped steps in a row: far from
+    quadratic convergence the fallback solvers do better."""
+    F, J = problem.jacobian(z)          # the residual comes with the Jacobian: one pass for both
     fn = np.linalg.norm(F)
+    damped = 0
     for it in range(max_iter):
         if not np.isfinite(fn):
             return None, F, it
         if np.max(np.abs(F)) < tol:
             return z, F, it
-        J = problem.jacobian(z)[1]
+        if it > 0:
+            J = problem.jacobian(z)[1]
         try:
             step = np.linalg.solve(J, -F)
         except np.linalg.LinAlgError:
@@ -187,6 +219,9 @@ def _newton(problem, z, tol, max_iter):
         else:
             return z, F, it + 1
         z, F, fn = zt, Ft, ft
+        damped = damped + 1 if t < 1.0 else 0
+        if damped == max_damped:
+            return z, F, it + 1
     return z, F, max_iter
 
 

@@ -15,6 +15,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   "$venv/bin/pip" install -q --disable-pip-version-check --no-deps -e .
   echo "$want" > "$stamp"
 fi
+# compile the numba arc kernels once (cached next to the source), so no node or test pays it
+"$venv/bin/python" -c "import deorbit_guidance.arc_kernels as k; k.compile_all()"
 # ROS 2 interfaces (msg_defs/ -> deorbit_msgs installed into .venv); skips itself when up to date.
 DEORBIT_VENV="$venv" bash "$root/scripts/build_msgs.sh"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$root/.ros_log}"

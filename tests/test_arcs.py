@@ -4,6 +4,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from deorbit_guidance.arcs import burn_arc, burn_segment, coast_arc
+from deorbit_guidance.kepler import adjoint_costate, propagate
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES
 from deorbit_guidance.units import Engine, Scales
@@ -77,3 +78,47 @@ def test_coast_arc_zero_length_is_identity():
     r, v, pv, pr = _start("circular-3")
     r1, v1, pr1, pv1 = coast_arc(r, v, pr, pv, 0.0)
     assert np.allclose(np.r_[r1, v1, pr1, pv1], np.r_[r, v, pr, pv], atol=1e-15)
+
+
+@pytest.mark.parametrize("j2", [0.0, 1.1e-3])
+@pytest.mark.parametrize("cplx", [False, True])
+def test_compiled_burn_arc_equals_numpy_segments(j2, cplx):
+    """arc_kernels.burn_arc_kernel (via burn_arc) against arcs.burn_segment repeated, on a
+    batch of perturbed starts, real and complex (the complex-step Jacobian's input)."""
+    rng = np.random.default_rng(3)
+    eng = Engine(ENG.thrust, ENG.q, j2)
+    r, v, pv, pr = _start("circular-20")
+    x = [a + 1e-3 * rng.standard_normal((7, 3)) for a in (r, v, pr, pv)]
+    d = 0.6 + 0.01 * rng.standard_normal(7)
+    m = 1.0 - 0.01 * rng.random(7)
+    if cplx:
+        x = [a + 1j * 1e-30 * rng.standard_normal(a.shape) for a in x]
+    got = burn_arc(x[0], x[1], m, x[2], x[3], d, 5, eng)
+    rr, vv, mm, prr, pvv, jt = x[0], x[1], m, x[2], x[3], 0.0
+    for _ in range(5):
+        rr, vv, mm, prr, pvv, j = burn_segment(rr, vv, mm, prr, pvv, d / 5, eng)
+        jt = jt + j
+    for a, b in zip(got, (rr, vv, mm, prr, pvv, jt)):
+        assert np.max(np.abs(np.real(a) - np.real(b))) < 1e-13
+        assert np.max(np.abs(np.imag(a) - np.imag(b))) < 1e-13 * 1e-30
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.3, 2.5, 7.0])
+@pytest.mark.parametrize("cplx", [False, True])
+def test_compiled_coast_arc_equals_kepler_stm(dt, cplx):
+    """arc_kernels.coast_arc_kernel (via coast_arc) against kepler.propagate's STM and
+    kepler.adjoint_costate, for short (series) to multi-revolution coasts."""
+    rng = np.random.default_rng(4)
+    r, v, pv, pr = _start("elliptic-5")
+    x = [a + 1e-3 * rng.standard_normal((6, 3)) for a in (r, v, pr, pv)]
+    d = dt * (1 + 0.01 * rng.standard_normal(6))
+    if cplx:
+        x = [a + 1j * 1e-30 * rng.standard_normal(a.shape) for a in x]
+        d = d + 1j * 1e-30 * rng.standard_normal(6)
+    got = coast_arc(x[0], x[1], x[2], x[3], d)
+    r1, v1, stm = propagate(x[0], x[1], d)
+    want = (r1, v1, *adjoint_costate(stm, x[2], x[3]))
+    for a, b in zip(got, want):
+        scale = max(1.0, np.max(np.abs(np.real(b))))
+        assert np.max(np.abs(np.real(a) - np.real(b))) < 1e-12 * scale
+        assert np.max(np.abs(np.imag(a) - np.imag(b))) < 1e-12 * scale * 1e-30 * max(1.0, dt)
