@@ -165,6 +165,7 @@ class Solver:
         start = _translate(warm, t_s, seq, direct) if warm is not None else None
         if cfg.gravity == "j2" and warm is not None and getattr(warm._inner, "j2_offset", None) is not None:
             ctx.term.state_offset = warm._inner.j2_offset.copy()
+            ctx.term.time_offset_s = warm._inner.j2_time_offset_s
         try:
             with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
                 if quick and start is None:
@@ -203,6 +204,7 @@ class Solver:
         if z is not None:
             self._finish(plan, ctx, z, lead, seq, direct)
             plan._inner.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
+            plan._inner.j2_time_offset_s = ctx.term.time_offset_s
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
@@ -240,7 +242,8 @@ class Solver:
                         return None
                     step *= 0.5
         new = Plan(True, "", prev.sequence, prev.targets, t_s, arcs=prev.arcs)
-        new._inner = _Inner(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset)
+        new._inner = _Inner(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset,
+                            inner.j2_time_offset_s)
         return new
 
     def end_switching(self, plan: Plan) -> float:
@@ -477,7 +480,8 @@ class Solver:
                                      sc.mu_m3ps2, float(z[-1]) * sc.time_s)
             if hit is None:
                 return None, iters
-            _, rj, vj = hit
+            t_hit, rj, vj = hit
+            term.time_offset_s = t_hit - float(z[-1]) * sc.time_s
             fo = term.offset_between(rk, vk, rj / sc.length_m, vj / sc.velocity_mps)
             o = np.zeros(6) if term.state_offset is None else term.state_offset
             g = fo - o
@@ -521,6 +525,8 @@ class Solver:
         m_end = plan.mass_kg - plan.propellant_kg
         plan.delta_v_mps = cfg.vehicle.delta_v_mps(plan.mass_kg, m_end) if m_end > 0 else float("inf")
         r_ei, v_ei = ctx.term.shifted(ends[-1].r, ends[-1].v)    # J2-aware: the J2-predicted EI state
+        if ctx.term.state_offset is not None:
+            t += ctx.term.time_offset_s
         plan.ei = ei_conditions(r_ei * sc.length_m, v_ei * sc.velocity_mps, t, plan.t0_s + t, cfg, self.target_unit)
         reason = _validity(plan, prob, starts, ends, d, ctx.term, cfg, lead, ctx.r, ctx.v)
         plan.converged = reason == ""
@@ -541,6 +547,7 @@ class _Inner:
     t0_s: float               # absolute time of the inner problem's start
     eng: Engine = None
     j2_offset: np.ndarray | None = None     # J2-aware guidance: EI state offset (RTN, nondim)
+    j2_time_offset_s: float = 0.0           # and the J2 EI time less the Keplerian one
 
     @property
     def eng_q(self):

@@ -148,6 +148,7 @@ class TerminalConditions:
         self.idx = None
         self.speed_offset = 0.0      # continuation parameter: EI speed target + offset (nondim)
         self.state_offset = None     # (6,) RTN offset of the EI state (J2-aware guidance)
+        self.time_offset_s = 0.0     # its EI time less the Keplerian coast's (for the EI report)
 
     # --- targeting functions, batched ---------------------------------------------------
     def _sat(self, th):

@@ -143,3 +143,28 @@ def test_bc_whose_final_coast_vanishes_ends_as_burn_to_ei():
     gam, vel = cfg.targets.ideal(plan.ei["range_angle_rad"])
     assert abs(plan.ei["fpa_deg"] - gam) < 1e-3 and abs(plan.ei["speed_mps"] - vel) < 0.1
     assert abs(plan.ei["altitude_m"] - 120e3) < 10.0
+
+
+def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
+    """elliptic-9 BC, J2-aware: the Keplerian search's best plan (921 km) lands at 1,050 km
+    once its 8-h manual coast and its flight are J2's; the outer loop tightens the search
+    until the J2 plan meets 1,000 km. Its reported EI is what a J2 flight of it (the
+    plant's gravity, DOP853) reaches."""
+    from dataclasses import replace
+    from deorbit_guidance.perturbed import coast_j2
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC", gravity="j2")
+    mu, m = cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg
+    r, v = CASES["elliptic-9"].state(mu)
+    kep = plan_deorbit(0.0, r, v, m, replace(cfg, gravity="kepler"))
+    rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
+    naive = Solver(cfg, kep.sequence, kep.target_unit).solve(kep.manual_coast_s, rc, vc, m, warm=kep)
+    assert naive.converged and naive.ei["crossrange_km"] > 1000.0
+
+    plan = plan_deorbit(0.0, r, v, m, cfg)
+    assert plan.converged, plan.reason
+    assert plan.ei["crossrange_km"] <= 1000.0
+    rc, vc = coast_j2(r, v, plan.manual_coast_s, mu)
+    got = fly_open_loop(plan, rc, vc, m, cfg, gravity="j2")
+    assert abs(got["fpa_deg"] - plan.ei["fpa_deg"]) < 2e-3
+    assert abs(got["speed_mps"] - plan.ei["speed_mps"]) < 0.2
+    assert abs(got["crossrange_km"] - plan.ei["crossrange_km"]) < 1.0

@@ -1,8 +1,9 @@
 """Fly a plan open loop through an independent high-accuracy integrator.
 
-Inverse-square gravity, DOP853 at rtol 1e-12, the plan's thrust direction (primer
-vector) sampled from `Plan.direction_at`, exact switching times, EI by event location.
-Nothing here uses the solver's arc models, so the miss measures their accuracy.
+Inverse-square gravity (or the plant's zonal model, `gravity=`), DOP853 at rtol 1e-12, the
+plan's thrust direction (primer vector) sampled from `Plan.direction_at`, exact switching
+times, EI by event location. Nothing here uses the solver's arc models, so the miss
+measures their accuracy.
 """
 from __future__ import annotations
 
@@ -12,10 +13,12 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from deorbit_guidance.planning import ei_conditions
+from sim_node.gravity import acceleration
 
 
-def fly_open_loop(plan, r_m, v_mps, mass_kg, config, max_coast_s=2.0e5):
-    """EI conditions reached by flying `plan` from its state; dict or None (no EI)."""
+def fly_open_loop(plan, r_m, v_mps, mass_kg, config, max_coast_s=2.0e5, gravity="point"):
+    """EI conditions reached by flying `plan` from its state; dict or None (no EI).
+    `gravity`: "point" (inverse square) or a plant model ("j2", "j2j3j4")."""
     mu = config.profile.mu_m3ps2
     veh = config.vehicle
     r_ei = config.profile.r_ref_m + config.targets.ei_altitude_m
@@ -24,7 +27,7 @@ def fly_open_loop(plan, r_m, v_mps, mass_kg, config, max_coast_s=2.0e5):
 
     def rhs(tt, yy, burn, t0, t1):
         r = yy[:3]
-        a = -mu * r / (r @ r) ** 1.5
+        a = -mu * r / (r @ r) ** 1.5 if gravity == "point" else acceleration(gravity, r, mu)
         if burn:
             d = plan.direction_at(min(max(tt, t0 + 1e-9), t1 - 1e-9))
             a = a + veh.thrust_n / yy[6] * d
