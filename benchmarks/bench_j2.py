@@ -1,6 +1,6 @@
 """J2-aware guidance speed (guidance.gravity = j2): cold solves, outer loop, warm 1 Hz re-solves.
 
-    .venv/bin/python benchmarks/bench_j2.py [--cases circular-15:CBC,circular-25:BC,elliptic-3:CBC]
+    .venv/bin/python benchmarks/bench_j2.py [--cases circular-15:CBC,circular-22:BC,elliptic-3:CBC]
         [--repeat 10] [--plant-gravity j2j3j4] [--out docs/bench_j2.txt]      (from the repo root)
 
 Per case (CASE:SEQUENCE), mirroring benchmarks/bench_solve.py for the Keplerian guidance:
@@ -42,7 +42,7 @@ from deorbit_guidance.targets import TargetSpec  # noqa: E402
 
 COLD_LIMIT_MS = 300.0
 WARM_MEDIAN_LIMIT_MS = 20.0
-DEFAULT_CASES = "circular-15:CBC,circular-25:BC,elliptic-3:CBC"
+DEFAULT_CASES = "circular-15:CBC,circular-22:BC,elliptic-3:CBC"
 
 
 def stats(xs):

@@ -24,6 +24,10 @@ from deorbit_guidance.targets import TargetSpec
 from sim_node.plant import Plant
 
 
+COLD_LIMIT_MS = 100.0            # issue 2: cold solve of circular-15
+WARM_MEDIAN_LIMIT_MS = 5.0       # and the median warm re-solve
+
+
 def stats(xs):
     xs = sorted(xs)
     return {"n": len(xs), "median_ms": statistics.median(xs), "p90_ms": xs[int(0.9 * (len(xs) - 1))],
@@ -72,10 +76,16 @@ def main(argv=None):
         if plant.advance(1.0, out.engine_on, out.direction_eci, out.switch_after_s).ei_reached:
             break
     print(f"case {a.case} {a.sequence} {a.targets}: burn {plan.burn_time_s:.2f} s, manual coast {plan.manual_coast_s:.1f} s")
+    out = {}
     for name, xs in (("cold solve", cold), ("outer loop", outer), ("warm re-solve", warm)):
-        s = stats(xs)
+        s = out[name] = stats(xs)
         print(f"  {name:14s} n={s['n']:4d}  median {s['median_ms']:7.2f} ms  p90 {s['p90_ms']:7.2f} ms  max {s['max_ms']:7.2f} ms")
     print(f"  warm iterations: median {statistics.median(iters):.0f}, max {max(iters)}")
+    cold_ok = out["cold solve"]["median_ms"] <= COLD_LIMIT_MS
+    warm_ok = out["warm re-solve"]["median_ms"] <= WARM_MEDIAN_LIMIT_MS
+    print(f"  targets: cold <= {COLD_LIMIT_MS:g} ms {'met' if cold_ok else 'MISSED'} (median), "
+          f"warm <= {WARM_MEDIAN_LIMIT_MS:g} ms median {'met' if warm_ok else 'MISSED'}")
+    return out
 
 
 if __name__ == "__main__":

@@ -71,10 +71,12 @@ class ShootingProblem:
         reuses that result."""
         key = None
         if z.ndim == 1 and not np.iscomplexobj(z):
+            eng = self.engine
             key = (z.tobytes(), self.r0.tobytes(), self.v0.tobytes(), self.m0, self.seq, tuple(self.n_seg),
-                   id(self.engine))
+                   eng.thrust, eng.q, eng.j2)
             if ShootingProblem._last[0] == key:
                 return ShootingProblem._last[1]
+            z = z.copy()          # the node states are views of z: callers (MINPACK) reuse their buffers
         out = self._arcs(z)
         if key is not None:
             ShootingProblem._last = (key, out)

@@ -46,3 +46,20 @@ def test_bc_solution_meets_the_targets(solved):
     assert abs(solved.ei["fpa_deg"] + 1.0) < 1e-3
     assert abs(solved.ei["speed_mps"] - 7879.5) < 0.1
     assert 250.0 < solved.burn_time_s < 300.0
+
+
+def test_arcs_read_back_is_not_changed_by_the_callers_buffer(solved):
+    """The last real evaluation is reused when the plan is read back; MINPACK reuses its x
+    buffer between calls, so the reused arcs must not be views of the caller's z."""
+    inner = solved._inner
+    from deorbit_guidance.targets import TerminalConditions
+    term = TerminalConditions(TargetSpec("set5"), inner.scales.velocity_mps)
+    prob = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term, inner.n_seg)
+    buf = inner.z.copy()
+    want = prob.arcs(buf.copy())[0][1].r.copy()
+    ShootingProblem._last = (None, None)
+    prob.arcs(buf)
+    saved = buf.copy()
+    buf[:] = 0.0                                       # the caller reuses its buffer
+    got = prob.arcs(saved)[0][1].r
+    assert np.array_equal(got, want)

@@ -292,6 +292,9 @@ single-arc model for the same steering, and the closed loop re-solves every seco
 "cold solve" is one solve of the sequence from the state at the end of the manual coast, with no warm start;
 "outer loop" is `deorbit solve` from the catalogue state (target choice, manual coast, least-burn search over
 the crossrange window); "warm re-solve" is every 1 Hz re-solve of a closed-loop run from the previous plan.
+The targets line checks the medians against cold ≤ 100 ms and warm ≤ 5 ms. The arcs run as compiled kernels
+(`deorbit_guidance/arc_kernels.py`, numba); the same benchmark with the numpy arcs measured, on this machine
+and idle, cold 60.75 ms (Set 3) and 181 ms (Set 5), warm 4.53 / 4.25 ms (commit af52c3b).
 
 ## J2-aware guidance speed (`benchmarks/bench_j2.py`)
 
@@ -300,7 +303,13 @@ the crossrange window); "warm re-solve" is every 1 Hz re-solve of a closed-loop 
 ```
 
 Copied from `docs/bench_j2.txt` (written by `.venv/bin/python benchmarks/bench_j2.py`; it carries its
-own date, commit and machine load).
+own date, commit and machine load). "cold (burn)" is the guidance's own cold solve, from the state at the end
+of the chosen manual coast; it meets 300 ms on all three cases. "cold (c0)" starts instead from the
+thesis's manual-coast state (whole orbits before the site passes), which is not where the guidance solves:
+on elliptic-3 that start's optimum is a 1,635-s burn (the flown plan burns 389 s), and from circular-22's
+no BC solution is found (the outer loop then moves the burn start). The warm re-solves meet 20 ms; before
+the compiled arcs and the fixed-step J2 coast (`perturbed.py`) they took 25-36 ms median, with 480 failed
+re-solves on circular-22 (commit dd0ff05).
 
 ## Closed-loop throughput (`benchmarks/bench_closed_loop.py`)
 
