@@ -990,7 +990,10 @@ def _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     """Plans at each burn start of the grid, each warm-started from its neighbour rotated
     along the orbit (exact on a circular orbit), one coast step each; where that fails
     (a kink of the targeting functions in between), by continuation, then a cheap cold
-    solve."""
+    solve. The warm chain follows one branch of solutions, and where the targeting
+    functions allow a steep and a shallow EI the two branches differ by up to 45 % in burn
+    time (circular-1, Set 3, thesis profile: 378 s against 261 s), so every point also gets
+    a cheap cold solve; both are candidates and the chain goes on from the shorter burn."""
     plans, prev = [], first
     for c in grid:
         rc, vc = _coast_si(r, v, c, mu)
@@ -999,8 +1002,15 @@ def _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
             warm = solver.march(prev, t_s + c)
             if warm is not None:
                 plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True)
-        if not plan.converged:                  # a regime change in between: start afresh
-            plan = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
+        cold = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)     # the other branch, if any
+        if cold.converged and plan.converged:
+            other = cold
+            if cold.burn_time_s < plan.burn_time_s - 1e-6:
+                plan, other = cold, plan
+            other.manual_coast_s = c
+            plans.append(other)
+        elif not plan.converged:
+            plan = cold
         plan.manual_coast_s = c
         if plan.converged:
             plans.append(plan)
