@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 16114613154
+    nanoseconds: 14327835780
   starting_time:
-    nanoseconds_since_epoch: 1797230654576242427
-  message_count: 14105
+    nanoseconds_since_epoch: 1797509638378831594
+  message_count: 12789
   topics_with_message_count:
   - topic_metadata:
       name: /deorbit/guidance_status
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 4294967295
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_f790fe69cf4afc88a88f797ae4dd002e42d88a5b7269e7671747b4192cb5cea4
-    message_count: 3526
+    message_count: 3197
   - topic_metadata:
       name: /deorbit/thrust_command
       type: deorbit_msgs/msg/ThrustCommand
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 4294967295
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_4373b69cf204b35166e0af108a42309207eef46f252e6b3d48ac0e3ec7f5104d
-    message_count: 3526
+    message_count: 3197
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 4294967295
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 3526
+    message_count: 3197
   - topic_metadata:
       name: /deorbit/entry_interface_report
       type: deorbit_msgs/msg/EntryInterfaceReport
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 4294967295
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_62540a71c69275507d539fe951ab077df98dba052329e98ee691bc0952beeb4e
-    message_count: 3526
+    message_count: 3197
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -124,10 +124,10 @@ rosbag2_bagfile_information:
   files:
   - path: circular-1-cbc_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797230654576242427
+      nanoseconds_since_epoch: 1797509638378831594
     duration:
-      nanoseconds: 16114613154
-    message_count: 14105
+      nanoseconds: 14327835780
+    message_count: 12789
   custom_data:
     command: deorbit sim
     case: circular-1
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '37'
+    ros_domain_id: '15'
     guidance_params: '{"guidance.gravity": "kepler", "guidance.mode": "optimal", "guidance.sequence":
       "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s": 1.0, "limits.crossrange_tol_m":
       1000000.0, "limits.search_step_s": 5.0, "profile.crossrange": "plane", "profile.earth_angle_deg":
@@ -153,6 +153,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: dd0ff05611c972303568642003dd8a56d7f5370f-dirty
-    recorded_at_utc: '2026-12-14T06:44:10Z'
+    git_revision: a677adacce1e7aa0d3180f0d461b9307c7f6bc02-dirty
+    recorded_at_utc: '2026-12-17T12:13:54Z'
   ros_distro: jazzy

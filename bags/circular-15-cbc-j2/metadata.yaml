@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 23213374254
+    nanoseconds: 17221425267
   starting_time:
-    nanoseconds_since_epoch: 1797493972469311549
+    nanoseconds_since_epoch: 1797509868607312829
   message_count: 15925
   topics_with_message_count:
   - topic_metadata:
@@ -124,9 +124,9 @@ rosbag2_bagfile_information:
   files:
   - path: circular-15-cbc-j2_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797493972469311549
+      nanoseconds_since_epoch: 1797509868607312829
     duration:
-      nanoseconds: 23213374254
+      nanoseconds: 17221425267
     message_count: 15925
   custom_data:
     command: deorbit sim
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '29'
+    ros_domain_id: '50'
     guidance_params: '{"guidance.gravity": "kepler", "guidance.mode": "optimal", "guidance.sequence":
       "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s": 1.0, "limits.crossrange_tol_m":
       1000000.0, "limits.search_step_s": 5.0, "profile.crossrange": "plane", "profile.earth_angle_deg":
@@ -153,6 +153,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: 0617fbae8a0b170afe68ecfefef02fa2f07953a5
-    recorded_at_utc: '2026-12-17T07:52:48Z'
+    git_revision: a677adacce1e7aa0d3180f0d461b9307c7f6bc02-dirty
+    recorded_at_utc: '2026-12-17T12:17:44Z'
   ros_distro: jazzy

@@ -2,55 +2,11 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 9387904130
+    nanoseconds: 14656869950
   starting_time:
-    nanoseconds_since_epoch: 1797222258260154438
+    nanoseconds_since_epoch: 1797509707016886955
   message_count: 15857
   topics_with_message_count:
-  - topic_metadata:
-      name: /clock
-      type: rosgraph_msgs/msg/Clock
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        lifespan:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 3964
-  - topic_metadata:
-      name: /deorbit/entry_interface_report
-      type: deorbit_msgs/msg/EntryInterfaceReport
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        lifespan:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_5e6939a0cbfd51069fc24f2ddd523f17eb36cfebb625d785f8fbc16e55a508c5
-    message_count: 1
   - topic_metadata:
       name: /deorbit/guidance_status
       type: deorbit_msgs/msg/GuidanceStatus
@@ -96,6 +52,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_4373b69cf204b35166e0af108a42309207eef46f252e6b3d48ac0e3ec7f5104d
     message_count: 3964
   - topic_metadata:
+      name: /clock
+      type: rosgraph_msgs/msg/Clock
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        lifespan:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+    message_count: 3964
+  - topic_metadata:
       name: /deorbit/vehicle_state
       type: deorbit_msgs/msg/VehicleState
       serialization_format: cdr
@@ -117,6 +95,28 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_62540a71c69275507d539fe951ab077df98dba052329e98ee691bc0952beeb4e
     message_count: 3964
+  - topic_metadata:
+      name: /deorbit/entry_interface_report
+      type: deorbit_msgs/msg/EntryInterfaceReport
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        lifespan:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_5e6939a0cbfd51069fc24f2ddd523f17eb36cfebb625d785f8fbc16e55a508c5
+    message_count: 1
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -124,9 +124,9 @@ rosbag2_bagfile_information:
   files:
   - path: circular-15-cbc_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797222258260154438
+      nanoseconds_since_epoch: 1797509707016886955
     duration:
-      nanoseconds: 9387904130
+      nanoseconds: 14656869950
     message_count: 15857
   custom_data:
     command: deorbit sim
@@ -138,21 +138,21 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '53'
-    guidance_params: '{"guidance.gravity": "kepler", "guidance.sequence": "CBC", "limits.burn_time_max_s":
-      3000.0, "limits.burn_time_min_s": 1.0, "limits.crossrange_tol_m": 1000000.0,
-      "limits.search_step_s": 5.0, "profile.crossrange": "plane", "profile.earth_angle_deg":
+    ros_domain_id: '29'
+    guidance_params: '{"guidance.gravity": "kepler", "guidance.mode": "optimal", "guidance.sequence":
+      "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s": 1.0, "limits.crossrange_tol_m":
+      1000000.0, "limits.search_step_s": 5.0, "profile.crossrange": "plane", "profile.earth_angle_deg":
       0.0, "profile.mu_m3ps2": 398600441800000.0, "profile.name": "standard", "site.lat_deg":
       28.615, "site.lon_deg": -120.0, "site.name": "custom", "targets.ei_altitude_m":
       120000.0, "targets.fpa_deg": -1.0, "targets.gamma_offset_deg": -4.5152, "targets.gamma_slope_deg_per_rad":
-      2.65, "targets.range_angle_rad": 1.3265, "targets.relation_offset_mps": 7905.728664,
-      "targets.relation_slope_mps_per_deg": 26.086277520000003, "targets.set": "set3",
-      "targets.smooth_rad": 0.0, "targets.speed_mps": 7879.5, "targets.speed_offset_ftps":
-      25551.0, "targets.speed_slope_ftps_per_rad": 226.8, "targets.theta_hi_rad":
-      1.4, "targets.theta_lo_rad": 1.1, "vehicle.dry_mass_kg": 50000.0, "vehicle.isp_s":
-      313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg": 95254.38, "vehicle.name":
-      "shuttle-oms", "vehicle.thrust_n": 53378.6}'
+      2.65, "targets.line_c1_mps": 4540.3008, "targets.line_c2": -0.6001, "targets.range_angle_rad":
+      1.3265, "targets.relation_offset_mps": 7905.728664, "targets.relation_slope_mps_per_deg":
+      26.086277520000003, "targets.set": "set3", "targets.smooth_rad": 0.0, "targets.speed_mps":
+      7879.5, "targets.speed_offset_ftps": 25551.0, "targets.speed_slope_ftps_per_rad":
+      226.8, "targets.theta_hi_rad": 1.4, "targets.theta_lo_rad": 1.1, "vehicle.dry_mass_kg":
+      50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
+      95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: 1b687d0745f1e189309d905b6fc42baa8f00aa97-dirty
-    recorded_at_utc: '2026-12-14T04:24:17Z'
+    git_revision: a677adacce1e7aa0d3180f0d461b9307c7f6bc02-dirty
+    recorded_at_utc: '2026-12-17T12:15:03Z'
   ros_distro: jazzy

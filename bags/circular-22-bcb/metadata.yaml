@@ -2,11 +2,55 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 17351429406
+    nanoseconds: 28501432314
   starting_time:
-    nanoseconds_since_epoch: 1797233704760696844
-  message_count: 10901
+    nanoseconds_since_epoch: 1797509744727794876
+  message_count: 10301
   topics_with_message_count:
+  - topic_metadata:
+      name: /deorbit/guidance_status
+      type: deorbit_msgs/msg/GuidanceStatus
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        lifespan:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_f790fe69cf4afc88a88f797ae4dd002e42d88a5b7269e7671747b4192cb5cea4
+    message_count: 2575
+  - topic_metadata:
+      name: /deorbit/thrust_command
+      type: deorbit_msgs/msg/ThrustCommand
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        lifespan:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036854775807
+          nsec: 4294967295
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_4373b69cf204b35166e0af108a42309207eef46f252e6b3d48ac0e3ec7f5104d
+    message_count: 2575
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -28,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 4294967295
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 2725
+    message_count: 2575
   - topic_metadata:
       name: /deorbit/entry_interface_report
       type: deorbit_msgs/msg/EntryInterfaceReport
@@ -52,28 +96,6 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_5e6939a0cbfd51069fc24f2ddd523f17eb36cfebb625d785f8fbc16e55a508c5
     message_count: 1
   - topic_metadata:
-      name: /deorbit/thrust_command
-      type: deorbit_msgs/msg/ThrustCommand
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        lifespan:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_4373b69cf204b35166e0af108a42309207eef46f252e6b3d48ac0e3ec7f5104d
-    message_count: 2725
-  - topic_metadata:
       name: /deorbit/vehicle_state
       type: deorbit_msgs/msg/VehicleState
       serialization_format: cdr
@@ -94,29 +116,7 @@ rosbag2_bagfile_information:
           nsec: 4294967295
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_62540a71c69275507d539fe951ab077df98dba052329e98ee691bc0952beeb4e
-    message_count: 2725
-  - topic_metadata:
-      name: /deorbit/guidance_status
-      type: deorbit_msgs/msg/GuidanceStatus
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        lifespan:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036854775807
-          nsec: 4294967295
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_f790fe69cf4afc88a88f797ae4dd002e42d88a5b7269e7671747b4192cb5cea4
-    message_count: 2725
+    message_count: 2575
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -124,10 +124,10 @@ rosbag2_bagfile_information:
   files:
   - path: circular-22-bcb_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797233704760696844
+      nanoseconds_since_epoch: 1797509744727794876
     duration:
-      nanoseconds: 17351429406
-    message_count: 10901
+      nanoseconds: 28501432314
+    message_count: 10301
   custom_data:
     command: deorbit sim
     case: circular-22
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '79'
+    ros_domain_id: '36'
     guidance_params: '{"guidance.gravity": "kepler", "guidance.mode": "optimal", "guidance.sequence":
       "BCB", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s": 1.0, "limits.crossrange_tol_m":
       1000000.0, "limits.search_step_s": 5.0, "profile.crossrange": "plane", "profile.earth_angle_deg":
@@ -153,6 +153,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: 758e6ff681083dd35827125de057424f169c571b
-    recorded_at_utc: '2026-12-14T07:35:03Z'
+    git_revision: a677adacce1e7aa0d3180f0d461b9307c7f6bc02-dirty
+    recorded_at_utc: '2026-12-17T12:15:40Z'
   ros_distro: jazzy

@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 22016885619
+    nanoseconds: 19341026177
   starting_time:
-    nanoseconds_since_epoch: 1797231279387635544
+    nanoseconds_since_epoch: 1797509825843883719
   message_count: 18953
   topics_with_message_count:
   - topic_metadata:
@@ -124,9 +124,9 @@ rosbag2_bagfile_information:
   files:
   - path: elliptic-1-cbc_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797231279387635544
+      nanoseconds_since_epoch: 1797509825843883719
     duration:
-      nanoseconds: 22016885619
+      nanoseconds: 19341026177
     message_count: 18953
   custom_data:
     command: deorbit sim
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '51'
+    ros_domain_id: '43'
     guidance_params: '{"guidance.gravity": "kepler", "guidance.mode": "optimal", "guidance.sequence":
       "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s": 1.0, "limits.crossrange_tol_m":
       1000000.0, "limits.search_step_s": 5.0, "profile.crossrange": "plane", "profile.earth_angle_deg":
@@ -153,6 +153,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: 12a0cf1bf80748ca5d578bc0043fdb7048a3a6b1-dirty
-    recorded_at_utc: '2026-12-14T06:54:34Z'
+    git_revision: a677adacce1e7aa0d3180f0d461b9307c7f6bc02-dirty
+    recorded_at_utc: '2026-12-17T12:17:01Z'
   ros_distro: jazzy
