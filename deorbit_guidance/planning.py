@@ -993,7 +993,9 @@ def _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     solve. The warm chain follows one branch of solutions, and where the targeting
     functions allow a steep and a shallow EI the two branches differ by up to 45 % in burn
     time (circular-1, Set 3, thesis profile: 378 s against 261 s), so every point also gets
-    a cheap cold solve; both are candidates and the chain goes on from the shorter burn."""
+    a cheap cold solve; both are candidates and the chain goes on from the shorter burn.
+    (Only sets 1 and 3 have EI conditions that depend on the range angle.)"""
+    two_branches = solver.config.targets.name in ("set1", "set3")
     plans, prev = [], first
     for c in grid:
         rc, vc = _coast_si(r, v, c, mu)
@@ -1002,14 +1004,14 @@ def _search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
             warm = solver.march(prev, t_s + c)
             if warm is not None:
                 plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True)
-        cold = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)     # the other branch, if any
-        if cold.converged and plan.converged:
+        cold = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True) if two_branches or not plan.converged else plan
+        if cold is not plan and cold.converged and plan.converged:
             other = cold
             if cold.burn_time_s < plan.burn_time_s - 1e-6:
                 plan, other = cold, plan
             other.manual_coast_s = c
             plans.append(other)
-        elif not plan.converged:
+        elif not plan.converged:                # a regime change in between: start afresh
             plan = cold
         plan.manual_coast_s = c
         if plan.converged:
