@@ -117,29 +117,30 @@ def _stumpff(z):
 
 
 @njit(cache=True)
+def _chi_step(r0n, sigma0, alpha, dt, chi):
+    """Newton step of r0 U1 + σ0 U2 + U3 = Δt in the universal anomaly χ (μ = 1)."""
+    c2, c3, _, _ = _stumpff(alpha * chi * chi)
+    u2 = chi * chi * c2
+    u3 = chi * chi * chi * c3
+    u1 = chi - alpha * u3
+    u0 = 1 - alpha * u2
+    return (r0n * u1 + sigma0 * u2 + u3 - dt) / (r0n * u0 + sigma0 * u1 + u2)
+
+
+@njit(cache=True)
 def _chi(r0n, sigma0, alpha, dt):
     """Universal anomaly: Newton on the real problem, then two steps on the full (complex-
     step) one, as kepler.solve_chi."""
     ar, sr, rr, dr = alpha.real, sigma0.real, r0n.real, dt.real
     x = ar * dr if ar > 1e-6 else dr / rr
     for _ in range(60):
-        c2, c3, _, _ = _stumpff(ar * x * x)
-        u2 = x * x * c2
-        u3 = x * x * x * c3
-        u1 = x - ar * u3
-        u0 = 1 - ar * u2
-        step = (rr * u1 + sr * u2 + u3 - dr) / (rr * u0 + sr * u1 + u2)
+        step = _chi_step(rr, sr, ar, dr, x)
         x = x - step
         if abs(step) <= 1e-15 * (1 + abs(x)):
             break
     chi = x + 0.0 * dt
     for _ in range(2):
-        c2, c3, _, _ = _stumpff(alpha * chi * chi)
-        u2 = chi * chi * c2
-        u3 = chi * chi * chi * c3
-        u1 = chi - alpha * u3
-        u0 = 1 - alpha * u2
-        chi = chi - (r0n * u1 + sigma0 * u2 + u3 - dt) / (r0n * u0 + sigma0 * u1 + u2)
+        chi = chi - _chi_step(r0n, sigma0, alpha, dt, chi)
     return chi
 
 
