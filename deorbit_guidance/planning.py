@@ -180,7 +180,7 @@ class Solver:
                     last_burn = start is not None and seq in ("B", "BC")
                     short_last = last_burn and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S
                     z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1],
-                                                          short_last if last_burn else quick)
+                                                          quick or short_last)
                     if z is None and short_last:
                         reason = f"last burn too short to re-target ({reason})"
                     lead = 0.0
@@ -339,7 +339,7 @@ class Solver:
         def set_param(_prob, d):
             term.speed_offset = d
         z1 = _continue(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0,
-                       max_steps=25 if ctx.cheap else 150)
+                       max_steps=25 if ctx.cheap else 150, restarts=0 if ctx.cheap else 2)
         if z1 is not None or ctx.cheap or seq != "BC" or term._w != 0.0:
             return z1, seq
         term._w = KINK_BLEND_RAD
@@ -677,12 +677,18 @@ def _pack(p0, nodes, d):
     return np.concatenate([p0] + [np.r_[x, lam] for x, lam in nodes] + [np.asarray(d)])
 
 
-def _continue(make_problem, set_param, z, p0, p1, max_steps=150, last=None):
+def _continue(make_problem, set_param, z, p0, p1, max_steps=150, last=None, restarts=0):
     """Pseudo-arclength continuation of F(z; p) = 0 from p = p0 to p = p1.
 
     Arclength (not p) is the step parameter, so turning points do not stop it; p is
     scaled so both parts of the tangent weigh alike. Returns z at p1 or None; `last`
     (a dict) receives the last point reached, z and p.
+
+    Where no step succeeds (the path is not smooth there: a burn whose primer passes
+    near zero, where the thrust direction turns over in seconds, or a change of the
+    burn's segment count) up to `restarts` times the point is re-solved at fixed p and
+    the path restarted from it with a fresh tangent and a long first step, which steps
+    over the rough stretch (circular-25 BC, thesis profile).
     """
     W = None
     p = float(p0)
@@ -708,7 +714,7 @@ def _continue(make_problem, set_param, z, p0, p1, max_steps=150, last=None):
         if tan_prev is None:
             t = t if t[-1] * direction > 0 else -t
             if abs(t[-1]) > 1e-12:      # first step: the linear prediction of the whole way, at most
-                ds = max(ds, min(abs(p1 - p0) * W / abs(t[-1]), 4.0))
+                ds = max(ds, min(abs(p1 - p) * W / abs(t[-1]), 4.0))
         elif t @ tan_prev < 0:
             t = -t
         X0 = np.concatenate([z, [p * W]])
@@ -733,7 +739,16 @@ def _continue(make_problem, set_param, z, p0, p1, max_steps=150, last=None):
                 break
             ds *= 0.5
         else:
-            return None
+            if restarts <= 0:
+                return None
+            restarts -= 1
+            prob = make_problem(z)
+            set_param(prob, p)
+            res = solve(prob, z)
+            if not np.all(np.isfinite(res.z)):
+                return None
+            z, W, tan_prev, jac, ds = res.z, None, None, None, 0.25
+            continue
         znew, pnew = X[:-1], X[-1] / W
         if (pnew - p1) * direction >= 0:
             w = (p1 - p) / (pnew - p)

@@ -145,6 +145,28 @@ def test_bc_whose_final_coast_vanishes_ends_as_burn_to_ei():
     assert abs(plan.ei["altitude_m"] - 120e3) < 10.0
 
 
+def test_bc_continuation_steps_over_a_primer_null():
+    """circular-25 (800 km), thesis profile: on the way to the target EI speed the BC
+    burn's primer passes within 0.1 % of zero mid-burn (the thrust direction turns over
+    in seconds) and the burn's segment count changes there; the pseudo-arclength path
+    stalls and is restarted past it (planning._continue, restarts)."""
+    from deorbit_guidance.constants import PROFILES
+    from deorbit_guidance.planning import choose_target, orbital_period_s
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC", profile=PROFILES["thesis"])
+    mu = cfg.profile.mu_m3ps2
+    r, v = CASES["circular-25"].state(mu)
+    pt = choose_target(0.0, r, v, cfg)
+    period = orbital_period_s(r, v, mu)
+    c = (math.floor(pt.site_time_s / period) - 1) * period
+    rc, vc = _coast_si(r, v, c, mu)
+    plan = Solver(cfg, "BC", pt.unit).solve(c, rc, vc, cfg.vehicle.mass_kg)
+    assert plan.converged, plan.reason
+    assert plan.sequence == "BC" and 1000.0 < plan.burn_time_s < 2000.0
+    gam, vel = cfg.targets.ideal(plan.ei["range_angle_rad"])
+    assert abs(plan.ei["fpa_deg"] - gam) < 1e-3 and abs(plan.ei["speed_mps"] - vel) < 0.1
+    assert abs(plan.ei["altitude_m"] - 120e3) < 10.0
+
+
 def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
     """elliptic-9 BC, J2-aware: the Keplerian search's best plan (921 km) lands at 1,050 km
     once its 8-h manual coast and its flight are J2's; the outer loop tightens the search
