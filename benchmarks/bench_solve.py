@@ -14,7 +14,6 @@ import math
 import statistics
 import time
 
-import numpy as np
 
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig

@@ -164,7 +164,6 @@ def coast_arc_kernel(r0s, v0s, pr0s, pv0s, dts):
         u0 = 1 - z * c2
         u1 = chi * (1 - z * c3)
         u2 = chi * chi * c2
-        u3 = chi ** 3 * c3
         rn = r0n * u0 + sigma0 * u1 + u2
         F = 1 - u2 / r0n
         G = r0n * u1 + sigma0 * u2

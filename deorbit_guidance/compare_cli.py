@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import CASES, get_case
+from .cases import get_case
 from .cases import UnknownCaseError, parse_case_list
 from .config import SEQUENCE_CHOICES, GuidanceConfig
 from .constants import PROFILES

@@ -5,12 +5,12 @@ the same keys work as ROS parameters (config/*.yaml), CLI options and bag metada
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace, asdict
+from dataclasses import dataclass, field
 import math
 
 from .constants import (VEHICLES, SITES, PROFILES, Vehicle, Site, Profile, GuidanceLimits,
                         TargetingFunctions)
-from .targets import TargetSpec, SET_NAMES
+from .targets import TargetSpec
 
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
 GRAVITY_CHOICES = ("kepler", "j2")

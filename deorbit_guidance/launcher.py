@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .cli import UsageError
-from .closed_loop import DEFAULT_MAX_TIME_S, EI_KEYS, achieved_ei, fly, guidance_step, roundtrip_s
+from .closed_loop import DEFAULT_MAX_TIME_S, achieved_ei, fly, guidance_step, roundtrip_s
 from .config import GRAVITY_CHOICES, MODE_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
 from .constants import PROFILES, SITES, VEHICLES
 from .solve_cli import parse_floats

@@ -22,7 +22,7 @@ from .constants import J2, R_EQ_J2_M
 from .perturbed import coast_j2, coast_to_radius_j2
 from .kepler import propagate, time_to_radius
 from .shooting import ShootingProblem, solve as lm_solve, solve
-from .site import crossrange_rad, range_angle_rad, plane_intersections, site_unit_vector
+from .site import crossrange_rad, range_angle_rad, plane_intersections
 from .targets import TerminalConditions
 from .units import Scales, Engine
 

@@ -274,7 +274,6 @@ class TerminalConditions:
         sn = np.linalg.norm(axis)
         w = axis / sn * math.atan2(sn, float(er @ uj)) if sn > 0 else np.zeros(3)
         o1, o2 = float(w @ en), float(-(w @ et))
-        back_r = _rotate_vec(rj, en, -et, -o1, -o2)
         back_v = _rotate_vec(vj, en, -et, -o1, -o2)
         dv = back_v - vk
         return np.array([np.linalg.norm(rj) - np.linalg.norm(rk), o1, o2, dv @ er, dv @ et, dv @ en])

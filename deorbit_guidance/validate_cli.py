@@ -22,7 +22,6 @@ say which); 2: bad input; 130: interrupted (rerun with --resume).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import multiprocessing as mp
@@ -38,7 +37,6 @@ from pathlib import Path
 from .cli import UsageError
 from .config import GRAVITY_CHOICES, SEQUENCE_CHOICES
 from .constants import PROFILES, SITES, VEHICLES
-from .targets import SET_NAMES
 
 FPA_TOL_DEG = 0.02
 SPEED_TOL_MPS = 2.0

@@ -1,6 +1,5 @@
 """Closed-loop guidance with the ROS-free plant: EI on the targeting functions."""
 import numpy as np
-import pytest
 
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.config import GuidanceConfig

@@ -14,7 +14,6 @@ import math
 import sys
 from pathlib import Path
 
-import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 

@@ -25,7 +25,6 @@ def test_unknown_count_is_13_n_minus_1_plus_7(seq, n):
 
 def test_jacobian_matches_central_differences(solved):
     inner = solved._inner
-    from deorbit_guidance.planning import _Context
     from deorbit_guidance.targets import TerminalConditions
     term = TerminalConditions(TargetSpec("set5"), inner.scales.velocity_mps)
     prob = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term, inner.n_seg)

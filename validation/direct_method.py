@@ -557,7 +557,6 @@ class _Problem:
         """Scaled violation (reporting scales) from the optimiser's own residuals."""
         e, i = self.residuals(x)
         sc = []
-        k = 0
         if not self.final_coast:
             sc.append(_SR_M / VIOL_RADIUS_M)
         if self.targets.kind != "fpa":

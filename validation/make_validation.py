@@ -19,11 +19,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
 
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
-from deorbit_guidance.constants import PROFILES, SHUTTLE_TARGETING, VEHICLES
+from deorbit_guidance.constants import PROFILES, SHUTTLE_TARGETING
 from deorbit_guidance.planning import Solver, _coast_si, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from validation.open_loop import fly_open_loop

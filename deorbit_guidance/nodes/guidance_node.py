@@ -20,7 +20,6 @@ import math
 import sys
 import time
 
-import numpy as np
 import rclpy
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)

@@ -118,7 +118,6 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     st = rec.states
     t = np.array([s.t_s for s in st])
     r = np.array([s.r for s in st])
-    v = np.array([s.v for s in st])
     r_ref = cfg.profile.r_ref_m
     alt_km = (np.linalg.norm(r, axis=1) - r_ref) / 1e3
     # engine state over [t_k, t_k+1): the commanded one (state engine_on lags by one step)

@@ -17,7 +17,6 @@ Flight logic (shuttle-targeting-baseline.md Sec. 9.4):
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np

@@ -25,7 +25,7 @@ and the closed-loop burn absorb their error).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
