@@ -277,12 +277,12 @@ switching function at EI is >= 0 (the engine should still be on there, so no fin
 rows are marked "= BCB" and carry the BCB numbers; the plan's `note` gives S/q at EI (planning.
 degenerate_final_coast). Likewise BC on circular-28: its EI-speed continuation crosses the kink of γ*(Θ)
 and its final coast shrinks to zero, so the plan is BC's zero-coast bound, B (burn to EI), marked "= B"
-(docs/shooting.md, cold start item 5). BC on circular-25 does not converge: from every burn start the
-EI-speed continuation stalls some 59 m/s short of the target speed where its path folds back (burn about
-1,290 s, final coast 1,470 s), and neither the kink blend nor the zero-coast switch applies there. An earlier
-version of this table showed 1591.9 s for it; that row had been carried over by `--merge` from an older
-outer loop, and the code of commits 2b1883b and 564be16 fails on it as today's does. Its BCB, 555 s, needs a
-third of the propellant, and `--sequence auto` chooses BCB. The long BC burns (900-2,500 s) show the open-loop miss of the
+(docs/shooting.md, cold start item 5). BC on circular-25 converges since the continuation restarts past a stall (docs/shooting.md,
+cold start item 6): about 60 m/s short of the target speed the burn's primer passes within 0.07 % of zero
+mid-burn and the burn's segment count changes there. Its plan still has a primer that falls to 1.8 % of
+its initial magnitude mid-burn (the commanded direction turns at up to 4.1°/s): one burn is the wrong
+structure there; its BCB needs a third of the propellant, and `--sequence auto` chooses BCB. (The code
+of commits 2b1883b to 3e7e90c found no BC plan for it.) The long BC burns (900-2,500 s) show the open-loop miss of the
 linear-gravity burn model growing with burn length; `validation/long_burns.py` sets it beside the thesis's
 single-arc model for the same steering, and the closed loop re-solves every second and removes it
 (`docs/validation_closed_loop.md`: all 58 cases flown in a J2-J4 world).
