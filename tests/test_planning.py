@@ -145,11 +145,9 @@ def test_bc_whose_final_coast_vanishes_ends_as_burn_to_ei():
     assert abs(plan.ei["altitude_m"] - 120e3) < 10.0
 
 
-def test_bc_continuation_steps_over_a_primer_null():
-    """circular-25 (800 km), thesis profile: on the way to the target EI speed the BC
-    burn's primer passes within 0.1 % of zero mid-burn (the thrust direction turns over
-    in seconds) and the burn's segment count changes there; the pseudo-arclength path
-    stalls and is restarted past it (planning._continue, restarts)."""
+@pytest.fixture(scope="module")
+def circular25_bc():
+    """circular-25 (800 km), thesis profile: a cold BC solve from the manual-coast end."""
     from deorbit_guidance.constants import PROFILES
     from deorbit_guidance.planning import choose_target, orbital_period_s
     cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC", profile=PROFILES["thesis"])
@@ -159,12 +157,31 @@ def test_bc_continuation_steps_over_a_primer_null():
     period = orbital_period_s(r, v, mu)
     c = (math.floor(pt.site_time_s / period) - 1) * period
     rc, vc = _coast_si(r, v, c, mu)
-    plan = Solver(cfg, "BC", pt.unit).solve(c, rc, vc, cfg.vehicle.mass_kg)
+    solver = Solver(cfg, "BC", pt.unit)
+    return cfg, solver, c, rc, vc, solver.solve(c, rc, vc, cfg.vehicle.mass_kg)
+
+
+def test_bc_continuation_steps_over_a_primer_null(circular25_bc):
+    """On the way to the target EI speed the BC burn's primer passes within 0.1 % of zero
+    mid-burn (the thrust direction turns over in seconds) and the burn's segment count
+    changes there; the pseudo-arclength path stalls and is restarted past it
+    (planning._continue, restarts)."""
+    cfg, _, _, _, _, plan = circular25_bc
     assert plan.converged, plan.reason
     assert plan.sequence == "BC" and 1000.0 < plan.burn_time_s < 2000.0
     gam, vel = cfg.targets.ideal(plan.ei["range_angle_rad"])
     assert abs(plan.ei["fpa_deg"] - gam) < 1e-3 and abs(plan.ei["speed_mps"] - vel) < 0.1
     assert abs(plan.ei["altitude_m"] - 120e3) < 10.0
+
+
+def test_quick_warm_solve_of_bc_does_not_fall_back_to_a_cold_solve(circular25_bc):
+    """The outer search's warm solves (quick) stay Newton only for BC too; the costly cold
+    fallback is for the closed loop's burn in progress."""
+    cfg, solver, c, rc, vc, plan = circular25_bc
+    near = solver.solve(c, rc, vc, 0.9 * cfg.vehicle.mass_kg, warm=plan, quick=True)
+    assert near.converged, near.reason
+    far = solver.solve(c, rc, vc, 0.7 * cfg.vehicle.mass_kg, warm=plan, quick=True)
+    assert not far.converged and far.reason == "Newton did not converge"
 
 
 def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
