@@ -35,12 +35,14 @@ from deorbit_guidance.constants import PROFILES
 from deorbit_guidance.kepler import propagate, time_to_radius
 from deorbit_guidance.planning import Arc, _coast_si, ei_conditions, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
+from deorbit_guidance.validate_cli import _commit
 from validation.open_loop import fly_open_loop
 
 ROOT = Path(__file__).resolve().parents[1]
-# (case, sequence, profile): burns from 145 s to 1,880 s
+# (case, sequence, profile): burns from 145 s to 1,860 s (circular-25: a primer near zero mid-burn)
 JOBS = [("circular-15", "CBC", "standard"), ("elliptic-10", "BC", "standard"),
-        ("circular-21", "BC", "thesis"), ("circular-24", "BC", "thesis"), ("circular-27", "BC", "thesis")]
+        ("circular-21", "BC", "thesis"), ("circular-24", "BC", "thesis"), ("circular-25", "BC", "thesis"),
+        ("circular-27", "BC", "thesis")]
 
 
 def thesis_burn(r, v, m, pr, pv, h, eng):
@@ -144,9 +146,10 @@ def run(job):
     return out
 
 
-def render(rows):
+def render(rows, commit=None):
     lines = ["# Long burns: open-loop EI miss against burn length", "",
-             "`python -m validation.long_burns` (this file is generated). Each plan's burn (initial state and",
+             f"`python -m validation.long_burns` (this file is generated; commit {commit or 'unknown'}). "
+             "Each plan's burn (initial state and",
              "costate from the guidance's solution) is propagated by the thesis's single-arc linear-gravity model and by",
              "ours (40-s segments, mid-segment ω, perturbation correction); each model's steering is flown through",
              "DOP853 (inverse-square gravity, rtol 1e-12) and compared with the EI that model predicts after the exact",
@@ -176,9 +179,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
     with ProcessPoolExecutor(a.jobs) as ex:
         rows = list(ex.map(run, JOBS))
-    Path(a.out).write_text(render(rows))
+    text = render(rows, _commit())
+    Path(a.out).write_text(text)
     Path(a.out).with_suffix(".json").write_text(json.dumps(rows, indent=1, default=float))
-    print(render(rows))
+    print(text)
 
 
 if __name__ == "__main__":
