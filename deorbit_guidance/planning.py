@@ -189,7 +189,8 @@ class Solver:
         if z is not None and cfg.gravity == "j2" and (start is None or seq[0] == "B"):
             # (during a leading coast the offset of the last plan is held; it is updated
             # from the first burn on, when the final coast it describes is near)
-            z, it2 = self._j2_offsets(ctx, seq, z, lead, max_iter=12 if start is None else 3)
+            with np.errstate(all="ignore"):      # its re-solves' trial points, as above
+                z, it2 = self._j2_offsets(ctx, seq, z, lead, max_iter=12 if start is None else 3)
             iters += it2
             if z is None:
                 reason = "J2 offset iteration did not converge"
