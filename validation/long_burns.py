@@ -43,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 JOBS = [("circular-15", "CBC", "standard"), ("elliptic-10", "BC", "standard"),
         ("circular-21", "BC", "thesis"), ("circular-24", "BC", "thesis"), ("circular-25", "BC", "thesis"),
         ("circular-27", "BC", "thesis")]
+TURN_SAMPLE_S = 0.25          # sampling of the steering for its fastest turn
 
 
 def thesis_burn(r, v, m, pr, pv, h, eng):
@@ -121,6 +122,12 @@ def run(job):
 
     def ours_dir(dt):
         return plan.direction_at(lead_s + dt)
+    # the steering's fastest turn: where the primer passes near zero the thrust direction
+    # turns over within seconds, which the burn model's 40-s segments do not resolve
+    ts = np.arange(0.0, burn_s, TURN_SAMPLE_S)
+    dirs = np.array([ours_dir(t) for t in ts])
+    cos = np.clip(np.sum(dirs[1:] * dirs[:-1], axis=1), -1.0, 1.0)
+    out["max_turn_dps"] = float(np.degrees(np.arccos(cos)).max() / TURN_SAMPLE_S)
     # thesis
     r1t, v1t, w = thesis_burn(r0, v0, m0, p0[:3], p0[3:], h, eng)
     pred["thesis"] = _predicted_ei(r1t, v1t, burn_s, sc, cfg, t_burn0, plan.target_unit)
@@ -154,10 +161,14 @@ def render(rows, commit=None):
              "ours (40-s segments, mid-segment ω, perturbation correction); each model's steering is flown through",
              "DOP853 (inverse-square gravity, rtol 1e-12) and compared with the EI that model predicts after the exact",
              "coast. Miss = flown − predicted.", "",
-             "Burn end: |Δr| m, |Δv| m/s of the model's burn-end state against the flown one.", "",
-             "| case | seq | profile | burn s | thesis: burn end \\|Δr\\| m | \\|Δv\\| m/s | EI Δγ deg | ΔV m/s | Δrange km "
+             "Burn end: |Δr| m, |Δv| m/s of the model's burn-end state against the flown one. Turn: the fastest",
+             "turn of our steering (°/s, sampled every 0.25 s). Where the primer passes near zero mid-burn the thrust",
+             "direction turns over within seconds, faster than the 40-s segments resolve, and our model's error grows",
+             "with that rate far more than with the burn length (such BC plans need 2.5-3 times the propellant of the",
+             "same case's BCB, which `--sequence auto` chooses).", "",
+             "| case | seq | profile | burn s | turn °/s | thesis: burn end \\|Δr\\| m | \\|Δv\\| m/s | EI Δγ deg | ΔV m/s | Δrange km "
              "| ours: burn end \\|Δr\\| m | \\|Δv\\| m/s | EI Δγ deg | ΔV m/s | Δrange km |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in sorted((r for r in rows if r.get("burn_s")), key=lambda r: r["burn_s"]):
         cells = []
         for name in ("thesis", "ours"):
@@ -165,7 +176,8 @@ def render(rows, commit=None):
             cells += ["no EI"] * 5 if x is None else [
                 f"{x['burn_end_pos_err_m']:.1f}", f"{x['burn_end_vel_err_mps']:.3f}", f"{x['fpa_miss_deg']:+.4f}",
                 f"{x['speed_miss_mps']:+.3f}", f"{x['range_miss_km']:+.2f}"]
-        lines.append(f"| {r['case']} | {r['sequence']} | {r['profile']} | {r['burn_s']:.0f} | " + " | ".join(cells) + " |")
+        lines.append(f"| {r['case']} | {r['sequence']} | {r['profile']} | {r['burn_s']:.0f} | "
+                     f"{r.get('max_turn_dps', float('nan')):.2f} | " + " | ".join(cells) + " |")
     for r in rows:
         if not r.get("converged"):
             lines.append(f"\n{r['case']} {r['sequence']}: the plan did not converge.")
