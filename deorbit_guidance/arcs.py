@@ -16,7 +16,9 @@ from .arc_kernels import burn_arc_kernel, coast_arc_kernel
 
 _BOOLE = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0
 _NODES = np.linspace(0.0, 1.0, 5)
-BURN_SEGMENT_S = 40.0          # longest burn segment (dimensional), see docs/arcs.md
+BURN_SEGMENT_S = 40.0          # longest burn segment (dimensional), see docs/shooting.md
+TURN_SEGMENT_DEG = 100.0       # most turn of the thrust direction in one segment, at its fastest
+MAX_TURN_REFINE = 4            # at most this many times the segments of the length rule
 
 
 def _norm(a):
@@ -105,6 +107,23 @@ def coast_arc(r, v, pr, pv, duration):
     return tuple(x.reshape(shape + (3,)) for x in out)
 
 
-def segments_for(duration_s: float) -> int:
-    """Number of burn segments for a burn of about duration_s seconds."""
-    return max(2, int(np.ceil(duration_s / BURN_SEGMENT_S)))
+def segments_for(duration_s: float, peak_turn_dps: float = 0.0) -> int:
+    """Number of burn segments for a burn of about duration_s seconds whose thrust
+    direction turns at most peak_turn_dps (deg/s): segments of at most BURN_SEGMENT_S and,
+    where the primer passes near zero mid-burn, short enough that the direction turns at
+    most TURN_SEGMENT_DEG in one (up to MAX_TURN_REFINE times more segments)."""
+    n = max(2, int(np.ceil(duration_s / BURN_SEGMENT_S)))
+    if peak_turn_dps > 0.0:
+        n = min(max(n, int(np.ceil(duration_s * peak_turn_dps / TURN_SEGMENT_DEG))), MAX_TURN_REFINE * n)
+    return n
+
+
+def peak_turn_rate(r, pr, pv, duration, samples=256):
+    """Fastest turn of the thrust direction (rad per unit time) over a burn of `duration`
+    from (r, p_r, p_V), by the linear-gravity primer (3.15) with ω at the burn start."""
+    w = float(np.sqrt((r * r).sum())) ** -1.5
+    t = np.linspace(0.0, duration, samples)
+    c, s = np.cos(w * t)[:, None], np.sin(w * t)[:, None]
+    p = c * pv - s / w * pr
+    dp = -w * s * pv - c * pr
+    return float(np.max(_norm(np.cross(p, dp)) / (p * p).sum(-1)))

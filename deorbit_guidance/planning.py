@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from . import guess as _guess
-from .arcs import burn_segment, coast_arc, segments_for
+from .arcs import burn_segment, coast_arc, peak_turn_rate, segments_for
 from .config import GuidanceConfig
 from .constants import J2, R_EQ_J2_M
 from .perturbed import coast_j2, coast_to_radius_j2
@@ -571,8 +571,22 @@ class _Context:
         return _Context(rc, vc, self.m0, self.eng, self.term, self.sc, self.cheap)
 
     def problem(self, seq, z_or_d):
-        d = np.asarray(z_or_d)[-len(seq):]
-        nseg = [segments_for(di * self.sc.time_s) if c == "B" else 1 for di, c in zip(d, seq)]
+        """The shooting problem with burn segments for z's durations and, when z is a
+        full solution vector, the fastest turn of each burn's primer."""
+        z = np.real(np.asarray(z_or_d))
+        d = z[-len(seq):]
+        full = z.size == 13 * (len(seq) - 1) + 7
+        nseg = []
+        for a, (di, c) in enumerate(zip(d, seq)):
+            if c != "B":
+                nseg.append(1)
+                continue
+            turn_dps = 0.0
+            if full:
+                o = 6 + 12 * (a - 1)
+                r, lam = (self.r, z[:6]) if a == 0 else (z[o:o + 3], z[o + 6:o + 12])
+                turn_dps = math.degrees(peak_turn_rate(r, lam[:3], lam[3:], di)) / self.sc.time_s
+            nseg.append(segments_for(di * self.sc.time_s, turn_dps))
         return ShootingProblem(self.r, self.v, self.m0, self.eng, seq, self.term, nseg)
 
 

@@ -122,3 +122,27 @@ def test_compiled_coast_arc_equals_kepler_stm(dt, cplx):
         scale = max(1.0, np.max(np.abs(np.real(b))))
         assert np.max(np.abs(np.real(a) - np.real(b))) < 1e-12 * scale
         assert np.max(np.abs(np.imag(a) - np.imag(b))) < 1e-12 * scale * 1e-30 * max(1.0, dt)
+
+
+def test_peak_turn_rate_matches_the_sampled_primer_direction():
+    """A primer passing close to zero mid-burn: the closed-form peak turn rate against
+    finite differences of the sampled direction (same linear-gravity primer)."""
+    from deorbit_guidance.arcs import peak_turn_rate
+    r = np.array([1.1, 0.0, 0.0])
+    w = 1.1 ** -1.5
+    pv = np.array([0.0, 1.0, 0.0])
+    t0 = 0.5
+    pr = w / np.tan(w * t0) * pv + np.array([0.0, 0.0, 0.02])   # |p_V(t0)| small, not zero
+    got = peak_turn_rate(r, pr, pv, 1.0, samples=4001)
+    t = np.linspace(0.0, 1.0, 200001)
+    p = np.cos(w * t)[:, None] * pv - (np.sin(w * t) / w)[:, None] * pr
+    u = p / np.linalg.norm(p, axis=1)[:, None]
+    fd = np.max(np.linalg.norm(np.diff(u, axis=0), axis=1) / np.diff(t))
+    assert got > 10.0 and abs(got - fd) / fd < 1e-3
+
+
+def test_segments_for_refines_only_fast_turns():
+    from deorbit_guidance.arcs import segments_for
+    assert segments_for(1400.0) == segments_for(1400.0, 2.5) == 35
+    assert segments_for(1400.0, 5.0) == 70
+    assert segments_for(1400.0, 50.0) == 140          # at most 4 times the length rule
