@@ -8,7 +8,7 @@ coast to the EI radius (the model's predicted EI):
 
 * thesis: one linear-gravity arc per burn, ω at the burn's initial radius, Boole's rule
   over the whole burn, no correction (3.14-3.21 with the digest's errata);
-* ours (`arcs.burn_arc`): segments of at most 40 s, ω at the predicted mid-segment
+* ours (`arcs.burn_arc`): segments of at most 40 s (shorter on fast turns), ω at the predicted mid-segment
   radius, first-order perturbation correction.
 
 Each model's own steering law (its primer vector) is then flown through DOP853 with
@@ -158,14 +158,14 @@ def render(rows, commit=None):
              f"`python -m validation.long_burns` (this file is generated; commit {commit or 'unknown'}). "
              "Each plan's burn (initial state and",
              "costate from the guidance's solution) is propagated by the thesis's single-arc linear-gravity model and by",
-             "ours (40-s segments, mid-segment ω, perturbation correction); each model's steering is flown through",
+             "ours (segments of at most 40 s, mid-segment ω, perturbation correction); each model's steering is flown through",
              "DOP853 (inverse-square gravity, rtol 1e-12) and compared with the EI that model predicts after the exact",
              "coast. Miss = flown − predicted.", "",
              "Burn end: |Δr| m, |Δv| m/s of the model's burn-end state against the flown one. Turn: the fastest",
              "turn of our steering (°/s, sampled every 0.25 s). Where the primer passes near zero mid-burn the thrust",
-             "direction turns over within seconds, faster than the 40-s segments resolve, and our model's error grows",
-             "with that rate far more than with the burn length (such BC plans need 2.5-3 times the propellant of the",
-             "same case's BCB, which `--sequence auto` chooses).", "",
+             "direction turns over within seconds, and our burns then get segments short enough that it turns at most",
+             "100° in one (`arcs.segments_for`, at most 4 times the 40-s rule; such BC plans need 2.5-3 times the",
+             "propellant of the same case's BCB, which `--sequence auto` chooses).", "",
              "| case | seq | profile | burn s | turn °/s | thesis: burn end \\|Δr\\| m | \\|Δv\\| m/s | EI Δγ deg | ΔV m/s | Δrange km "
              "| ours: burn end \\|Δr\\| m | \\|Δv\\| m/s | EI Δγ deg | ΔV m/s | Δrange km |",
              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
