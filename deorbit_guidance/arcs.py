@@ -113,6 +113,8 @@ def segments_for(duration_s: float, peak_turn_dps: float = 0.0) -> int:
     where the primer passes near zero mid-burn, short enough that the direction turns at
     most TURN_SEGMENT_DEG in one (up to MAX_TURN_REFINE times more segments)."""
     n = max(2, int(np.ceil(duration_s / BURN_SEGMENT_S)))
+    if not math.isfinite(peak_turn_dps):            # a primer through zero: the direction jumps
+        return MAX_TURN_REFINE * n
     if peak_turn_dps > 0.0:
         n = min(max(n, int(np.ceil(duration_s * peak_turn_dps / TURN_SEGMENT_DEG))), MAX_TURN_REFINE * n)
     return n
@@ -126,4 +128,6 @@ def peak_turn_rate(r, pr, pv, duration, samples=256):
     c, s = np.cos(w * t)[:, None], np.sin(w * t)[:, None]
     p = c * pv - s / w * pr
     dp = -w * s * pv - c * pr
-    return float(np.max(_norm(np.cross(p, dp)) / (p * p).sum(-1)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = _norm(np.cross(p, dp)) / (p * p).sum(-1)
+    return float(np.max(np.where(np.isnan(rate), np.inf, rate)))

@@ -146,3 +146,13 @@ def test_segments_for_refines_only_fast_turns():
     assert segments_for(1400.0) == segments_for(1400.0, 2.5) == 35
     assert segments_for(1400.0, 5.0) == 70
     assert segments_for(1400.0, 50.0) == 140          # at most 4 times the length rule
+    assert segments_for(1400.0, float("inf")) == 140
+
+
+def test_peak_turn_rate_of_a_primer_through_zero_is_infinite():
+    from deorbit_guidance.arcs import peak_turn_rate
+    r = np.array([1.1, 0.0, 0.0])
+    w = 1.1 ** -1.5
+    pv = np.array([0.0, 1.0, 0.0])
+    pr = w / np.tan(w * 0.5) * pv                      # p_V(0.5) = 0 exactly at a sample
+    assert peak_turn_rate(r, pr, pv, 1.0, samples=3) == float("inf")
