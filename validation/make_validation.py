@@ -278,11 +278,11 @@ rows are marked "= BCB" and carry the BCB numbers; the plan's `note` gives S/q a
 degenerate_final_coast). Likewise BC on circular-28: its EI-speed continuation crosses the kink of γ*(Θ)
 and its final coast shrinks to zero, so the plan is BC's zero-coast bound, B (burn to EI), marked "= B"
 (docs/shooting.md, cold start item 5). BC on circular-25 converges since the continuation restarts past a stall (docs/shooting.md,
-cold start item 6): about 60 m/s short of the target speed the burn's primer passes within 0.07 % of zero
-mid-burn and the burn's segment count changes there. Its plan still has a primer that falls to 1.8 % of
-its initial magnitude mid-burn (the commanded direction turns at up to 4.1°/s, so its burn gets shorter
-segments, docs/shooting.md): one burn is the wrong structure there; its BCB needs a third of the
-propellant, and `--sequence auto` chooses BCB. (The code
+cold start item 6): short of the target speed the burn's primer passes close to zero mid-burn and the
+burn's segment count changes there. Its plan's primer still nearly vanishes mid-burn (the commanded
+direction turns at up to 4.1°/s, docs/long_burns.md, so its burn gets shorter segments, docs/shooting.md):
+one burn is the wrong structure there; its BCB needs a third of the propellant, and `--sequence auto`
+chooses BCB. (The code
 of commits 2b1883b to 3e7e90c found no BC plan for it.) The long BC burns (900-2,500 s) show the open-loop miss of the
 linear-gravity burn model growing with burn length; `validation/long_burns.py` sets it beside the thesis's
 single-arc model for the same steering, and the closed loop re-solves every second and removes it
