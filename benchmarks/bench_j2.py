@@ -36,7 +36,8 @@ import numpy as np  # noqa: E402
 from deorbit_guidance.cases import get_case  # noqa: E402
 from deorbit_guidance.closed_loop import achieved_ei, make_plant  # noqa: E402
 from deorbit_guidance.config import GuidanceConfig  # noqa: E402
-from deorbit_guidance.guidance import Guidance, Phase  # noqa: E402
+from deorbit_guidance.guidance import Guidance
+from deorbit_guidance.interfaces import Phase  # noqa: E402
 from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s  # noqa: E402
 from deorbit_guidance.targets import TargetSpec  # noqa: E402
 

@@ -17,7 +17,8 @@ import time
 
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
-from deorbit_guidance.guidance import Guidance, Phase
+from deorbit_guidance.guidance import Guidance
+from deorbit_guidance.interfaces import Phase
 from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from sim_node.plant import Plant

@@ -9,6 +9,8 @@ import argparse
 import importlib
 import sys
 
+from .errors import UsageError
+
 # module path -> provides register(subparsers); modules that do not exist yet are skipped
 _COMMAND_MODULES = [
     "deorbit_guidance.solve_cli",
@@ -23,8 +25,6 @@ _COMMAND_MODULES = [
 ]
 
 
-class UsageError(Exception):
-    """Bad input from the user: printed as one line, exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -19,122 +19,14 @@ import time
 
 import numpy as np
 
+from sim_node.engine import CommandHolder
+
 from .config import GuidanceConfig
 from .constants import R_REF_M
+from .interfaces import FRAME_ID, check_state, command_from_output, roundtrip_s
 
-FRAME_ID = "eci"
-DIRECTION_UNIT_TOL = 1e-6          # same tolerance as sim_node.plant
 EI_KEYS = ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km")
 DEFAULT_MAX_TIME_S = 24.0 * 3600.0
-
-
-# --- time stamps --------------------------------------------------------------------------
-def s_to_stamp(t_s: float) -> tuple[int, int]:
-    """Simulation seconds -> (sec, nanosec) as in builtin_interfaces/Time (t_s >= 0)."""
-    sec = math.floor(t_s)
-    nsec = int(round((t_s - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return int(sec), nsec
-
-
-def stamp_to_s(sec: int, nanosec: int) -> float:
-    return float(sec) + float(nanosec) * 1e-9
-
-
-def roundtrip_s(t_s: float) -> float:
-    """The time the receiving node sees for a state stamped at t_s."""
-    return stamp_to_s(*s_to_stamp(t_s))
-
-
-# --- commands ---------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Command:
-    """A ThrustCommand without ROS: answers the state stamped stamp_s."""
-    engine_on: bool
-    direction: tuple
-    switch_after_s: float
-    stamp_s: float
-    valid: bool = True
-    plan_id: int = 0
-    hold_s: float = 1.0
-    frame_id: str = FRAME_ID
-
-
-def check_command(cmd: Command) -> str | None:
-    """Reason why the plant must reject `cmd`, or None if it is usable."""
-    if not cmd.valid:
-        return "command flagged invalid by the guidance"
-    if cmd.frame_id != FRAME_ID:
-        return f"frame_id {cmd.frame_id!r} is not {FRAME_ID!r}"
-    vals = (*cmd.direction, cmd.switch_after_s, cmd.stamp_s)
-    if len(cmd.direction) != 3 or not all(math.isfinite(float(c)) for c in vals):
-        return "non-finite direction, switch_after_s or stamp"
-    n = math.sqrt(sum(float(c) * float(c) for c in cmd.direction))
-    if abs(n - 1.0) > DIRECTION_UNIT_TOL:
-        return f"direction is not a unit vector (|d| = {n:.9g})"
-    return None
-
-
-class CommandHolder:
-    """The plant's command logic: accept valid commands, hold the last valid one."""
-
-    def __init__(self):
-        self.current: Command | None = None
-        self.rejected = 0
-        self.last_reason = ""
-
-    def offer(self, cmd: Command) -> str | None:
-        reason = check_command(cmd)
-        if reason is None:
-            self.current = cmd
-        else:
-            self.rejected += 1
-            self.last_reason = reason
-        return reason
-
-    def controls(self, t_s: float):
-        """(engine_on, direction or None, switch_after_s) for a step starting at t_s.
-
-        A command answers the state at its stamp; held past it, a switch that has already
-        happened is applied and the remaining time to a later switch is shortened.
-        """
-        c = self.current
-        if c is None:
-            return False, None, -1.0
-        on, sw = bool(c.engine_on), float(c.switch_after_s)
-        elapsed = t_s - c.stamp_s
-        if elapsed > 0.0 and sw >= 0.0:
-            if sw <= elapsed:
-                on, sw = not on, -1.0
-            else:
-                sw -= elapsed
-        return on, tuple(float(x) for x in c.direction), sw
-
-
-def command_from_output(out, stamp_s: float) -> Command:
-    """The ThrustCommand the guidance node publishes for a GuidanceOutput (None: invalid)."""
-    if out is None:
-        return Command(False, (1.0, 0.0, 0.0), -1.0, stamp_s, valid=False)
-    d = np.asarray(out.direction_eci, dtype=float).reshape(3)
-    return Command(bool(out.engine_on), (float(d[0]), float(d[1]), float(d[2])),
-                   float(out.switch_after_s), stamp_s, valid=bool(out.valid),
-                   plan_id=int(out.plan_id) & 0xFFFFFFFF, hold_s=1.0)
-
-
-# --- guidance side -------------------------------------------------------------------------
-def check_state(frame_id: str, r_m, v_mps, mass_kg) -> str | None:
-    """Reason why the guidance must not use a VehicleState, or None if it is usable."""
-    if frame_id != FRAME_ID:
-        return f"state frame_id {frame_id!r} is not {FRAME_ID!r}"
-    vals = (*r_m, *v_mps, mass_kg)
-    if not all(math.isfinite(float(c)) for c in vals):
-        return "state has non-finite position, velocity or mass"
-    if not float(mass_kg) > 0.0:
-        return f"state mass_kg must be > 0, got {float(mass_kg)!r}"
-    if not math.sqrt(sum(float(c) ** 2 for c in r_m)) > 0.0:
-        return "state position is the zero vector"
-    return None
 
 
 def guidance_step(guidance, t_s, r_m, v_mps, mass_kg):
@@ -194,7 +86,7 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     `guidance` may be given (an object with update()/target_point); default make_guidance(config).
     """
     if guidance is None:
-        from .shuttle import make_guidance          # Guidance, or ShuttleGuidance for mode 'shuttle'
+        from .guidance import make_guidance         # Guidance, or ShuttleGuidance for mode 'shuttle'
         guidance = make_guidance(config)
     plant = make_plant(config, r_m, v_mps, mass_kg, plant_gravity)
     holder = CommandHolder()

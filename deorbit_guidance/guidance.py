@@ -9,46 +9,12 @@ says so; with no valid plan the command is flagged invalid (engine off).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from enum import IntEnum
-
 import numpy as np
 
 from .config import GuidanceConfig
+from .interfaces import HOLD_S, GuidanceOutput, Phase
 from .planning import (Plan, PlanError, Solver, check_state, ei_conditions, plan_auto, plan_deorbit,
                        remaining_sequence)
-
-HOLD_S = 1.0
-
-
-class Phase(IntEnum):
-    """Same numbers as deorbit_msgs/GuidanceStatus PHASE_*."""
-    IDLE = 0
-    MANUAL_COAST = 1
-    COAST = 2
-    BURN = 3
-    FINAL_COAST = 4
-    DONE = 5
-    FAULT = 6
-
-
-@dataclass
-class GuidanceOutput:
-    engine_on: bool = False
-    direction_eci: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
-    switch_after_s: float = -1.0
-    valid: bool = False
-    phase: Phase = Phase.IDLE
-    converged: bool = False
-    reason: str = ""
-    iterations: int = 0
-    solve_time_ms: float = 0.0
-    plan_id: int = 0
-    arcs: list = field(default_factory=list)          # (kind, start_s from t_s, duration_s)
-    ei: dict | None = None
-    propellant_to_go_kg: float = 0.0
-    burn_time_to_go_s: float = 0.0
-
 
 class Guidance:
     """One vehicle's guidance state across cycles."""
@@ -148,3 +114,11 @@ class Guidance:
 def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
     """Achieved EI conditions in the same keys as the plan's `ei` (time is absolute)."""
     return ei_conditions(r_m, v_mps, t_s, t_s, config, target_point)
+
+
+def make_guidance(config: GuidanceConfig):
+    """The guidance for config.mode: Guidance (optimal) or ShuttleGuidance (shuttle)."""
+    if config.mode == "shuttle":
+        from .shuttle import ShuttleGuidance
+        return ShuttleGuidance(config)
+    return Guidance(config)

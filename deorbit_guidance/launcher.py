@@ -31,15 +31,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .cli import UsageError
-from .closed_loop import DEFAULT_MAX_TIME_S, achieved_ei, fly, guidance_step, roundtrip_s
+from .closed_loop import DEFAULT_MAX_TIME_S, achieved_ei, fly, guidance_step
+from .interfaces import PHASE_NAMES, roundtrip_s
 from .config import GRAVITY_CHOICES, MODE_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
 from .constants import PROFILES, SITES, VEHICLES
 from .solve_cli import parse_floats
 from .targets import SET_NAMES
+from sim_node.gravity import GRAVITY_MODELS
 
-PLANT_GRAVITIES = ("kepler", "j2", "j2j3j4")
-PHASE_NAMES = {0: "IDLE", 1: "MANUAL_COAST", 2: "COAST", 3: "BURN", 4: "FINAL_COAST",
-               5: "DONE", 6: "FAULT"}
+PLANT_GRAVITIES = GRAVITY_MODELS
 RECORDER_MODULE = "deorbit_guidance.recording.recorder_node"
 SIM_MODULE = "sim_node.node"
 GUIDANCE_MODULE = "deorbit_guidance.nodes.guidance_node"
@@ -196,7 +196,7 @@ def run_metadata(setup: Setup, args, domain_id) -> dict:
 
 def target_point_of(setup: Setup):
     """The target point the guidance picks at its first update (deterministic replay)."""
-    from .shuttle import make_guidance
+    from .guidance import make_guidance
     g = make_guidance(setup.config)
     guidance_step(g, roundtrip_s(0.0), setup.r0, setup.v0, setup.mass_kg)
     return getattr(g, "target_point", None)

@@ -271,7 +271,7 @@ def run_job(case, gravity, settings, timeout_s=None, heartbeat=None) -> dict:
     """Fly one job in this process; every failure is returned as a row."""
     from .closed_loop import fly
     from .guidance import Guidance
-    from .launcher import PHASE_NAMES
+    from .interfaces import PHASE_NAMES
     wall0 = time.perf_counter()
     where = {"t": 0.0, "phase": "IDLE", "hb": 0.0}
 

@@ -34,12 +34,13 @@ from rosgraph_msgs.msg import Clock
 from deorbit_msgs.msg import EntryInterfaceReport, ThrustCommand, VehicleState
 
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.closed_loop import (FRAME_ID, Command, CommandHolder, report, s_to_stamp,
-                                          stamp_to_s)
+from deorbit_guidance.closed_loop import report
+from deorbit_guidance.interfaces import FRAME_ID, Command, s_to_stamp, stamp_to_s
 from deorbit_guidance.config import ConfigError, GuidanceConfig
 from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES
 
 from .gravity import GRAVITY_MODELS
+from .engine import CommandHolder
 from .plant import Plant
 
 STATE_TOPIC = "deorbit/vehicle_state"

@@ -3,7 +3,8 @@ import numpy as np
 
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.config import GuidanceConfig
-from deorbit_guidance.guidance import Guidance, Phase, ei_report
+from deorbit_guidance.guidance import Guidance, ei_report
+from deorbit_guidance.interfaces import Phase
 from deorbit_guidance.targets import TargetSpec
 from sim_node.plant import Plant
 

@@ -30,8 +30,8 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 
 from deorbit_msgs.msg import GuidanceStatus, PlannedArc, ThrustCommand, VehicleState
 
-from deorbit_guidance.closed_loop import (FRAME_ID, check_state, command_from_output,
-                                          guidance_step, stamp_to_s)
+from deorbit_guidance.closed_loop import guidance_step
+from deorbit_guidance.interfaces import FRAME_ID, check_state, command_from_output, stamp_to_s
 from deorbit_guidance.config import ConfigError, GuidanceConfig, SEQUENCE_CHOICES, GRAVITY_CHOICES
 from deorbit_guidance.targets import SET_NAMES
 
@@ -98,7 +98,7 @@ class GuidanceNode(Node):
             self.declare_parameter(name, value, descriptor(name, value))
         self.config = GuidanceConfig.from_params(self._overrides(self._current()))
         if guidance_factory is None:
-            from deorbit_guidance.shuttle import make_guidance   # by guidance.mode
+            from deorbit_guidance.guidance import make_guidance   # by guidance.mode
             guidance_factory = make_guidance
         self._factory = guidance_factory
         self.guidance = self._factory(self.config)

@@ -154,7 +154,7 @@ def load_recording(bag_dir, need_ei: bool = True) -> Recording:
     """Reads a bag; ReplayError for a missing/unfinished/garbage bag, wrong types, no config."""
     from .bagfile import BagError, RUN_CONFIG_RECORD
     from .reader import read_bag, read_metadata
-    from deorbit_guidance.closed_loop import stamp_to_s
+    from deorbit_guidance.interfaces import stamp_to_s
 
     bag = Path(bag_dir)
     if not bag.exists():
@@ -442,8 +442,9 @@ def _compare_commands(rec: Recording, produced, tol) -> List[Check]:
 
 def replay_open_loop(rec: Recording, config, tol) -> List[Check]:
     """Feeds the recorded states to a fresh Guidance(config), compares the commands."""
-    from deorbit_guidance.closed_loop import check_state, command_from_output, guidance_step
-    from deorbit_guidance.shuttle import make_guidance
+    from deorbit_guidance.closed_loop import guidance_step
+    from deorbit_guidance.interfaces import check_state, command_from_output
+    from deorbit_guidance.guidance import make_guidance
     g = make_guidance(config)
     produced = []
     for st in rec.states:
@@ -457,7 +458,7 @@ def replay_open_loop(rec: Recording, config, tol) -> List[Check]:
 
 def _shared_commands(rec: Recording, tap: _Tap):
     """The open-loop commands from the closed-loop pass, if its inputs were the recorded ones."""
-    from deorbit_guidance.closed_loop import FRAME_ID, command_from_output
+    from deorbit_guidance.interfaces import FRAME_ID, command_from_output
     if len(tap.calls) != len(rec.states):
         return None
     out = []
@@ -471,7 +472,7 @@ def _shared_commands(rec: Recording, tap: _Tap):
 
 def _target_point(config, st: State):
     from deorbit_guidance.closed_loop import guidance_step
-    from deorbit_guidance.shuttle import make_guidance
+    from deorbit_guidance.guidance import make_guidance
     g = make_guidance(config)
     guidance_step(g, st.t_s, st.r, st.v, st.mass_kg)
     tp = getattr(g, "target_point", None)
@@ -560,7 +561,7 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
     until_s: open loop only, compare the commands for the states with t <= until_s (a prefix
     of the run: the guidance is stateful, so the replay always starts at the first state)."""
     from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, fly
-    from deorbit_guidance.shuttle import make_guidance
+    from deorbit_guidance.guidance import make_guidance
     if mode not in MODES:
         raise ReplayError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     tol = dict(DEFAULT_TOLERANCES)
@@ -580,7 +581,7 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
     config = build_config(rec.guidance_params, overrides) if overrides else base_config
     res = ReplayResult(str(bag_dir), rec.case, rec.plant_gravity, overrides, tol, mode,
                        len(rec.states))
-    from deorbit_guidance.launcher import PLANT_GRAVITIES
+    from sim_node.gravity import GRAVITY_MODELS as PLANT_GRAVITIES
     if rec.plant_gravity not in PLANT_GRAVITIES:
         raise ReplayError(f"{bag_dir}: recorded plant_gravity {rec.plant_gravity!r} is not one "
                           f"of {', '.join(PLANT_GRAVITIES)}")

@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from ..config import GuidanceConfig
-from ..guidance import HOLD_S, GuidanceOutput, Phase
+from ..interfaces import HOLD_S, GuidanceOutput, Phase
 from ..planning import Arc, Plan, PlanError, check_state, ei_conditions
 from .conic import coast
 from .predictor import BurnPrediction, predict_burn, predict_burn_j2
@@ -212,10 +212,3 @@ class ShuttleGuidance:
         plan.shuttle = tgt.as_dict()
         return plan
 
-
-def make_guidance(config: GuidanceConfig):
-    """The guidance for config.mode: Guidance (optimal) or ShuttleGuidance (shuttle)."""
-    if config.mode == "shuttle":
-        return ShuttleGuidance(config)
-    from ..guidance import Guidance
-    return Guidance(config)
