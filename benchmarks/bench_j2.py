@@ -38,7 +38,8 @@ from deorbit_guidance.closed_loop import achieved_ei, make_plant  # noqa: E402
 from deorbit_guidance.config import GuidanceConfig  # noqa: E402
 from deorbit_guidance.guidance import Guidance
 from deorbit_guidance.interfaces import Phase  # noqa: E402
-from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s  # noqa: E402
+from deorbit_guidance.kepler import coast_si, orbital_period_s
+from deorbit_guidance.planning import Solver, choose_target  # noqa: E402
 from deorbit_guidance.targets import TargetSpec  # noqa: E402
 
 COLD_LIMIT_MS = 300.0
@@ -121,7 +122,7 @@ def bench_case(case, seq, targets, repeat, plant_gravity, log):
             out[name] = stats([])
             out[name + "_note"] = "chosen plan targets the other intersection point"
             continue
-        rc, vc = _coast_si(r, v, c, mu)
+        rc, vc = coast_si(r, v, c, mu)
         solver = Solver(cfg, seq, tu)
         times, bad = [], 0
         for _ in range(repeat):

@@ -19,7 +19,8 @@ from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.guidance import Guidance
 from deorbit_guidance.interfaces import Phase
-from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s, plan_deorbit
+from deorbit_guidance.kepler import coast_si, orbital_period_s
+from deorbit_guidance.planning import Solver, choose_target, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from sim_node.plant import Plant
 
@@ -53,7 +54,7 @@ def main(argv=None):
     pt = choose_target(0.0, r, v, cfg)
     period = orbital_period_s(r, v, cfg.profile.mu_m3ps2)
     c0 = max((math.floor(pt.site_time_s / period) - 1) * period, 0.0)
-    rc, vc = _coast_si(r, v, c0, cfg.profile.mu_m3ps2)
+    rc, vc = coast_si(r, v, c0, cfg.profile.mu_m3ps2)
     solver = Solver(cfg, a.sequence, plan.target_unit)
     cold = []
     for _ in range(a.repeat):

@@ -13,7 +13,6 @@ step_s = 1), so the two runs give the same EI report to round-off.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 import time
 
@@ -24,8 +23,8 @@ from sim_node.engine import CommandHolder
 from .config import GuidanceConfig
 from .constants import R_REF_M
 from .interfaces import FRAME_ID, check_state, command_from_output, roundtrip_s
+from .solution import EI_KEYS
 
-EI_KEYS = ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km")
 DEFAULT_MAX_TIME_S = 24.0 * 3600.0
 
 

@@ -174,7 +174,8 @@ def _optimal(r, v, m, config):
 
 def _same_opportunity(r, v, m, config, tgt):
     """Optimal guidance from the Shuttle plan's opportunity (see the module doc)."""
-    from .planning import Solver, _coast_si, _shifted
+    from .kepler import coast_si as _coast_si
+    from .planning import Solver, shifted as _shifted
     mu = config.profile.mu_m3ps2
     out, cbc_plan = {}, None
     from .planning import orbital_period_s

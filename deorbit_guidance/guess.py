@@ -106,11 +106,8 @@ def _segment_omega(r, v, m, pv, h, engine):
 
 
 _ZERO3 = np.zeros(3)
-_TIME_UNIT_S = [806.8]        # refreshed by the planner for segment sizing
-
-
 def segments_for_nd(duration, engine):
-    return segments_for(duration * _TIME_UNIT_S[0])
+    return segments_for(duration * engine.time_unit_s)
 
 
 def _conditions(traj, terminal, xv, nd):
@@ -219,7 +216,7 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=Fals
     """Best constant-direction trajectory for the sequence, or None. With fpa_only (and
     always above the transfer-apogee limit) a single burn meets only the flight-path
     angle, for a continuation in EI speed."""
-    tu = _TIME_UNIT_S[0]
+    tu = engine.time_unit_s
     e_t, h_t = _target_orbit(terminal, r, v)
     best = None
     if sequence in ("BC", "CBC"):

@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from .config import GuidanceConfig
-from .interfaces import HOLD_S, GuidanceOutput, Phase
-from .planning import (Plan, PlanError, Solver, check_state, ei_conditions, plan_auto, plan_deorbit,
-                       remaining_sequence)
+from .errors import PlanError
+from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
+from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
+from .solution import Plan, ei_conditions
 
 class Guidance:
     """One vehicle's guidance state across cycles."""
@@ -31,7 +32,7 @@ class Guidance:
 
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
-            r, v = check_state(r_m, v_mps, mass_kg, self.config)
+            r, v = require_state(r_m, v_mps, mass_kg, self.config)
         except PlanError as exc:
             return GuidanceOutput(phase=Phase.FAULT, reason=str(exc), plan_id=self.plan_id,
                                   direction_eci=self._last_dir.copy())

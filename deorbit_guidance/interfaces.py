@@ -12,6 +12,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from .errors import PlanError
+
 FRAME_ID = "eci"
 DIRECTION_UNIT_TOL = 1e-6          # |direction| - 1 accepted in a command
 HOLD_S = 1.0                       # a command holds for one plant step
@@ -141,11 +143,11 @@ def command_from_output(out, stamp_s: float) -> Command:
 
 
 # --- the vehicle state ------------------------------------------------------------------------
-def check_state(frame_id: str, r_m, v_mps, mass_kg) -> str | None:
-    """Reason why a VehicleState is not a state at all (frame, non-finite, zero), or None.
+def check_state(frame_id: str, r_m, v_mps, mass_kg, config=None) -> str | None:
+    """Reason why a vehicle state cannot be used, or None: the one state check of the project.
 
-    This is the message-level check; what the planner can plan for (above EI, bound orbit,
-    above dry mass) is `planning.validity.plannable_state`.
+    Always: the frame, 3 + 3 finite components, mass > 0, a non-zero position. With a
+    GuidanceConfig also what the planner needs: mass above the dry mass, above EI, bound orbit.
     """
     if frame_id != FRAME_ID:
         return f"state frame_id {frame_id!r} is not {FRAME_ID!r}"
@@ -154,8 +156,30 @@ def check_state(frame_id: str, r_m, v_mps, mass_kg) -> str | None:
     vals = (*r_m, *v_mps, mass_kg)
     if not all(math.isfinite(float(c)) for c in vals):
         return "state has non-finite position, velocity or mass"
-    if not float(mass_kg) > 0.0:
-        return f"state mass_kg must be > 0, got {float(mass_kg)!r}"
-    if not math.sqrt(sum(float(c) ** 2 for c in r_m)) > 0.0:
+    mass_kg = float(mass_kg)
+    if not mass_kg > 0.0:
+        return f"state mass_kg must be > 0, got {mass_kg!r}"
+    rn = math.sqrt(sum(float(c) ** 2 for c in r_m))
+    if not rn > 0.0:
         return "state position is the zero vector"
+    if config is None:
+        return None
+    if mass_kg <= config.vehicle.dry_mass_kg:
+        return f"mass {mass_kg} kg is at or below the dry mass {config.vehicle.dry_mass_kg} kg"
+    if rn <= config.profile.r_ref_m + config.targets.ei_altitude_m:
+        return f"state is at or below EI (altitude {(rn - config.profile.r_ref_m) / 1e3:.1f} km)"
+    if 0.5 * sum(float(c) ** 2 for c in v_mps) - config.profile.mu_m3ps2 / rn >= 0:
+        return "state is on an escape trajectory (energy >= 0)"
     return None
+
+
+def require_state(r_m, v_mps, mass_kg, config):
+    """(r, v) as float arrays for a guidance core, or PlanError with check_state's reason."""
+    r = np.asarray(r_m, float)
+    v = np.asarray(v_mps, float)
+    if r.shape != (3,) or v.shape != (3,):
+        raise PlanError("state must have 3 position and 3 velocity components")
+    reason = check_state(FRAME_ID, r, v, mass_kg, config)
+    if reason is not None:
+        raise PlanError(reason)
+    return r, v

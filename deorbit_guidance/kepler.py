@@ -1,9 +1,11 @@
-"""Universal-variable Kepler propagation with its analytic state-transition matrix.
+"""Two-body conics: the one place for Kepler propagation and orbit elements.
 
-This plays the role of Goodyear's method in the thesis (Sec. 3.2.2): exact two-body
-coast arcs and their partials. Everything is nondimensional (μ = 1) and works on
-batches (leading axes) of real or complex numbers, so the shooting residual can be
-differentiated by complex step through it.
+The kernels (propagate, its analytic STM, adjoint_costate, time_to_radius) play the role of
+Goodyear's method in the thesis (Sec. 3.2.2): exact coast arcs and their partials,
+nondimensional (μ = 1), on batches (leading axes) of real or complex numbers so the shooting
+residual can be differentiated by complex step through them. The SI helpers at the end
+(mean_anomaly, eccentricity, orbital_period_s, time_to_periapsis_s, coast_si) are what the
+rest of the project uses.
 """
 from __future__ import annotations
 
@@ -167,10 +169,45 @@ def time_to_radius(r0, v0, radius, descending=True, period_guess=None):
     cos_nu0 = np.clip((p / r0n - 1) / e, -1, 1)
     nu0 = np.arccos(cos_nu0) * (1 if r0 @ v0 >= 0 else -1)
 
-    def mean_anom(nu):
-        E = 2 * np.arctan2(np.sqrt(1 - e) * np.sin(nu / 2), np.sqrt(1 + e) * np.cos(nu / 2))
-        return E - e * np.sin(E)
-
     n = a ** -1.5
-    dM = (mean_anom(nu_target) - mean_anom(nu0)) % (2 * np.pi)
+    dM = (mean_anomaly(nu_target, e) - mean_anomaly(nu0, e)) % (2 * np.pi)
     return dM / n
+
+
+# --- the SI conic API: every caller outside the solver's nondimensional core uses these -------
+def mean_anomaly(nu, e):
+    """Mean anomaly of true anomaly nu on an ellipse of eccentricity e (Kepler's equation)."""
+    E = 2 * np.arctan2(np.sqrt(1 - e) * np.sin(nu / 2), np.sqrt(1 + e) * np.cos(nu / 2))
+    return E - e * np.sin(E)
+
+
+def eccentricity(r, v, mu: float) -> float:
+    """|e| of the conic through (r, v) (any consistent units)."""
+    r, v = np.asarray(r, float), np.asarray(v, float)
+    e = ((v @ v - mu / np.linalg.norm(r)) * r - (r @ v) * v) / mu
+    return float(np.linalg.norm(e))
+
+
+def orbital_period_s(r_m, v_mps, mu: float) -> float:
+    """Two-body period of the orbit through (r, v), SI."""
+    a = 1.0 / (2.0 / np.linalg.norm(r_m) - (np.asarray(v_mps) @ v_mps) / mu)
+    return 2 * math.pi * math.sqrt(a ** 3 / mu)
+
+
+def time_to_periapsis_s(r_m, v_mps, mu: float, period_s: float) -> float:
+    """Two-body time from (r, v) to the next periapsis, SI."""
+    r, v = np.asarray(r_m, float), np.asarray(v_mps, float)
+    e_vec = ((v @ v - mu / np.linalg.norm(r)) * r - (r @ v) * v) / mu
+    e = np.linalg.norm(e_vec)
+    nu = math.atan2(np.cross(e_vec, r) @ np.cross(r, v) / np.linalg.norm(np.cross(r, v)), e_vec @ r)
+    return float(((-mean_anomaly(nu, e)) % (2 * math.pi)) / (2 * math.pi) * period_s)
+
+
+def coast_si(r_m, v_mps, dt_s: float, mu: float):
+    """Two-body state (r, v) after dt_s, SI (dt_s <= 0: the state itself)."""
+    if dt_s <= 0:
+        return np.asarray(r_m, float), np.asarray(v_mps, float)
+    L = np.linalg.norm(r_m)
+    T = math.sqrt(L ** 3 / mu)
+    rr, vv, _ = propagate(np.asarray(r_m) / L, np.asarray(v_mps) * T / L, dt_s / T, want_stm=False)
+    return rr * L, vv * L / T

@@ -1,6 +1,7 @@
 """Analytical multiple shooting for burn/coast sequences (thesis Appendix C, completed).
 
-Unknowns z = (p0, [x_i, λ_i] for each interior node, arc durations): 13(N-1)+7 for N arcs.
+Unknowns z = (p0, [x_i, λ_i] for each interior node, arc durations): 13(N-1)+7 for N arcs
+(the layout is solution.py's).
 Equations: state and costate continuity (12 per node), the 6 terminal conditions of the
 target set, H(τ_f) = 0 (3.54), and one switching condition S(τ_i) = 0 per node with the
 mass costate carried explicitly (digest §13.3); S is scaled by the mass flow.
@@ -16,6 +17,7 @@ import numpy as np
 from scipy.optimize import root
 
 from .arcs import burn_arc, coast_arc
+from .solution import pack_z, unpack_z, z_size
 
 SEQUENCES = ("BC", "CBC", "BCB", "BCBC")
 _CSTEP = 1e-30
@@ -23,6 +25,15 @@ _CSTEP = 1e-30
 
 def _norm(a):
     return np.sqrt(np.sum(a * a, axis=-1))
+
+
+class ArcCache:
+    """The last real arc evaluation (key, arcs): a plan read back after its solve reuses it.
+    One per solve (planning.problem.Context), shared by the problems that solve builds."""
+
+    def __init__(self):
+        self.key = None
+        self.arcs = None
 
 
 @dataclass
@@ -37,34 +48,24 @@ class ArcEnd:
 class ShootingProblem:
     """The square nonlinear system for one sequence from a fixed initial state."""
 
-    def __init__(self, r0, v0, m0, engine, sequence, terminal, n_seg):
+    def __init__(self, r0, v0, m0, engine, sequence, terminal, n_seg, cache: ArcCache | None = None):
         if any(c not in "BC" for c in sequence) or not sequence:
             raise ValueError(f"bad sequence {sequence!r}")
         self.r0, self.v0, self.m0 = np.asarray(r0), np.asarray(v0), float(m0)
         self.engine, self.seq, self.terminal = engine, sequence, terminal
         self.N = len(sequence)
         self.n_seg = list(n_seg)
-        self.n = 13 * (self.N - 1) + 7
+        self.n = z_size(self.N)
+        self._cache = cache if cache is not None else ArcCache()
 
     # --- layout -------------------------------------------------------------------------
     def pack(self, p0, nodes, durations):
-        parts = [np.asarray(p0, float)]
-        for x, lam in nodes:
-            parts += [np.asarray(x, float), np.asarray(lam, float)]
-        parts.append(np.asarray(durations, float))
-        return np.concatenate(parts)
+        return pack_z(p0, nodes, durations)
 
     def unpack(self, z):
-        p0 = z[..., :6]
-        nodes = []
-        for i in range(self.N - 1):
-            o = 6 + 12 * i
-            nodes.append((z[..., o:o + 6], z[..., o + 6:o + 12]))
-        return p0, nodes, z[..., -self.N:]
+        return unpack_z(z, self.N)
 
     # --- model --------------------------------------------------------------------------
-    _last = (None, None)         # (key, arcs) of the last real evaluation, shared by all problems
-
     def arcs(self, z):
         """Propagate every arc from its own node; returns starts, ends and ∫ṗ_m per arc.
         A real z equal to the last one evaluated (e.g. the plan read back after a solve)
@@ -74,12 +75,12 @@ class ShootingProblem:
             eng = self.engine
             key = (z.tobytes(), self.r0.tobytes(), self.v0.tobytes(), self.m0, self.seq, tuple(self.n_seg),
                    eng.thrust, eng.q, eng.j2)
-            if ShootingProblem._last[0] == key:
-                return ShootingProblem._last[1]
+            if self._cache.key == key:
+                return self._cache.arcs
             z = z.copy()          # the node states are views of z: callers (MINPACK) reuse their buffers
         out = self._arcs(z)
         if key is not None:
-            ShootingProblem._last = (key, out)
+            self._cache.key, self._cache.arcs = key, out
         return out
 
     def _arcs(self, z):

@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-from .constants import Site, Profile
+from .constants import Profile, Site
+from .kepler import mean_anomaly
 
 
 def site_unit_vector(site: Site, profile: Profile, t_s: float) -> np.ndarray:
@@ -80,12 +81,8 @@ def time_to_direction(r_m, v_mps, u, mu: float) -> float:
     up = u - (u @ h / hn) * h / hn
     nu1 = math.atan2(up @ q_hat, up @ e_hat)
 
-    def mean(nu):
-        E = 2 * math.atan2(math.sqrt(1 - e) * math.sin(nu / 2), math.sqrt(1 + e) * math.cos(nu / 2))
-        return E - e * math.sin(E)
-
     n_mean = math.sqrt(mu / a ** 3)
-    return ((mean(nu1) - mean(nu0)) % (2 * math.pi)) / n_mean
+    return float(((mean_anomaly(nu1, e) - mean_anomaly(nu0, e)) % (2 * math.pi)) / n_mean)
 
 
 def crossrange_rad(r_ei, v_ei, t_ei_s, site: Site, profile: Profile, target_unit) -> float:
@@ -96,6 +93,18 @@ def crossrange_rad(r_ei, v_ei, t_ei_s, site: Site, profile: Profile, target_unit
     n = np.cross(r_ei, v_ei)
     n /= np.linalg.norm(n)
     return abs(math.asin(max(-1.0, min(1.0, float(s @ n)))))
+
+
+def site_crossrange_rad(t_ei_s, config, target_unit, normal):
+    """Crossrange (rad) of the site at EI times t_ei_s (vectorised) for a fixed EI orbit
+    normal: what the outer loop predicts across its search window."""
+    prof, site = config.profile, config.site
+    lat = math.radians(site.lat_deg)
+    lon = math.radians(site.lon_deg + prof.earth_angle_deg) + prof.omega_earth_radps * np.asarray(t_ei_s)
+    s = np.stack([math.cos(lat) * np.cos(lon), math.cos(lat) * np.sin(lon), np.full_like(lon, math.sin(lat))], -1)
+    if prof.crossrange == "target":
+        return np.arccos(np.clip(s @ target_unit, -1, 1))
+    return np.abs(np.arcsin(np.clip(s @ normal, -1, 1)))
 
 
 def range_angle_rad(r_ei, target_unit) -> float:

@@ -141,7 +141,8 @@ class TerminalConditions:
         self._g = (math.radians(tf.gamma_slope_deg_per_rad), math.radians(tf.gamma_offset_deg))
         self._v = (tf.speed_slope_ftps_per_rad * FT_M / velocity_unit_mps,
                    tf.speed_offset_ftps * FT_M / velocity_unit_mps)
-        self._lo, self._hi, self._w = tf.theta_lo_rad, tf.theta_hi_rad, tf.smooth_rad
+        self._lo, self._hi = tf.theta_lo_rad, tf.theta_hi_rad
+        self.kink_blend_rad = tf.smooth_rad   # kinks of the clamp blended over ±this (a continuation parameter)
         self._rel = (spec.relation_slope_mps_per_deg * 180.0 / math.pi / velocity_unit_mps,
                      spec.relation_offset_mps / velocity_unit_mps)
         self._line = (spec.line_c1_mps / velocity_unit_mps, spec.line_c2)
@@ -152,7 +153,7 @@ class TerminalConditions:
 
     # --- targeting functions, batched ---------------------------------------------------
     def _sat(self, th):
-        lo, hi, w = self._lo, self._hi, self._w
+        lo, hi, w = self._lo, self._hi, self.kink_blend_rad
         x = np.real(th)
         if w <= 0:
             return (np.where(x < lo, lo, np.where(x > hi, hi, th)),

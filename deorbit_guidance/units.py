@@ -34,12 +34,14 @@ class Scales:
 class Engine:
     """Nondimensional engine: thrust acceleration at unit mass and mass flow (m' = -q).
 
-    j2 = J2·(R_eq/R0)² when the guidance models J2 on burns (0: Keplerian)."""
+    j2 = J2·(R_eq/R0)² when the guidance models J2 on burns (0: Keplerian); time_unit_s is
+    the time scale, which burn segments are sized in (arcs.segments_for works in seconds)."""
     thrust: float
     q: float
     j2: float = 0.0
+    time_unit_s: float = 806.8
 
     @staticmethod
     def from_vehicle(vehicle: Vehicle, scales: Scales, j2: float = 0.0) -> "Engine":
         return Engine(vehicle.thrust_n / (scales.mass_kg * scales.accel_mps2),
-                      vehicle.mass_flow_kgps * scales.time_s / scales.mass_kg, j2)
+                      vehicle.mass_flow_kgps * scales.time_s / scales.mass_kg, j2, scales.time_s)

@@ -45,7 +45,7 @@ def test_bad_state_gives_fault_and_guidance_keeps_working():
     g = Guidance(cfg)
     r, v = CASES["circular-5"].state(cfg.profile.mu_m3ps2)
     out = g.update(0.0, r * np.nan, v, 9e4)
-    assert out.phase == Phase.FAULT and "not finite" in out.reason and not out.valid
+    assert out.phase == Phase.FAULT and "non-finite" in out.reason and not out.valid
     out = g.update(0.0, r, v, cfg.vehicle.mass_kg)
     assert out.valid and out.converged
 

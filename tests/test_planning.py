@@ -7,7 +7,8 @@ import pytest
 
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.config import GuidanceConfig
-from deorbit_guidance.planning import PlanError, Solver, _coast_si, check_state, plan_deorbit, remaining_sequence
+from deorbit_guidance.kepler import coast_si
+from deorbit_guidance.planning import PlanError, Solver, check_state, plan_deorbit, remaining_sequence
 from deorbit_guidance.targets import TargetSpec
 from validation.open_loop import fly_open_loop
 
@@ -33,7 +34,7 @@ def test_set3_plan_lies_on_the_targeting_functions(set3_plan):
 
 def test_plan_flown_open_loop_reaches_ei(set3_plan):
     cfg, r, v, plan = set3_plan
-    rc, vc = _coast_si(r, v, plan.manual_coast_s, cfg.profile.mu_m3ps2)
+    rc, vc = coast_si(r, v, plan.manual_coast_s, cfg.profile.mu_m3ps2)
     flown = fly_open_loop(plan, rc, vc, cfg.vehicle.mass_kg, cfg)
     assert flown is not None
     assert abs(flown["fpa_deg"] - plan.ei["fpa_deg"]) < 5e-3
@@ -45,7 +46,7 @@ def test_warm_restart_one_second_later_takes_few_iterations(set3_plan):
     cfg, r, v, plan = set3_plan
     solver = Solver(cfg, "CBC", plan.target_unit)
     t1 = plan.t0_s + 1.0
-    r1, v1 = _coast_si(r, v, plan.manual_coast_s + 1.0, cfg.profile.mu_m3ps2)
+    r1, v1 = coast_si(r, v, plan.manual_coast_s + 1.0, cfg.profile.mu_m3ps2)
     seq = remaining_sequence(plan, t1)
     again = solver.solve(t1, r1, v1, cfg.vehicle.mass_kg, warm=plan, sequence=seq)
     assert again.converged
@@ -56,13 +57,13 @@ def test_warm_restart_one_second_later_takes_few_iterations(set3_plan):
 def test_bad_states_are_rejected_with_reasons():
     cfg = GuidanceConfig()
     r, v = CASES["circular-1"].state()
-    with pytest.raises(PlanError, match="not finite"):
+    with pytest.raises(PlanError, match="non-finite"):
         check_state(r * np.nan, v, 9e4, cfg)
     with pytest.raises(PlanError, match="below EI"):
         check_state(r * 0.9, v, 9e4, cfg)
     with pytest.raises(PlanError, match="escape"):
         check_state(r, v * 1.5, 9e4, cfg)
-    with pytest.raises(PlanError, match="mass must be positive"):
+    with pytest.raises(PlanError, match="mass_kg must be > 0"):
         check_state(r, v, 0.0, cfg)
     with pytest.raises(PlanError, match="dry mass"):
         check_state(r, v, 1e4, cfg)
@@ -71,7 +72,8 @@ def test_bad_states_are_rejected_with_reasons():
 def test_path_constraint_rejects_a_pass_below_ei():
     """The same EI state one transfer-orbit period later satisfies every shooting
     equation, but the trajectory has then passed below EI: the plan must be invalid."""
-    from deorbit_guidance.planning import Plan, _Context
+    from deorbit_guidance.planning import Plan
+    from deorbit_guidance.planning.problem import Context
     from deorbit_guidance.targets import TerminalConditions
     cfg = GuidanceConfig(targets=TargetSpec("set5"), sequence="BC")
     r, v = CASES["circular-3"].state(cfg.profile.mu_m3ps2)
@@ -80,7 +82,7 @@ def test_path_constraint_rejects_a_pass_below_ei():
     assert plan.converged
     inner = plan._inner
     sc = inner.scales
-    ctx = _Context(inner.r0, inner.v0, inner.m0, inner.eng, TerminalConditions(cfg.targets, sc.velocity_mps), sc)
+    ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, TerminalConditions(cfg.targets, sc.velocity_mps), sc)
     prob = ctx.problem("BC", inner.z)
     _, ends, _ = prob.arcs(inner.z)
     rb, vb = ends[0].r, ends[0].v
@@ -105,7 +107,7 @@ def test_coast_between_burns_keeps_the_ignition_time_free():
     t1 = coast.start_s + 100.0
     inner, sc = plan._inner, plan._inner.scales
     x = inner.z[6:12]                                   # node: state at the start of the coast
-    r1, v1 = _coast_si(x[:3] * sc.length_m, x[3:] * sc.velocity_mps, 100.0, cfg.profile.mu_m3ps2)
+    r1, v1 = coast_si(x[:3] * sc.length_m, x[3:] * sc.velocity_mps, 100.0, cfg.profile.mu_m3ps2)
     v1 = v1 + 0.02 * v1 / np.linalg.norm(v1)            # 2 cm/s along track (about 2 s of J2)
     m1 = cfg.vehicle.mass_kg - burn1.duration_s * cfg.vehicle.mass_flow_kgps
     seq = remaining_sequence(plan, plan.t0_s + t1)
@@ -133,7 +135,7 @@ def test_bc_whose_final_coast_vanishes_ends_as_burn_to_ei():
     pt = choose_target(0.0, r, v, cfg)
     period = orbital_period_s(r, v, mu)
     c = (math.floor(pt.site_time_s / period) - 1) * period + period / 8
-    rc, vc = _coast_si(r, v, c, mu)
+    rc, vc = coast_si(r, v, c, mu)
     solver = Solver(cfg, "BC", pt.unit)
     plan = solver.solve(c, rc, vc, cfg.vehicle.mass_kg)
     assert plan.converged, plan.reason
@@ -156,7 +158,7 @@ def circular25_bc():
     pt = choose_target(0.0, r, v, cfg)
     period = orbital_period_s(r, v, mu)
     c = (math.floor(pt.site_time_s / period) - 1) * period
-    rc, vc = _coast_si(r, v, c, mu)
+    rc, vc = coast_si(r, v, c, mu)
     solver = Solver(cfg, "BC", pt.unit)
     return cfg, solver, c, rc, vc, solver.solve(c, rc, vc, cfg.vehicle.mass_kg)
 

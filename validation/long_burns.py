@@ -33,7 +33,8 @@ from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES
 from deorbit_guidance.kepler import propagate, time_to_radius
-from deorbit_guidance.planning import Arc, _coast_si, ei_conditions, plan_deorbit
+from deorbit_guidance.kepler import coast_si
+from deorbit_guidance.planning import Arc, ei_conditions, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from deorbit_guidance.validate_cli import _commit
 from validation.open_loop import fly_open_loop
@@ -109,7 +110,7 @@ def run(job):
     burn_s = float(inner.z[-len(inner.seq) + k] * sc.time_s)
     lead_s = inner.lead * sc.time_s
     # the state and costate at the start of the burn (after any coast of the plan)
-    rc, vc = _coast_si(r, v, plan.manual_coast_s + lead_s, cfg.profile.mu_m3ps2)
+    rc, vc = coast_si(r, v, plan.manual_coast_s + lead_s, cfg.profile.mu_m3ps2)
     r0, v0 = rc / sc.length_m, vc / sc.velocity_mps
     p0 = inner.z[:6]
     eng, m0 = inner.eng, inner.m0

@@ -23,7 +23,8 @@ from pathlib import Path
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES, SHUTTLE_TARGETING
-from deorbit_guidance.planning import Solver, _coast_si, plan_deorbit
+from deorbit_guidance.kepler import coast_si
+from deorbit_guidance.planning import Solver, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from validation.open_loop import fly_open_loop
 
@@ -56,11 +57,11 @@ def run_case(job):
            "plan": plan.as_dict()}
     if not plan.converged:
         return out
-    rc, vc = _coast_si(r, v, plan.manual_coast_s, cfg.profile.mu_m3ps2)
+    rc, vc = coast_si(r, v, plan.manual_coast_s, cfg.profile.mu_m3ps2)
     flown = fly_open_loop(plan, rc, vc, m, cfg)
     out["flown"] = flown
     lead = plan.arcs[0].duration_s if plan.arcs[0].kind == "coast" else 0.0
-    rb, vb = _coast_si(rc, vc, lead, cfg.profile.mu_m3ps2)          # state at the first burn
+    rb, vb = coast_si(rc, vc, lead, cfg.profile.mu_m3ps2)          # state at the first burn
     if opts.get("direct"):
         from validation.direct_method import solve_direct
         dseq = sequence[1:] if sequence == "CBC" else sequence

@@ -48,9 +48,9 @@ def fly_open_loop(plan, r_m, v_mps, mass_kg, config, max_coast_s=2.0e5, gravity=
                         args=(arc.kind == "burn", t, t_end), events=ei_event, max_step=20.0 if arc.kind == "burn" else np.inf)
         if sol.t_events[0].size:
             te, ye = sol.t_events[0][0], sol.y_events[0][0]
-            return ei_conditions(ye[:3], ye[3:6], te, plan.t0_s + te, config, plan.target_unit) | {"mass_kg": float(ye[6])}
+            return ei_conditions(ye[:3], ye[3:6], te, plan.t0_s + te, config, plan.target_unit).as_dict() | {"mass_kg": float(ye[6])}
         y = sol.y[:, -1]
         t = t_end
     if arcs and arcs[-1].kind == "burn":
-        return ei_conditions(y[:3], y[3:6], t, plan.t0_s + t, config, plan.target_unit) | {"mass_kg": float(y[6])}
+        return ei_conditions(y[:3], y[3:6], t, plan.t0_s + t, config, plan.target_unit).as_dict() | {"mass_kg": float(y[6])}
     return None

@@ -22,8 +22,9 @@ import time
 import numpy as np
 
 from ..config import GuidanceConfig
-from ..interfaces import HOLD_S, GuidanceOutput, Phase
-from ..planning import Arc, Plan, PlanError, check_state, ei_conditions
+from ..errors import PlanError
+from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
+from ..solution import Arc, Plan, ei_conditions
 from .conic import coast
 from .predictor import BurnPrediction, predict_burn, predict_burn_j2
 from .targeting import (Opportunity, ShuttleSettings, ShuttleTarget, TargetingError, shuttle_target,
@@ -55,7 +56,7 @@ class ShuttleGuidance:
     # --- public ---------------------------------------------------------------------------
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
-            r, v = check_state(r_m, v_mps, mass_kg, self.config)
+            r, v = require_state(r_m, v_mps, mass_kg, self.config)
         except PlanError as exc:
             return GuidanceOutput(phase=Phase.FAULT, reason=str(exc), plan_id=self.plan_id,
                                   direction_eci=self._last_dir.copy())
@@ -206,9 +207,7 @@ class ShuttleGuidance:
                     iterations=tgt.iterations, solve_time_ms=ms, manual_coast_s=0.0,
                     target_unit=tgt.site_unit.copy(), mass_kg=tgt.mass_kg)
         plan.delta_v_mps = veh.delta_v_mps(tgt.mass_kg, tgt.mass_kg - plan.propellant_kg)
-        ei = dict(self._ei_abs)
-        ei["time_s"] = ei["time_s"] - t_s
-        plan.ei = ei
+        plan.ei = self._ei_abs.shifted(t_s)
         plan.shuttle = tgt.as_dict()
         return plan
 

@@ -1,0 +1,192 @@
+"""Plans from a state (thesis Sec. 3.4): the target point, the manual coast, the search of
+the crossrange window (search.py), the J2-aware plan, degenerate final coasts, and
+`--sequence auto`."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+from ..config import GuidanceConfig
+from ..interfaces import require_state
+from ..kepler import coast_si, eccentricity, orbital_period_s
+from ..perturbed import coast_j2
+from ..site import plane_intersections
+from ..solution import Plan
+from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
+from .solver import Solver
+from .validity import acceptable
+
+J2_CROSSRANGE_MARGIN_M = 5e3
+AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
+
+
+def choose_target(t_s, r_m, v_mps, config: GuidanceConfig, other: bool = False):
+    """The targeted point 1_HAC (thesis selection rule) and its site-arrival time t_k."""
+    mu = config.profile.mu_m3ps2
+    p1, p2 = plane_intersections(r_m, v_mps, config.site, config.profile, t_s, mu)
+    first = p1 if (p1.vehicle_time_s - t_s) < (p1.site_time_s - t_s) else p2
+    if other:
+        first = p2 if first is p1 else p1
+    return first
+
+def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str | None = None) -> Plan:
+    """Full plan from a state (thesis Sec. 3.4, improved): pick the target point by the
+    thesis rule and start from its manual coast (whole orbits); then, instead of taking
+    the first 5-s search step that meets the crossrange tolerance, solve on a grid of
+    burn-start times across the whole window in which the EI crossrange is within
+    tolerance (each warm-started from its neighbour rotated along the orbit) and keep the
+    least burn time. If none is acceptable try the other point, then wider burn-time
+    bounds. Returns the plan from the state at the end of the manual coast.
+    """
+    r, v = require_state(r_m, v_mps, mass_kg, config)
+    t_start = time.perf_counter()
+    seq = sequence or config.sequence
+    if config.gravity == "j2":
+        return plan_j2(t_s, r, v, mass_kg, config, seq, t_start)
+    mu = config.profile.mu_m3ps2
+    lim = config.limits
+    P = orbital_period_s(r, v, mu)
+    last, total_iters = None, 0
+    circular = eccentricity(r, v, mu) < 1e-4
+    searched = {}                   # per target point: (solver, plans); bmax only filters them
+    for widen in (1.0, 1.5, 2.5):
+        bmax = lim.burn_time_max_s * widen
+        for other in (False, True):
+            if other and circular and not searched[False][1]:
+                searched[True] = searched[False]     # on a circle no start converged for either point
+            if other not in searched:
+                pt = choose_target(t_s, r, v, config, other)
+                t_k = pt.site_time_s - t_s
+                c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
+                solver = Solver(config, seq, pt.unit)
+                first = first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
+                total_iters += first.iterations
+                last = first
+                plans = []
+                if first.converged:
+                    # off a circle the search only seeds each revolution's local optimum:
+                    # the leading coast (CBC) or the burn start (refined after) is optimised
+                    grid = window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8)
+                    if circular:
+                        plans = search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
+                    else:
+                        plans = search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq)
+                    total_iters += sum(p.iterations for p in plans)
+                searched[other] = (solver, plans)
+            solver, plans = searched[other]
+            best = None
+            for plan in plans:
+                if acceptable(plan, lim, bmax) and (best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
+                    best = plan
+            if best is not None and not circular and seq[0] == "B":
+                ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
+                total_iters += ref.iterations
+                if acceptable(ref, lim, bmax) and ref.burn_time_s < best.burn_time_s:
+                    best = ref
+            if best is not None and seq[0] == "C" and len(seq) > 1:
+                # the grid took one coast step per point: finish the coast optimisation
+                rc, vc = coast_si(r, v, best.manual_coast_s, mu)
+                pol = solver.solve(best.t0_s, rc, vc, mass_kg, warm=best, coast_steps=15)
+                total_iters += pol.iterations
+                if acceptable(pol, lim, bmax) and pol.burn_time_s <= best.burn_time_s + 1e-9:
+                    pol.manual_coast_s = best.manual_coast_s
+                    best = pol
+            if best is not None:
+                best.iterations = total_iters
+                best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+                if best.sequence != seq and not best.note:
+                    best.note = (f"{seq} has no solution with a positive final coast: its zero-coast bound "
+                                 f"{best.sequence} (S/q at EI = {solver.end_switching(best):+.4f})")
+                return best
+    if seq.endswith("BCBC"):
+        deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq)
+        if deg is not None:
+            deg.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+            return deg
+    if last is None:
+        last = Plan(False, "no plan", seq, config.targets.name, t_s)
+    last.converged = False
+    last.reason = (last.reason + "; " if last.reason else "") + \
+        "no plan meets the crossrange tolerance and burn-time bounds"
+    last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+    return last
+
+def plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
+    """J2-aware outer loop: search with the Keplerian model, fly its manual coast with J2
+    and make the chosen plan J2-aware from there. The Keplerian search does not see the
+    nodal regression over the manual coast, so when the J2 plan's EI crossrange exceeds the
+    tolerance the search is repeated with the tolerance tightened by J2's change of the
+    crossrange (and a margin), at most three times."""
+    mu = config.profile.mu_m3ps2
+    tol = config.limits.crossrange_tol_m
+    kcfg = replace(config, gravity="kepler")
+    iters = 0
+    for _ in range(4):
+        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq)
+        iters += kep.iterations
+        if not kep.converged:
+            kep.iterations = iters
+            return kep
+        rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
+        plan = Solver(config, kep.sequence, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg,
+                                                                  warm=kep)
+        plan.manual_coast_s, plan.note = kep.manual_coast_s, kep.note
+        iters += plan.iterations
+        plan.iterations = iters
+        plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        if not plan.converged or plan.ei["crossrange_km"] * 1e3 <= tol:
+            return plan
+        shift = (plan.ei["crossrange_km"] - kep.ei["crossrange_km"]) * 1e3     # J2's change of the crossrange
+        tighter = min(kcfg.limits.crossrange_tol_m, tol - shift) - J2_CROSSRANGE_MARGIN_M
+        if tighter <= 0:
+            break
+        kcfg = replace(kcfg, limits=replace(kcfg.limits, crossrange_tol_m=tighter))
+    plan.converged = False
+    plan.reason = (f"J2 EI crossrange {plan.ei['crossrange_km']:.1f} km exceeds the tolerance "
+                   f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
+    return plan
+
+def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None):
+    """When `seq` (…BC) has no solution with a positive final coast: its optimum lies on
+    the bound of a zero final coast, i.e. it is the plan without that coast (BCB), if the
+    switching function there says the engine should still be on at EI. Returns that plan
+    with a note, or None."""
+    short = seq[:-1]
+    if shorter is None:
+        shorter = plan_deorbit(t_s, r, v, mass_kg, config, short)
+    if not shorter.converged:
+        return None
+    s_f = Solver(config, short, shorter.target_unit).end_switching(shorter)
+    if s_f < 0:
+        return None
+    shorter.note = (f"{seq}: no solution with a positive final coast; its optimum is the bound of a zero "
+                    f"final coast, the {short} plan (S/q at EI = {s_f:+.3g} >= 0: the engine should still be on)")
+    return shorter
+
+def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
+    """`--sequence auto`: plan every candidate sequence, drop the invalid ones (not
+    converged, below-EI pass, propellant), keep the least propellant. The returned plan
+    carries every candidate's numbers in `candidates`."""
+    t_start = time.perf_counter()
+    cands, best, plans = [], None, {}
+    for seq in AUTO_CANDIDATES:
+        p = None
+        if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
+            # skip the costly BCBC search when the BCB optimum already rules out a final coast
+            p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]))
+        if p is None:
+            p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq)
+        plans[seq] = p
+        cands.append({"sequence": seq, "converged": p.converged, "reason": p.reason,
+                      "flown_as": p.sequence, "note": p.note,
+                      "burn_time_s": p.burn_time_s, "propellant_kg": p.propellant_kg,
+                      "delta_v_mps": p.delta_v_mps, "manual_coast_s": p.manual_coast_s,
+                      "solve_time_ms": p.solve_time_ms})
+        if p.converged and (best is None or p.propellant_kg < best.propellant_kg):
+            best = p
+    if best is None:
+        best = Plan(False, "no candidate sequence gives a valid plan", "auto", config.targets.name, t_s)
+    best.candidates = cands
+    best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+    return best

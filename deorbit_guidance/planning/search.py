@@ -1,0 +1,162 @@
+"""The outer loop's search over burn-start times across the crossrange window (thesis Sec.
+3.4, improved): a first converged plan, the window grid, warm chains along it, and the
+burn-start refinement."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..kepler import coast_si, time_to_periapsis_s
+from ..site import site_crossrange_rad
+
+from .warm_start import shifted
+
+
+def first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
+    """A first converged plan from a burn start at or after c0 (some starts do not
+    converge cold). On an elliptic orbit the starts are tried nearest the periapsis first
+    (with the EI speed constrained the optimal deorbit point is near perigee, thesis
+    Sec. 5.3), all with cheap cold solves before four with the costly continuation."""
+    mu = solver.config.profile.mu_m3ps2
+    ks = list(range(8))
+    if not circular:
+        rc, vc = coast_si(r, v, c0, mu)
+        t_peri = time_to_periapsis_s(rc, vc, mu, period)
+        ks.sort(key=lambda k: abs(((k * period / 8 - t_peri + 0.5 * period) % period) - 0.5 * period + period / 16))
+    first = None
+    for cheap, tries in ((True, ks), (False, ks[:4])):
+        for k in tries:
+            c1 = c0 + k * period / 8
+            rc, vc = coast_si(r, v, c1, mu)
+            plan = solver.solve(t_s + c1, rc, vc, mass_kg, cheap=cheap)
+            plan.manual_coast_s = c1
+            if first is not None:
+                plan.iterations += first.iterations
+            first = plan
+            if plan.converged:
+                return first
+    return first
+
+def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
+    """Plans at each burn start of the grid, each warm-started from its neighbour rotated
+    along the orbit (exact on a circular orbit), one coast step each; where that fails
+    (a kink of the targeting functions in between), by continuation, then a cheap cold
+    solve. The warm chain follows one branch of solutions, and where the targeting
+    functions allow a steep and a shallow EI the two branches differ by up to 45 % in burn
+    time (circular-1, Set 3, thesis profile: 378 s against 261 s), so every point also gets
+    a cheap cold solve; both are candidates and the chain goes on from the shorter burn.
+    (Only sets 1 and 3 have EI conditions that depend on the range angle.)"""
+    two_branches = solver.config.targets.name in ("set1", "set3")
+    plans, prev = [], first
+    for c in grid:
+        rc, vc = coast_si(r, v, c, mu)
+        plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=shifted(prev, t_s + c - prev.t0_s), quick=True)
+        if not plan.converged:
+            warm = solver.march(prev, t_s + c)
+            if warm is not None:
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True)
+        cold = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True) if two_branches or not plan.converged else plan
+        if cold is not plan and cold.converged and plan.converged:
+            other = cold
+            if cold.burn_time_s < plan.burn_time_s - 1e-6:
+                plan, other = cold, plan
+            other.manual_coast_s = c
+            plans.append(other)
+        elif not plan.converged:                # a regime change in between: start afresh
+            plan = cold
+        plan.manual_coast_s = c
+        if plan.converged:
+            plans.append(plan)
+            prev = plan
+    return plans
+
+def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq):
+    """Plans across the grid on a non-circular orbit: continuation in the burn-start time
+    outwards from the first plan in both directions (Solver.march), the leading coast of
+    CBC optimised at each point, so that points a plan coasts past are the same plan and
+    skipped. Where the continuation fails (a fold of the solution branch) one cheap cold
+    solve is tried; points where neither works are left out."""
+    coast_first = seq[0] == "C" and len(seq) > 1
+    c_first = first.t0_s - t_s
+    i0 = int(np.searchsorted(grid, c_first))
+    plans = [first]
+    for order in (range(i0, len(grid)), range(i0 - 1, -1, -1)):
+        prev = first
+        for i in order:
+            c = grid[i]
+            if coast_first and prev._inner.t0_s > t_s + c + 1e-6 and c > prev.t0_s - t_s:
+                continue                # the last plan coasts past this burn start: same plan
+            rc, vc = coast_si(r, v, c, mu)
+            warm = solver.march(prev, t_s + c)
+            plan = None
+            if warm is not None:
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True, coast_steps=15)
+            if plan is None or not plan.converged:
+                plan = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
+            plan.manual_coast_s = c
+            if plan.converged:
+                plans.append(plan)
+                prev = plan
+    return plans
+
+def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
+    """Least burn time over the burn start of a burn-first plan: Newton on
+    g(c) = dBT/dc (exact from the implicit-function theorem, Solver.burn_time_slope) with
+    a secant second derivative, each step by continuation (Solver.march)."""
+    h = 5.0
+
+    def at(p, dt):
+        c = p.t0_s + dt - t_s
+        if c < 0:
+            return None
+        warm = solver.march(p, p.t0_s + dt)
+        if warm is None:
+            return None
+        rc, vc = coast_si(r, v, c, mu)
+        q = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True)
+        q.manual_coast_s = c
+        return q if q.converged else None
+
+    g = solver.burn_time_slope(plan)
+    iters = 0
+    for _ in range(max_iter):
+        ph = at(plan, h)
+        if ph is None:
+            break
+        gh = solver.burn_time_slope(ph)
+        gp = (gh - g) / h
+        step = -g / gp if gp > 0 else -math.copysign(120.0, g)
+        step = float(np.clip(step, -600.0, 600.0))
+        for _h in range(5):
+            pn = at(plan, step)
+            if pn is not None and pn.burn_time_s <= plan.burn_time_s + 1e-9:
+                break
+            step *= 0.5
+        else:
+            break
+        iters += pn.iterations
+        plan, g = pn, solver.burn_time_slope(pn)
+        if abs(step) < 1e-3 or abs(g) < 1e-9:
+            break
+    plan.iterations = iters
+    return plan
+
+def window_grid(plan, c0, t_s, config, target_unit, period, n_max=40, spacing_s=150.0):
+    """Burn-start coasts (from t_s) across the first window, at or after c0, in which the
+    predicted EI crossrange is within tolerance (predicted with this plan's EI delay)."""
+    inner = plan._inner
+    normal = np.cross(inner.r0, inner.v0)
+    normal = normal / np.linalg.norm(normal)
+    step = config.limits.search_step_s
+    cs = c0 + np.arange(0.0, 3 * period + 86400.0, step)
+    cr = site_crossrange_rad(t_s + cs + plan.ei["time_s"], config, target_unit, normal)
+    ok = cr * config.profile.r_ref_m <= config.limits.crossrange_tol_m
+    if not ok.any():
+        return []
+    i0 = int(np.argmax(ok))
+    i1 = i0 + int(np.argmin(ok[i0:])) if not ok[i0:].all() else len(cs)
+    lo, hi = cs[i0], cs[i1 - 1]
+    n = int(min(n_max, max(2, math.ceil((hi - lo) / spacing_s) + 1)))
+    grid = np.linspace(lo, hi, n)
+    return [float(step * round(c / step)) if c > lo else float(lo) for c in grid]

@@ -1,0 +1,214 @@
+"""Solver: one burn sequence from a state in SI, cold or warm-started from a Plan.
+
+CBC is solved as BC from the end of the initial coast, with the coast length found by
+Newton on dBT/dc (coast_first.py): on circular orbits with fixed EI conditions the optimum
+is a whole family in the coast length and S(τ1) is then redundant (docs/shooting.md), which
+a simultaneous Newton cannot handle well. Public inputs and outputs are SI/ECI; the shooting
+problem inside is nondimensional.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..config import GuidanceConfig
+from ..kepler import propagate
+from ..shooting import ShootingProblem
+from ..shooting import solve as lm_solve
+from ..solution import Arc, Plan, SolvedProblem, ei_conditions
+from ..targets import TerminalConditions
+from ..units import Scales
+from .coast_first import solve_coast_first
+from .cold_start import solve_cold
+from .j2_offsets import j2_offsets
+from .problem import Context, burn_start_tangent, engine_for
+from .validity import plan_validity
+from .warm_start import translate
+
+LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newton fails
+
+
+class Solver:
+    """Solves a burn sequence from states in SI, cold or warm-started from a Plan."""
+
+    def __init__(self, config: GuidanceConfig, sequence: str, target_unit, scan_coast: bool = False):
+        self.config = config
+        self.sequence = sequence
+        self.scan_coast = scan_coast        # cold CBC: look over one orbit of leading coast
+        self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
+
+    def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
+              quick: bool = False, coast_steps: int | None = None, cheap: bool = False,
+              between_burns: bool = False) -> Plan:
+        """Plan `sequence` (default: the solver's) from the state at t_s. `quick`: only
+        Newton from the warm start (no fallback solvers, no cold start). `coast_steps`:
+        Newton steps on a leading coast (default 15 cold, 1 warm: amortised at 1 Hz).
+        `cheap`: a cold solve with a short continuation and no fallbacks (for searches).
+        `between_burns`: the leading coast follows a burn, so it is a shooting arc ended
+        by the switching condition S = 0 (Appendix C) rather than the outer coast search;
+        this keeps the next burn's timing free to absorb disturbances."""
+        t_start = time.perf_counter()
+        cfg = self.config
+        seq = sequence or self.sequence
+        sc = Scales(cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg, cfg.profile.r_ref_m)
+        ctx = Context(np.asarray(r_m, float) / sc.length_m, np.asarray(v_mps, float) / sc.velocity_mps,
+                       mass_kg / sc.mass_kg, engine_for(cfg, sc),
+                       TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
+        ctx.cheap = cheap
+        ctx.may_end_as_b = seq == "BC"
+        direct = between_burns and seq[0] == "C" and len(seq) > 1
+        start = translate(warm, t_s, seq, direct) if warm is not None else None
+        warm_inner = None if warm is None else warm._inner
+        if cfg.gravity == "j2" and warm_inner is not None and warm_inner.j2_offset is not None:
+            ctx.term.state_offset = warm._inner.j2_offset.copy()
+            ctx.term.time_offset_s = warm._inner.j2_time_offset_s
+        try:
+            with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
+                if quick and start is None:
+                    z, reason, iters, lead = None, "no warm start", 0, 0.0
+                elif seq[0] == "C" and len(seq) > 1 and not direct:
+                    z, reason, iters, lead = solve_coast_first(
+                        ctx, seq[1:], start, self._solve_direct, scan=self.scan_coast, quick=quick,
+                        coast_steps=coast_steps,
+                        warm_gradient=None if warm_inner is None else warm_inner.coast_gradient)
+                else:
+                    # near its cutoff the last burn can no longer steer all the terminal
+                    # conditions (pitch and duration act alike, the costate grows without
+                    # bound and Newton fails): a short one keeps the last plan, made while its
+                    # ignition time was still free, instead of the costly fallbacks
+                    last_burn = start is not None and seq in ("B", "BC")
+                    short_last = last_burn and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S
+                    z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1],
+                                                          quick or short_last)
+                    if z is None and short_last:
+                        reason = f"last burn too short to re-target ({reason})"
+                    lead = 0.0
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
+            z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
+        if z is not None and cfg.gravity == "j2" and (start is None or seq[0] == "B"):
+            # (during a leading coast the offset of the last plan is held; it is updated
+            # from the first burn on, when the final coast it describes is near)
+            with np.errstate(all="ignore"):      # its re-solves' trial points, as above
+                z, it2 = j2_offsets(ctx, seq, z, lead, max_iter=12 if start is None else 3)
+            iters += it2
+            if z is None:
+                reason = "J2 offset iteration did not converge"
+        note = ""
+        if z is not None and ctx.solved_seq not in (None, seq):
+            # BC ended as B: no BC with a positive final coast; later solves continue as B
+            seq = self.sequence = ctx.solved_seq
+            note = "BC has no solution with a positive final coast here: its zero-coast bound, B (burn to EI)"
+        plan = Plan(False, reason, seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg,
+                    note=note)
+        plan.iterations = iters
+        if z is not None:
+            self._finish(plan, ctx, z, lead, seq, direct)
+            plan._inner.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
+            plan._inner.j2_time_offset_s = ctx.term.time_offset_s
+            plan._inner.coast_gradient = ctx.coast_gradient
+        plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        return plan
+
+    def march(self, prev: Plan, t_s: float, max_halvings: int = 3):
+        """Warm start for burning at t_s instead of at the start of `prev`'s first burn:
+        continuation of prev's solution in the burn-start time along the orbit, with the
+        tangent dz/dc from the implicit-function theorem and step halving. Exact to
+        first order for any orbit (the rotation of `shifted` is exact only on circles)."""
+        inner = prev._inner
+        if inner is None or not prev.converged:
+            return None
+        sc, seq = inner.scales, inner.seq
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        if self.config.gravity == "j2" and inner.j2_offset is not None:
+            term.state_offset = inner.j2_offset.copy()
+        r, v, z = inner.r0, inner.v0, inner.z
+        left = (t_s - inner.t0_s) / sc.time_s
+        step, halvings = abs(left), 0
+        with np.errstate(all="ignore"):
+            while abs(left) > 1e-12:
+                step = math.copysign(min(abs(step), abs(left)), left)
+                ctx = Context(r, v, inner.m0, inner.eng, term, sc)
+                try:
+                    zp = z + step * burn_start_tangent(ctx, seq, z)
+                    rn, vn, _ = propagate(r, v, step, want_stm=False)
+                    res = lm_solve(Context(rn, vn, inner.m0, inner.eng, term, sc).problem(seq, zp), zp, quick=True)
+                except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+                    res = None
+                if res is not None and res.converged:
+                    r, v, z, left = rn, vn, res.z, left - step
+                    step *= 1.5
+                else:
+                    halvings += 1
+                    if halvings > max_halvings:
+                        return None
+                    step *= 0.5
+        new = Plan(True, "", prev.sequence, prev.targets, t_s, arcs=prev.arcs)
+        new._inner = SolvedProblem(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset,
+                            inner.j2_time_offset_s)
+        return new
+
+    def end_switching(self, plan: Plan) -> float:
+        """S/q at EI of a plan ending in a burn: T|p_V|/(m q) - 1 (p_m = 0 there). At or
+        above 0 the engine should still be on at EI, so no final coast can be optimal."""
+        inner = plan._inner
+        sc = inner.scales
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        prob = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term, inner.n_seg)
+        f = prob.arcs(inner.z)[1][-1]
+        return float(inner.eng.thrust * np.linalg.norm(np.real(f.pv)) / (np.real(f.m) * inner.eng.q) - 1.0)
+
+    def burn_time_slope(self, plan: Plan) -> float:
+        """d(total burn time)/d(burn start) of a burn-first plan (s per s)."""
+        inner = plan._inner
+        sc = inner.scales
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        if inner.j2_offset is not None:
+            term.state_offset = inner.j2_offset.copy()
+        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
+        burns = np.array([c == "B" for c in inner.seq])
+        with np.errstate(all="ignore"):
+            dz = burn_start_tangent(ctx, inner.seq, inner.z)
+        return float(dz[-len(inner.seq):][burns].sum())
+
+    def _solve_direct(self, ctx, seq, z0, quick=False):
+        iters = 0
+        if z0 is not None:
+            res = lm_solve(ctx.problem(seq, z0), z0, quick=quick)
+            iters += res.iterations
+            if res.converged or quick:
+                return (res.z if res.converged else None), res.reason, iters
+        z, it, reason = solve_cold(ctx, seq)
+        return z, reason, iters + it
+
+    def _finish(self, plan, ctx, z, lead, seq, direct=False):
+        cfg, sc = self.config, ctx.sc
+        inner_seq = seq[1:] if (seq[0] == "C" and len(seq) > 1 and not direct) else seq
+        sub = ctx.coasted(lead)
+        prob = sub.problem(inner_seq, z)
+        starts, ends, js = prob.arcs(z)
+        d = z[-len(inner_seq):]
+        arcs, t = [], 0.0
+        if inner_seq is not seq:
+            arcs.append(Arc("coast", 0.0, lead * sc.time_s))
+            t = lead * sc.time_s
+        for di, c in zip(d, inner_seq):
+            arcs.append(Arc("burn" if c == "B" else "coast", t, di * sc.time_s))
+            t += di * sc.time_s
+        plan.arcs = arcs
+        plan._inner = SolvedProblem(inner_seq, z, lead, sub.r, sub.v, sub.m0, sc, prob.n_seg,
+                             plan.t0_s + lead * sc.time_s, ctx.eng)
+        burn_s = sum(a.duration_s for a in arcs if a.kind == "burn")
+        plan.burn_time_s = burn_s
+        plan.propellant_kg = burn_s * cfg.vehicle.mass_flow_kgps
+        m_end = plan.mass_kg - plan.propellant_kg
+        plan.delta_v_mps = cfg.vehicle.delta_v_mps(plan.mass_kg, m_end) if m_end > 0 else float("inf")
+        r_ei, v_ei = ctx.term.shifted(ends[-1].r, ends[-1].v)    # J2-aware: the J2-predicted EI state
+        if ctx.term.state_offset is not None:
+            t += ctx.term.time_offset_s
+        plan.ei = ei_conditions(r_ei * sc.length_m, v_ei * sc.velocity_mps, t, plan.t0_s + t, cfg, self.target_unit)
+        reason = plan_validity(plan, prob, starts, ends, d, ctx.term, cfg, lead, ctx.r, ctx.v)
+        plan.converged = reason == ""
+        plan.reason = reason
+
