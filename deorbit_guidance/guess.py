@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .arcs import burn_arc, segments_for
-from .kepler import propagate, time_to_radius
+from .kepler import propagate, time_to_periapsis_s, time_to_radius
 
 
 def _unit(a):
@@ -285,15 +285,8 @@ def _after_burn(r, v, m, engine, d):
 
 
 def _time_to_perigee(r, v):
-    h = np.cross(r, v)
-    rn = np.linalg.norm(r)
-    e_vec = np.cross(v, h) - r / rn
-    a = 1.0 / (2 / rn - v @ v)
-    e = np.linalg.norm(e_vec)
-    nu = math.atan2(np.cross(e_vec, r) @ h / (e * np.linalg.norm(h)), e_vec @ r / e)
-    E = 2 * math.atan2(math.sqrt(1 - e) * math.sin(nu / 2), math.sqrt(1 + e) * math.cos(nu / 2))
-    M = E - e * math.sin(E)
-    return ((-M) % (2 * math.pi)) * a ** 1.5
+    a = 1.0 / (2 / np.linalg.norm(r) - v @ v)
+    return time_to_periapsis_s(r, v, 1.0, 2 * math.pi * a ** 1.5)
 
 
 def _target_orbit(terminal, r, v):

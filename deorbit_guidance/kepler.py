@@ -204,10 +204,11 @@ def time_to_periapsis_s(r_m, v_mps, mu: float, period_s: float) -> float:
 
 
 def coast_si(r_m, v_mps, dt_s: float, mu: float):
-    """Two-body state (r, v) after dt_s, SI (dt_s <= 0: the state itself)."""
-    if dt_s <= 0:
-        return np.asarray(r_m, float), np.asarray(v_mps, float)
-    L = np.linalg.norm(r_m)
+    """Two-body state (r, v) after dt_s (either sign), SI."""
+    r, v = np.asarray(r_m, float), np.asarray(v_mps, float)
+    if dt_s == 0.0:
+        return r.copy(), v.copy()
+    L = float(np.linalg.norm(r))
     T = math.sqrt(L ** 3 / mu)
-    rr, vv, _ = propagate(np.asarray(r_m) / L, np.asarray(v_mps) * T / L, dt_s / T, want_stm=False)
-    return rr * L, vv * L / T
+    rr, vv, _ = propagate(r / L, v * (T / L), dt_s / T, want_stm=False)
+    return rr * L, vv * (L / T)

@@ -14,7 +14,8 @@ from deorbit_guidance.planning import plan_deorbit
 from deorbit_guidance.shooting import ShootingProblem
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.shuttle import ShuttleGuidance, ShuttleSettings, shuttle_target
-from deorbit_guidance.shuttle.conic import angle_about, coast, line_velocity, time_through_angle
+from deorbit_guidance.kepler import coast_si as coast
+from deorbit_guidance.shuttle.conic import angle_about, line_velocity, time_through_angle
 from deorbit_guidance.shuttle.predictor import predict_burn
 from deorbit_guidance.shuttle.steering import primer_angle, turning_rate
 from deorbit_guidance.shuttle.targeting import find_opportunity, target_burn

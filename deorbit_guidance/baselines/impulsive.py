@@ -36,6 +36,7 @@ from typing import Callable, Optional
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from ..kepler import mean_anomaly
 from ..constants import EI_ALTITUDE_M, MU_WGS84_M3PS2, R_REF_M, SHUTTLE_TARGETING, TargetingFunctions
 
 TWO_PI = 2.0 * math.pi
@@ -112,12 +113,7 @@ def _time_to_descending_radius(r1, vr1, vt1, r2, mu):
     if e < 1.0 - 1e-9:
         a = -mu / (2.0 * energy)
         n = math.sqrt(mu / a ** 3)
-        s = math.sqrt(1.0 - e * e)
-
-        def mean(nu):
-            E = math.atan2(s * math.sin(nu), e + math.cos(nu))
-            return E - e * math.sin(E)
-        return ((mean(nu2) - mean(nu1)) % TWO_PI) / n, rng
+        return float((mean_anomaly(nu2, e) - mean_anomaly(nu1, e)) % TWO_PI) / n, rng
     # open orbit: reached only if still inbound, i.e. ν1 < ν2 < 0
     if not nu1 < nu2:
         return math.nan, math.nan
@@ -140,12 +136,7 @@ def _time_between_true_anomalies(nu_from, nu_to, p, e, mu):
     """Forward coast time on a closed orbit (p, e) from ν_from to ν_to (radians)."""
     a = p / (1.0 - e * e)
     n = math.sqrt(mu / a ** 3)
-    s = math.sqrt(1.0 - e * e)
-
-    def mean(nu):
-        E = math.atan2(s * math.sin(nu), e + math.cos(nu))
-        return E - e * math.sin(E)
-    return ((mean(nu_to) - mean(nu_from)) % TWO_PI) / n
+    return float((mean_anomaly(nu_to, e) - mean_anomaly(nu_from, e)) % TWO_PI) / n
 
 
 # ---------------------------------------------------------------------------------------

@@ -146,7 +146,7 @@ class Solver:
                     step *= 0.5
         new = Plan(True, "", prev.sequence, prev.targets, t_s, arcs=prev.arcs)
         new._inner = SolvedProblem(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset,
-                            inner.j2_time_offset_s)
+                                   inner.j2_time_offset_s)
         return new
 
     def end_switching(self, plan: Plan) -> float:
@@ -198,7 +198,7 @@ class Solver:
             t += di * sc.time_s
         plan.arcs = arcs
         plan._inner = SolvedProblem(inner_seq, z, lead, sub.r, sub.v, sub.m0, sc, prob.n_seg,
-                             plan.t0_s + lead * sc.time_s, ctx.eng)
+                                    plan.t0_s + lead * sc.time_s, ctx.eng)
         burn_s = sum(a.duration_s for a in arcs if a.kind == "burn")
         plan.burn_time_s = burn_s
         plan.propellant_kg = burn_s * cfg.vehicle.mass_flow_kgps

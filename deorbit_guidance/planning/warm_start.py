@@ -25,7 +25,7 @@ def translate(warm: Plan, t_s, seq, direct=False):
     progress is shortened (and its costate advanced to t_s). `direct`: a leading coast is
     an arc of the shooting problem (Solver.solve between_burns), not a separate lead.
     """
-    inner = getattr(warm, "_inner", None)
+    inner = warm._inner
     if inner is None or not warm.converged:
         return None
     sc = inner.scales
@@ -82,6 +82,7 @@ def shifted(plan: Plan, dt_s: float):
     K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
     R = np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K
     new = Plan(True, "", plan.sequence, plan.targets, plan.t0_s + dt_s, arcs=plan.arcs)
+    # (dBT/dc is invariant under the rotation on a circle, so the coast gradient carries over)
     new._inner = SolvedProblem(inner.seq, z, inner.lead, R @ inner.r0, R @ inner.v0, inner.m0, inner.scales,
-                        inner.n_seg, inner.t0_s + dt_s, inner.eng)
+                               inner.n_seg, inner.t0_s + dt_s, inner.eng, coast_gradient=inner.coast_gradient)
     return new

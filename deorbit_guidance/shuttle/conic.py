@@ -1,7 +1,7 @@
 """Conic (two-body) helpers of the Shuttle-style mode, in SI/ECI.
 
-* `coast`: conic state extrapolation (the role of GN&C Doc. 25 in Tempelman 1973), by the
-  universal-variable propagator of deorbit_guidance.kepler;
+(The conic state extrapolation, the role of GN&C Doc. 25 in Tempelman 1973, is
+kepler.coast_si.)
 * `time_through_angle`: conic time of flight through a central angle (Δt_IP, Tempelman 4.1);
 * `line_velocity`: the PEG-4 "LTVCON" closed form (shuttle-targeting-baseline.md Sec. 6.2):
   the velocity at r0 on the conic that reaches the EI radius in the direction of r1 with
@@ -13,24 +13,12 @@ import math
 
 import numpy as np
 
-from ..kepler import propagate
+from ..kepler import mean_anomaly
 
 
 def unit(a):
     a = np.asarray(a, float)
     return a / np.linalg.norm(a)
-
-
-def coast(r_m, v_mps, dt_s: float, mu: float):
-    """Two-body state after dt_s (either sign)."""
-    r = np.asarray(r_m, float)
-    v = np.asarray(v_mps, float)
-    if dt_s == 0.0:
-        return r.copy(), v.copy()
-    L = float(np.linalg.norm(r))
-    T = math.sqrt(L ** 3 / mu)
-    rr, vv, _ = propagate(r / L, v * (T / L), dt_s / T, want_stm=False)
-    return rr * L, vv * (L / T)
 
 
 def angle_about(a, b, axis) -> float:
@@ -42,11 +30,6 @@ def in_plane(u, i_h):
     """Unit projection of u into the plane ⟂ i_h (Tempelman i_LSP = unit(i × i_H))."""
     u = np.asarray(u, float)
     return unit(u - (u @ i_h) * i_h)
-
-
-def period_s(r_m, v_mps, mu: float) -> float:
-    a = 1.0 / (2.0 / np.linalg.norm(r_m) - (np.asarray(v_mps) @ v_mps) / mu)
-    return 2.0 * math.pi * math.sqrt(a ** 3 / mu)
 
 
 def time_through_angle(r_m, v_mps, theta_rad: float, mu: float) -> float:
@@ -67,11 +50,9 @@ def time_through_angle(r_m, v_mps, theta_rad: float, mu: float) -> float:
     q_hat = np.cross(h / hn, e_hat)
     nu0 = math.atan2(float(r @ q_hat), float(r @ e_hat))
 
-    def mean(nu):
+    def mean(nu):            # continuous across revolutions
         k = math.floor((nu + math.pi) / (2.0 * math.pi))
-        nr = nu - 2.0 * math.pi * k
-        E = 2.0 * math.atan2(math.sqrt(1.0 - e) * math.sin(nr / 2), math.sqrt(1.0 + e) * math.cos(nr / 2))
-        return E - e * math.sin(E) + 2.0 * math.pi * k
+        return float(mean_anomaly(nu - 2.0 * math.pi * k, e)) + 2.0 * math.pi * k
 
     return (mean(nu0 + theta_rad) - mean(nu0)) * math.sqrt(a ** 3 / mu)
 

@@ -25,7 +25,7 @@ from ..config import GuidanceConfig
 from ..errors import PlanError
 from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from ..solution import Arc, Plan, ei_conditions
-from .conic import coast
+from ..kepler import coast_si
 from .predictor import BurnPrediction, predict_burn, predict_burn_j2
 from .targeting import (Opportunity, ShuttleSettings, ShuttleTarget, TargetingError, shuttle_target,
                         target_burn)
@@ -135,7 +135,7 @@ class ShuttleGuidance:
             warm = None
             if self._pred is not None:
                 tp, rp, vp = self._pred_state
-                _, vc = coast(rp, vp, t_s - tp, cfg.profile.mu_m3ps2)
+                _, vc = coast_si(rp, vp, t_s - tp, cfg.profile.mu_m3ps2)
                 warm = self._pred.vgo_mps - (v - vc)          # v_go minus the sensed Δv
             try:
                 args = (r, v, m, veh.thrust_n, veh.mass_flow_kgps, cfg.profile.mu_m3ps2, tgt.r_ei_target_m,

@@ -21,7 +21,8 @@ import math
 
 import numpy as np
 
-from .conic import angle_about, coast, line_velocity, time_through_angle, unit
+from ..kepler import coast_si
+from .conic import angle_about, line_velocity, time_through_angle, unit
 from .steering import direction
 
 _X, _W = np.polynomial.legendre.leggauss(16)
@@ -113,7 +114,7 @@ def _pass(r, v, m, thrust, mdot, mu, vgo, i_h, omega_f):
     rgo = lam * ints.s_par_m + lam_perp * ints.s_perp_m
     rc1 = r - rgo / 10.0 - vgo * (tgo / 30.0)
     vc1 = v + 1.2 * rgo / tgo - vgo / 10.0
-    rc2, vc2 = coast(rc1, vc1, tgo, mu)
+    rc2, vc2 = coast_si(rc1, vc1, tgo, mu)
     vgrav = vc2 - vc1
     rgrav = rc2 - rc1 - vc1 * tgo
     rp = r + v * tgo + rgrav + rgo
@@ -157,7 +158,7 @@ def predict_burn(r_m, v_mps, mass_kg, thrust_n, mdot_kgps, mu, r_target_m, c1_mp
             vgo = unit(vgo) * min_vgo_mps
     theta = angle_about(rp, rt, i_h) % (2.0 * math.pi)
     coast_s = time_through_angle(rp, vd, theta, mu)
-    r_ei, v_ei = coast(rp, vd, coast_s, mu)
+    r_ei, v_ei = coast_si(rp, vd, coast_s, mu)
     return BurnPrediction(converged, it, miss_n, vgo, ints.t_go_s, ints.t_lambda_s, lam, lam_perp,
                           omega_f, i_h, rp, vp, r_ei, v_ei, coast_s)
 

@@ -32,7 +32,8 @@ import numpy as np
 
 from ..config import ConfigError, GuidanceConfig
 from ..site import site_unit_vector
-from .conic import angle_about, coast, in_plane, line_velocity, period_s, time_through_angle, unit
+from ..kepler import coast_si, orbital_period_s
+from .conic import angle_about, in_plane, line_velocity, time_through_angle, unit
 from .predictor import BurnPrediction, predict_burn, predict_burn_j2, thrust_displacement
 from .steering import TURNING_CHOICES, thrust_angle, turning_rate
 
@@ -170,7 +171,7 @@ def find_opportunity(t0_s, r0_m, v0_mps, config: GuidanceConfig, settings: Shutt
     """Earliest landing time at or after t_ETL (or after `after_s`, an earlier t_PLS to
     skip) whose crossrange is acceptable."""
     mu = config.profile.mu_m3ps2
-    P = period_s(r0_m, v0_mps, mu)
+    P = orbital_period_s(r0_m, v0_mps, mu)
     w = 2.0 * math.pi / P
     dte = (settings.entry_time_s - entry_range_rad(config, settings) / w
            if settings.time_bias_s is None else settings.time_bias_s)
@@ -179,7 +180,7 @@ def find_opportunity(t0_s, r0_m, v0_mps, config: GuidanceConfig, settings: Shutt
     d_acr = config.limits.crossrange_tol_m
 
     def update(t):
-        r, v = coast(r0_m, v0_mps, t - t0_s, mu)
+        r, v = coast_si(r0_m, v0_mps, t - t0_s, mu)
         return r, v, unit(np.cross(r, v))
 
     def start():
@@ -220,7 +221,7 @@ def alpha_mid(pred: BurnPrediction, r_d, v_d, mass_kg, config: GuidanceConfig) -
     the predicted position there (conic coast plus the thrust displacement)."""
     veh = config.vehicle
     t = min(max(pred.t_lambda_s, 0.0), pred.t_go_s)
-    rc, _ = coast(r_d, v_d, t, config.profile.mu_m3ps2)
+    rc, _ = coast_si(r_d, v_d, t, config.profile.mu_m3ps2)
     dr, _ = thrust_displacement(t, mass_kg, veh.thrust_n, veh.mass_flow_kgps, pred)
     return thrust_angle(pred.direction(t), rc + dr, pred.i_h)
 
@@ -233,7 +234,7 @@ def _impulsive_seed(t_dir, r_dir, v_dir, r_ei, config):
 
     def dv(th):
         tt = t_dir + time_through_angle(r_dir, v_dir, -th, mu)
-        r, v = coast(r_dir, v_dir, tt - t_dir, mu)
+        r, v = coast_si(r_dir, v_dir, tt - t_dir, mu)
         vd = line_velocity(r, r_ei, t.line_c1_mps, t.line_c2, mu, unit(np.cross(r, v)))
         return (float("inf") if vd is None else float(np.linalg.norm(vd - v))), tt
 
@@ -261,16 +262,16 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
     veh, tg = config.vehicle, config.targets
     c1, c2 = tg.line_c1_mps, tg.line_c2
     i_h = unit(np.cross(r0_m, v0_mps))
-    P = period_s(r0_m, v0_mps, mu)
+    P = orbital_period_s(r0_m, v0_mps, mu)
     w = 2.0 * math.pi / P
     t_land = opp.t_land_s
     r_ei, site = ei_target(t_land, i_h, config, settings)
     if t_d_guess is None:
         # the orbit's pass over the EI direction nearest the nominal EI time, then the seed
         t_ei_nom = t_land - settings.entry_time_s
-        r_n, v_n = coast(r0_m, v0_mps, t_ei_nom - t0_s, mu)
+        r_n, v_n = coast_si(r0_m, v0_mps, t_ei_nom - t0_s, mu)
         t_dir = t_ei_nom + time_through_angle(r_n, v_n, angle_about(r_n, r_ei, i_h), mu)
-        r_dir, v_dir = coast(r0_m, v0_mps, t_dir - t0_s, mu)
+        r_dir, v_dir = coast_si(r0_m, v0_mps, t_dir - t0_s, mu)
         t_imp, dv_imp = _impulsive_seed(t_dir, r_dir, v_dir, r_ei, config)
         if not math.isfinite(dv_imp):
             raise TargetingError("no impulsive transfer reaches the target line from this orbit")
@@ -286,7 +287,7 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
     eps1, eps2 = math.radians(settings.eps_fine_deg), math.radians(settings.eps_rough_deg)
     converged, reason = False, "α_MID iteration did not converge"
     for it in range(1, settings.max_iter + 1):
-        r_d, v_d = coast(r0_m, v0_mps, t_d - t0_s, mu)
+        r_d, v_d = coast_si(r0_m, v0_mps, t_d - t0_s, mu)
         ih_d = unit(np.cross(r_d, v_d))
         if phase == 2 and t_ei_pred is not None:
             t_land = t_ei_pred + settings.entry_time_s
@@ -339,8 +340,8 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
     if pred is None:
         raise TargetingError(reason)
     res = ShuttleTarget(converged, reason, t_d, t_ei_pred, t_land, r_ei, site, pred.omega_f,
-                        math.degrees(alpha_mid(pred, *coast(r0_m, v0_mps, t_d - t0_s, mu), mass_kg, config)),
-                        angle_about(coast(r0_m, v0_mps, t_d - t0_s, mu)[0], r_ei, pred.i_h) % (2 * math.pi),
+                        math.degrees(alpha_mid(pred, *coast_si(r0_m, v0_mps, t_d - t0_s, mu), mass_kg, config)),
+                        angle_about(coast_si(r0_m, v0_mps, t_d - t0_s, mu)[0], r_ei, pred.i_h) % (2 * math.pi),
                         pred, mass_kg, len(hist), hist, opp, offset)
     if converged:
         res.reason = validity(res, t0_s, config, settings)
