@@ -216,7 +216,7 @@ ELLIPTIC_1_5 = [CASES[f"elliptic-{k}"] for k in range(1, 6)]
 @pytest.mark.parametrize("nu_deg", [0.0, 30.0, 95.0, 180.0, 250.0, 359.0])
 @pytest.mark.parametrize("e", [0.0, 0.02, 0.1])
 def test_free_speed_inner_solution_matches_stern_quartic(nu_deg, e):
-    from deorbit_guidance.baselines.impulsive import _Problem, _orbit_args
+    from deorbit_guidance.baselines.stern import _Problem, _orbit_args
     p, e_, r2, mu, _ = _orbit_args(200e3, e, 120e3, MU, R_REF_M)
     prob = _Problem("free", p, e_, r2, mu, g2=math.radians(-1.0))
     dv = prob.solve_at(math.radians(nu_deg))[0]
