@@ -19,6 +19,8 @@ _NODES = np.linspace(0.0, 1.0, 5)
 BURN_SEGMENT_S = 40.0          # longest burn segment (dimensional), see docs/shooting.md
 TURN_SEGMENT_DEG = 100.0       # most turn of the thrust direction in one segment, at its fastest
 MAX_TURN_REFINE = 4            # at most this many times the segments of the length rule
+MAX_SEGMENTS = 1024            # hard cap (a 10,000-s burn at the length rule uses 250): a trial
+                               # duration far outside any plan must not stall the compiled kernel
 
 
 def _norm(a):
@@ -112,11 +114,14 @@ def segments_for(duration_s: float, peak_turn_dps: float = 0.0) -> int:
     direction turns at most peak_turn_dps (deg/s): segments of at most BURN_SEGMENT_S and,
     where the primer passes near zero mid-burn, short enough that the direction turns at
     most TURN_SEGMENT_DEG in one (up to MAX_TURN_REFINE times more segments)."""
-    n = max(2, int(np.ceil(duration_s / BURN_SEGMENT_S)))
+    if not math.isfinite(duration_s):
+        raise ValueError(f"burn duration is not finite ({duration_s!r})")
+    n = max(2, min(int(np.ceil(duration_s / BURN_SEGMENT_S)), MAX_SEGMENTS))
     if not math.isfinite(peak_turn_dps):            # a primer through zero: the direction jumps
-        return MAX_TURN_REFINE * n
+        return min(MAX_TURN_REFINE * n, MAX_SEGMENTS)
     if peak_turn_dps > 0.0:
-        n = min(max(n, int(np.ceil(duration_s * peak_turn_dps / TURN_SEGMENT_DEG))), MAX_TURN_REFINE * n)
+        n = min(max(n, int(np.ceil(min(duration_s * peak_turn_dps / TURN_SEGMENT_DEG, MAX_SEGMENTS)))),
+                MAX_TURN_REFINE * n, MAX_SEGMENTS)
     return n
 
 

@@ -5,7 +5,7 @@ are thin wrappers around the helpers here, so that `fly()` - run in one process 
 takes exactly the same steps in the same order as the lockstep DDS run:
 
     state at t  ->  guidance_step() -> command_from_output()  ->  CommandHolder.offer()
-                ->  CommandHolder.controls(t)  ->  Plant.advance(step_s)
+                ->  step_plant(): the command while fresh (hold_s), else the safe action
 
 Every number that crosses DDS is a float64 (positions, velocities, mass, direction,
 switch_after_s) or a stamp that represents the lockstep times exactly (whole seconds for
@@ -15,14 +15,15 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from sim_node.engine import CommandHolder
+from sim_node.engine import CommandHolder, step_plant
 
 from .config import GuidanceConfig
 from .constants import R_REF_M
-from .interfaces import FRAME_ID, check_state, command_from_output, roundtrip_s
+from .interfaces import HOLD_S, FRAME_ID, check_state, command_from_output, roundtrip_s
 from .solution import EI_KEYS
 
 DEFAULT_MAX_TIME_S = 24.0 * 3600.0
@@ -58,8 +59,66 @@ def achieved_ei(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
     return {k: float(ei[k]) for k in EI_KEYS}
 
 
-def report(plant, config, target_point, command_timeouts, wall_time_s, case_name=""):
-    """The run report (EI keys + burn/propellant/time totals) of a finished or stopped plant."""
+# --- the verdict -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Tolerances:
+    """How close the achieved EI must be to the targets for a run to be ok (the defaults are
+    the validation's, for the functional sets: γ*(Θ), V*(Θ) at the achieved range angle)."""
+    fpa_deg: float = 0.02
+    speed_mps: float = 2.0
+
+    def __post_init__(self):
+        for name in ("fpa_deg", "speed_mps"):
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ValueError(f"tolerance {name} must be a finite number > 0, got {val!r}")
+
+
+DEFAULT_TOLERANCES = Tolerances()
+
+
+def verdict(rep: dict, config: GuidanceConfig, tolerances: Tolerances = DEFAULT_TOLERANCES) -> dict:
+    """{"ok", "reasons", "fpa_err_deg", "speed_err_mps"} of a run report: ok when EI was
+    reached within the tolerances of the targets (targets.TargetSpec.ei_errors) and the
+    crossrange limit, with no command timeout during a burn and the guidance answering
+    to the end. `reasons` lists the failed checks, or what was met when ok."""
+    failed, met = [], []
+    fe = se = None
+    if not rep.get("reached"):
+        failed.append(f"EI not reached (stopped at t = {rep.get('sim_time_s', float('nan')):.0f} s)")
+    else:
+        fe, se = config.targets.ei_errors(rep["fpa_deg"], rep["speed_mps"], rep.get("range_angle_rad", math.nan))
+        for name, err, tol, unit in (("flight-path angle", fe, tolerances.fpa_deg, "deg"),
+                                     ("speed", se, tolerances.speed_mps, "m/s")):
+            if err is None:
+                continue
+            text = f"EI {name} error {err:+.4g} {unit} (tolerance {tol:g} {unit})"
+            (met if abs(err) <= tol else failed).append(text)
+        cr = rep.get("crossrange_km", math.nan)
+        if cr is not None and math.isfinite(cr):
+            lim = config.limits.crossrange_tol_m / 1e3
+            (met if cr <= lim else failed).append(f"EI crossrange {cr:.1f} km (limit {lim:.0f} km)")
+    burning = int(rep.get("timeouts_burning", 0) or 0)
+    if burning:
+        failed.append(f"{burning} command timeout(s) during a burn (engine {rep.get('safe_action', 'engine_off')})")
+    else:
+        met.append("no command timeout during a burn")
+    alive = rep.get("guidance_alive")
+    if alive is False:
+        failed.append("guidance not answering at the end of the run" +
+                      (f" ({rep['guidance_reason']})" if rep.get("guidance_reason") else ""))
+    elif alive:
+        met.append("guidance alive to the end")
+    return {"ok": not failed, "reasons": failed if failed else met,
+            "fpa_err_deg": fe, "speed_err_mps": se}
+
+
+def report(plant, config, target_point, command_timeouts, wall_time_s, case_name="", counts=None,
+           guidance_alive=None, guidance_reason="", tolerances: Tolerances | None = None):
+    """The run report (EI keys + burn/propellant/time totals) of a finished or stopped plant.
+
+    With `counts` (CommandHolder.counts()) it also carries the timeouts by phase and the
+    verdict (`ok`, `verdict`)."""
     st = plant.ei_state if plant.ei_state is not None else plant.state
     out = achieved_ei(st.r_m, st.v_mps, st.t_s, config, target_point)
     out.update(burn_time_s=float(plant.total_burn_time_s),
@@ -67,6 +126,13 @@ def report(plant, config, target_point, command_timeouts, wall_time_s, case_name
                sim_time_s=float(st.t_s), wall_time_s=float(wall_time_s),
                command_timeouts=int(command_timeouts), reached=bool(plant.done),
                mass_kg=float(st.mass_kg), case=case_name)
+    if counts is not None:
+        out.update(counts)
+        out["guidance_alive"] = guidance_alive
+        out["guidance_reason"] = guidance_reason
+        v = verdict(out, config, tolerances or DEFAULT_TOLERANCES)
+        out["ok"] = v["ok"]
+        out["verdict"] = v
     return out
 
 
@@ -78,21 +144,29 @@ def make_plant(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="
 
 
 def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler", step_s=1.0,
-        max_time_s=DEFAULT_MAX_TIME_S, progress=None, case_name="", guidance=None) -> dict:
-    """Fly the closed loop in-process until EI (or max_time_s); returns the run report.
+        max_time_s=DEFAULT_MAX_TIME_S, progress=None, case_name="", guidance=None,
+        safe_action="engine_off", tolerances: Tolerances | None = None, answer=None) -> dict:
+    """Fly the closed loop in-process until EI (or max_time_s); returns the run report
+    with the command timeouts by phase and the verdict (`ok`, `verdict`).
 
     progress(t_s, out) is called after each guidance update (out None on a failed update).
     `guidance` may be given (an object with update()/target_point); default make_guidance(config).
+    The plant obeys a command for its hold_s and never longer (sim_node.engine), so step_s
+    may not exceed the hold (interfaces.HOLD_S). `answer(t_s, command)` may replace or drop
+    (return None) the command answering the state at t_s: a fault injector for tests.
     """
+    if not (step_s > 0.0 and step_s <= HOLD_S + 1e-12):
+        raise ValueError(f"step_s must be in (0, {HOLD_S:g}] s (a command holds for {HOLD_S:g} s), got {step_s!r}")
     if guidance is None:
         from .guidance import make_guidance         # Guidance, or ShuttleGuidance for mode 'shuttle'
         guidance = make_guidance(config)
     plant = make_plant(config, r_m, v_mps, mass_kg, plant_gravity)
-    holder = CommandHolder()
+    holder = CommandHolder(safe_action)
     wall0 = time.perf_counter()
     t_end = plant.t_s + max_time_s
     target_point = None
     first = True
+    reason = ""
     while not plant.done and plant.t_s < t_end:
         t = roundtrip_s(plant.t_s)
         r, v, m = plant.r_m, plant.v_mps, plant.mass_kg
@@ -107,8 +181,17 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
                 first = False
         if progress is not None:
             progress(t, out)
-        holder.offer(command_from_output(out, t))
-        on, d, sw = holder.controls(plant.t_s)
-        plant.advance(step_s, on, d, sw)
-    return report(plant, config, target_point, 0,
-                  time.perf_counter() - wall0, case_name)
+        cmd = command_from_output(out, t)
+        if answer is not None:
+            cmd = answer(t, cmd)
+        if cmd is not None:
+            holder.offer(cmd)
+        step_plant(plant, holder, step_s)
+    if target_point is None:
+        tp = getattr(guidance, "target_point", None)
+        target_point = None if tp is None else np.array(tp, dtype=float)
+    alive = bool(holder.last_step_fresh)
+    return report(plant, config, target_point, holder.command_timeouts,
+                  time.perf_counter() - wall0, case_name, counts=holder.counts(),
+                  guidance_alive=alive, guidance_reason="" if alive else (reason or holder.last_reason),
+                  tolerances=tolerances)

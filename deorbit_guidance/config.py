@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
+from .budget import Budget
 from .constants import (VEHICLES, SITES, PROFILES, Vehicle, Site, Profile, GuidanceLimits,
                         TargetingFunctions)
 from .targets import TargetSpec
@@ -51,10 +52,23 @@ class GuidanceConfig:
         lim = self.limits
         if not (lim.crossrange_tol_m > 0 and 0 < lim.burn_time_min_s < lim.burn_time_max_s):
             raise ConfigError("limits: crossrange_tol_m > 0 and 0 < burn_time_min_s < burn_time_max_s required")
+        for name in ("max_apoapsis_altitude_m", "first_plan_wall_s", "first_plan_max_iterations",
+                     "resolve_wall_s", "resolve_max_iterations"):
+            val = getattr(lim, name)
+            if not (isinstance(val, (int, float)) and val > 0 and not math.isnan(val)):
+                raise ConfigError(f"limits.{name} must be > 0, got {val!r}")
         if self.profile.crossrange not in ("plane", "target"):
             raise ConfigError("profile.crossrange must be 'plane' or 'target'")
         if not (self.profile.mu_m3ps2 > 0):
             raise ConfigError("profile.mu_m3ps2 must be positive")
+
+    def first_plan_budget(self):
+        """A fresh compute budget for the first plan (outer loop), from the limits."""
+        return Budget(self.limits.first_plan_wall_s, self.limits.first_plan_max_iterations, "the first plan")
+
+    def resolve_budget(self):
+        """A fresh compute budget for one re-solve of the guidance cycle."""
+        return Budget(self.limits.resolve_wall_s, self.limits.resolve_max_iterations, "the re-solve")
 
     # --- flat parameters (ROS / CLI / bag metadata) ----------------------------------------
     def to_params(self) -> dict:
@@ -80,6 +94,11 @@ class GuidanceConfig:
             "guidance.mode": self.mode,
             "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
             "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
+            "limits.max_apoapsis_altitude_m": lim.max_apoapsis_altitude_m,
+            "limits.first_plan_wall_s": lim.first_plan_wall_s,
+            "limits.first_plan_max_iterations": lim.first_plan_max_iterations,
+            "limits.resolve_wall_s": lim.resolve_wall_s,
+            "limits.resolve_max_iterations": lim.resolve_max_iterations,
         }
 
     @classmethod
@@ -122,7 +141,12 @@ class GuidanceConfig:
                                  float(p["targets.relation_slope_mps_per_deg"]), float(p["targets.relation_offset_mps"]),
                                  float(p["targets.line_c1_mps"]), float(p["targets.line_c2"]))
             limits = GuidanceLimits(float(p["limits.crossrange_tol_m"]), float(p["limits.burn_time_min_s"]),
-                                    float(p["limits.burn_time_max_s"]), float(p["limits.search_step_s"]))
+                                    float(p["limits.burn_time_max_s"]), float(p["limits.search_step_s"]),
+                                    max_apoapsis_altitude_m=float(p["limits.max_apoapsis_altitude_m"]),
+                                    first_plan_wall_s=float(p["limits.first_plan_wall_s"]),
+                                    first_plan_max_iterations=float(p["limits.first_plan_max_iterations"]),
+                                    resolve_wall_s=float(p["limits.resolve_wall_s"]),
+                                    resolve_max_iterations=float(p["limits.resolve_max_iterations"]))
             return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]),
                        str(p["guidance.mode"]))
         except ConfigError:

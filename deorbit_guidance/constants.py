@@ -146,6 +146,14 @@ class GuidanceLimits:
     burn_time_max_s: float = 3000.0
     search_step_s: float = 5.0
     min_altitude_margin_m: float = 0.0       # no pass below EI radius before EI
+    # states the vehicle can be in (interfaces.check_state): apoapsis altitude at most this
+    max_apoapsis_altitude_m: float = 5000.0e3
+    # compute budgets (deorbit_guidance.budget): wall-clock seconds and iterations (Jacobian
+    # evaluations) of the first plan (outer loop) and of each 1 Hz re-solve
+    first_plan_wall_s: float = 300.0
+    first_plan_max_iterations: float = 100_000.0
+    resolve_wall_s: float = 30.0
+    resolve_max_iterations: float = 5_000.0
 
 
 def with_overrides(obj, **kw):

@@ -58,9 +58,10 @@ def impulsive_burn(r, v, m, engine, energy, ang_mom):
 class ReducedTrajectory:
     """A burn/coast sequence flown with constant-direction burns (pitch from -V)."""
 
-    def __init__(self, r0, v0, m0, engine, sequence, r_ei):
+    def __init__(self, r0, v0, m0, engine, sequence, r_ei, budget=None):
         self.r0, self.v0, self.m0 = np.asarray(r0, float), np.asarray(v0, float), m0
         self.engine, self.seq, self.r_ei = engine, sequence, r_ei
+        self.budget = budget            # the solve's compute budget (checked per segment)
 
     def fly(self, durations, pitches):
         """Propagate; a final coast is flown to the descending EI crossing. None if none."""
@@ -90,6 +91,8 @@ class ReducedTrajectory:
                 h = d[a] / n
                 ws = []
                 for _ in range(n):
+                    if self.budget is not None:
+                        self.budget.check()
                     ws.append(_segment_omega(r, v, m, u, h, self.engine))
                     r, v, m, _, _, _ = burn_arc(r, v, m, _ZERO3, u, h, 1, self.engine)
                 dirs.append(u)
@@ -130,6 +133,8 @@ def solve_reduced(traj, terminal, durations, pitches, free, max_iter=30):
     free = list(free)
     f, out = _conditions(traj, terminal, x, nd)
     for _ in range(max_iter):
+        if traj.budget is not None:
+            traj.budget.charge(1)
         if f is None:
             return None
         if np.max(np.abs(f)) < 1e-11:
@@ -212,7 +217,7 @@ def duration_for_fpa(traj, terminal, durations, pitches, ib):
     return best
 
 
-def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=False, pitch=0.0):
+def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=False, pitch=0.0, budget=None):
     """Best constant-direction trajectory for the sequence, or None. With fpa_only (and
     always above the transfer-apogee limit) a single burn meets only the flight-path
     angle, for a continuation in EI speed."""
@@ -223,7 +228,7 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=Fals
         lead = [coast_s / tu] if sequence == "CBC" else []
         rb, vb = (propagate(r, v, lead[0], want_stm=False)[:2]) if lead else (r, v)
         d0, p0, exists = impulsive_burn(rb, vb, m, engine, e_t, h_t)
-        traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei)
+        traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei, budget)
         ib = len(lead)
         dur = lead + [d0, 0.0]
         if exists and not fpa_only:
@@ -237,7 +242,7 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=Fals
         return best
     if sequence in ("BCBC", "BCB"):
         rn = np.linalg.norm(r)
-        traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei)
+        traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei, budget)
         perigees = (1.035, 1.027, 1.02, 1.012) if sequence == "BCBC" else (1.012, 1.006, 1.0)
         for rp in perigees:
             a_new = 0.5 * (rn + rp)

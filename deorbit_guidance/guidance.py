@@ -17,6 +17,10 @@ from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
 from .solution import Plan, ei_conditions
 
+FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
+MAX_RETRY_S = 512.0           # doubling up to this: not the cold outer loop every cycle
+
+
 class Guidance:
     """One vehicle's guidance state across cycles."""
 
@@ -29,6 +33,9 @@ class Guidance:
         self.plan_id = 0
         self._solver = None
         self._last_dir = np.array([1.0, 0.0, 0.0])
+        self.first_failures = 0                      # failed first plans so far
+        self.retry_at_s = None                       # no first plan before this time
+        self._first_reason = ""
 
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
@@ -52,7 +59,7 @@ class Guidance:
         before_burn = seq[0] == "C" and len(seq) > 1
         between = before_burn and len(seq) < len(self.first_plan.sequence)
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
-                                 between_burns=between)
+                                 between_burns=between, budget=self.config.resolve_budget())
         if new.converged:
             self.plan = new
             self.plan_id += 1
@@ -62,10 +69,23 @@ class Guidance:
 
     # ------------------------------------------------------------------------------------
     def _first(self, t_s, r, v, mass_kg):
-        plan = (plan_auto if self.config.sequence == "auto" else plan_deorbit)(t_s, r, v, mass_kg, self.config)
+        """The outer loop; a failure is retried after FIRST_RETRY_S, doubling to MAX_RETRY_S."""
+        if self.retry_at_s is not None and t_s + 1e-9 < self.retry_at_s:
+            return GuidanceOutput(phase=Phase.FAULT, plan_id=self.plan_id, direction_eci=self._last_dir.copy(),
+                                  reason=f"{self._first_reason}; first plan retried at t = {self.retry_at_s:.0f} s")
+        try:
+            plan = (plan_auto if self.config.sequence == "auto" else plan_deorbit)(t_s, r, v, mass_kg, self.config)
+        except PlanError as exc:               # e.g. an unreachable landing site
+            plan = Plan(False, str(exc), self.config.sequence, self.config.targets.name, t_s)
         if not plan.converged:
+            wait = min(FIRST_RETRY_S * 2.0 ** self.first_failures, MAX_RETRY_S)
+            self.first_failures += 1
+            self.retry_at_s = t_s + wait
+            self._first_reason = f"first plan failed ({plan.reason})"
             return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
-                                  solve_time_ms=plan.solve_time_ms)
+                                  solve_time_ms=plan.solve_time_ms, plan_id=self.plan_id,
+                                  direction_eci=self._last_dir.copy())
+        self.retry_at_s = None
         self.plan = self.first_plan = plan
         self.plan_id = 1
         self.target_point = plan.target_unit

@@ -16,7 +16,8 @@ from .errors import PlanError
 
 FRAME_ID = "eci"
 DIRECTION_UNIT_TOL = 1e-6          # |direction| - 1 accepted in a command
-HOLD_S = 1.0                       # a command holds for one plant step
+HOLD_S = 1.0                       # a command holds for one plant step (and never longer)
+MAX_HOLD_S = 60.0                  # the longest hold the plant accepts (its longest step)
 
 # --- topics (relative names: a node's namespace is prepended) ------------------------------
 STATE_TOPIC = "deorbit/vehicle_state"
@@ -119,27 +120,35 @@ class Command:
 
 
 def check_command(cmd: Command) -> str | None:
-    """Reason why the plant must reject `cmd`, or None if it is usable."""
+    """Reason why the plant must reject `cmd`, or None if it is usable. Never raises."""
     if not cmd.valid:
         return "command flagged invalid by the guidance"
     if cmd.frame_id != FRAME_ID:
         return f"frame_id {cmd.frame_id!r} is not {FRAME_ID!r}"
-    vals = (*cmd.direction, cmd.switch_after_s, cmd.stamp_s)
-    if len(cmd.direction) != 3 or not all(math.isfinite(float(c)) for c in vals):
-        return "non-finite direction, switch_after_s or stamp"
-    n = math.sqrt(sum(float(c) * float(c) for c in cmd.direction))
+    try:
+        if len(cmd.direction) != 3:
+            return "direction must have 3 components"
+        d = [float(c) for c in cmd.direction]
+        vals = (*d, float(cmd.switch_after_s), float(cmd.stamp_s), float(cmd.hold_s))
+    except (TypeError, ValueError, OverflowError):
+        return "direction, switch_after_s, stamp and hold_s must be numbers"
+    if not all(math.isfinite(c) for c in vals):
+        return "non-finite direction, switch_after_s, stamp or hold_s"
+    if not 0.0 < float(cmd.hold_s) <= MAX_HOLD_S:
+        return f"hold_s must be in (0, {MAX_HOLD_S:g}] s, got {float(cmd.hold_s)!r}"
+    n = math.sqrt(sum(c * c for c in d))
     if abs(n - 1.0) > DIRECTION_UNIT_TOL:
         return f"direction is not a unit vector (|d| = {n:.9g})"
     return None
 
 
-def command_from_output(out, stamp_s: float) -> Command:
+def command_from_output(out, stamp_s: float, hold_s: float = HOLD_S) -> Command:
     """The ThrustCommand the guidance publishes for a GuidanceOutput (None: invalid)."""
     if out is None:
-        return Command(False, (1.0, 0.0, 0.0), -1.0, stamp_s, valid=False)
+        return Command(False, (1.0, 0.0, 0.0), -1.0, stamp_s, valid=False, hold_s=hold_s)
     d = [float(x) for x in out.direction_eci]
     return Command(bool(out.engine_on), (d[0], d[1], d[2]), float(out.switch_after_s), stamp_s,
-                   valid=bool(out.valid), plan_id=int(out.plan_id) & 0xFFFFFFFF, hold_s=HOLD_S)
+                   valid=bool(out.valid), plan_id=int(out.plan_id) & 0xFFFFFFFF, hold_s=hold_s)
 
 
 # --- the vehicle state ------------------------------------------------------------------------
@@ -147,39 +156,63 @@ def check_state(frame_id: str, r_m, v_mps, mass_kg, config=None) -> str | None:
     """Reason why a vehicle state cannot be used, or None: the one state check of the project.
 
     Always: the frame, 3 + 3 finite components, mass > 0, a non-zero position. With a
-    GuidanceConfig also what the planner needs: mass above the dry mass, above EI, bound orbit.
+    GuidanceConfig also what the vehicle can be and the planner needs: mass above the dry
+    mass and at most the vehicle's full mass (vehicle.mass_kg), above EI, a bound orbit
+    whose apoapsis altitude is within limits.max_apoapsis_altitude_m. Never raises.
     """
     if frame_id != FRAME_ID:
         return f"state frame_id {frame_id!r} is not {FRAME_ID!r}"
-    if len(r_m) != 3 or len(v_mps) != 3:
-        return "state must have 3 position and 3 velocity components"
-    vals = (*r_m, *v_mps, mass_kg)
-    if not all(math.isfinite(float(c)) for c in vals):
+    try:
+        if len(r_m) != 3 or len(v_mps) != 3:
+            return "state must have 3 position and 3 velocity components"
+        r = [float(c) for c in r_m]
+        v = [float(c) for c in v_mps]
+        mass_kg = float(mass_kg)
+    except (TypeError, ValueError, OverflowError):
+        return "state position, velocity and mass must be numbers"
+    if not all(math.isfinite(c) for c in (*r, *v, mass_kg)):
         return "state has non-finite position, velocity or mass"
-    mass_kg = float(mass_kg)
     if not mass_kg > 0.0:
         return f"state mass_kg must be > 0, got {mass_kg!r}"
-    rn = math.sqrt(sum(float(c) ** 2 for c in r_m))
+    rn = math.sqrt(sum(c * c for c in r))
     if not rn > 0.0:
         return "state position is the zero vector"
     if config is None:
         return None
-    if mass_kg <= config.vehicle.dry_mass_kg:
-        return f"mass {mass_kg} kg is at or below the dry mass {config.vehicle.dry_mass_kg} kg"
-    if rn <= config.profile.r_ref_m + config.targets.ei_altitude_m:
-        return f"state is at or below EI (altitude {(rn - config.profile.r_ref_m) / 1e3:.1f} km)"
-    if 0.5 * sum(float(c) ** 2 for c in v_mps) - config.profile.mu_m3ps2 / rn >= 0:
+    veh, lim = config.vehicle, config.limits
+    if mass_kg <= veh.dry_mass_kg:
+        return f"mass {mass_kg} kg is at or below the dry mass {veh.dry_mass_kg} kg"
+    if mass_kg > veh.mass_kg * (1.0 + 1e-12):
+        return (f"mass {mass_kg:.6g} kg is above the vehicle's full mass {veh.mass_kg:.6g} kg "
+                f"(vehicle.mass_kg)")
+    r_ref = config.profile.r_ref_m
+    if rn <= r_ref + config.targets.ei_altitude_m:
+        return f"state is at or below EI (altitude {(rn - r_ref) / 1e3:.1f} km)"
+    mu = config.profile.mu_m3ps2
+    v2 = sum(c * c for c in v)
+    energy = 0.5 * v2 - mu / rn
+    if not energy < 0:
         return "state is on an escape trajectory (energy >= 0)"
+    h2 = ((r[1] * v[2] - r[2] * v[1]) ** 2 + (r[2] * v[0] - r[0] * v[2]) ** 2
+          + (r[0] * v[1] - r[1] * v[0]) ** 2)
+    if not h2 > 0.0:
+        return "state has no angular momentum (radial fall)"
+    a = -mu / (2.0 * energy)
+    ecc = math.sqrt(max(0.0, 1.0 + 2.0 * energy * h2 / (mu * mu)))
+    apo_m = a * (1.0 + ecc) - r_ref
+    if apo_m > lim.max_apoapsis_altitude_m:
+        return (f"apoapsis altitude {apo_m / 1e3:.0f} km is above the limit "
+                f"{lim.max_apoapsis_altitude_m / 1e3:.0f} km (limits.max_apoapsis_altitude_m)")
     return None
 
 
 def require_state(r_m, v_mps, mass_kg, config):
     """(r, v) as float arrays for a guidance core, or PlanError with check_state's reason."""
+    reason = check_state(FRAME_ID, r_m, v_mps, mass_kg, config)
+    if reason is not None:
+        raise PlanError(reason)
     r = np.asarray(r_m, float)
     v = np.asarray(v_mps, float)
     if r.shape != (3,) or v.shape != (3,):
         raise PlanError("state must have 3 position and 3 velocity components")
-    reason = check_state(FRAME_ID, r, v, mass_kg, config)
-    if reason is not None:
-        raise PlanError(reason)
     return r, v

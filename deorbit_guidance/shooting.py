@@ -17,6 +17,7 @@ import numpy as np
 from scipy.optimize import root
 
 from .arcs import burn_arc, coast_arc
+from .budget import Budget
 from .solution import pack_z, unpack_z, z_size
 
 SEQUENCES = ("BC", "CBC", "BCB", "BCBC")
@@ -48,7 +49,8 @@ class ArcEnd:
 class ShootingProblem:
     """The square nonlinear system for one sequence from a fixed initial state."""
 
-    def __init__(self, r0, v0, m0, engine, sequence, terminal, n_seg, cache: ArcCache | None = None):
+    def __init__(self, r0, v0, m0, engine, sequence, terminal, n_seg, cache: ArcCache | None = None,
+                 budget: Budget | None = None):
         if any(c not in "BC" for c in sequence) or not sequence:
             raise ValueError(f"bad sequence {sequence!r}")
         self.r0, self.v0, self.m0 = np.asarray(r0), np.asarray(v0), float(m0)
@@ -57,6 +59,7 @@ class ShootingProblem:
         self.n_seg = list(n_seg)
         self.n = z_size(self.N)
         self._cache = cache if cache is not None else ArcCache()
+        self.budget = budget          # charged per Jacobian, checked per residual (budget.py)
 
     # --- layout -------------------------------------------------------------------------
     def pack(self, p0, nodes, durations):
@@ -107,6 +110,8 @@ class ShootingProblem:
         return starts, ends, js
 
     def residual(self, z):
+        if self.budget is not None:
+            self.budget.check()
         starts, ends, js = self.arcs(z)
         _, nodes, _ = self.unpack(z)
         eng = self.engine
@@ -131,6 +136,8 @@ class ShootingProblem:
 
     def jacobian(self, z):
         """Residual and its exact Jacobian by one batched complex-step evaluation."""
+        if self.budget is not None:
+            self.budget.charge(1)
         n = z.size
         Z = z[None, :] + 1j * _CSTEP * np.eye(n)
         R = self.residual(Z)

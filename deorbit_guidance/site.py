@@ -37,8 +37,9 @@ class TargetPoint:
 def plane_intersections(r_m, v_m, site: Site, profile: Profile, t_s: float, mu: float):
     """The two target points 1_HAC1, 1_HAC2 for the orbit (r, v) at time t_s.
 
-    Raises ValueError when the orbit inclination is below the site latitude (the site is
-    never in the orbit plane).
+    When the orbit inclination is below the site latitude the latitude circle never meets
+    the plane: both points are then its point closest to the plane (whether that is within
+    the crossrange limit is `closest_crossrange`'s question, asked by the planner first).
     """
     r = np.asarray(r_m, float)
     v = np.asarray(v_m, float)
@@ -47,8 +48,7 @@ def plane_intersections(r_m, v_m, site: Site, profile: Profile, t_s: float, mu: 
     lat = math.radians(site.lat_deg)
     rho = math.hypot(n[0], n[1])
     c = -n[2] * math.tan(lat) / rho if rho > 0 else float("inf")
-    if abs(c) > 1:
-        raise ValueError("the landing site never lies in the orbit plane (inclination below site latitude)")
+    c = max(-1.0, min(1.0, c))
     beta = math.atan2(n[1], n[0])
     lon_site = site_eci_longitude(site, profile, t_s)
     pts = []
@@ -59,6 +59,18 @@ def plane_intersections(r_m, v_m, site: Site, profile: Profile, t_s: float, mu: 
         pts.append(TargetPoint(u, t_s + t_site, t_s + time_to_direction(r, v, u, mu)))
     pts.sort(key=lambda p: p.site_time_s)
     return pts
+
+
+def closest_crossrange(r_m, v_mps, site: Site):
+    """(inclination deg, closest angle rad) of the site's latitude circle to the orbit plane
+    of (r, v): zero when the circle meets the plane (|lat| <= inclination, prograde or
+    retrograde), else |lat| - min(i, 180° - i), the least crossrange the site ever has."""
+    n = np.cross(np.asarray(r_m, float), np.asarray(v_mps, float))
+    n = n / np.linalg.norm(n)
+    inc = math.acos(max(-1.0, min(1.0, float(n[2]))))
+    reach = min(inc, math.pi - inc)
+    gap = max(0.0, abs(math.radians(site.lat_deg)) - reach)
+    return math.degrees(inc), gap
 
 
 def time_to_direction(r_m, v_mps, u, mu: float) -> float:

@@ -92,6 +92,31 @@ class TargetSpec:
             return self.fpa_deg, self.speed_mps
         return None, None
 
+    def ei_errors(self, fpa_deg: float, speed_mps: float, range_angle_rad: float = float("nan"),
+                  v_r_mps: float | None = None, v_h_mps: float | None = None):
+        """(flight-path angle error deg, speed-type error m/s) of an achieved EI against what
+        the set asks for there; None where the set does not define one.
+
+        set1/set3: γ*(Θ), V*(Θ) at the achieved range angle Θ; set5: the fixed γ and V;
+        set2/set4: the relation f(V, γ) = V - a·γ - b, as the speed error f and the angle
+        error γ - (V - b)/a; line: γ - line_fpa_deg(V) and the radial-velocity residual
+        v_r - c1 - c2·v_h (given v_r, v_h; else computed from V and γ)."""
+        g, v = float(fpa_deg), float(speed_mps)
+        if self.name in ("set1", "set3"):
+            if not math.isfinite(range_angle_rad):
+                return None, None
+            g_i, v_i = self.ideal(range_angle_rad)
+            return g - g_i, v - v_i
+        if self.name == "set5":
+            return g - self.fpa_deg, v - self.speed_mps
+        if self.name in ("set2", "set4"):
+            a, b = self.relation_slope_mps_per_deg, self.relation_offset_mps
+            return g - (v - b) / a, v - a * g - b
+        if v_r_mps is None or v_h_mps is None:
+            v_r_mps, v_h_mps = v * math.sin(math.radians(g)), v * math.cos(math.radians(g))
+        g_line = self.line_fpa_deg(v)
+        return (g - g_line if math.isfinite(g_line) else None), self.line_residual_mps(v_r_mps, v_h_mps)
+
 
 def _dot(a, b):
     return np.sum(a * b, axis=-1)

@@ -26,7 +26,8 @@ def solve_cold(ctx, seq):
 
 
 def solve_cold_once(ctx, seq, fpa_only, pitch=0.0):
-    traj = guess.reduced_plan(ctx.r, ctx.v, ctx.m0, ctx.eng, seq, ctx.term, fpa_only=fpa_only, pitch=pitch)
+    traj = guess.reduced_plan(ctx.r, ctx.v, ctx.m0, ctx.eng, seq, ctx.term, fpa_only=fpa_only, pitch=pitch,
+                                budget=ctx.budget)
     if traj is None:
         return None, 0, "no initial trajectory meets the EI conditions"
     _, out = traj

@@ -7,11 +7,15 @@ import math
 import time
 from dataclasses import replace
 
+import numpy as np
+
+from ..budget import Budget, BudgetExceeded
 from ..config import GuidanceConfig
+from ..errors import PlanError
 from ..interfaces import require_state
 from ..kepler import coast_si, eccentricity, orbital_period_s
 from ..perturbed import coast_j2
-from ..site import plane_intersections
+from ..site import closest_crossrange, plane_intersections
 from ..solution import Plan
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
@@ -30,7 +34,19 @@ def choose_target(t_s, r_m, v_mps, config: GuidanceConfig, other: bool = False):
         first = p2 if first is p1 else p1
     return first
 
-def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str | None = None) -> Plan:
+def reachable_site(t_s, r, v, config: GuidanceConfig):
+    """PlanError in one line when the landing site never comes within the crossrange limit
+    of the orbit plane (orbit inclination too far below the site latitude)."""
+    inc_deg, gap = closest_crossrange(r, v, config.site)
+    closest_m = gap * config.profile.r_ref_m
+    if closest_m > config.limits.crossrange_tol_m:
+        raise PlanError(f"unreachable landing site: orbit inclination {inc_deg:.2f} deg, site {config.site.name} "
+                        f"latitude {config.site.lat_deg:.2f} deg, closest crossrange {closest_m / 1e3:.0f} km "
+                        f"> limit {config.limits.crossrange_tol_m / 1e3:.0f} km")
+
+
+def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str | None = None,
+                 budget: Budget | None = None) -> Plan:
     """Full plan from a state (thesis Sec. 3.4, improved): pick the target point by the
     thesis rule and start from its manual coast (whole orbits); then, instead of taking
     the first 5-s search step that meets the crossrange tolerance, solve on a grid of
@@ -38,12 +54,31 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     tolerance (each warm-started from its neighbour rotated along the orbit) and keep the
     least burn time. If none is acceptable try the other point, then wider burn-time
     bounds. Returns the plan from the state at the end of the manual coast.
+
+    Raises PlanError for a state check_state rejects and for a geometry that cannot reach
+    the site (reachable_site); every other failure is a not-converged plan with its reason.
+    All solves share `budget` (default: config.first_plan_budget()); when it runs out the
+    plan is not converged with reason "budget exceeded: ...".
     """
     r, v = require_state(r_m, v_mps, mass_kg, config)
     t_start = time.perf_counter()
     seq = sequence or config.sequence
-    if config.gravity == "j2":
-        return plan_j2(t_s, r, v, mass_kg, config, seq, t_start)
+    reachable_site(t_s, r, v, config)
+    if budget is None:
+        budget = config.first_plan_budget()
+    try:
+        if config.gravity == "j2":
+            return plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget)
+        return _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget)
+    except BudgetExceeded as exc:
+        plan = Plan(False, str(exc), seq, config.targets.name, t_s, mass_kg=mass_kg)
+        plan.iterations = budget.iterations
+        plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        return plan
+
+
+def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
+    """plan_deorbit with Keplerian guidance (the search; see plan_deorbit)."""
     mu = config.profile.mu_m3ps2
     lim = config.limits
     P = orbital_period_s(r, v, mu)
@@ -53,13 +88,14 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
         for other in (False, True):
+            budget.check()
             if other and circular and not searched[False][1]:
                 searched[True] = searched[False]     # on a circle no start converged for either point
             if other not in searched:
                 pt = choose_target(t_s, r, v, config, other)
                 t_k = pt.site_time_s - t_s
                 c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
-                solver = Solver(config, seq, pt.unit)
+                solver = Solver(config, seq, pt.unit, budget=budget)
                 first = first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
                 total_iters += first.iterations
                 last = first
@@ -100,10 +136,11 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                                  f"{best.sequence} (S/q at EI = {solver.end_switching(best):+.4f})")
                 return best
     if seq.endswith("BCBC"):
-        deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq)
+        deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq, budget=budget)
         if deg is not None:
             deg.solve_time_ms = (time.perf_counter() - t_start) * 1e3
             return deg
+    budget.check()       # a nested plan that ran out of budget: say so, not "no plan meets ..."
     if last is None:
         last = Plan(False, "no plan", seq, config.targets.name, t_s)
     last.converged = False
@@ -112,7 +149,7 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
 
-def plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
+def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     """J2-aware outer loop: search with the Keplerian model, fly its manual coast with J2
     and make the chosen plan J2-aware from there. The Keplerian search does not see the
     nodal regression over the manual coast, so when the J2 plan's EI crossrange exceeds the
@@ -123,14 +160,15 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
     kcfg = replace(config, gravity="kepler")
     iters = 0
     for _ in range(4):
-        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq)
+        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq, budget=budget)
         iters += kep.iterations
         if not kep.converged:
             kep.iterations = iters
             return kep
         rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
-        plan = Solver(config, kep.sequence, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg,
-                                                                  warm=kep)
+        plan = Solver(config, kep.sequence, kep.target_unit, budget=budget).solve(
+            t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
+        budget.check()
         plan.manual_coast_s, plan.note = kep.manual_coast_s, kep.note
         iters += plan.iterations
         plan.iterations = iters
@@ -147,14 +185,15 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
                    f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
     return plan
 
-def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None):
+def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None,
+                           budget: Budget | None = None):
     """When `seq` (…BC) has no solution with a positive final coast: its optimum lies on
     the bound of a zero final coast, i.e. it is the plan without that coast (BCB), if the
     switching function there says the engine should still be on at EI. Returns that plan
     with a note, or None."""
     short = seq[:-1]
     if shorter is None:
-        shorter = plan_deorbit(t_s, r, v, mass_kg, config, short)
+        shorter = plan_deorbit(t_s, r, v, mass_kg, config, short, budget=budget)
     if not shorter.converged:
         return None
     s_f = Solver(config, short, shorter.target_unit).end_switching(shorter)
@@ -164,19 +203,27 @@ def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan
                     f"final coast, the {short} plan (S/q at EI = {s_f:+.3g} >= 0: the engine should still be on)")
     return shorter
 
-def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
+def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget | None = None) -> Plan:
     """`--sequence auto`: plan every candidate sequence, drop the invalid ones (not
     converged, below-EI pass, propellant), keep the least propellant. The returned plan
-    carries every candidate's numbers in `candidates`."""
+    carries every candidate's numbers in `candidates`. The candidates share one budget
+    (default: config.first_plan_budget() per candidate)."""
     t_start = time.perf_counter()
+    require_state(r_m, v_mps, mass_kg, config)
+    reachable_site(t_s, np.asarray(r_m, float), np.asarray(v_mps, float), config)
+    if budget is None:
+        first = config.first_plan_budget()
+        budget = Budget(first.wall_s * len(AUTO_CANDIDATES), first.max_iterations * len(AUTO_CANDIDATES),
+                        "the first plan (auto)")
     cands, best, plans = [], None, {}
     for seq in AUTO_CANDIDATES:
         p = None
         if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
             # skip the costly BCBC search when the BCB optimum already rules out a final coast
-            p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]))
+            p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]),
+                                       budget=budget)
         if p is None:
-            p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq)
+            p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq, budget=budget)
         plans[seq] = p
         cands.append({"sequence": seq, "converged": p.converged, "reason": p.reason,
                       "flown_as": p.sequence, "note": p.note,
@@ -186,7 +233,10 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
         if p.converged and (best is None or p.propellant_kg < best.propellant_kg):
             best = p
     if best is None:
-        best = Plan(False, "no candidate sequence gives a valid plan", "auto", config.targets.name, t_s)
+        why = "no candidate sequence gives a valid plan"
+        if budget.exceeded:
+            why += f" ({budget.exceeded})"
+        best = Plan(False, why, "auto", config.targets.name, t_s)
     best.candidates = cands
     best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return best

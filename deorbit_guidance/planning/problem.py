@@ -24,8 +24,9 @@ def engine_for(config: GuidanceConfig, scales: Scales) -> Engine:
 class Context:
     """Nondimensional problem data for one solve."""
 
-    def __init__(self, r, v, m0, eng, term, sc, cheap=False):
+    def __init__(self, r, v, m0, eng, term, sc, cheap=False, budget=None):
         self.r, self.v, self.m0, self.eng, self.term, self.sc = r, v, m0, eng, term, sc
+        self.budget = budget               # the request's compute budget (budget.py), or None
         self.cheap = cheap                 # cold solves: short continuation, no fallbacks
         self.may_end_as_b = False          # a burn-first BC solve (not CBC's inner BC)
         self.solved_seq = None             # set when such a solve ended as B
@@ -36,7 +37,7 @@ class Context:
         if c <= 0:
             return self
         rc, vc, _ = propagate(self.r, self.v, c, want_stm=False)
-        sub = Context(rc, vc, self.m0, self.eng, self.term, self.sc, self.cheap)
+        sub = Context(rc, vc, self.m0, self.eng, self.term, self.sc, self.cheap, self.budget)
         sub.cache = self.cache
         return sub
 
@@ -57,7 +58,7 @@ class Context:
                 r, lam = (self.r, z[:6]) if a == 0 else (z[o:o + 3], z[o + 6:o + 12])
                 turn_dps = math.degrees(peak_turn_rate(r, lam[:3], lam[3:], di)) / self.sc.time_s
             nseg.append(segments_for(di * self.sc.time_s, turn_dps))
-        return ShootingProblem(self.r, self.v, self.m0, self.eng, seq, self.term, nseg, self.cache)
+        return ShootingProblem(self.r, self.v, self.m0, self.eng, seq, self.term, nseg, self.cache, self.budget)
 
 
 def burn_start_tangent(ctx, seq, z):

@@ -13,7 +13,9 @@ import time
 
 import numpy as np
 
+from ..budget import Budget, BudgetExceeded
 from ..config import GuidanceConfig
+from ..interfaces import FRAME_ID, check_state
 from ..kepler import propagate
 from ..shooting import ShootingProblem
 from ..shooting import solve as lm_solve
@@ -33,29 +35,57 @@ LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newt
 class Solver:
     """Solves a burn sequence from states in SI, cold or warm-started from a Plan."""
 
-    def __init__(self, config: GuidanceConfig, sequence: str, target_unit, scan_coast: bool = False):
+    def __init__(self, config: GuidanceConfig, sequence: str, target_unit, scan_coast: bool = False,
+                 budget: Budget | None = None):
         self.config = config
+        self.budget = budget                # shared by every solve of an outer-loop search
         self.sequence = sequence
         self.scan_coast = scan_coast        # cold CBC: look over one orbit of leading coast
         self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
 
     def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
               quick: bool = False, coast_steps: int | None = None, cheap: bool = False,
-              between_burns: bool = False) -> Plan:
+              between_burns: bool = False, budget: Budget | None = None) -> Plan:
         """Plan `sequence` (default: the solver's) from the state at t_s. `quick`: only
         Newton from the warm start (no fallback solvers, no cold start). `coast_steps`:
         Newton steps on a leading coast (default 15 cold, 1 warm: amortised at 1 Hz).
         `cheap`: a cold solve with a short continuation and no fallbacks (for searches).
         `between_burns`: the leading coast follows a burn, so it is a shooting arc ended
         by the switching condition S = 0 (Appendix C) rather than the outer coast search;
-        this keeps the next burn's timing free to absorb disturbances."""
+        this keeps the next burn's timing free to absorb disturbances.
+        `budget`: the compute budget (default: the solver's, else a fresh one from the
+        limits, first-plan sized for a cold solve); when it runs out the plan comes back
+        not converged with reason "budget exceeded: ...". A state check_state rejects is
+        returned as a not-converged plan at once, before any solve."""
         t_start = time.perf_counter()
         cfg = self.config
         seq = sequence or self.sequence
+        if budget is None:
+            budget = self.budget
+        if budget is None:
+            budget = cfg.first_plan_budget() if warm is None else cfg.resolve_budget()
+        bad = check_state(FRAME_ID, r_m, v_mps, mass_kg, cfg)
+        if bad is not None:
+            plan = Plan(False, bad, seq, cfg.targets.name, float(t_s), target_unit=self.target_unit)
+            plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+            return plan
+        try:
+            return self._solve(t_start, t_s, r_m, v_mps, mass_kg, warm, seq, quick, coast_steps, cheap,
+                               between_burns, budget)
+        except BudgetExceeded as exc:
+            plan = Plan(False, str(exc), seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
+            plan.iterations = budget.iterations
+            plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+            return plan
+
+    def _solve(self, t_start, t_s, r_m, v_mps, mass_kg, warm, seq, quick, coast_steps, cheap, between_burns,
+               budget) -> Plan:
+        cfg = self.config
         sc = Scales(cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg, cfg.profile.r_ref_m)
         ctx = Context(np.asarray(r_m, float) / sc.length_m, np.asarray(v_mps, float) / sc.velocity_mps,
                        mass_kg / sc.mass_kg, engine_for(cfg, sc),
-                       TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc)
+                       TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc,
+                       budget=budget)
         ctx.cheap = cheap
         ctx.may_end_as_b = seq == "BC"
         direct = between_burns and seq[0] == "C" and len(seq) > 1
@@ -129,11 +159,12 @@ class Solver:
         with np.errstate(all="ignore"):
             while abs(left) > 1e-12:
                 step = math.copysign(min(abs(step), abs(left)), left)
-                ctx = Context(r, v, inner.m0, inner.eng, term, sc)
+                ctx = Context(r, v, inner.m0, inner.eng, term, sc, budget=self.budget)
                 try:
                     zp = z + step * burn_start_tangent(ctx, seq, z)
                     rn, vn, _ = propagate(r, v, step, want_stm=False)
-                    res = lm_solve(Context(rn, vn, inner.m0, inner.eng, term, sc).problem(seq, zp), zp, quick=True)
+                    res = lm_solve(Context(rn, vn, inner.m0, inner.eng, term, sc, budget=self.budget)
+                                   .problem(seq, zp), zp, quick=True)
                 except (FloatingPointError, np.linalg.LinAlgError, ValueError):
                     res = None
                 if res is not None and res.converged:
