@@ -7,6 +7,13 @@ batch row on scalars, so one call replaces hundreds of numpy operations on tiny 
 They work on float64 and on complex128 (complex-step Jacobians); tests/test_arcs.py checks
 them against the numpy versions to round-off. Compiled on first use and cached on disk
 (`cache=True`, next to this file; scripts/dev.sh compiles them after installing).
+
+Far from any solution a solver's trial point can overflow or underflow a divisor to exactly
+zero (a diverged continuation corrector gave burns of 1e76 time units: the Schuler rate ω
+underflows to 0). numba raises ZeroDivisionError there for complex division under either
+error model, where the numpy versions give inf/NaN that the solvers judge by |F|. So a row
+whose divisor vanishes comes out NaN (`_poison`), and float division follows numpy
+(`error_model="numpy"`): the kernels never raise, their results are unchanged elsewhere.
 """
 from __future__ import annotations
 
@@ -17,7 +24,13 @@ _BOOLE = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0
 _NODES = np.linspace(0.0, 1.0, 5)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _poison(rows, b):
+    for i in range(3):
+        rows[b, i] = np.nan
+
+
+@njit(cache=True, error_model="numpy")
 def burn_arc_kernel(r, v, m, pr, pv, dur, n_seg, thrust, q, j2):
     """arcs.burn_arc for a batch: rows (B, 3) / (B,), all float64 or all complex128."""
     B = r.shape[0]
@@ -32,14 +45,24 @@ def burn_arc_kernel(r, v, m, pr, pv, dur, n_seg, thrust, q, j2):
         mm = m[b]
         h = dur[b] / n_seg
         jsum = 0.0 * mm
+        bad = False
         for _ in range(n_seg):
             rn = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
             pvn0 = np.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+            if rn == 0 or pvn0 == 0 or mm == 0:
+                bad = True
+                break
             rdot = (x0 * u0 + x1 * u1 + x2 * u2) / rn
             rddot = ((u0 * u0 + u1 * u1 + u2 * u2) - rdot * rdot) / rn - 1.0 / (rn * rn) \
                 + thrust / mm * (l0 * x0 + l1 * x1 + l2 * x2) / (pvn0 * rn)
             rbar = rn + rdot * (0.5 * h) + rddot * (0.125 * h * h)
+            if rbar == 0:
+                bad = True
+                break
             w = rbar ** -1.5
+            if w == 0:
+                bad = True
+                break
             rn3 = rn * rn * rn
             a00 = -x0 / rn3 + thrust / mm * l0 / pvn0
             a01 = -x1 / rn3 + thrust / mm * l1 / pvn0
@@ -52,12 +75,18 @@ def burn_arc_kernel(r, v, m, pr, pv, dur, n_seg, thrust, q, j2):
                 q0 = cz * l0 - sz / w * p0; q1 = cz * l1 - sz / w * p1; q2 = cz * l2 - sz / w * p2
                 pvn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
                 mz = mm - q * zeta
+                if pvn == 0 or mz == 0:
+                    bad = True
+                    break
                 acc = thrust / mz
                 wt = h * _BOOLE[k]
                 hz = 0.5 * zeta * zeta
                 y0 = x0 + u0 * zeta + a00 * hz; y1 = x1 + u1 * zeta + a01 * hz; y2 = x2 + u2 * zeta + a02 * hz
                 yn2 = y0 * y0 + y1 * y1 + y2 * y2
                 yn = np.sqrt(yn2)
+                if yn == 0:
+                    bad = True
+                    break
                 gg = w * w - 1.0 / (yn2 * yn)
                 d0 = y0 * gg; d1 = y1 * gg; d2 = y2 * gg
                 if j2 != 0.0:
@@ -68,6 +97,8 @@ def burn_arc_kernel(r, v, m, pr, pv, dur, n_seg, thrust, q, j2):
                 ic[0] += wt * cz * f0; ic[1] += wt * cz * f1; ic[2] += wt * cz * f2
                 is_[0] += wt * sz * f0; is_[1] += wt * sz * f1; is_[2] += wt * sz * f2
                 jsum += wt * thrust * pvn / (mz * mz)
+            if bad:
+                break
             c = np.cos(w * h); s = np.sin(w * h)
             nx0 = c * x0 + s * u0 / w + (s * ic[0] - c * is_[0]) / w
             nx1 = c * x1 + s * u1 / w + (s * ic[1] - c * is_[1]) / w
@@ -80,6 +111,10 @@ def burn_arc_kernel(r, v, m, pr, pv, dur, n_seg, thrust, q, j2):
             x0, x1, x2, u0, u1, u2 = nx0, nx1, nx2, nu0, nu1, nu2
             l0, l1, l2, p0, p1, p2 = nl0, nl1, nl2, np0, np1, np2
             mm = mm - q * h
+        if bad:
+            _poison(r1, b); _poison(v1, b); _poison(pr1, b); _poison(pv1, b)
+            m1[b] = np.nan; jt[b] = np.nan
+            continue
         r1[b, 0], r1[b, 1], r1[b, 2] = x0, x1, x2
         v1[b, 0], v1[b, 1], v1[b, 2] = u0, u1, u2
         pr1[b, 0], pr1[b, 1], pr1[b, 2] = p0, p1, p2
@@ -88,7 +123,7 @@ def burn_arc_kernel(r, v, m, pr, pv, dur, n_seg, thrust, q, j2):
     return r1, v1, m1, pr1, pv1, jt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stumpff(z):
     """c2, c3, c4, c5 of z = αχ² (series for |z| < 0.5, as kepler.stumpff)."""
     if abs(z) < 0.5:
@@ -116,7 +151,7 @@ def _stumpff(z):
     return c2, c3, (0.5 - c2) / z, (1.0 / 6.0 - c3) / z
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chi_step(r0n, sigma0, alpha, dt, chi):
     """Newton step of r0 U1 + σ0 U2 + U3 = Δt in the universal anomaly χ (μ = 1)."""
     c2, c3, _, _ = _stumpff(alpha * chi * chi)
@@ -124,10 +159,13 @@ def _chi_step(r0n, sigma0, alpha, dt, chi):
     u3 = chi * chi * chi * c3
     u1 = chi - alpha * u3
     u0 = 1 - alpha * u2
-    return (r0n * u1 + sigma0 * u2 + u3 - dt) / (r0n * u0 + sigma0 * u1 + u2)
+    den = r0n * u0 + sigma0 * u1 + u2
+    if den == 0:
+        return np.nan + 0.0 * den
+    return (r0n * u1 + sigma0 * u2 + u3 - dt) / den
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chi(r0n, sigma0, alpha, dt):
     """Universal anomaly: Newton on the real problem, then two steps on the full (complex-
     step) one, as kepler.solve_chi."""
@@ -144,7 +182,7 @@ def _chi(r0n, sigma0, alpha, dt):
     return chi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coast_arc_kernel(r0s, v0s, pr0s, pv0s, dts):
     """arcs.coast_arc for a batch: Kepler state (universal variables) and the adjoint
     costate λ = Φ^{-T} λ0 through Battin's STM (kepler.propagate, kepler.adjoint_costate)."""
@@ -156,6 +194,9 @@ def coast_arc_kernel(r0s, v0s, pr0s, pv0s, dts):
     for b in range(B):
         r0 = r0s[b]; v0 = v0s[b]; dt = dts[b]
         r0n = np.sqrt(r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2])
+        if r0n == 0:
+            _poison(r1, b); _poison(v1, b); _poison(pr1, b); _poison(pv1, b)
+            continue
         sigma0 = r0[0] * v0[0] + r0[1] * v0[1] + r0[2] * v0[2]
         alpha = 2.0 / r0n - (v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2])
         chi = _chi(r0n, sigma0, alpha, dt)
@@ -165,6 +206,9 @@ def coast_arc_kernel(r0s, v0s, pr0s, pv0s, dts):
         u1 = chi * (1 - z * c3)
         u2 = chi * chi * c2
         rn = r0n * u0 + sigma0 * u1 + u2
+        if rn == 0 or not np.isfinite(chi):
+            _poison(r1, b); _poison(v1, b); _poison(pr1, b); _poison(pv1, b)
+            continue
         F = 1 - u2 / r0n
         G = r0n * u1 + sigma0 * u2
         Fd = -u1 / (rn * r0n)

@@ -148,6 +148,8 @@ def solve_reduced(traj, terminal, durations, pitches, free, max_iter=30):
             if fp is None:
                 return None
             J[:, c] = (fp - f) / hstep
+        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(f))):
+            return None
         step = np.linalg.lstsq(J, -f, rcond=None)[0]
         lim = np.array([0.2 if j >= nd else max(0.3 * x[j], 0.02) for j in free])
         t = min(1.0, float(np.min(lim / np.maximum(np.abs(step), 1e-300))))

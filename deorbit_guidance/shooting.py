@@ -260,6 +260,9 @@ def levenberg_marquardt(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, du
         if np.max(np.abs(F)) < tol:
             ok, reason = True, ""
             break
+        if not np.all(np.isfinite(J)):
+            reason = "non-finite Jacobian"
+            break
         it += 1
         D = np.sqrt(np.diag(A) + 1e-24)
         # augmented least squares [J; √μ D] s = [-F; 0] (no normal equations: J is ill-conditioned)

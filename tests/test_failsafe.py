@@ -300,3 +300,51 @@ def test_guidance_reports_an_unreachable_site_as_a_fault():
     g = Guidance(CFG)
     out = g.update(0.0, R_LOW_INC, V_LOW_INC, CFG.vehicle.mass_kg)
     assert out.phase == Phase.FAULT and not out.valid and "unreachable landing site" in out.reason
+
+
+# --- the compiled kernels never raise (elliptic-15 BCBC thesis: ZeroDivisionError) ----------------
+# a trial point of a diverged continuation corrector: the Schuler rate ω = r̄^-1.5 underflows to 0
+_DIVERGED = dict(r=[6.57e79, 2.69e79, 2.60e81], v=[1.43e77, 1.86e76, 3.29e78], pr=[-8.36e76, 6.86e77, 1.34e78],
+                 pv=[1.95e80, -1.94e80, -1.13e81], m=1.23e76, d=8.56e76)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.complex128])
+def test_burn_kernel_gives_nan_not_zero_division_at_a_diverged_trial_point(dtype):
+    from deorbit_guidance.arc_kernels import burn_arc_kernel, coast_arc_kernel
+    x = {k: np.array([val], dtype) if np.ndim(val) == 1 else np.array([val], dtype) for k, val in _DIVERGED.items()}
+    r, v, pr, pv = (np.asarray(x[k], dtype).reshape(1, 3) for k in ("r", "v", "pr", "pv"))
+    out = burn_arc_kernel(r, v, x["m"].reshape(1), pr, pv, x["d"].reshape(1), 21, 0.0572, 0.144, 0.0)
+    assert all(not np.all(np.isfinite(o)) for o in out)
+    zero = np.zeros((1, 3), dtype)
+    out = coast_arc_kernel(zero, v, pr, pv, np.ones(1, dtype))      # r = 0: no Kepler coast
+    assert all(np.all(np.isnan(o)) for o in out)
+
+
+def test_a_diverged_start_is_a_failed_solve_not_an_exception():
+    from deorbit_guidance.planning.problem import Context, engine_for
+    from deorbit_guidance.shooting import solve
+    from deorbit_guidance.targets import TerminalConditions
+    from deorbit_guidance.units import Scales
+    from deorbit_guidance.planning import choose_target
+    sc = Scales(CFG.profile.mu_m3ps2, CFG.vehicle.mass_kg, CFG.profile.r_ref_m)
+    term = TerminalConditions(CFG.targets, sc.velocity_mps, choose_target(0.0, R15, V15, CFG).unit, sc.length_m)
+    ctx = Context(R15 / sc.length_m, V15 / sc.velocity_mps, 1.0, engine_for(CFG, sc), term, sc)
+    from deorbit_guidance.solution import pack_z
+    lam = np.r_[_DIVERGED["pr"], _DIVERGED["pv"]]
+    z = pack_z(lam, [(np.r_[_DIVERGED["r"], _DIVERGED["v"]], lam)], [_DIVERGED["d"], 1.0])
+    prob = ctx.problem("BC", np.array([0.1, 1.0]))
+    F, J = prob.jacobian(z)
+    assert not np.all(np.isfinite(F))
+    res = solve(prob, z)
+    assert not res.converged
+
+
+@pytest.mark.slow
+def test_elliptic_15_bcbc_thesis_solves_without_an_exception():
+    """The reported crash (main at 6ed09cc): a ZeroDivisionError from the burn kernel."""
+    from dataclasses import replace
+    from deorbit_guidance.constants import PROFILES
+    cfg = replace(CFG, targets=TargetSpec("set3"), sequence="BCBC", profile=PROFILES["thesis"])
+    r, v = get_case("elliptic-15").state(cfg.profile.mu_m3ps2)
+    plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert plan.converged or plan.reason

@@ -115,7 +115,7 @@ class Solver:
                     if z is None and short_last:
                         reason = f"last burn too short to re-target ({reason})"
                     lead = 0.0
-        except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
+        except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
         if z is not None and cfg.gravity == "j2" and (start is None or seq[0] == "B"):
             # (during a leading coast the offset of the last plan is held; it is updated
