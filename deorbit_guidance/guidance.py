@@ -99,9 +99,7 @@ class Guidance:
         if phase is None:
             phase = Phase.BURN if on else (Phase.COAST if "burn" in [a[0] for a in arcs] else Phase.FINAL_COAST)
         burn_to_go = sum(max(0.0, d + min(s, 0.0)) for k, s, d in arcs if k == "burn")
-        ei = dict(plan.ei) if plan.ei else None
-        if ei:
-            ei["time_s"] = ei["time_s"] - dt
+        ei = plan.ei.shifted(dt) if plan.ei is not None else None
         src = solved if solved is not None else plan
         return GuidanceOutput(
             engine_on=on, direction_eci=self._last_dir.copy(), switch_after_s=switch,

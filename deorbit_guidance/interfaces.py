@@ -7,6 +7,7 @@ topic name, a phase number or a validity rule is defined once.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -79,7 +80,7 @@ class GuidanceOutput:
     solve_time_ms: float = 0.0
     plan_id: int = 0
     arcs: list = field(default_factory=list)          # (kind, start_s from t_s, duration_s)
-    ei: dict | None = None
+    ei: Mapping[str, float] | None = None        # solution.EIConditions, time from the state
     propellant_to_go_kg: float = 0.0
     burn_time_to_go_s: float = 0.0
 

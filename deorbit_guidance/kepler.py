@@ -210,5 +210,5 @@ def coast_si(r_m, v_mps, dt_s: float, mu: float):
         return r.copy(), v.copy()
     L = float(np.linalg.norm(r))
     T = math.sqrt(L ** 3 / mu)
-    rr, vv, _ = propagate(r / L, v * (T / L), dt_s / T, want_stm=False)
-    return rr * L, vv * (L / T)
+    rr, vv, _ = propagate(r / L, v * T / L, dt_s / T, want_stm=False)
+    return rr * L, vv * L / T

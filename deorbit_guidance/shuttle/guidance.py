@@ -186,9 +186,7 @@ class ShuttleGuidance:
         self._ei_abs = ei_conditions(pred.r_ei_m, pred.v_ei_mps, t_ei, t_ei, self.config, self.target.site_unit)
 
     def _output(self, t_s, phase, on, switch=-1.0, solved=None, arcs=(), burn_to_go=0.0):
-        ei = dict(self._ei_abs) if self._ei_abs else None
-        if ei:
-            ei["time_s"] = ei["time_s"] - t_s
+        ei = self._ei_abs.shifted(t_s) if self._ei_abs is not None else None
         ok, reason, iters, ms = solved if solved is not None else (True, "", 0, 0.0)
         return GuidanceOutput(
             engine_on=on, direction_eci=self._last_dir.copy(), switch_after_s=float(switch), valid=True,
