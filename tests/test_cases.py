@@ -6,13 +6,11 @@ import pytest
 
 from deorbit_guidance.cases import CASES, get_case
 
-REF = Path(__file__).resolve().parents[2] / "shared" / "reference"
+DATA = Path(__file__).resolve().parent / "data"      # vendored thesis tables (tests/data/README.md)
 
 
 def _rows(name):
-    path = REF / name
-    if not path.exists():
-        pytest.skip(f"reference table {path} not present")
+    path = DATA / name
     lines = [l for l in path.read_text().splitlines() if l and not l.startswith("#")]
     return [l.split(",") for l in lines[1:]]
 

@@ -20,7 +20,7 @@ from deorbit_guidance.constants import MU_THESIS_M3PS2, MU_WGS84_M3PS2, R_REF_M
 
 MU = MU_WGS84_M3PS2
 R_EI = R_REF_M + 120e3
-REF = Path("/work/shared/reference")
+DATA = Path(__file__).resolve().parent / "data"      # vendored thesis tables (tests/data/README.md)
 HE_THESIS = 120e3 + THESIS_MODEL_EI_ALTITUDE_OFFSET_M
 
 
@@ -28,7 +28,7 @@ HE_THESIS = 120e3 + THESIS_MODEL_EI_ALTITUDE_OFFSET_M
 
 def _read_csv(name):
     rows = []
-    with open(REF / name, encoding="utf-8") as fh:
+    with open(DATA / name, encoding="utf-8") as fh:
         for row in csv.reader(line for line in fh if not line.startswith("#")):
             rows.append(row)
     return rows[1:]
@@ -78,7 +78,6 @@ def _brute_fixed(case, nu_deg, v_ei, fpa_ei_deg, mu=MU):
 
 # ------------------------------------------------------------------------- reference data
 
-@pytest.mark.skipif(not REF.is_dir(), reason="shared reference tables not present")
 def test_embedded_tables_match_reference_csv():
     rows = _read_csv("baldwin_table_4_2.csv")
     assert len(rows) == len(TABLE_4_2)

@@ -28,13 +28,11 @@ from deorbit_guidance.targets import TargetSpec
 from validation.open_loop import fly_open_loop
 
 ROOT = Path(__file__).resolve().parents[1]
-REF = ROOT.parent / "shared" / "reference"
+REF = ROOT / "tests" / "data"          # the thesis tables, vendored (tests/data/README.md)
 
 
 def thesis_table(name):
     path = REF / name
-    if not path.exists():
-        return {}
     lines = [l for l in path.read_text().splitlines() if l and not l.startswith("#")]
     head = lines[0].split(",")
     return {int(f[0]): dict(zip(head, f)) for f in (l.split(",") for l in lines[1:])}

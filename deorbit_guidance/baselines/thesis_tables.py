@@ -1,5 +1,5 @@
-"""Printed values of Baldwin (2010) Tables 4.2 and 4.3 (copied from the reference CSVs in
-/work/shared/reference; the tests check they still agree), and the settings under which
+"""Printed values of Baldwin (2010) Tables 4.2 and 4.3 (copied from the thesis CSVs vendored in
+tests/data/; tests/test_impulsive.py checks they still agree), and the settings under which
 the printed Table 4.2 is reproduced.
 
 Findings (see `impulsive.circular_impulse_thesis_model` and tests/test_impulsive.py):
