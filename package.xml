@@ -7,12 +7,29 @@
   <maintainer email="deorbit@example.com">deorbit guidance team</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- what the code imports; the pinned PyPI versions are in requirements.txt -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>deorbit_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <!-- compiled arc kernels (PyPI: numba) -->
+  <exec_depend>python3-numba</exec_depend>
+  <!-- recording: MCAP bags (PyPI: mcap) and their metadata.yaml (PyPI: pyyaml) -->
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- run reports (PyPI: matplotlib) -->
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- independent bag readers in the tests (PyPI: mcap-ros2-support, rosbags) -->
+  <test_depend>python3-mcap-ros2-support</test_depend>
+  <test_depend>python3-rosbags</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>geometry_msgs</test_depend>
+  <test_depend>std_msgs</test_depend>
+  <test_depend>rosidl_runtime_py</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

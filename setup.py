@@ -6,7 +6,13 @@ setup(
     description="Autonomous optimal finite-thrust deorbit guidance (Baldwin 2010) for ROS 2",
     packages=find_packages(include=["deorbit_guidance", "deorbit_guidance.*", "sim_node", "sim_node.*"]),
     python_requires=">=3.10",
-    install_requires=["numpy", "scipy", "numba"],
+    # what the code imports (pinned versions: requirements.txt). rclpy and the ROS message packages
+    # come from the ROS install (package.xml), deorbit_msgs from msg_defs/.
+    install_requires=["numpy", "scipy", "numba",              # core; numba: the compiled arc kernels
+                      "mcap", "pyyaml",                        # recording: MCAP bags, rosbag2 metadata.yaml
+                      "matplotlib"],                           # recording/report.py: run reports (Agg)
+    extras_require={"test": ["pytest", "mcap-ros2-support", "rosbags"],   # independent bag readers
+                    "lint": ["ruff", "mypy"]},
     data_files=[
         # ament index marker and manifest, so a ROS install (colcon / ros2 run) finds the package
         ("share/ament_index/resource_index/packages", ["resource/deorbit_guidance"]),

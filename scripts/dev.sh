@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine: set up .venv (idempotent: pinned wheels incl. ROS 2 Jazzy,
 # then the deorbit_msgs interfaces via scripts/build_msgs.sh), then run a job.
-#   scripts/dev.sh run   -> closed-loop run of the default case
-#   scripts/dev.sh test  -> the whole test suite
+#   scripts/dev.sh run       -> closed-loop run of the default case
+#   scripts/dev.sh test      -> the quick tests (-m "not slow", a few minutes)
+#   scripts/dev.sh test-all  -> the whole test suite (what CI runs)
+#   scripts/dev.sh lint      -> ruff over the repo, mypy on the core (pyproject.toml; what CI runs)
+# Extra arguments go to pytest (test, test-all) or are not allowed (lint).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -28,6 +31,13 @@ case "${1:-test}" in
         if "$venv/bin/deorbit" report --help >/dev/null 2>&1; then
           exec "$venv/bin/deorbit" report "$out/bag" --out "$out/report"
         fi ;;
-  test) shift; exec "$venv/bin/python" -m pytest -q "$@" ;;
-  *) echo "usage: scripts/dev.sh run|test [args]" >&2; exit 2 ;;
+  test) shift; exec "$venv/bin/python" -m pytest -q -m "not slow" "$@" ;;
+  test-all) shift; exec "$venv/bin/python" -m pytest -q "$@" ;;
+  lint) shift
+        [ $# -eq 0 ] || { echo "usage: scripts/dev.sh lint (no arguments)" >&2; exit 2; }
+        rc=0
+        "$venv/bin/ruff" check . || rc=1
+        "$venv/bin/mypy" || rc=1
+        exit $rc ;;
+  *) echo "usage: scripts/dev.sh run|test|test-all|lint [args]" >&2; exit 2 ;;
 esac

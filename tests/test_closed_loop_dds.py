@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
 from fake_guidance import FakeGuidance  # noqa: E402
@@ -20,6 +22,8 @@ from ros_harness import PY, REPO, domain_id, ros_env  # noqa: E402
 from deorbit_guidance.cases import get_case  # noqa: E402
 from deorbit_guidance.closed_loop import EI_KEYS, fly  # noqa: E402
 from deorbit_guidance.config import GuidanceConfig  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]    # nodes as processes over DDS
 
 COMPARE = EI_KEYS + ("burn_time_s", "propellant_kg", "sim_time_s")
 FAKE = str(REPO / "tests" / "helpers" / "fake_guidance.py")

@@ -8,6 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+# the one cheap DDS run kept in the quick subset (~1 s): a broken ROS install shows there
+pytestmark = pytest.mark.ros
+
 HELPER = Path(__file__).resolve().parent / "helpers" / "dds_pubsub.py"
 
 

@@ -10,9 +10,10 @@ from validation.direct_method import solve_direct, u_hac_along_orbit
 
 
 @pytest.mark.parametrize("case,targets,seq,hac_deg", [
-    ("circular-1", "set5", "BC", None),
+    pytest.param("circular-1", "set5", "BC", None, marks=pytest.mark.slow),      # ~15 s
     ("circular-15", "set5", "BC", None),
-    ("circular-22", "set3", "BCB", 227.0),          # two burns, site downrange on the linear branch
+    pytest.param("circular-22", "set3", "BCB", 227.0, marks=pytest.mark.slow),   # two burns, site
+                                                    # downrange on the linear branch; ~10 s
 ])
 def test_direct_method_finds_nothing_cheaper(case, targets, seq, hac_deg):
     cfg = GuidanceConfig(targets=TargetSpec(targets), sequence=seq)

@@ -12,6 +12,8 @@ from geometry_msgs.msg import Vector3
 from deorbit_msgs.msg import (EntryInterfaceReport, GuidanceStatus, PlannedArc, ThrustCommand,
                               VehicleState)
 
+pytestmark = pytest.mark.ros
+
 MSG_NAMES = ["VehicleState", "ThrustCommand", "PlannedArc", "GuidanceStatus",
              "EntryInterfaceReport"]
 

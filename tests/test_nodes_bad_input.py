@@ -14,6 +14,7 @@ import math
 import sys
 from pathlib import Path
 
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
@@ -26,6 +27,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from deorbit_guidance.cases import get_case  # noqa: E402
 from sim_node.node import EI_QOS, STATE_QOS  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]    # nodes as processes over DDS
 
 HAVE_GUIDANCE = importlib.util.find_spec("deorbit_guidance.guidance") is not None
 FAKE = str(REPO / "tests" / "helpers" / "fake_guidance.py")

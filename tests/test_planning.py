@@ -93,6 +93,7 @@ def test_path_constraint_rejects_a_pass_below_ei():
     assert not bad.converged and "below EI" in bad.reason
 
 
+@pytest.mark.slow                  # ~10 s
 def test_coast_between_burns_keeps_the_ignition_time_free():
     """A disturbed state in the coast of BCB re-solves in a few Newton steps when the
     coast is a shooting arc ended by S = 0 (the final burn's timing absorbs the error)."""
@@ -184,6 +185,7 @@ def test_quick_warm_solve_of_bc_does_not_fall_back_to_a_cold_solve(circular25_bc
     assert not far.converged and far.reason == "Newton did not converge"
 
 
+@pytest.mark.slow                  # ~11 s
 def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
     """elliptic-9 BC, J2-aware: the Keplerian search's best plan (921 km) lands at 1,050 km
     once its 8-h manual coast and its flight are J2's; the outer loop tightens the search

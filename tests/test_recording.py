@@ -30,6 +30,8 @@ PUBLISHER = HELPERS / "deorbit_publisher.py"
 sys.path.insert(0, str(HELPERS))
 import deorbit_publisher as pubhelper  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 TOPIC = {k: "/" + v[0].lstrip("/") for k, v in pubhelper.TOPICS.items()}
 KIND_OF = {v: k for k, v in TOPIC.items()}
 TYPE = {
@@ -315,6 +317,7 @@ def _check_bag(bag, counts, config=None):
     assert seen == counts
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_recording_all_types_closed_by_sigint(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run1"
@@ -336,6 +339,7 @@ def test_live_recording_all_types_closed_by_sigint(tmp_path):
     _check_bag(bag, {k: 5 for k in kinds}, config)
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_sigterm_closes_bag(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run2"
@@ -357,6 +361,7 @@ def test_live_sigterm_closes_bag(tmp_path):
     _check_bag(bag, {k: 3 for k in kinds}, {"case": "elliptic-1", "seed": 3})
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_stop_on_entry_interface_report(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run3"
@@ -380,6 +385,7 @@ def test_live_stop_on_entry_interface_report(tmp_path):
     _check_bag(bag, counts)
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_sigkill_then_repair_loses_at_most_last_second(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run4"
@@ -419,6 +425,7 @@ def test_live_sigkill_then_repair_loses_at_most_last_second(tmp_path):
         assert r.message_count == len(seqs)
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_cli_record_duration_without_publishers(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "idle"

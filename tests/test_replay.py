@@ -12,7 +12,6 @@
 When the guidance is changed on purpose, re-record with `deorbit bags regenerate` (bags/README.md).
 """
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -22,6 +21,9 @@ from deorbit_guidance.cli import main
 from deorbit_guidance.recording import bagfile
 from deorbit_guidance.recording.golden import GOLDEN_RUNS
 from deorbit_guidance.recording.replay import DEFAULT_TOLERANCES, load_tolerances, ReplayError
+
+# the bag reader deserializes with rclpy
+pytestmark = pytest.mark.ros
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 GOLDEN = sorted(p for p in BAGS.iterdir() if (p / "metadata.yaml").is_file()) \
@@ -43,25 +45,28 @@ def test_golden_bags_present_and_listed():
 
 
 # Two-burn re-solves cost ~20 ms per 1-s guidance cycle (the full BCB replay takes ~65 s on
-# one core, the CBC ones 3-7 s): by default the two-burn bag is replayed open loop over a
-# prefix (manual coast, first burn and the start of the coast between the burns);
-# DEORBIT_FULL_REPLAY=1 replays it in full, open and closed loop.
-FULL = os.environ.get("DEORBIT_FULL_REPLAY", "") not in ("", "0")
+# one core, the CBC ones 3-7 s): the quick subset replays the two-burn bag open loop over a
+# prefix (manual coast, first burn and the start of the coast between the burns); the full
+# replay, open and closed loop, is marked slow.
 PREFIX_ONLY = {"circular-22-bcb": 500.0}
 
 
-@pytest.mark.parametrize("bag", GOLDEN, ids=[p.name for p in GOLDEN])
+@pytest.mark.parametrize("bag", [b for b in GOLDEN if b.name in PREFIX_ONLY],
+                         ids=[b.name for b in GOLDEN if b.name in PREFIX_ONLY])
+def test_golden_bag_prefix_replays(bag, capsys):
+    rc, out, err = _run(["replay", str(bag), "--json", "--mode", "open", "--until-s",
+                         str(PREFIX_ONLY[bag.name])], capsys)
+    res = json.loads(out)
+    assert rc == 0 and res["ok"], f"{bag.name}: regression {out}\n{err}"
+    count = next(c for c in res["open_loop"] if c["quantity"] == "command.count")
+    assert count["compared"] == int(PREFIX_ONLY[bag.name]) + 1
+    on = next(c for c in res["open_loop"] if c["quantity"] == "command.engine_on")
+    assert on["mismatches"] == 0
+
+
+@pytest.mark.parametrize("bag", [pytest.param(b, marks=pytest.mark.slow) if b.name in PREFIX_ONLY else b
+                                 for b in GOLDEN], ids=[p.name for p in GOLDEN])
 def test_golden_bag_replays(bag, capsys):
-    if bag.name in PREFIX_ONLY and not FULL:
-        rc, out, err = _run(["replay", str(bag), "--json", "--mode", "open", "--until-s",
-                             str(PREFIX_ONLY[bag.name])], capsys)
-        res = json.loads(out)
-        assert rc == 0 and res["ok"], f"{bag.name}: regression {out}\n{err}"
-        count = next(c for c in res["open_loop"] if c["quantity"] == "command.count")
-        assert count["compared"] == int(PREFIX_ONLY[bag.name]) + 1
-        on = next(c for c in res["open_loop"] if c["quantity"] == "command.engine_on")
-        assert on["mismatches"] == 0
-        return
     rc, out, err = _run(["replay", str(bag), "--json"], capsys)
     res = json.loads(out)
     bad = [c for c in res["open_loop"] + res["closed_loop"] if not c["ok"]]

@@ -10,6 +10,9 @@ from deorbit_guidance.cli import main
 from deorbit_guidance.recording.report import (FIG_H_PX, FIG_W_PX, PLOTS, lat_lon_deg,
                                                thrust_angle_deg)
 
+# the bag reader deserializes with rclpy
+pytestmark = pytest.mark.ros
+
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 REF = BAGS / "circular-15-cbc"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -135,6 +135,7 @@ def test_resume_key_is_the_requested_sequence(tmp_path):
 
 
 # --- a real sweep -----------------------------------------------------------------------------
+@pytest.mark.slow                  # a closed-loop sweep, ~12 s
 def test_real_sweep_and_resume(tmp_path):
     """circular-1, Keplerian and J2-aware guidance in the j2j3j4 plant, two workers."""
     md, js = tmp_path / "v.md", tmp_path / "v.json"
