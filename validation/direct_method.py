@@ -4,6 +4,10 @@ Purpose: check the indirect (Pontryagin / primer-vector / multiple-shooting) sol
 module shares NO code with it: it imports only `deorbit_guidance.constants` and
 `deorbit_guidance.cases`.
 
+Length: one independent reference method (problem, transcription, SLSQP driver, verification,
+CLI), kept whole and apart from the package so that it shares no code with the solver it checks;
+about 100 of its lines are this specification.
+
 Problem (SI, point mass, inverse-square gravity everywhere, constant thrust T and mass flow
 mdot when the engine is on, thrust direction free):
 
