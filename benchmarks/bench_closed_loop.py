@@ -26,9 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "helpers"))
 
-from deorbit_guidance.cases import get_case  # noqa: E402
-from deorbit_guidance.closed_loop import fly  # noqa: E402
-from deorbit_guidance.config import GuidanceConfig  # noqa: E402
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.closed_loop import fly
+from deorbit_guidance.config import GuidanceConfig
 
 _STAMP = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[sim_node\]: (.*)$")
 

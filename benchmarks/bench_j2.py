@@ -31,15 +31,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from deorbit_guidance.cases import get_case  # noqa: E402
-from deorbit_guidance.closed_loop import achieved_ei, make_plant  # noqa: E402
-from deorbit_guidance.config import GuidanceConfig  # noqa: E402
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.closed_loop import achieved_ei, make_plant
+from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.guidance import Guidance
-from deorbit_guidance.interfaces import Phase  # noqa: E402
-from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s  # noqa: E402
-from deorbit_guidance.targets import TargetSpec  # noqa: E402
+from deorbit_guidance.interfaces import Phase
+from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s
+from deorbit_guidance.targets import TargetSpec
 
 COLD_LIMIT_MS = 300.0
 WARM_MEDIAN_LIMIT_MS = 20.0

@@ -14,9 +14,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from deorbit_guidance.cases import CASES  # noqa: E402
-from deorbit_guidance.constants import MU_WGS84_M3PS2  # noqa: E402
-from sim_node import GRAVITY_MODELS, INTEGRATORS, Plant  # noqa: E402
+from deorbit_guidance.cases import CASES
+from deorbit_guidance.constants import MU_WGS84_M3PS2
+from sim_node import GRAVITY_MODELS, INTEGRATORS, Plant
 
 
 def _best_per_call(make, call, n_calls, repeats):
@@ -41,7 +41,7 @@ def main():
         # 200 one-second calls per repeat: a 200-s retro burn stays well above EI
         n, reps = (200, 5) if integ == "solve_ivp" else (200, 30)
         for model in GRAVITY_MODELS:
-            def make():
+            def make(model=model, integ=integ):
                 return Plant(r0, v0, gravity_model=model, integrator=integ)
             coast = _best_per_call(make, lambda p: p.advance(1.0, False), n, reps)
             burn = _best_per_call(make, lambda p: p.advance(1.0, True, d), n, reps)

@@ -14,7 +14,6 @@ import math
 import statistics
 import time
 
-
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.guidance import Guidance
@@ -22,7 +21,6 @@ from deorbit_guidance.interfaces import Phase
 from deorbit_guidance.planning import Solver, _coast_si, choose_target, orbital_period_s, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from sim_node.plant import Plant
-
 
 COLD_LIMIT_MS = 100.0            # issue 2: cold solve of circular-15
 WARM_MEDIAN_LIMIT_MS = 5.0       # and the median warm re-solve

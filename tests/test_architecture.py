@@ -72,7 +72,7 @@ def layer_of(module: str) -> int | None:
     if module in ROOT_LAYERS:
         return ROOT_LAYERS[module]
     best = None
-    for prefix, layer in LAYERS.items():
+    for prefix in LAYERS:
         if (module == prefix or module.startswith(prefix + ".")) and (best is None or len(prefix) > len(best)):
             best = prefix
     return None if best is None else LAYERS[best]

@@ -4,9 +4,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from deorbit_guidance.arcs import burn_arc, burn_segment, coast_arc
-from deorbit_guidance.kepler import adjoint_costate, propagate
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES
+from deorbit_guidance.kepler import adjoint_costate, propagate
 from deorbit_guidance.units import Engine, Scales
 
 SC = Scales(MU_WGS84_M3PS2, VEHICLES["shuttle-oms"].mass_kg)
@@ -31,7 +31,7 @@ def _reference(r, v, pr, pv, dur, nseg):
         w = (rn + rdot * h / 2 + rdd * h * h / 8) ** -1.5
         p0v, p0r = pvv.copy(), prr.copy()
 
-        def f(t, yy):
+        def f(t, yy, w=w, p0v=p0v, p0r=p0r):
             p = np.cos(w * t) * p0v - np.sin(w * t) * p0r / w
             R = yy[:3]
             return np.r_[yy[3:6], -R / np.linalg.norm(R) ** 3 + ENG.thrust / yy[6] * p / np.linalg.norm(p), -ENG.q]
@@ -98,7 +98,7 @@ def test_compiled_burn_arc_equals_numpy_segments(j2, cplx):
     for _ in range(5):
         rr, vv, mm, prr, pvv, j = burn_segment(rr, vv, mm, prr, pvv, d / 5, eng)
         jt = jt + j
-    for a, b in zip(got, (rr, vv, mm, prr, pvv, jt)):
+    for a, b in zip(got, (rr, vv, mm, prr, pvv, jt), strict=True):
         assert np.max(np.abs(np.real(a) - np.real(b))) < 1e-13
         assert np.max(np.abs(np.imag(a) - np.imag(b))) < 1e-13 * 1e-30
 
@@ -118,7 +118,7 @@ def test_compiled_coast_arc_equals_kepler_stm(dt, cplx):
     got = coast_arc(x[0], x[1], x[2], x[3], d)
     r1, v1, stm = propagate(x[0], x[1], d)
     want = (r1, v1, *adjoint_costate(stm, x[2], x[3]))
-    for a, b in zip(got, want):
+    for a, b in zip(got, want, strict=True):
         scale = max(1.0, np.max(np.abs(np.real(b))))
         assert np.max(np.abs(np.real(a) - np.real(b))) < 1e-12 * scale
         assert np.max(np.abs(np.imag(a) - np.imag(b))) < 1e-12 * scale * 1e-30 * max(1.0, dt)

@@ -16,12 +16,11 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
-from fake_guidance import FakeGuidance  # noqa: E402
-from ros_harness import PY, REPO, domain_id, ros_env  # noqa: E402
-
-from deorbit_guidance.cases import get_case  # noqa: E402
-from deorbit_guidance.closed_loop import EI_KEYS, fly  # noqa: E402
-from deorbit_guidance.config import GuidanceConfig  # noqa: E402
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.closed_loop import EI_KEYS, fly
+from deorbit_guidance.config import GuidanceConfig
+from fake_guidance import FakeGuidance
+from ros_harness import PY, REPO, domain_id, ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]    # nodes as processes over DDS
 

@@ -12,9 +12,16 @@ import numpy as np
 import pytest
 
 from deorbit_guidance.cases import CASES
-from deorbit_guidance.constants import MU_WGS84_M3PS2 as MU, SHUTTLE_TARGETING, VEHICLES
-from validation.direct_method import (convert_steering, propagate_plan, retrograde_fpa_baseline,
-                                      solve_direct, steering_angle, u_hac_along_orbit)
+from deorbit_guidance.constants import MU_WGS84_M3PS2 as MU
+from deorbit_guidance.constants import SHUTTLE_TARGETING, VEHICLES
+from validation.direct_method import (
+    convert_steering,
+    propagate_plan,
+    retrograde_fpa_baseline,
+    solve_direct,
+    steering_angle,
+    u_hac_along_orbit,
+)
 
 VEH = VEHICLES["shuttle-oms"]
 ROOT = Path(__file__).resolve().parents[1]

@@ -27,7 +27,7 @@ def test_golden_bag_opens_with_rosbags_and_mcap(bag):
     counts = {}
     with mcap_file.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for schema, channel, _, decoded in reader.iter_decoded_messages():
+        for _schema, channel, _, decoded in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             assert decoded is not None
         stats = reader.get_summary().statistics

@@ -10,11 +10,17 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from deorbit_guidance import cli
-from deorbit_guidance.baselines import (EIRelation, circular_impulse, circular_impulse_thesis_model,
-                                        optimal_impulse_elliptic, optimal_impulse_for_case,
-                                        stern_quartic_min_dv, transfer_apogee_altitude_m, transfer_orbit)
-from deorbit_guidance.baselines.thesis_tables import (TABLE_4_2, TABLE_4_3,
-                                                      THESIS_MODEL_EI_ALTITUDE_OFFSET_M)
+from deorbit_guidance.baselines import (
+    EIRelation,
+    circular_impulse,
+    circular_impulse_thesis_model,
+    optimal_impulse_elliptic,
+    optimal_impulse_for_case,
+    stern_quartic_min_dv,
+    transfer_apogee_altitude_m,
+    transfer_orbit,
+)
+from deorbit_guidance.baselines.thesis_tables import TABLE_4_2, TABLE_4_3, THESIS_MODEL_EI_ALTITUDE_OFFSET_M
 from deorbit_guidance.cases import CASES, elements_to_state
 from deorbit_guidance.constants import MU_THESIS_M3PS2, MU_WGS84_M3PS2, R_REF_M
 
@@ -81,14 +87,14 @@ def _brute_fixed(case, nu_deg, v_ei, fpa_ei_deg, mu=MU):
 def test_embedded_tables_match_reference_csv():
     rows = _read_csv("baldwin_table_4_2.csv")
     assert len(rows) == len(TABLE_4_2)
-    for got, row in zip(TABLE_4_2, rows):
+    for got, row in zip(TABLE_4_2, rows, strict=True):
         assert got == pytest.approx(tuple(float(x) for x in row))
     rows = _read_csv("baldwin_table_4_3.csv")
     assert len(rows) == len(TABLE_4_3)
-    for (g, v, a, _), row in zip(TABLE_4_3, rows):
+    for (g, v, a, _), row in zip(TABLE_4_3, rows, strict=True):
         assert (g, v, a) == pytest.approx(tuple(float(x) for x in row))
     # Table 2.1 repeats the first 7 rows of Table 4.2 with radii in the first column
-    for row, t42 in zip(_read_csv("baldwin_table_2_1.csv"), TABLE_4_2):
+    for row, t42 in zip(_read_csv("baldwin_table_2_1.csv"), TABLE_4_2, strict=False):
         assert float(row[0]) - 6378 == t42[0] and float(row[1]) == t42[1]
 
 
@@ -188,7 +194,7 @@ def test_time_of_flight_descending_branch_and_thesis_offset():
         off = t_s - circular_impulse(h_km * 1e3).time_to_ei_s
         assert half_period < off < half_period + 60.0, h_km      # π + 2e in mean anomaly
     times = [circular_impulse(r[0] * 1e3).time_to_ei_s for r in VALID_ROWS]
-    assert all(b > a for a, b in zip(times, times[1:]))
+    assert all(b > a for a, b in zip(times, times[1:], strict=False))
 
 
 @pytest.mark.parametrize("h_km, speed, fpa", [(200, 7879.5, -1.0), (260, 7879.5, -1.0), (330, 7879.5, -1.0),
@@ -215,7 +221,7 @@ ELLIPTIC_1_5 = [CASES[f"elliptic-{k}"] for k in range(1, 6)]
 @pytest.mark.parametrize("nu_deg", [0.0, 30.0, 95.0, 180.0, 250.0, 359.0])
 @pytest.mark.parametrize("e", [0.0, 0.02, 0.1])
 def test_free_speed_inner_solution_matches_stern_quartic(nu_deg, e):
-    from deorbit_guidance.baselines.impulsive import _Problem, _orbit_args
+    from deorbit_guidance.baselines.impulsive import _orbit_args, _Problem
     p, e_, r2, mu, _ = _orbit_args(200e3, e, 120e3, MU, R_REF_M)
     prob = _Problem("free", p, e_, r2, mu, g2=math.radians(-1.0))
     dv = prob.solve_at(math.radians(nu_deg))[0]
@@ -325,7 +331,7 @@ def test_fixed_speed_trend_and_existence():
         d = min(res.nu_deg, 360 - res.nu_deg)
         assert 0 < d < 90
         nus.append(d)
-    assert all(b < a for a, b in zip(nus, nus[1:]))
+    assert all(b < a for a, b in zip(nus, nus[1:], strict=False))
     for k in range(16, 31):                       # h_p >= 350 km > 339.66 km apogee
         res = optimal_impulse_for_case(CASES[f"elliptic-{k}"], ei_speed_mps=7879.5, n_grid=64)
         assert not res.exists and "apogee" in res.reason

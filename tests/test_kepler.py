@@ -71,7 +71,7 @@ def test_stumpff_series_and_closed_form_agree():
     z = np.array([0.4999, 0.5001, -0.4999, -0.5001])
     a = stumpff(z)
     b = stumpff(z * (1 + 1e-12))
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         assert np.max(np.abs(x - y)) < 1e-10
 
 

@@ -5,12 +5,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
-
 from builtin_interfaces.msg import Time
+from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus, PlannedArc, ThrustCommand, VehicleState
 from geometry_msgs.msg import Vector3
-from deorbit_msgs.msg import (EntryInterfaceReport, GuidanceStatus, PlannedArc, ThrustCommand,
-                              VehicleState)
+from rclpy.serialization import deserialize_message, serialize_message
 
 pytestmark = pytest.mark.ros
 

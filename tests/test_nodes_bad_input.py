@@ -18,15 +18,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
-from ros_harness import PY, REPO, RosProbe  # noqa: E402
+from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus, ThrustCommand, VehicleState
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 
-from deorbit_msgs.msg import (EntryInterfaceReport, GuidanceStatus, ThrustCommand,  # noqa: E402
-                              VehicleState)
-from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-
-from deorbit_guidance.cases import get_case  # noqa: E402
-from sim_node.node import EI_QOS, STATE_QOS  # noqa: E402
+from deorbit_guidance.cases import get_case
+from ros_harness import PY, REPO, RosProbe
+from sim_node.node import EI_QOS, STATE_QOS
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]    # nodes as processes over DDS
 
@@ -72,7 +70,7 @@ def test_guidance_node_faults_on_bad_states_and_recovers(tmp_path):
         }
         for stamp, (msg, _) in bad.items():
             pub.publish(msg)
-            p.wait(lambda: stamp in statuses and stamp in commands, 20, f"answer to {stamp}", [g])
+            p.wait(lambda stamp=stamp: stamp in statuses and stamp in commands, 20, f"answer to {stamp}", [g])
         for stamp, (_, word) in bad.items():
             s = statuses[stamp]
             assert s.phase == GuidanceStatus.PHASE_FAULT, (stamp, s)
@@ -159,7 +157,7 @@ def test_sim_node_rejects_bad_commands_and_keeps_running(tmp_path):
             4: _command(4),                                    # a good one
         }
         for stamp, cmd in script.items():
-            p.wait(lambda: stamp in states, 30, f"state {stamp}", [s])
+            p.wait(lambda stamp=stamp: stamp in states, 30, f"state {stamp}", [s])
             cmd_pub.publish(cmd)
         p.wait(lambda: reports, 30, "EI report (run stopped at max_time_s)", [s])
         rep = reports[0]

@@ -28,7 +28,7 @@ from deorbit_guidance.recording.reader import read_bag, read_metadata
 HELPERS = Path(__file__).resolve().parent / "helpers"
 PUBLISHER = HELPERS / "deorbit_publisher.py"
 sys.path.insert(0, str(HELPERS))
-import deorbit_publisher as pubhelper  # noqa: E402
+import deorbit_publisher as pubhelper
 
 pytestmark = pytest.mark.ros
 
@@ -109,7 +109,7 @@ def _same(expected, got, path="msg"):
             _same(getattr(expected, name), getattr(got, name), f"{path}.{name}")
     elif isinstance(expected, (list, tuple)):
         assert len(expected) == len(got), path
-        for i, (e, g) in enumerate(zip(expected, got)):
+        for i, (e, g) in enumerate(zip(expected, got, strict=True)):
             _same(e, g, f"{path}[{i}]")
     else:
         assert expected == got, f"{path}: {expected!r} != {got!r}"
@@ -279,7 +279,7 @@ def _check_bag(bag, counts, config=None):
             assert schema.name == TYPE[kind] and schema.encoding == "ros2msg"
             assert "MSG: builtin_interfaces/Time" in schema.data.decode()
         seen = {k: 0 for k in counts}
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
+        for _schema, channel, _message, decoded in reader.iter_decoded_messages():
             kind = KIND_OF[channel.topic]
             index = decoded.sequence if kind == "vehicle_state" else seen[kind]
             _same(pubhelper.sample(kind, index), decoded)

@@ -20,7 +20,7 @@ import pytest
 from deorbit_guidance.cli import main
 from deorbit_guidance.recording import bagfile
 from deorbit_guidance.recording.golden import GOLDEN_RUNS
-from deorbit_guidance.recording.replay import DEFAULT_TOLERANCES, load_tolerances, ReplayError
+from deorbit_guidance.recording.replay import DEFAULT_TOLERANCES, ReplayError, load_tolerances
 
 # the bag reader deserializes with rclpy
 pytestmark = pytest.mark.ros
@@ -188,8 +188,8 @@ def test_wrong_types_exit_2(tmp_path, capsys):
 
 
 def test_bag_without_run_config_exits_2(tmp_path, capsys):
-    from rclpy.serialization import serialize_message
     from deorbit_msgs.msg import VehicleState
+    from rclpy.serialization import serialize_message
     bag = tmp_path / "noconf"
     w = bagfile.BagWriter(bag)
     w.add_topic("/deorbit/vehicle_state", "deorbit_msgs/msg/VehicleState")

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from deorbit_guidance.cli import main
-from deorbit_guidance.recording.report import (FIG_H_PX, FIG_W_PX, PLOTS, lat_lon_deg,
-                                               thrust_angle_deg)
+from deorbit_guidance.recording.report import FIG_H_PX, FIG_W_PX, PLOTS, lat_lon_deg, thrust_angle_deg
 
 # the bag reader deserializes with rclpy
 pytestmark = pytest.mark.ros

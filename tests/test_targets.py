@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from deorbit_guidance.constants import SHUTTLE_TARGETING, FT_M, TargetingFunctions
+from deorbit_guidance.constants import FT_M, SHUTTLE_TARGETING, TargetingFunctions
 from deorbit_guidance.targets import SET_NAMES, TargetSpec, TerminalConditions
 
 VU = 7905.37

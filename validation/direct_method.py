@@ -75,8 +75,15 @@ from numpy.polynomial import legendre as _leg
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize
 
-from deorbit_guidance.constants import (EI_ALTITUDE_M, MU_WGS84_M3PS2, R_REF_M, SHUTTLE_TARGETING,
-                                        VEHICLES, TargetingFunctions, Vehicle)
+from deorbit_guidance.constants import (
+    EI_ALTITUDE_M,
+    MU_WGS84_M3PS2,
+    R_REF_M,
+    SHUTTLE_TARGETING,
+    VEHICLES,
+    TargetingFunctions,
+    Vehicle,
+)
 
 __all__ = ["Targets", "DirectResult", "solve_direct", "propagate_plan", "retrograde_fpa_baseline",
            "make_targets", "u_hac_along_orbit", "SEQUENCES"]
@@ -403,10 +410,10 @@ class _Problem:
                 lim = (math.pi if j == 0 else 4.0) if self.steering == "angle" else 3.0
                 lo.append(-lim)
                 hi.append(lim)
-            for j in range(self.n_beta):
+            for _ in range(self.n_beta):
                 lo.append(-0.5)
                 hi.append(0.5)
-        return list(zip(lo, hi))
+        return list(zip(lo, hi, strict=True))
 
     # ---- propagation ---------------------------------------------------------------------
     def _coast(self, y0, dt_nd, dense=False):
@@ -566,7 +573,7 @@ class _Problem:
         if self.targets.kind != "fpa":
             sc.append(_SV_MPS / VIOL_SPEED_MPS)
         sc.append(_SG_DEG / VIOL_FPA_DEG)
-        v = max(abs(ek) * s for ek, s in zip(e, sc))
+        v = max(abs(ek) * s for ek, s in zip(e, sc, strict=False))
         return max(v, max(0.0, -float(i[0])) * _SP_M / VIOL_RADIUS_M)
 
     def _vec_blocks(self):
@@ -687,8 +694,8 @@ class DirectResult:
 
 def _build_result(prob: _Problem, x, ver, success, starts_info, n_feasible, wall, msg):
     dur_s, alpha, beta = prob.unpack(x)
-    burns = [float(d) for d, a in zip(dur_s, prob.arcs) if a == "B"]
-    coasts = [float(d) for d, a in zip(dur_s, prob.arcs) if a == "C"]
+    burns = [float(d) for d, a in zip(dur_s, prob.arcs, strict=False) if a == "B"]
+    coasts = [float(d) for d, a in zip(dur_s, prob.arcs, strict=False) if a == "C"]
     if prob.final_coast:
         coasts.append(float(ver.get("coast_final_s", float("nan"))))
     total = float(sum(burns))

@@ -19,7 +19,6 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES, SHUTTLE_TARGETING
@@ -35,7 +34,7 @@ def thesis_table(name):
     path = REF / name
     lines = [l for l in path.read_text().splitlines() if l and not l.startswith("#")]
     head = lines[0].split(",")
-    return {int(f[0]): dict(zip(head, f)) for f in (l.split(",") for l in lines[1:])}
+    return {int(f[0]): dict(zip(head, f, strict=False)) for f in (l.split(",") for l in lines[1:])}
 
 
 def _cfg(targets, sequence, **kw):

@@ -7,7 +7,6 @@ measures their accuracy.
 """
 from __future__ import annotations
 
-
 import numpy as np
 from scipy.integrate import solve_ivp
 

@@ -12,10 +12,9 @@ import sys
 import time
 
 import rclpy
+from deorbit_msgs.msg import VehicleState
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-from deorbit_msgs.msg import VehicleState
 
 TOPIC = "dds_smoke/vehicle_state"
 TIMEOUT_S = float(os.environ.get("DDS_SMOKE_TIMEOUT_S", "20"))

@@ -20,11 +20,9 @@ import sys
 import time
 
 import rclpy
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
 from builtin_interfaces.msg import Time
-from deorbit_msgs.msg import (EntryInterfaceReport, GuidanceStatus, PlannedArc, ThrustCommand,
-                              VehicleState)
+from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus, PlannedArc, ThrustCommand, VehicleState
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 TIMEOUT_S = float(os.environ.get("DEORBIT_PUB_TIMEOUT_S", "20"))

@@ -6,8 +6,8 @@ Guidance. Run as a guidance node:  python tests/helpers/fake_guidance.py --ros-a
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
