@@ -1,7 +1,7 @@
 """Closed loop over DDS (`deorbit sim`: sim node + guidance node as separate processes)
 against the in-process loop (`closed_loop.fly`): the EI report must agree to 1e-6 relative.
 
-Runs in CI (no marks to skip it): circular-15 with set5, whose solves are quick. The
+Marked slow (out of the quick subset), run by CI's full suite: circular-15 with set5. The
 launcher puts the nodes in a domain of their own (--domain-id), waits for matching (the sim
 node does not publish its first state before the guidance matched) and for the
 transient-local EntryInterfaceReport; no fixed sleeps anywhere.
