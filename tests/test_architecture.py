@@ -255,6 +255,24 @@ def test_no_import_cycle():
     assert not cycles, f"{len(cycles)} import cycles:\n" + "\n".join(lines)
 
 
+ROS_PACKAGES = {"rclpy", "deorbit_msgs", "rcl_interfaces", "rosgraph_msgs", "builtin_interfaces",
+                "std_msgs", "geometry_msgs", "rosidl_runtime_py", "launch", "launch_ros"}
+ROS_FREE_BELOW = 8          # layers 0-7 (core, cycle, plant, loop) import no ROS
+
+
+def test_core_imports_no_ros():
+    bad = []
+    for module, path in sorted(MODULES.items()):
+        if (layer_of(module) or 0) >= ROS_FREE_BELOW:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+            bad += [f"{path.relative_to(ROOT)}:{node.lineno}: {n}" for n in names
+                    if n.split(".")[0] in ROS_PACKAGES]
+    assert not bad, "ROS imports below the adapters:\n" + "\n".join(bad)
+
+
 # ----------------------------------------------------------------------------- module length
 
 def _length_files() -> list[Path]:
