@@ -28,7 +28,9 @@ from deorbit_guidance.recording.reader import read_bag, read_metadata
 HELPERS = Path(__file__).resolve().parent / "helpers"
 PUBLISHER = HELPERS / "deorbit_publisher.py"
 sys.path.insert(0, str(HELPERS))
-import deorbit_publisher as pubhelper  # noqa: E402
+import deorbit_publisher as pubhelper
+
+pytestmark = pytest.mark.ros
 
 TOPIC = {k: "/" + v[0].lstrip("/") for k, v in pubhelper.TOPICS.items()}
 KIND_OF = {v: k for k, v in TOPIC.items()}
@@ -107,7 +109,7 @@ def _same(expected, got, path="msg"):
             _same(getattr(expected, name), getattr(got, name), f"{path}.{name}")
     elif isinstance(expected, (list, tuple)):
         assert len(expected) == len(got), path
-        for i, (e, g) in enumerate(zip(expected, got)):
+        for i, (e, g) in enumerate(zip(expected, got, strict=True)):
             _same(e, g, f"{path}[{i}]")
     else:
         assert expected == got, f"{path}: {expected!r} != {got!r}"
@@ -277,7 +279,7 @@ def _check_bag(bag, counts, config=None):
             assert schema.name == TYPE[kind] and schema.encoding == "ros2msg"
             assert "MSG: builtin_interfaces/Time" in schema.data.decode()
         seen = {k: 0 for k in counts}
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
+        for _schema, channel, _message, decoded in reader.iter_decoded_messages():
             kind = KIND_OF[channel.topic]
             index = decoded.sequence if kind == "vehicle_state" else seen[kind]
             _same(pubhelper.sample(kind, index), decoded)
@@ -315,6 +317,7 @@ def _check_bag(bag, counts, config=None):
     assert seen == counts
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_recording_all_types_closed_by_sigint(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run1"
@@ -336,6 +339,7 @@ def test_live_recording_all_types_closed_by_sigint(tmp_path):
     _check_bag(bag, {k: 5 for k in kinds}, config)
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_sigterm_closes_bag(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run2"
@@ -357,6 +361,7 @@ def test_live_sigterm_closes_bag(tmp_path):
     _check_bag(bag, {k: 3 for k in kinds}, {"case": "elliptic-1", "seed": 3})
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_stop_on_entry_interface_report(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run3"
@@ -380,6 +385,7 @@ def test_live_stop_on_entry_interface_report(tmp_path):
     _check_bag(bag, counts)
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_live_sigkill_then_repair_loses_at_most_last_second(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "run4"
@@ -419,6 +425,7 @@ def test_live_sigkill_then_repair_loses_at_most_last_second(tmp_path):
         assert r.message_count == len(seqs)
 
 
+@pytest.mark.slow                  # recorder and publishers over DDS
 def test_cli_record_duration_without_publishers(tmp_path):
     env = _env(tmp_path)
     bag = tmp_path / "idle"
