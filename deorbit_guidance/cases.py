@@ -5,9 +5,9 @@ States are generated from the orbital elements (the printed velocities are trunc
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 import re
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -85,7 +85,7 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     `guidance` may be given (an object with update()/target_point); default make_guidance(config).
     """
     if guidance is None:
-        from .guidance import make_guidance         # Guidance, or ShuttleGuidance for mode 'shuttle'
+        from .guidance import make_guidance  # Guidance, or ShuttleGuidance for mode 'shuttle'
         guidance = make_guidance(config)
     plant = make_plant(config, r_m, v_mps, mass_kg, plant_gravity)
     holder = CommandHolder()

@@ -5,11 +5,10 @@ the same keys work as ROS parameters (config/*.yaml), CLI options and bag metada
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import math
+from dataclasses import dataclass, field
 
-from .constants import (VEHICLES, SITES, PROFILES, Vehicle, Site, Profile, GuidanceLimits,
-                        TargetingFunctions)
+from .constants import PROFILES, SITES, VEHICLES, GuidanceLimits, Profile, Site, TargetingFunctions, Vehicle
 from .targets import TargetSpec
 
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")

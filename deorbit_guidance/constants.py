@@ -7,8 +7,8 @@ the `thesis` profile can reproduce Baldwin (2010) and the default stays standard
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 import math
+from dataclasses import dataclass, replace
 
 # --- Earth -----------------------------------------------------------------------------
 MU_WGS84_M3PS2 = 3.986004418e14       # WGS-84 / EGM-96 GM

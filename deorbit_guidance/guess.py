@@ -273,7 +273,7 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=Fals
 
 
 def _burn_total(res, seq):
-    return sum(d for d, c in zip(res[1]["durations"], seq) if c == "B")
+    return sum(d for d, c in zip(res[1]["durations"], seq, strict=True) if c == "B")
 
 
 def _after_burn(r, v, m, engine, d):
@@ -374,7 +374,7 @@ def fit_costate(out, seq, engine, terminal, grid=720):
             continue
         seg = [s for s in samples if s[4] == a]
         vals = [(scale * np.linalg.norm(nus @ s[0].T, axis=1), s[2], s[3]) for s in seg]
-        for (p1, m1, h1), (p0, m0, _) in zip(vals[:-1], vals[1:]):
+        for (p1, m1, h1), (p0, m0, _) in zip(vals[:-1], vals[1:], strict=True):
             jsum += 0.5 * h1 * engine.thrust * (p1 / m1 ** 2 + p0 / m0 ** 2)
         for key in (("end", a), ("start", a)):
             pvM, mm = bounds[key]

@@ -15,7 +15,8 @@ from .config import GuidanceConfig
 from .errors import PlanError
 from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
-from .solution import Plan, ei_conditions
+from .solution import EIConditions, Plan, ei_conditions
+
 
 class Guidance:
     """One vehicle's guidance state across cycles."""
@@ -27,7 +28,7 @@ class Guidance:
         self.target_point = None
         self.manual_end_s = None
         self.plan_id = 0
-        self._solver = None
+        self._solver: Solver | None = None
         self._last_dir = np.array([1.0, 0.0, 0.0])
 
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
@@ -49,6 +50,7 @@ class Guidance:
         # plan (its burn is still ahead) instead of a costly fallback every second. The
         # leading coast of CBC is optimised one step per cycle; a coast between burns is an
         # arc of the shooting problem, ended by the switching condition.
+        assert self._solver is not None and self.first_plan is not None     # set with the first plan
         before_burn = seq[0] == "C" and len(seq) > 1
         between = before_burn and len(seq) < len(self.first_plan.sequence)
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
@@ -110,7 +112,7 @@ class Guidance:
             propellant_to_go_kg=burn_to_go * self.config.vehicle.mass_flow_kgps)
 
 
-def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
+def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EIConditions:
     """Achieved EI conditions in the same keys as the plan's `ei` (time is absolute)."""
     return ei_conditions(r_m, v_mps, t_s, t_s, config, target_point)
 

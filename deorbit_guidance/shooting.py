@@ -9,9 +9,9 @@ The Jacobian is exact to round-off by complex step through the closed-form arcs.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import root

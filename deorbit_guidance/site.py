@@ -6,8 +6,8 @@ SI units; angles in radians unless the name says _deg. The Earth rotation angle 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 

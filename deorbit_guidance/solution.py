@@ -148,10 +148,18 @@ class Plan:
     _inner: SolvedProblem | None = None   # the solved problem, for warm starts
     candidates: list = field(default_factory=list)   # --sequence auto: every candidate
     note: str = ""                    # e.g. a requested sequence that degenerated
+    shuttle: dict | None = None       # the Shuttle-style mode: its targeting result
 
     @property
     def valid(self) -> bool:
         return self.converged
+
+    @property
+    def solved(self) -> SolvedProblem:
+        """The solved problem behind a converged plan (warm starts, sensitivities)."""
+        if self._inner is None:
+            raise ValueError("the plan carries no solved problem")
+        return self._inner
 
     def as_dict(self) -> dict:
         return {

@@ -11,12 +11,12 @@ Everything here is nondimensional, batched and complex-step safe.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .constants import EI_ALTITUDE_M, SHUTTLE_TARGETING, FT_M, TargetingFunctions, R_REF_M
+from .constants import EI_ALTITUDE_M, FT_M, R_REF_M, SHUTTLE_TARGETING, TargetingFunctions
 
 SET_NAMES = ("set1", "set2", "set3", "set4", "set5", "line")
 # Shuttle-like deorbit target line (DMP local fit at V_EI = 25,700 ft/s; shuttle-targeting-
@@ -148,7 +148,7 @@ class TerminalConditions:
         self._line = (spec.line_c1_mps / velocity_unit_mps, spec.line_c2)
         self.idx = None
         self.speed_offset = 0.0      # continuation parameter: EI speed target + offset (nondim)
-        self.state_offset = None     # (6,) RTN offset of the EI state (J2-aware guidance)
+        self.state_offset: np.ndarray | None = None     # (6,) RTN offset of the EI state (J2-aware guidance)
         self.time_offset_s = 0.0     # its EI time less the Keplerian coast's (for the EI report)
 
     # --- targeting functions, batched ---------------------------------------------------

@@ -5,8 +5,8 @@ the solve), so μ = 1 and every unknown is O(1). Nothing outside the solver sees
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 from .constants import R_REF_M, Vehicle
 

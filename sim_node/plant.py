@@ -18,15 +18,14 @@ Two integrators give the same trajectory:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
-from deorbit_guidance.constants import (EI_ALTITUDE_M, MU_WGS84_M3PS2, R_REF_M, VEHICLES,
-                                        Vehicle)
+from deorbit_guidance.constants import EI_ALTITUDE_M, MU_WGS84_M3PS2, R_REF_M, VEHICLES, Vehicle
 
 from .gravity import acceleration_function
 

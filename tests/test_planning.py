@@ -194,6 +194,7 @@ def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
     until the J2 plan meets 1,000 km. Its reported EI is what a J2 flight of it (the
     plant's gravity, DOP853) reaches."""
     from dataclasses import replace
+
     from deorbit_guidance.perturbed import coast_j2
     cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC", gravity="j2")
     mu, m = cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg

@@ -9,11 +9,11 @@ from deorbit_guidance.closed_loop import fly
 from deorbit_guidance.config import ConfigError, GuidanceConfig
 from deorbit_guidance.constants import FT_M, VEHICLES
 from deorbit_guidance.guidance import Guidance, make_guidance
+from deorbit_guidance.kepler import coast_si as coast
 from deorbit_guidance.kepler import time_to_radius
 from deorbit_guidance.planning import plan_deorbit
 from deorbit_guidance.shooting import ShootingProblem
 from deorbit_guidance.shuttle import ShuttleGuidance, ShuttleSettings, shuttle_target
-from deorbit_guidance.kepler import coast_si as coast
 from deorbit_guidance.shuttle.conic import angle_about, line_velocity, time_through_angle
 from deorbit_guidance.shuttle.predictor import predict_burn
 from deorbit_guidance.shuttle.steering import primer_angle, turning_rate

@@ -32,8 +32,7 @@ from deorbit_guidance.arcs import _BOOLE, burn_arc
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES
-from deorbit_guidance.kepler import propagate, time_to_radius
-from deorbit_guidance.kepler import coast_si
+from deorbit_guidance.kepler import coast_si, propagate, time_to_radius
 from deorbit_guidance.planning import Arc, ei_conditions, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from deorbit_guidance.validate_cli import _commit

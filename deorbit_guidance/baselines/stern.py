@@ -207,7 +207,7 @@ class _Problem:
         if self.mode == "fixed":
             ra = _apogee_radius(self.v2, self.g2, self.r2, self.mu)
         else:
-            ras = [_apogee_radius(v, g, self.r2, self.mu) for v, g in zip(self.v_grid, self.g_grid)]
+            ras = [_apogee_radius(v, g, self.r2, self.mu) for v, g in zip(self.v_grid, self.g_grid, strict=True)]
             k = int(np.argmax(ras))
             ra = ras[k]
             lo = self.s_grid[max(k - 1, 0)]

@@ -49,7 +49,7 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     P = orbital_period_s(r, v, mu)
     last, total_iters = None, 0
     circular = eccentricity(r, v, mu) < 1e-4
-    searched = {}                   # per target point: (solver, plans); bmax only filters them
+    searched: dict[bool, tuple] = {}                   # per target point: (solver, plans); bmax only filters them
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
         for other in (False, True):
@@ -169,7 +169,9 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
     converged, below-EI pass, propellant), keep the least propellant. The returned plan
     carries every candidate's numbers in `candidates`."""
     t_start = time.perf_counter()
-    cands, best, plans = [], None, {}
+    cands: list[dict] = []
+    best: Plan | None = None
+    plans: dict[str, Plan] = {}
     for seq in AUTO_CANDIDATES:
         p = None
         if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:

@@ -47,7 +47,7 @@ class Context:
         d = z[-len(seq):]
         full = z.size == z_size(len(seq))
         nseg = []
-        for a, (di, c) in enumerate(zip(d, seq)):
+        for a, (di, c) in enumerate(zip(d, seq, strict=True)):
             if c != "B":
                 nseg.append(1)
                 continue

@@ -9,7 +9,6 @@ import numpy as np
 
 from ..kepler import coast_si, time_to_periapsis_s
 from ..site import site_crossrange_rad
-
 from .warm_start import shifted
 
 

@@ -62,8 +62,8 @@ class Solver:
         start = translate(warm, t_s, seq, direct) if warm is not None else None
         warm_inner = None if warm is None else warm._inner
         if cfg.gravity == "j2" and warm_inner is not None and warm_inner.j2_offset is not None:
-            ctx.term.state_offset = warm._inner.j2_offset.copy()
-            ctx.term.time_offset_s = warm._inner.j2_time_offset_s
+            ctx.term.state_offset = warm_inner.j2_offset.copy()
+            ctx.term.time_offset_s = warm_inner.j2_time_offset_s
         try:
             with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
                 if quick and start is None:
@@ -78,8 +78,8 @@ class Solver:
                     # conditions (pitch and duration act alike, the costate grows without
                     # bound and Newton fails): a short one keeps the last plan, made while its
                     # ignition time was still free, instead of the costly fallbacks
-                    last_burn = start is not None and seq in ("B", "BC")
-                    short_last = last_burn and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S
+                    short_last = (start is not None and seq in ("B", "BC")
+                                  and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S)
                     z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1],
                                                           quick or short_last)
                     if z is None and short_last:
@@ -105,9 +105,10 @@ class Solver:
         plan.iterations = iters
         if z is not None:
             self._finish(plan, ctx, z, lead, seq, direct)
-            plan._inner.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
-            plan._inner.j2_time_offset_s = ctx.term.time_offset_s
-            plan._inner.coast_gradient = ctx.coast_gradient
+            solved = plan.solved
+            solved.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
+            solved.j2_time_offset_s = ctx.term.time_offset_s
+            solved.coast_gradient = ctx.coast_gradient
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
@@ -152,7 +153,7 @@ class Solver:
     def end_switching(self, plan: Plan) -> float:
         """S/q at EI of a plan ending in a burn: T|p_V|/(m q) - 1 (p_m = 0 there). At or
         above 0 the engine should still be on at EI, so no final coast can be optimal."""
-        inner = plan._inner
+        inner = plan.solved
         sc = inner.scales
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
         prob = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term, inner.n_seg)
@@ -161,7 +162,7 @@ class Solver:
 
     def burn_time_slope(self, plan: Plan) -> float:
         """d(total burn time)/d(burn start) of a burn-first plan (s per s)."""
-        inner = plan._inner
+        inner = plan.solved
         sc = inner.scales
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
         if inner.j2_offset is not None:
@@ -193,7 +194,7 @@ class Solver:
         if inner_seq is not seq:
             arcs.append(Arc("coast", 0.0, lead * sc.time_s))
             t = lead * sc.time_s
-        for di, c in zip(d, inner_seq):
+        for di, c in zip(d, inner_seq, strict=True):
             arcs.append(Arc("burn" if c == "B" else "coast", t, di * sc.time_s))
             t += di * sc.time_s
         plan.arcs = arcs

@@ -24,11 +24,17 @@ import numpy as np
 from ..config import GuidanceConfig
 from ..errors import PlanError
 from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
-from ..solution import Arc, Plan, ei_conditions
 from ..kepler import coast_si
+from ..solution import Arc, EIConditions, Plan, ei_conditions
 from .predictor import BurnPrediction, predict_burn, predict_burn_j2
-from .targeting import (Opportunity, ShuttleSettings, ShuttleTarget, TargetingError, shuttle_target,
-                        target_burn)
+from .targeting import (
+    Opportunity,
+    ShuttleSettings,
+    ShuttleTarget,
+    TargetingError,
+    shuttle_target,
+    target_burn,
+)
 
 
 class ShuttleGuidance:
@@ -50,7 +56,7 @@ class ShuttleGuidance:
         self._ignited = False
         self._burn_over = False
         self._last_dir = np.array([1.0, 0.0, 0.0])
-        self._ei_abs = None                          # predicted EI report, absolute time
+        self._ei_abs: EIConditions | None = None     # predicted EI, absolute time
         self._offset = (0.0, 0.0)                    # J2 offset targeting (guidance gravity 'j2')
 
     # --- public ---------------------------------------------------------------------------
@@ -182,6 +188,7 @@ class ShuttleGuidance:
 
     # --- outputs --------------------------------------------------------------------------
     def _set_ei(self, pred: BurnPrediction, t_burn_start_s):
+        assert self.target is not None                 # predictions follow a targeting
         t_ei = t_burn_start_s + pred.t_go_s + pred.coast_s
         self._ei_abs = ei_conditions(pred.r_ei_m, pred.v_ei_mps, t_ei, t_ei, self.config, self.target.site_unit)
 
@@ -205,7 +212,7 @@ class ShuttleGuidance:
                     iterations=tgt.iterations, solve_time_ms=ms, manual_coast_s=0.0,
                     target_unit=tgt.site_unit.copy(), mass_kg=tgt.mass_kg)
         plan.delta_v_mps = veh.delta_v_mps(tgt.mass_kg, tgt.mass_kg - plan.propellant_kg)
-        plan.ei = self._ei_abs.shifted(t_s)
+        plan.ei = None if self._ei_abs is None else self._ei_abs.shifted(t_s)
         plan.shuttle = tgt.as_dict()
         return plan
 

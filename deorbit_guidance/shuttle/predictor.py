@@ -16,8 +16,8 @@ until |v_p - v_d| is below the tolerance. SI/ECI throughout.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -143,7 +143,7 @@ def predict_burn(r_m, v_mps, mass_kg, thrust_n, mdot_kgps, mu, r_target_m, c1_mp
     if np.linalg.norm(vgo) < min_vgo_mps:
         vgo = unit(vgo if np.linalg.norm(vgo) > 0 else -v) * min_vgo_mps
     converged, miss_n, it = False, float("inf"), 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 - the count is reported after the loop
         ints, lam, lam_perp, rp, vp = _pass(r, v, mass_kg, thrust_n, mdot_kgps, mu, vgo, i_h, omega_f)
         vd = line_velocity(rp, rt, c1_mps, c2, mu, i_h)
         if vd is None:

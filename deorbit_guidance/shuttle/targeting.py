@@ -25,14 +25,14 @@ and the closed-loop burn absorb their error).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..config import ConfigError, GuidanceConfig
-from ..site import site_unit_vector
 from ..kepler import coast_si, orbital_period_s
+from ..site import site_unit_vector
 from .conic import angle_about, in_plane, line_velocity, time_through_angle, unit
 from .predictor import BurnPrediction, predict_burn, predict_burn_j2, thrust_displacement
 from .steering import TURNING_CHOICES, thrust_angle, turning_rate
@@ -286,7 +286,7 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
     offset, j2 = (0.0, 0.0), config.gravity == "j2"
     eps1, eps2 = math.radians(settings.eps_fine_deg), math.radians(settings.eps_rough_deg)
     converged, reason = False, "α_MID iteration did not converge"
-    for it in range(1, settings.max_iter + 1):
+    for _ in range(settings.max_iter):
         r_d, v_d = coast_si(r0_m, v0_mps, t_d - t0_s, mu)
         ih_d = unit(np.cross(r_d, v_d))
         if phase == 2 and t_ei_pred is not None:
@@ -337,11 +337,12 @@ def target_burn(t0_s, r0_m, v0_mps, mass_kg, config: GuidanceConfig, settings: S
         prev = (t_d, a)
         vgo_warm = pred.vgo_mps
         t_d += step
-    if pred is None:
+    if pred is None or t_ei_pred is None:
         raise TargetingError(reason)
+    r_dd, v_dd = coast_si(r0_m, v0_mps, t_d - t0_s, mu)
     res = ShuttleTarget(converged, reason, t_d, t_ei_pred, t_land, r_ei, site, pred.omega_f,
-                        math.degrees(alpha_mid(pred, *coast_si(r0_m, v0_mps, t_d - t0_s, mu), mass_kg, config)),
-                        angle_about(coast_si(r0_m, v0_mps, t_d - t0_s, mu)[0], r_ei, pred.i_h) % (2 * math.pi),
+                        math.degrees(alpha_mid(pred, r_dd, v_dd, mass_kg, config)),
+                        angle_about(r_dd, r_ei, pred.i_h) % (2 * math.pi),
                         pred, mass_kg, len(hist), hist, opp, offset)
     if converged:
         res.reason = validity(res, t0_s, config, settings)
