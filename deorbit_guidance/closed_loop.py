@@ -158,7 +158,7 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     if not (step_s > 0.0 and step_s <= HOLD_S + 1e-12):
         raise ValueError(f"step_s must be in (0, {HOLD_S:g}] s (a command holds for {HOLD_S:g} s), got {step_s!r}")
     if guidance is None:
-        from .guidance import make_guidance         # Guidance, or ShuttleGuidance for mode 'shuttle'
+        from .guidance import make_guidance  # Guidance, or ShuttleGuidance for mode 'shuttle'
         guidance = make_guidance(config)
     plant = make_plant(config, r_m, v_mps, mass_kg, plant_gravity)
     holder = CommandHolder(safe_action)

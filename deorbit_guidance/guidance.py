@@ -15,7 +15,8 @@ from .config import GuidanceConfig
 from .errors import PlanError
 from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
-from .solution import Plan, ei_conditions
+from .solution import EIConditions, Plan, ei_conditions
+
 
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
 MAX_RETRY_S = 512.0           # doubling up to this: not the cold outer loop every cycle
@@ -31,7 +32,7 @@ class Guidance:
         self.target_point = None
         self.manual_end_s = None
         self.plan_id = 0
-        self._solver = None
+        self._solver: Solver | None = None
         self._last_dir = np.array([1.0, 0.0, 0.0])
         self.first_failures = 0                      # failed first plans so far
         self.retry_at_s = None                       # no first plan before this time
@@ -56,6 +57,7 @@ class Guidance:
         # plan (its burn is still ahead) instead of a costly fallback every second. The
         # leading coast of CBC is optimised one step per cycle; a coast between burns is an
         # arc of the shooting problem, ended by the switching condition.
+        assert self._solver is not None and self.first_plan is not None     # set with the first plan
         before_burn = seq[0] == "C" and len(seq) > 1
         between = before_burn and len(seq) < len(self.first_plan.sequence)
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
@@ -119,9 +121,7 @@ class Guidance:
         if phase is None:
             phase = Phase.BURN if on else (Phase.COAST if "burn" in [a[0] for a in arcs] else Phase.FINAL_COAST)
         burn_to_go = sum(max(0.0, d + min(s, 0.0)) for k, s, d in arcs if k == "burn")
-        ei = dict(plan.ei) if plan.ei else None
-        if ei:
-            ei["time_s"] = ei["time_s"] - dt
+        ei = plan.ei.shifted(dt) if plan.ei is not None else None
         src = solved if solved is not None else plan
         return GuidanceOutput(
             engine_on=on, direction_eci=self._last_dir.copy(), switch_after_s=switch,
@@ -132,7 +132,7 @@ class Guidance:
             propellant_to_go_kg=burn_to_go * self.config.vehicle.mass_flow_kgps)
 
 
-def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
+def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EIConditions:
     """Achieved EI conditions in the same keys as the plan's `ei` (time is absolute)."""
     return ei_conditions(r_m, v_mps, t_s, t_s, config, target_point)
 

@@ -5,12 +5,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from builtin_interfaces.msg import Time
+from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus, PlannedArc, ThrustCommand, VehicleState
+from geometry_msgs.msg import Vector3
 from rclpy.serialization import deserialize_message, serialize_message
 
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Vector3
-from deorbit_msgs.msg import (EntryInterfaceReport, GuidanceStatus, PlannedArc, ThrustCommand,
-                              VehicleState)
+pytestmark = pytest.mark.ros
 
 MSG_NAMES = ["VehicleState", "ThrustCommand", "PlannedArc", "GuidanceStatus",
              "EntryInterfaceReport"]

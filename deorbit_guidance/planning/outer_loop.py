@@ -84,7 +84,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
     P = orbital_period_s(r, v, mu)
     last, total_iters = None, 0
     circular = eccentricity(r, v, mu) < 1e-4
-    searched = {}                   # per target point: (solver, plans); bmax only filters them
+    searched: dict[bool, tuple] = {}                   # per target point: (solver, plans); bmax only filters them
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
         for other in (False, True):
@@ -215,7 +215,9 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget |
         first = config.first_plan_budget()
         budget = Budget(first.wall_s * len(AUTO_CANDIDATES), first.max_iterations * len(AUTO_CANDIDATES),
                         "the first plan (auto)")
-    cands, best, plans = [], None, {}
+    cands: list[dict] = []
+    best: Plan | None = None
+    plans: dict[str, Plan] = {}
     for seq in AUTO_CANDIDATES:
         p = None
         if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
