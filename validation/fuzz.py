@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from hypothesis import HealthCheck, given, seed as hyp_seed, settings, strategies as st
 
+from deorbit_guidance.arc_kernels import compile_all
 from deorbit_guidance.budget import Budget
 from deorbit_guidance.cases import elements_to_state
 from deorbit_guidance.config import GuidanceConfig
@@ -249,6 +250,7 @@ def run(scale: float = 1.0, seed: int | None = 0, names=None) -> dict:
     TALLY.crashes = TALLY.violations = 0
     TALLY.max_solve_s = 0.0
     TALLY.slowest.clear()
+    compile_all()                  # load the compiled kernels once: not a cost of any one solve
     t0 = time.perf_counter()
     for name, (prop, strategies, n) in PROPERTIES.items():
         if names and name not in names:

@@ -12,6 +12,12 @@ from ..site import site_crossrange_rad
 from .warm_start import shifted
 
 
+def _check(solver):
+    """Stop the search (BudgetExceeded, caught by plan_deorbit) once its budget is spent."""
+    if solver.budget is not None:
+        solver.budget.check()
+
+
 def first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
     """A first converged plan from a burn start at or after c0 (some starts do not
     converge cold). On an elliptic orbit the starts are tried nearest the periapsis first
@@ -26,6 +32,7 @@ def first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
     first = None
     for cheap, tries in ((True, ks), (False, ks[:4])):
         for k in tries:
+            _check(solver)
             c1 = c0 + k * period / 8
             rc, vc = coast_si(r, v, c1, mu)
             plan = solver.solve(t_s + c1, rc, vc, mass_kg, cheap=cheap)
@@ -49,6 +56,7 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     two_branches = solver.config.targets.name in ("set1", "set3")
     plans, prev = [], first
     for c in grid:
+        _check(solver)
         rc, vc = coast_si(r, v, c, mu)
         plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=shifted(prev, t_s + c - prev.t0_s), quick=True)
         if not plan.converged:
@@ -83,6 +91,7 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq):
     for order in (range(i0, len(grid)), range(i0 - 1, -1, -1)):
         prev = first
         for i in order:
+            _check(solver)
             c = grid[i]
             if coast_first and prev._inner.t0_s > t_s + c + 1e-6 and c > prev.t0_s - t_s:
                 continue                # the last plan coasts past this burn start: same plan
@@ -120,6 +129,7 @@ def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
     g = solver.burn_time_slope(plan)
     iters = 0
     for _ in range(max_iter):
+        _check(solver)
         ph = at(plan, h)
         if ph is None:
             break

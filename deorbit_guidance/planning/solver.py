@@ -70,6 +70,7 @@ class Solver:
             plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
             return plan
         try:
+            budget.check()
             return self._solve(t_start, t_s, r_m, v_mps, mass_kg, warm, seq, quick, coast_steps, cheap,
                                between_burns, budget)
         except BudgetExceeded as exc:
