@@ -23,7 +23,7 @@ from sim_node.engine import CommandHolder, step_plant
 
 from .config import GuidanceConfig
 from .constants import R_REF_M
-from .interfaces import HOLD_S, FRAME_ID, check_state, command_from_output, roundtrip_s
+from .interfaces import HOLD_S, FRAME_ID, Command, check_state, command_from_output, roundtrip_s
 from .solution import EI_KEYS
 
 DEFAULT_MAX_TIME_S = 24.0 * 3600.0
@@ -152,8 +152,8 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     progress(t_s, out) is called after each guidance update (out None on a failed update).
     `guidance` may be given (an object with update()/target_point); default make_guidance(config).
     The plant obeys a command for its hold_s and never longer (sim_node.engine), so step_s
-    may not exceed the hold (interfaces.HOLD_S). `answer(t_s, command)` may replace or drop
-    (return None) the command answering the state at t_s: a fault injector for tests.
+    may not exceed the hold (interfaces.HOLD_S). `answer(t_s, command)` may replace, drop (None) or add to (a list,
+    offered in order) the command answering the state at t_s: a fault injector.
     """
     if not (step_s > 0.0 and step_s <= HOLD_S + 1e-12):
         raise ValueError(f"step_s must be in (0, {HOLD_S:g}] s (a command holds for {HOLD_S:g} s), got {step_s!r}")
@@ -182,10 +182,9 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
         if progress is not None:
             progress(t, out)
         cmd = command_from_output(out, t)
-        if answer is not None:
-            cmd = answer(t, cmd)
-        if cmd is not None:
-            holder.offer(cmd)
+        cmds = [cmd] if answer is None else answer(t, cmd)
+        for c in ([] if cmds is None else [cmds] if isinstance(cmds, Command) else cmds):
+            holder.offer(c)
         step_plant(plant, holder, step_s)
     if target_point is None:
         tp = getattr(guidance, "target_point", None)

@@ -19,7 +19,7 @@ from .solution import EIConditions, Plan, ei_conditions
 
 
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
-MAX_RETRY_S = 512.0           # doubling up to this: not the cold outer loop every cycle
+MAX_RETRY_S = 4096.0          # doubling up to this (most of an orbit): not the cold outer loop every cycle
 
 
 class Guidance:

@@ -1,0 +1,232 @@
+"""Fault table (issue 15): what the guidance and the plant do when things go wrong.
+
+    .venv/bin/python -m validation.faults [--out docs/faults.md] [--with-slow] [--fuzz docs/fuzz.json]
+
+Three parts, every figure measured by this command:
+
+1. Reproductions of the reported failures (`deorbit solve ...` run as subprocesses): each
+   gives its defined outcome (exit code, one line) within a bounded time.
+2. Faults injected into the in-process closed loop (closed_loop.fly, the same plant command
+   logic as the sim node: sim_node.engine): the guidance dying or hanging mid-coast and
+   mid-burn, lost, late, duplicated and out-of-order commands. Each run ends at EI within
+   tolerance or with the engine off and a verdict that names the fault (exit 1).
+3. The fuzzing tally (validation/fuzz.py), read from --fuzz or run at --fuzz-scale.
+
+The DDS versions of part 2 (process kill / SIGSTOP / respawn) need the node side and are
+listed as not run here.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.closed_loop import fly
+from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.constants import Site
+from deorbit_guidance.interfaces import Phase
+from deorbit_guidance.targets import TargetSpec
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE = "circular-15"
+# the golden bags' site: a short manual coast, so one flight is ~4,000 s of simulated time
+CFG = GuidanceConfig(site=Site("bag-site", 28.615, -120.0), targets=TargetSpec("set3"), sequence="CBC")
+MAX_TIME_S = 8000.0
+
+REPRODUCTIONS = [
+    ("hang: absurd mass", ["solve", "--case", "circular-15", "--mass", "1e30"]),
+    ("28 wall-s per sim-s: mass far above the vehicle", ["solve", "--case", "circular-15", "--mass", "1e7"]),
+    ("too little propellant (cold first plan every second in sim)", ["solve", "--case", "circular-15",
+                                                                     "--mass", "51000"]),
+    ("traceback: 10 deg inclination, site at 28.6 deg", ["solve", "--state", "6778137,0,0,0,7551.9,1331.6"]),
+]
+SLOW_REPRODUCTIONS = [
+    ("ZeroDivisionError in the burn kernel", ["solve", "--case", "elliptic-15", "--targets", "set3",
+                                              "--sequence", "BCBC", "--profile", "thesis"]),
+]
+
+
+def run_cli(args, timeout_s=900.0):
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", *args], capture_output=True, text=True,
+                       timeout=timeout_s, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    out = (p.stderr.strip().splitlines() or [""])[-1] if p.returncode else (p.stdout.strip().splitlines() or [""])[0]
+    return {"exit": p.returncode, "line": out, "wall_s": wall, "traceback": "Traceback" in p.stderr}
+
+
+# --- in-process fault injection ----------------------------------------------------------------
+def nominal():
+    """The fault-free run and the times of its burn (for placing the faults)."""
+    burn = []
+
+    def progress(t, out):
+        if out is not None and out.phase == Phase.BURN:
+            burn.append(t)
+    r, v = get_case(CASE).state(CFG.profile.mu_m3ps2)
+    rep = fly(CFG, r, v, progress=progress, max_time_s=MAX_TIME_S, case_name=CASE)
+    return rep, (burn[0], burn[-1]) if burn else (math.nan, math.nan)
+
+
+def scenarios(b0, b1):
+    """name -> (what, answer(t, cmd) injector)."""
+    mid_burn = b0 + 0.4 * (b1 - b0)
+    mid_coast = b0 - 600.0
+    rng = random.Random(15)
+    prev = {}
+
+    def dies(at):
+        return lambda t, c: None if t >= at else c
+
+    def hangs(at, for_s):
+        return lambda t, c: None if at <= t < at + for_s else c
+
+    def lossy(t, c):
+        return None if rng.random() < 0.10 else c
+
+    def late(t, c):                  # the answer to t arrives after the plant stepped: the previous one
+        out, prev["c"] = prev.get("c"), c
+        return out
+
+    def dup_reorder(t, c):           # each answer twice, then the one before it again (out of order)
+        old, prev["d"] = prev.get("d"), c
+        return [c, c] + ([old] if old is not None else [])
+
+    return {
+        "guidance dies mid-coast": (f"no command from t = {mid_coast:.0f} s", dies(mid_coast)),
+        "guidance dies mid-burn": (f"no command from t = {mid_burn:.0f} s", dies(mid_burn)),
+        "guidance hangs 5 s mid-burn": (f"no command for t in [{mid_burn:.0f}, {mid_burn + 5:.0f}) s",
+                                        hangs(mid_burn, 5.0)),
+        "10 % of commands lost": ("each answer dropped with p = 0.1 (seeded)", lossy),
+        "every answer one step late": ("the plant steps on the previous state's answer", late),
+        "duplicated and out-of-order answers": ("each answer offered twice, then the previous one", dup_reorder),
+    }
+
+
+def row(name, what, rep, wall_s):
+    v = rep["verdict"]
+    return {"scenario": name, "fault": what, "reached": rep["reached"], "fpa_err_deg": v["fpa_err_deg"],
+            "speed_err_mps": v["speed_err_mps"], "burn_time_s": rep["burn_time_s"],
+            "timeouts_burning": rep["timeouts_burning"], "timeouts_coasting": rep["timeouts_coasting"],
+            "stale": rep["stale_commands"], "rejected": rep["rejected_commands"], "ok": rep["ok"],
+            "exit": 0 if rep["ok"] else 1, "reasons": v["reasons"], "wall_s": wall_s}
+
+
+def fault_table():
+    t0 = time.perf_counter()
+    rep, (b0, b1) = nominal()
+    rows = [row("nominal", "none", rep, time.perf_counter() - t0)]
+    r, v = get_case(CASE).state(CFG.profile.mu_m3ps2)
+    for name, (what, answer) in scenarios(b0, b1).items():
+        t0 = time.perf_counter()
+        rep = fly(CFG, r, v, answer=answer, max_time_s=MAX_TIME_S, case_name=CASE)
+        rows.append(row(name, what, rep, time.perf_counter() - t0))
+    return rows, (b0, b1)
+
+
+def low_propellant_flight():
+    """`deorbit sim --in-process --mass 51000` in the loop: first-plan attempts over 24 h."""
+    import deorbit_guidance.guidance as gmod
+    calls = []
+    orig = gmod.plan_deorbit
+
+    def counted(*a, **k):
+        calls.append(a[0])
+        return orig(*a, **k)
+    gmod.plan_deorbit = counted
+    try:
+        cfg = GuidanceConfig()
+        r, v = get_case(CASE).state(cfg.profile.mu_m3ps2)
+        t0 = time.perf_counter()
+        rep = fly(cfg, r, v, mass_kg=51000.0, case_name=CASE)
+        return {"attempts": len(calls), "sim_time_s": rep["sim_time_s"], "wall_s": time.perf_counter() - t0,
+                "ok": rep["ok"], "reasons": rep["verdict"]["reasons"]}
+    finally:
+        gmod.plan_deorbit = orig
+
+
+# --- the document --------------------------------------------------------------------------------
+def _f(x, fmt):
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def render(repro, rows, burn, lowprop, fuzz) -> str:
+    L = ["# Faults: what happens when things go wrong", "",
+         "Generated by `.venv/bin/python -m validation.faults --out docs/faults.md` (see its docstring); every",
+         "figure below comes from that run.", "",
+         "## Reproductions of the reported failures", "",
+         "| failure reported | command | exit | outcome (last line) | wall s |", "|---|---|---|---|---|"]
+    for what, args, res in repro:
+        line = res["line"].replace("|", "\\|")
+        L.append(f"| {what} | `deorbit {' '.join(args)}` | {res['exit']} | {line} | {res['wall_s']:.1f} |")
+    if lowprop:
+        L += ["", f"In the loop (`fly`, the in-process `deorbit sim`) with `--mass 51000` the failed first plan is "
+                  f"retried with back-off (8 s doubling to 4,096 s): **{lowprop['attempts']} attempts** in "
+                  f"{lowprop['sim_time_s']:.0f} s of simulated time, {lowprop['wall_s']:.0f} s of wall time "
+                  f"(before: one cold first plan every simulated second). Verdict: "
+                  f"{'ok' if lowprop['ok'] else 'not ok'} ({'; '.join(lowprop['reasons'])})."]
+    L += ["", "## Faults injected into the closed loop (in-process)", "",
+          f"{CASE}, CBC, set3, site 28.615 N 120 W (the golden bags'), Kepler plant; the nominal burn runs "
+          f"from t = {burn[0]:.0f} s to {burn[1]:.0f} s. The plant obeys a command for its hold_s (1 s) from the "
+          "state it answers and never longer; without a fresh valid command the engine is off (sim_node.engine). "
+          "Tolerances: 0.02 deg, 2 m/s at the achieved range angle. Exit: 0 only when the verdict is ok.", "",
+          "| scenario | fault | EI | dγ deg | dV m/s | burn s | timeouts burn / coast | stale / rejected | exit | verdict |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        reasons = "ok" if r["ok"] else "; ".join(r["reasons"])
+        L.append(f"| {r['scenario']} | {r['fault']} | {'yes' if r['reached'] else 'no'} | "
+                 f"{_f(r['fpa_err_deg'], '+.4f')} | {_f(r['speed_err_mps'], '+.2f')} | {r['burn_time_s']:.2f} | "
+                 f"{r['timeouts_burning']} / {r['timeouts_coasting']} | {r['stale']} / {r['rejected']} | "
+                 f"{r['exit']} | {reasons} |")
+    L += ["", "DDS scenarios (guidance SIGKILL + respawn mid-coast and mid-burn, SIGSTOP 5 s mid-burn, dropped and "
+              "late states with realtime pacing, recorder killed and restarted): not run by this command yet (they "
+              "need the node side of issue 15)."]
+    if fuzz:
+        L += ["", "## Fuzzing (hypothesis, validation/fuzz.py)", "",
+              f"{fuzz['total']} generated cases, {fuzz['crashes']} crashes, {fuzz['violations']} property "
+              f"violations (bad commands, over-budget solves), failed properties: "
+              f"{', '.join(fuzz['failed']) or 'none'}; slowest solve {fuzz['max_solve_s']:.2f} s against a "
+              f"{fuzz['solve_budget_s']} s budget.", "",
+              "| property | cases |", "|---|---|"]
+        L += [f"| {k} | {n} |" for k, n in fuzz["cases"].items()]
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", help="write the markdown here (default: print)")
+    ap.add_argument("--with-slow", action="store_true", help="also the elliptic-15 BCBC reproduction (minutes)")
+    ap.add_argument("--fuzz", help="fuzz tally JSON (validation.fuzz --out) to include")
+    ap.add_argument("--fuzz-scale", type=float, default=0.0, help="run the fuzzing at this scale instead")
+    ap.add_argument("--json", help="also write the raw results here")
+    args = ap.parse_args(argv)
+    repro = [(w, a, run_cli(a)) for w, a in REPRODUCTIONS + (SLOW_REPRODUCTIONS if args.with_slow else [])]
+    rows, burn = fault_table()
+    lowprop = low_propellant_flight()
+    fuzz = None
+    if args.fuzz:
+        fuzz = json.loads(Path(args.fuzz).read_text(encoding="utf-8"))
+    elif args.fuzz_scale > 0:
+        from validation.fuzz import run
+        fuzz = run(args.fuzz_scale)
+    text = render(repro, rows, burn, lowprop, fuzz)
+    if args.out:
+        Path(args.out).write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"reproductions": [{"what": w, "args": a, **r} for w, a, r in repro],
+                                               "faults": rows, "low_propellant": lowprop, "fuzz": fuzz},
+                                              indent=1, default=str), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
