@@ -23,7 +23,7 @@ from sim_node.engine import CommandHolder, step_plant
 
 from .config import GuidanceConfig
 from .constants import R_REF_M
-from .interfaces import HOLD_S, FRAME_ID, Command, check_state, command_from_output, roundtrip_s
+from .interfaces import FRAME_ID, HOLD_S, Command, check_state, command_from_output, roundtrip_s
 from .solution import EI_KEYS
 
 DEFAULT_MAX_TIME_S = 24.0 * 3600.0
@@ -82,7 +82,8 @@ def verdict(rep: dict, config: GuidanceConfig, tolerances: Tolerances = DEFAULT_
     reached within the tolerances of the targets (targets.TargetSpec.ei_errors) and the
     crossrange limit, with no command timeout during a burn and the guidance answering
     to the end. `reasons` lists the failed checks, or what was met when ok."""
-    failed, met = [], []
+    failed: list[str] = []
+    met: list[str] = []
     fe = se = None
     if not rep.get("reached"):
         failed.append(f"EI not reached (stopped at t = {rep.get('sim_time_s', float('nan')):.0f} s)")
@@ -166,7 +167,7 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     t_end = plant.t_s + max_time_s
     target_point = None
     first = True
-    reason = ""
+    reason: str | None = ""
     while not plant.done and plant.t_s < t_end:
         t = roundtrip_s(plant.t_s)
         r, v, m = plant.r_m, plant.v_mps, plant.mass_kg

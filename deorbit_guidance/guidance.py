@@ -17,7 +17,6 @@ from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
 from .solution import EIConditions, Plan, ei_conditions
 
-
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
 MAX_RETRY_S = 4096.0          # doubling up to this (most of an orbit): not the cold outer loop every cycle
 

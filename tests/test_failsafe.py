@@ -321,11 +321,11 @@ def test_burn_kernel_gives_nan_not_zero_division_at_a_diverged_trial_point(dtype
 
 
 def test_a_diverged_start_is_a_failed_solve_not_an_exception():
+    from deorbit_guidance.planning import choose_target
     from deorbit_guidance.planning.problem import Context, engine_for
     from deorbit_guidance.shooting import solve
     from deorbit_guidance.targets import TerminalConditions
     from deorbit_guidance.units import Scales
-    from deorbit_guidance.planning import choose_target
     sc = Scales(CFG.profile.mu_m3ps2, CFG.vehicle.mass_kg, CFG.profile.r_ref_m)
     term = TerminalConditions(CFG.targets, sc.velocity_mps, choose_target(0.0, R15, V15, CFG).unit, sc.length_m)
     ctx = Context(R15 / sc.length_m, V15 / sc.velocity_mps, 1.0, engine_for(CFG, sc), term, sc)
@@ -343,6 +343,7 @@ def test_a_diverged_start_is_a_failed_solve_not_an_exception():
 def test_elliptic_15_bcbc_thesis_solves_without_an_exception():
     """The reported crash (main at 6ed09cc): a ZeroDivisionError from the burn kernel."""
     from dataclasses import replace
+
     from deorbit_guidance.constants import PROFILES
     cfg = replace(CFG, targets=TargetSpec("set3"), sequence="BCBC", profile=PROFILES["thesis"])
     r, v = get_case("elliptic-15").state(cfg.profile.mu_m3ps2)

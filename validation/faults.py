@@ -24,7 +24,6 @@ import random
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from deorbit_guidance.cases import get_case

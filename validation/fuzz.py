@@ -27,7 +27,9 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from hypothesis import HealthCheck, given, seed as hyp_seed, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import seed as hyp_seed
+from hypothesis import strategies as st
 
 from deorbit_guidance.arc_kernels import compile_all
 from deorbit_guidance.budget import Budget
@@ -36,8 +38,14 @@ from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import GuidanceLimits
 from deorbit_guidance.errors import PlanError
 from deorbit_guidance.guidance import Guidance
-from deorbit_guidance.interfaces import (DIRECTION_UNIT_TOL, FRAME_ID, Command, check_command, check_state,
-                                         command_from_output)
+from deorbit_guidance.interfaces import (
+    DIRECTION_UNIT_TOL,
+    FRAME_ID,
+    Command,
+    check_command,
+    check_state,
+    command_from_output,
+)
 from deorbit_guidance.planning import Solver, choose_target, plan_deorbit
 from sim_node.engine import CommandHolder
 
