@@ -26,7 +26,6 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rosgraph_msgs.msg import Clock
@@ -35,28 +34,23 @@ from deorbit_msgs.msg import EntryInterfaceReport, ThrustCommand, VehicleState
 
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.closed_loop import report
-from deorbit_guidance.interfaces import FRAME_ID, Command, s_to_stamp, stamp_to_s
+from deorbit_guidance import interfaces
 from deorbit_guidance.config import ConfigError, GuidanceConfig
 from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES
+from deorbit_guidance.interfaces import (COMMAND_TOPIC, EI_TOPIC, FRAME_ID, STATE_TOPIC, Command,
+                                         s_to_stamp, stamp_to_s)
+from deorbit_guidance.nodes.qos import qos_profile
 
-from .gravity import GRAVITY_MODELS
 from .engine import CommandHolder
+from .gravity import GRAVITY_MODELS
 from .plant import Plant
 
-STATE_TOPIC = "deorbit/vehicle_state"
-COMMAND_TOPIC = "deorbit/thrust_command"
-EI_TOPIC = "deorbit/entry_interface_report"
-STATUS_TOPIC = "deorbit/guidance_status"
-PACINGS = ("lockstep", "realtime")
+CLOCK_TOPIC = "/clock"                  # the ROS time source (absolute: not namespaced)
+PACINGS = ("lockstep", "realtime")      # also the choices of `deorbit sim --pacing`
 
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-EI_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                    reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE)
+STATE_QOS = qos_profile(interfaces.STATE_QOS)
+EI_QOS = qos_profile(interfaces.EI_QOS)
+CLOCK_QOS = qos_profile(interfaces.CLOCK_QOS)
 
 
 def _frange(lo, hi):
@@ -150,7 +144,7 @@ class SimNode(Node):
         # (the launcher recomputes the full report); here the config only gives r_ref.
         self._report_config = GuidanceConfig()
 
-        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self.state_pub = self.create_publisher(VehicleState, STATE_TOPIC, STATE_QOS)
         self.ei_pub = self.create_publisher(EntryInterfaceReport, EI_TOPIC, EI_QOS)
         self.cmd_sub = self.create_subscription(ThrustCommand, COMMAND_TOPIC, self._on_command,

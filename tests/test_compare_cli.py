@@ -5,9 +5,11 @@ import math
 
 import pytest
 
-from deorbit_guidance import compare_cli as cc
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.cli import UsageError, main
+from deorbit_guidance.cli import compare as cc
+from deorbit_guidance.cli import compare_case as ccase
+from deorbit_guidance.cli import main
+from deorbit_guidance.errors import UsageError
 
 
 # --- case lists -----------------------------------------------------------------------
@@ -64,9 +66,9 @@ def test_out_path_is_a_directory(tmp_path, capsys):
 
 # --- impulsive estimate on the target line ------------------------------------------------
 def test_impulsive_on_the_line():
-    cfg = cc.case_config("standard", "CBC")
+    cfg = ccase.case_config("standard", "CBC")
     for name in ("circular-15", "elliptic-3"):
-        imp = cc.impulsive_on_line(get_case(name), cfg)
+        imp = ccase.impulsive_on_line(get_case(name), cfg)
         assert imp["valid"], imp
         # the EI point is on the line: γ = γ_line(V)
         assert abs(imp["ei_fpa_deg"] - cfg.targets.line_fpa_deg(imp["ei_speed_mps"])) < 1e-9
@@ -74,7 +76,7 @@ def test_impulsive_on_the_line():
         vex = veh.thrust_n / veh.mass_flow_kgps
         assert math.isclose(imp["propellant_kg"], veh.mass_kg * (1 - math.exp(-imp["delta_v_mps"] / vex)))
     # elliptic: the best point is at the apoapsis (ν = 180°) for this line
-    assert abs(cc.impulsive_on_line(get_case("elliptic-3"), cfg)["burn_nu_deg"] - 180.0) < 1.0
+    assert abs(ccase.impulsive_on_line(get_case("elliptic-3"), cfg)["burn_nu_deg"] - 180.0) < 1.0
 
 
 # --- a real run ----------------------------------------------------------------------------
@@ -86,7 +88,7 @@ def _check_doc(doc, names):
         assert sh["valid"] and op["valid"] and im["valid"]
         assert r["saving_pct"] == pytest.approx(100 * (sh["propellant_kg"] - op["propellant_kg"]) / sh["propellant_kg"],
                                                 rel=1e-12, abs=1e-12)
-        assert op["propellant_kg"] <= sh["propellant_kg"] + cc.TIE_TOL_KG and not r["violation"]
+        assert op["propellant_kg"] <= sh["propellant_kg"] + ccase.TIE_TOL_KG and not r["violation"]
         assert op["propellant_kg"] == pytest.approx(op["burn_time_s"] * 17.02)
         # impulsive is the lower bound of the finite burns (no gravity loss)
         assert im["propellant_kg"] <= op["propellant_kg"]
@@ -95,7 +97,7 @@ def _check_doc(doc, names):
         so = r["same_opportunity"]
         for k in ("cbc", "bc", "rev"):
             assert so[k]["valid"], so[k]
-            assert so[k]["propellant_kg"] <= sh["propellant_kg"] + cc.TIE_TOL_KG
+            assert so[k]["propellant_kg"] <= sh["propellant_kg"] + ccase.TIE_TOL_KG
         assert so["bc"]["ignition_s"] == pytest.approx(sh["t_ig_s"])
         assert sh["crossrange_landing_km"] is not None and abs(sh["crossrange_landing_km"]) <= 1000.0
         assert op["crossrange_ei_km"] <= 1000.0 + 1e-6

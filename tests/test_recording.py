@@ -22,7 +22,12 @@ import pytest
 import yaml
 
 from deorbit_guidance import cli
-from deorbit_guidance.recording import bagfile
+from deorbit_guidance.recording.bagdir import is_complete
+from deorbit_guidance.recording.errors import BagError
+from deorbit_guidance.recording.info import bag_info
+from deorbit_guidance.recording.repair import repair, scan_counts
+from deorbit_guidance.recording.schemas import message_definition, type_description_hash
+from deorbit_guidance.recording.writer import BagWriter
 from deorbit_guidance.recording.reader import read_bag, read_metadata
 
 HELPERS = Path(__file__).resolve().parent / "helpers"
@@ -57,7 +62,7 @@ def _env(tmp_path):
 
 
 def _start_recorder(env, bag, *args):
-    cmd = [sys.executable, "-m", "deorbit_guidance.recording.recorder_node", "--bag", str(bag)]
+    cmd = [sys.executable, "-m", "deorbit_guidance.cli.record", "--bag", str(bag)]
     return subprocess.Popen(cmd + list(args), env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
@@ -86,7 +91,7 @@ def _wait_counts(bag, want, timeout=15.0):
     deadline = time.monotonic() + timeout
     counts = {}
     while time.monotonic() < deadline:
-        counts = bagfile.scan_counts(bag)
+        counts = scan_counts(bag)
         if all(counts.get(t, 0) >= n for t, n in want.items()):
             return counts
         time.sleep(0.05)
@@ -116,7 +121,7 @@ def _same(expected, got, path="msg"):
 # ------------------------------------------------------------------------------- ROS-free
 
 def test_message_definition_is_rosbag2_full_text():
-    enc, text = bagfile.message_definition("deorbit_msgs/msg/GuidanceStatus")
+    enc, text = message_definition("deorbit_msgs/msg/GuidanceStatus")
     assert enc == "ros2msg"
     own = (Path(sys.prefix) / "share/deorbit_msgs/msg/GuidanceStatus.msg").read_text()
     assert text.startswith(own)
@@ -131,14 +136,14 @@ def test_message_definition_is_rosbag2_full_text():
         pkg, typ = name.split("/")
         assert b[len(b.splitlines()[0]) + 1:] == \
             (Path(sys.prefix) / f"share/{pkg}/msg/{typ}.msg").read_text()
-    enc, text = bagfile.message_definition("rosgraph_msgs/msg/Clock")
+    enc, text = message_definition("rosgraph_msgs/msg/Clock")
     assert "MSG: builtin_interfaces/Time" in text
-    assert bagfile.type_description_hash("deorbit_msgs/msg/VehicleState").startswith("RIHS01_")
+    assert type_description_hash("deorbit_msgs/msg/VehicleState").startswith("RIHS01_")
 
 
 def _synthetic_bag(path, n=95, max_chunk_messages=10):
     from rclpy.serialization import serialize_message
-    w = bagfile.BagWriter(path, run_config={"case": "unit"}, max_chunk_messages=max_chunk_messages)
+    w = BagWriter(path, run_config={"case": "unit"}, max_chunk_messages=max_chunk_messages)
     w.add_topic(TOPIC["vehicle_state"], TYPE["vehicle_state"])
     w.add_topic(TOPIC["guidance_status"], TYPE["guidance_status"])
     t0 = 1_700_000_000_000_000_000
@@ -156,7 +161,7 @@ def test_repair_recovers_every_complete_chunk_at_any_cut(tmp_path):
     w = _synthetic_bag(tmp_path / "src")
     w.flush()  # everything in complete chunks, no summary/footer (as after SIGKILL)
     data = w.path.read_bytes()
-    assert not bagfile.is_complete(w.path)
+    assert not is_complete(w.path)
     # cut points: around every record boundary, and evenly spread inside records
     bounds, pos = [], 8
     while pos + 9 <= len(data):
@@ -170,14 +175,14 @@ def test_repair_recovers_every_complete_chunk_at_any_cut(tmp_path):
         d.mkdir()
         (d / "cut_0.mcap").write_bytes(data[:cut])
         if cut < 8:
-            with pytest.raises(bagfile.BagError, match="not an MCAP file"):
-                bagfile.repair(d)
+            with pytest.raises(BagError, match="not an MCAP file"):
+                repair(d)
             continue
-        res = bagfile.repair(d)
-        assert bagfile.is_complete(d / "cut_0.mcap")
+        res = repair(d)
+        assert is_complete(d / "cut_0.mcap")
         seqs = [m.sequence for topic, _, m in read_bag(d) if topic == TOPIC["vehicle_state"]]
         assert seqs == list(range(len(seqs)))  # a prefix, nothing corrupt
-        assert res.messages == bagfile.bag_info(d)["message_count"]
+        assert res.messages == bag_info(d)["message_count"]
         meta = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         assert meta["message_count"] == res.messages
         if res.messages:
@@ -189,7 +194,7 @@ def test_repair_recovers_every_complete_chunk_at_any_cut(tmp_path):
     w2 = _synthetic_bag(tmp_path / "done")
     w2.close()
     (tmp_path / "done" / "metadata.yaml").unlink()
-    res = bagfile.repair(tmp_path / "done")
+    res = repair(tmp_path / "done")
     assert res.was_complete and res.messages == 95 + 19
     assert (tmp_path / "done" / "metadata.yaml").is_file()
 
@@ -215,8 +220,8 @@ def test_bad_bag_dirs_give_clear_errors(tmp_path, capsys):
     # recording into a non-empty directory is refused before any ROS starts
     assert cli.main(["record", "--bag", str(junk)]) == 2
     assert "not empty" in capsys.readouterr().err
-    from deorbit_guidance.recording import recorder_node
-    assert recorder_node.main(["--bag", str(junk)]) == 2
+    from deorbit_guidance.cli import record
+    assert record.main(["--bag", str(junk)]) == 2
     assert cli.main(["record", "--bag", str(tmp_path / "new"), "--metadata-json", "{bad"]) == 2
     assert "invalid JSON" in capsys.readouterr().err
     # an unfinished bag: info and reader say to repair it
@@ -224,7 +229,7 @@ def test_bad_bag_dirs_give_clear_errors(tmp_path, capsys):
     w.flush()
     assert cli.main(["bag", "info", str(tmp_path / "open")]) == 2
     assert "deorbit bag repair" in capsys.readouterr().err
-    with pytest.raises(bagfile.BagError, match="unfinished"):
+    with pytest.raises(BagError, match="unfinished"):
         list(read_bag(tmp_path / "open"))
     assert cli.main(["bag", "repair", str(tmp_path / "open")]) == 0
     assert "recovered 114 messages" in capsys.readouterr().out
@@ -242,7 +247,7 @@ def _check_bag(bag, counts, config=None):
     from rosbags.highlevel import AnyReader
 
     mcap_path = bag / f"{bag.name}_0.mcap"
-    assert bagfile.is_complete(mcap_path)
+    assert is_complete(mcap_path)
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] >= 5 and meta["storage_identifier"] == "mcap"
     assert meta["relative_file_paths"] == [mcap_path.name]
@@ -399,8 +404,8 @@ def test_live_sigkill_then_repair_loses_at_most_last_second(tmp_path):
     t_last_pub = float(line.split()[2])
     assert n == int(hz * seconds)
     mcap_path = bag / f"{bag.name}_0.mcap"
-    assert not bagfile.is_complete(mcap_path) and not (bag / "metadata.yaml").exists()
-    res = bagfile.repair(bag)
+    assert not is_complete(mcap_path) and not (bag / "metadata.yaml").exists()
+    res = repair(bag)
     seqs = [m.sequence for _, _, m in read_bag(bag)]
     assert seqs == list(range(len(seqs)))  # nothing corrupt, nothing out of order
     lost = n - len(seqs)
@@ -409,7 +414,7 @@ def test_live_sigkill_then_repair_loses_at_most_last_second(tmp_path):
           f"({lost_s:.2f} s of data; kill {1e3 * (t_kill - t_last_pub):.0f} ms after the last "
           f"publish); {res.summary()}")
     assert lost_s <= 1.0, (n, len(seqs))
-    info = bagfile.bag_info(bag)
+    info = bag_info(bag)
     assert info["message_count"] == len(seqs)
     assert info["metadata"]["deorbit_run_config"]["case"] == "kill-test"
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -429,7 +434,7 @@ def test_cli_record_duration_without_publishers(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "stopped (duration)" in proc.stdout
     assert time.monotonic() - t0 < 15
-    info = bagfile.bag_info(bag)
+    info = bag_info(bag)
     assert info["message_count"] == 0 and info["topics"] == {}
     assert "package_version" in info["metadata"]["deorbit_run_config"]
     proc = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "bag", "info", str(bag)],

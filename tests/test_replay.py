@@ -19,9 +19,12 @@ from pathlib import Path
 import pytest
 
 from deorbit_guidance.cli import main
-from deorbit_guidance.recording import bagfile
+from deorbit_guidance.recording.bagdir import MCAP_MAGIC
+from deorbit_guidance.recording.runconfig import run_config
+from deorbit_guidance.recording.writer import BagWriter
 from deorbit_guidance.recording.golden import GOLDEN_RUNS
-from deorbit_guidance.recording.replay import DEFAULT_TOLERANCES, load_tolerances, ReplayError
+from deorbit_guidance.recording.errors import ReplayError
+from deorbit_guidance.recording.tolerances import DEFAULT_TOLERANCES, load_tolerances
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 GOLDEN = sorted(p for p in BAGS.iterdir() if (p / "metadata.yaml").is_file()) \
@@ -164,7 +167,7 @@ def test_garbage_bag_exits_2(tmp_path, capsys):
     rc, _, err = _run(["replay", str(bag)], capsys)
     assert rc == 2 and err.startswith("deorbit: error:")
     # MCAP magic followed by garbage
-    (bag / "bag_0.mcap").write_bytes(bagfile.MCAP_MAGIC + bytes(range(256)) * 8)
+    (bag / "bag_0.mcap").write_bytes(MCAP_MAGIC + bytes(range(256)) * 8)
     rc, _, err = _run(["replay", str(bag)], capsys)
     assert rc == 2 and err.startswith("deorbit: error:")
 
@@ -173,7 +176,7 @@ def test_wrong_types_exit_2(tmp_path, capsys):
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
     bag = tmp_path / "wrong"
-    w = bagfile.BagWriter(bag, run_config=bagfile.run_config(
+    w = BagWriter(bag, run_config=run_config(
         {"case": "x", "guidance_params": {}, "plant_gravity": "kepler"}))
     w.add_topic("/deorbit/vehicle_state", "std_msgs/msg/String")
     w.write("/deorbit/vehicle_state", serialize_message(String(data="hi")), 1)
@@ -186,7 +189,7 @@ def test_bag_without_run_config_exits_2(tmp_path, capsys):
     from rclpy.serialization import serialize_message
     from deorbit_msgs.msg import VehicleState
     bag = tmp_path / "noconf"
-    w = bagfile.BagWriter(bag)
+    w = BagWriter(bag)
     w.add_topic("/deorbit/vehicle_state", "deorbit_msgs/msg/VehicleState")
     w.write("/deorbit/vehicle_state", serialize_message(VehicleState()), 1)
     w.close()

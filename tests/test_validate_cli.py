@@ -5,8 +5,11 @@ import sys
 
 import pytest
 
-from deorbit_guidance import validate_cli as vc
-from deorbit_guidance.cli import UsageError, main
+from deorbit_guidance.cli import main
+from deorbit_guidance.cli import validate as vc
+from deorbit_guidance.cli import validate_job as vj
+from deorbit_guidance.cli import validate_md as vm
+from deorbit_guidance.errors import UsageError
 from deorbit_guidance.targets import TargetSpec
 
 SETTINGS = {"targets": "set3", "sequence": "auto", "plant_gravity": "j2j3j4", "profile": "standard",
@@ -79,12 +82,12 @@ def test_bad_input_subprocess():
 def _row(fpa_err, speed_err, cr_km, theta=1.45, reached=True, candidates=(), chosen=None):
     spec = TargetSpec("set3")
     g, v = spec.ideal(theta)
-    row = vc.blank_row("circular-1", "j2", SETTINGS, "reached" if reached else "not reached")
+    row = vj.blank_row("circular-1", "j2", SETTINGS, "reached" if reached else "not reached")
     row.update(reached=reached, ei_range_angle_rad=theta, ei_fpa_deg=g + fpa_err,
                ei_speed_mps=v + speed_err, ei_crossrange_km=cr_km, crossrange_tol_km=1000.0,
                candidates=list(candidates))
-    vc.fill_errors(row, spec)
-    row["auto_least_ok"], row["auto_excess_pct"] = vc.auto_check(row["candidates"], chosen)
+    vj.fill_errors(row, spec)
+    row["auto_least_ok"], row["auto_excess_pct"] = vj.auto_check(row["candidates"], chosen)
     return row
 
 
@@ -96,7 +99,7 @@ def test_pass_flags_from_numbers():
     assert not _row(-0.0201, 0.0, 10.0)["passed"]
     assert not _row(0.0, 2.01, 10.0)["speed_ok"]
     r = _row(0.0, 0.0, 1001.0)
-    assert not r["crossrange_ok"] and not r["passed"] and vc._pass(r) == "**FAIL** CR"
+    assert not r["crossrange_ok"] and not r["passed"] and vm._pass(r) == "**FAIL** CR"
     assert not _row(0.0, 0.0, 10.0, reached=False)["passed"]
 
 
@@ -105,14 +108,14 @@ def test_auto_check():
          {"sequence": "BC", "converged": True, "propellant_kg": 1000.5},
          {"sequence": "BCB", "converged": False, "propellant_kg": 10.0},   # invalid: ignored
          {"sequence": "BCBC", "converged": True, "propellant_kg": 1200.0}]
-    assert vc.auto_check(c, 1000.0) == (True, 0.0)
-    ok, ex = vc.auto_check(c, 1000.5)
+    assert vj.auto_check(c, 1000.0) == (True, 0.0)
+    ok, ex = vj.auto_check(c, 1000.5)
     assert ok and ex == pytest.approx(0.05)
-    ok, ex = vc.auto_check(c, 1200.0)
+    ok, ex = vj.auto_check(c, 1200.0)
     assert not ok and ex == pytest.approx(20.0)
-    assert vc.auto_check([], 1000.0) == (None, None)
+    assert vj.auto_check([], 1000.0) == (None, None)
     r = _row(0, 0, 1, candidates=c, chosen=1000.0)
-    assert vc._cands(r) == "CBC 1000.0 / BC 1000.5 / BCB ✗ / BCBC 1200.0" and vc._auto(r) == "yes"
+    assert vm._cands(r) == "CBC 1000.0 / BC 1000.5 / BCB ✗ / BCBC 1200.0" and vm._auto(r) == "yes"
 
 
 def test_resume_key_is_the_requested_sequence(tmp_path):
@@ -121,17 +124,17 @@ def test_resume_key_is_the_requested_sequence(tmp_path):
     r = _row(0.0, 0.0, 10.0, candidates=[{"sequence": "BC", "converged": True, "propellant_kg": 1.0}],
              chosen=1.0)
     r["sequence"] = "BC"
-    vc.append_partial(part, r)
+    vj.append_partial(part, r)
     other = dict(r, case="circular-2", settings=dict(r["settings"], plant_gravity="kepler"))
-    vc.append_partial(part, other)
-    got = vc.read_partial(part, SETTINGS)
+    vj.append_partial(part, other)
+    got = vj.read_partial(part, SETTINGS)
     assert list(got) == ["circular-1|j2"] and got["circular-1|j2"]["sequence"] == "BC"
-    assert vc.read_partial(part, dict(SETTINGS, sequence="BC")) == {}
+    assert vj.read_partial(part, dict(SETTINGS, sequence="BC")) == {}
     # a row of the first version (flat settings keys, sequence = the chosen one) still matches
     legacy = {k: v for k, v in r.items() if k != "settings"}
-    legacy.update({k: SETTINGS[k] for k in vc.SETTING_KEYS if k != "sequence"})
+    legacy.update({k: SETTINGS[k] for k in vj.SETTING_KEYS if k != "sequence"})
     part.write_text(json.dumps(legacy) + "\n")
-    assert list(vc.read_partial(part, SETTINGS)) == ["circular-1|j2"]
+    assert list(vj.read_partial(part, SETTINGS)) == ["circular-1|j2"]
 
 
 # --- a real sweep -----------------------------------------------------------------------------
@@ -167,7 +170,7 @@ def test_real_sweep_and_resume(tmp_path):
     assert s["j2"]["passed"] == 1 and s["kepler"]["rows"] == 1
     assert s["kepler"]["max_abs_fpa_err_deg"] == pytest.approx(abs(rows["kepler"]["fpa_err_deg"]))
     text = md.read_text()
-    for col in vc.TABLE_COLUMNS:
+    for col in vm.TABLE_COLUMNS:
         assert col in text
     assert "## Summary" in text and "## Guidance gravity `j2`" in text and "Kepler vs J2" in text
     assert f"{rows['j2']['fpa_err_deg']:+.4f}" in text

@@ -35,7 +35,7 @@ from deorbit_guidance.constants import PROFILES
 from deorbit_guidance.kepler import propagate, time_to_radius
 from deorbit_guidance.planning import Arc, _coast_si, ei_conditions, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
-from deorbit_guidance.validate_cli import _commit
+from deorbit_guidance.cli.validate_md import git_commit
 from validation.open_loop import fly_open_loop
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -191,7 +191,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     with ProcessPoolExecutor(a.jobs) as ex:
         rows = list(ex.map(run, JOBS))
-    text = render(rows, _commit())
+    text = render(rows, git_commit())
     Path(a.out).write_text(text)
     Path(a.out).with_suffix(".json").write_text(json.dumps(rows, indent=1, default=float))
     print(text)

@@ -25,23 +25,22 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 
 from deorbit_msgs.msg import GuidanceStatus, PlannedArc, ThrustCommand, VehicleState
 
 from deorbit_guidance.closed_loop import guidance_step
-from deorbit_guidance.interfaces import FRAME_ID, check_state, command_from_output, stamp_to_s
-from deorbit_guidance.config import ConfigError, GuidanceConfig, SEQUENCE_CHOICES, GRAVITY_CHOICES
+from deorbit_guidance.config import (GRAVITY_CHOICES, MODE_CHOICES, SEQUENCE_CHOICES, ConfigError,
+                                     GuidanceConfig)
+from deorbit_guidance.interfaces import (COMMAND_TOPIC, FRAME_ID, STATE_QOS, STATE_TOPIC,
+                                         STATUS_TOPIC, Phase, check_state, command_from_output,
+                                         stamp_to_s)
+from deorbit_guidance.nodes.qos import qos_profile
 from deorbit_guidance.targets import SET_NAMES
 
-STATE_TOPIC = "deorbit/vehicle_state"
-COMMAND_TOPIC = "deorbit/thrust_command"
-STATUS_TOPIC = "deorbit/guidance_status"
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+QOS = qos_profile(STATE_QOS)  # states in, commands and statuses out
 MATCH_WAIT_S = 10.0          # first command: wait this long for the plant's subscription
-PHASE_FAULT = GuidanceStatus.PHASE_FAULT
+CROSSRANGE_CHOICES = ("plane", "target")   # profile.crossrange (checked by GuidanceConfig)
 
 _BIG = 1e9
 # name -> (low, high, description); ranges are inclusive (rclpy), finer checks in from_params
@@ -67,9 +66,9 @@ _RANGES = {
 _CHOICES = {
     "guidance.sequence": SEQUENCE_CHOICES,
     "guidance.gravity": GRAVITY_CHOICES,
-    "guidance.mode": ("optimal", "shuttle"),
+    "guidance.mode": MODE_CHOICES,
     "targets.set": SET_NAMES,
-    "profile.crossrange": ("plane", "target"),
+    "profile.crossrange": CROSSRANGE_CHOICES,
 }
 
 
@@ -98,6 +97,7 @@ class GuidanceNode(Node):
             self.declare_parameter(name, value, descriptor(name, value))
         self.config = GuidanceConfig.from_params(self._overrides(self._current()))
         if guidance_factory is None:
+            # imported here: a node run with a test double does not load the planner
             from deorbit_guidance.guidance import make_guidance   # by guidance.mode
             guidance_factory = make_guidance
         self._factory = guidance_factory
@@ -187,7 +187,7 @@ class GuidanceNode(Node):
             self.faults += 1
             self.get_logger().warn(f"FAULT at t={stamp_to_s(stamp.sec, stamp.nanosec):.3f} s: "
                                    f"{reason}", throttle_duration_sec=5.0)
-            s.phase = PHASE_FAULT
+            s.phase = int(Phase.FAULT)
             s.converged = False
             s.reason = str(reason)
             s.ei_time_s = s.ei_altitude_m = s.ei_speed_mps = s.ei_fpa_deg = nan

@@ -24,6 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 
+from .errors import ReplayError
+from .formatting import format_table
+from .loading import load_recording
+from .replay import replay
+
 SHORT_COAST_SITE = "28.615,-120"
 
 
@@ -105,7 +110,6 @@ def _domain(base: int, i: int) -> int:
 
 def _record(run: GoldenRun, dom: int, timeout_s: float, log):
     """One DDS run into a temporary bag. Returns (bag, report, work dir, problem, retryable)."""
-    from .replay import ReplayError, format_table, load_recording, replay
     work = Path(tempfile.mkdtemp(prefix=f"deorbit-golden-{run.name}-"))
     bag = work / run.name
     cmd = [sys.executable, "-m", "deorbit_guidance.cli", "sim", *run.args, "--bag", str(bag),
@@ -148,7 +152,6 @@ def _record(run: GoldenRun, dom: int, timeout_s: float, log):
 def regenerate(bags_dir: Path, only: Optional[List[str]] = None, domain_base: Optional[int] = None,
                timeout_s: float = 900.0, retries: int = 2, log=print) -> int:
     """Re-records the named runs into bags_dir; returns the number of runs that failed."""
-    from .replay import ReplayError
     runs = runs_by_name()
     names = list(only) if only else list(runs)
     unknown = [n for n in names if n not in runs]
@@ -187,37 +190,3 @@ def regenerate(bags_dir: Path, only: Optional[List[str]] = None, domain_base: Op
             f"wall {rep['wall_time_s']:.1f} s; bag {size} bytes -> {dest}")
         shutil.rmtree(work, ignore_errors=True)
     return failures
-
-
-def _cmd_list(args):
-    for r in GOLDEN_RUNS:
-        print(f"{r.name:<22} {r.description}")
-        print(f"{'':<22} {' '.join(r.command())}")
-    return 0
-
-
-def _cmd_regenerate(args):
-    from deorbit_guidance.cli import UsageError
-    from .replay import ReplayError
-    try:
-        failed = regenerate(Path(args.dir) if args.dir else default_bags_dir(), args.only,
-                            args.domain_id, args.timeout_s, args.retries)
-    except ReplayError as exc:
-        raise UsageError(str(exc)) from None
-    return 1 if failed else 0
-
-
-def register(subparsers):
-    p = subparsers.add_parser("bags", help="golden bags: list or regenerate (real DDS runs)")
-    sub = p.add_subparsers(dest="bags_command", required=True, parser_class=type(p))
-    ls = sub.add_parser("list", help="the named golden runs and their commands")
-    ls.set_defaults(func=_cmd_list)
-    rg = sub.add_parser("regenerate", help="re-record golden bags with deorbit sim over DDS")
-    rg.add_argument("--only", nargs="+", metavar="NAME",
-                    help=f"only these runs ({', '.join(runs_by_name())})")
-    rg.add_argument("--dir", help="bags directory (default: bags/ of this source tree)")
-    rg.add_argument("--domain-id", type=int, help="base ROS_DOMAIN_ID (default: from the pid)")
-    rg.add_argument("--timeout-s", type=float, default=900.0, help="wall limit of each run")
-    rg.add_argument("--retries", type=int, default=2,
-                    help="re-record a run whose recording was incomplete (default 2)")
-    rg.set_defaults(func=_cmd_regenerate)

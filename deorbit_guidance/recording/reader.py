@@ -18,7 +18,9 @@ from typing import Dict, Iterable, Iterator, NamedTuple, Optional
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from .bagfile import BagError, _check_magic, _mcap_files, is_complete, split_type
+from .bagdir import check_magic, is_complete, mcap_files
+from .errors import BagError
+from .schemas import split_type
 
 
 class BagMessage(NamedTuple):
@@ -41,10 +43,39 @@ def message_class(type_name: str):
 def read_metadata(bag_dir) -> Dict[str, Dict[str, str]]:
     """The MCAP metadata records of a bag: {record name: {key: value}}."""
     out: Dict[str, Dict[str, str]] = {}
-    for path in _mcap_files(bag_dir):
+    for path in mcap_files(bag_dir):
         with open(path, "rb") as f:
             for md in make_reader(f).iter_metadata():
                 out[md.name] = dict(md.metadata)
+    return out
+
+
+def _complete_files(bag_dir):
+    files = mcap_files(bag_dir)
+    for path in files:
+        check_magic(path)
+        if not is_complete(Path(path)):
+            raise BagError(f"{path} is unfinished (no summary/footer): run 'deorbit bag repair "
+                           f"{Path(bag_dir)}'")
+    return files
+
+
+def bag_topics(bag_dir) -> Dict[str, str]:
+    """{topic as recorded: message type} of a bag, from its MCAP summary.
+
+    Raises BagError for a missing, invalid or unfinished bag."""
+    out: Dict[str, str] = {}
+    for path in _complete_files(bag_dir):
+        with open(path, "rb") as f:
+            try:
+                summary = make_reader(f).get_summary()
+            except McapError as exc:
+                raise BagError(f"{path}: cannot read MCAP ({exc})") from None
+        if summary is None:
+            raise BagError(f"{path}: MCAP has no summary")
+        for ch in summary.channels.values():
+            schema = summary.schemas.get(ch.schema_id)
+            out.setdefault(ch.topic, schema.name if schema else "")
     return out
 
 
@@ -58,11 +89,7 @@ def read_bag(bag_dir, topics: Optional[Iterable[str]] = None) -> Iterator[BagMes
 
     wanted = None if topics is None else {str(t) for t in topics}
     classes: Dict[int, object] = {}
-    for path in _mcap_files(bag_dir):
-        _check_magic(path)
-        if not is_complete(Path(path)):
-            raise BagError(f"{path} is unfinished (no summary/footer): run 'deorbit bag repair "
-                           f"{Path(bag_dir)}'")
+    for path in _complete_files(bag_dir):
         with open(path, "rb") as f:
             reader = make_reader(f)
             try:

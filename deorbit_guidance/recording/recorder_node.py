@@ -1,12 +1,16 @@
 """Recorder node: records deorbit topics (raw CDR) into a rosbag2-compatible MCAP bag.
 
-    python -m deorbit_guidance.recording.recorder_node --bag DIR [--clock] [--stop-on-ei]
-        [--topics T ...] [--all] [--duration-s N] [--metadata-json JSON_OR_FILE]
+    run(bag, topics=None, clock=False, all_topics=False, stop_on_ei=False, duration_s=None,
+        metadata=None)
 
-- Topics: by default the deorbit topics (``/deorbit/vehicle_state``, ``/deorbit/thrust_command``,
-  ``/deorbit/guidance_status``, ``/deorbit/entry_interface_report``), ``/clock`` too with
-  ``--clock``; or the ``--topics`` given; or with ``--all`` every topic but ``/rosout`` and
-  ``/parameter_events``. Names are stored fully qualified (``/deorbit/vehicle_state``).
+started as its own process by `deorbit record` / `python -m deorbit_guidance.cli.record`
+(the command line is in deorbit_guidance.cli.record; `deorbit sim --bag` starts it that way).
+
+- Topics: by default the contract topics (`interfaces.TOPIC_TYPES` in the root namespace:
+  ``/deorbit/vehicle_state``, ``/deorbit/thrust_command``, ``/deorbit/guidance_status``,
+  ``/deorbit/entry_interface_report``), ``/clock`` too with ``clock``; or the ``topics`` given;
+  or with ``all_topics`` every topic but ``/rosout`` and ``/parameter_events``. Names are
+  stored fully qualified (``/deorbit/vehicle_state``).
 - Topics are discovered from the graph (``get_topic_names_and_types`` every 0.2 s), so topics
   that appear later are recorded too. A topic is subscribed once it has a publisher, with a QoS
   compatible with all its publishers (reliable if all offer reliable, transient-local if all offer
@@ -16,38 +20,39 @@
   ``received_timestamp`` (system clock, ns since the epoch); ``publish_time`` = the publisher's
   ``source_timestamp``. Header stamps (simulation time) stay inside the messages.
 - Stops and closes the bag cleanly (summary, footer, metadata.yaml) on SIGINT / SIGTERM, after
-  ``--duration-s``, or with ``--stop-on-ei`` when an EntryInterfaceReport has been recorded
+  ``duration_s``, or with ``stop_on_ei`` when an EntryInterfaceReport has been recorded
   (messages already delivered are drained for up to 0.3 s first).
 - Crash safety: chunks are closed every 0.5 s, so SIGKILL loses at most ~0.6 s of messages;
   ``deorbit bag repair DIR`` makes such a bag readable.
-- ``--metadata-json``: run configuration (a JSON object, inline or a file), stored as the MCAP
-  metadata record ``deorbit_run_config`` (strings; non-strings as JSON) with ``package_version``
-  and ``git_revision`` added.
+- ``metadata``: run configuration (a dict), stored as the MCAP metadata record
+  ``deorbit_run_config`` (strings; non-strings as JSON) with ``package_version`` and
+  ``git_revision`` added (`runconfig.run_config`).
 
-Exit codes: 0 closed cleanly, 2 bad arguments / bag directory.
+A bad bag directory raises BagError (the CLI exits 2).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import signal
-import sys
 import time
-from pathlib import Path
 from typing import Dict, List, Optional
 
-from .bagfile import BagError, BagWriter, qos_profile, run_config, type_description_hash
+from deorbit_guidance.interfaces import EI_TOPIC, TOPIC_TYPES, QosSpec, qualified
+from deorbit_guidance.nodes.qos import qos_profile as rclpy_qos
 
-DEFAULT_TOPICS: Dict[str, str] = {
-    "/deorbit/vehicle_state": "deorbit_msgs/msg/VehicleState",
-    "/deorbit/thrust_command": "deorbit_msgs/msg/ThrustCommand",
-    "/deorbit/guidance_status": "deorbit_msgs/msg/GuidanceStatus",
-    "/deorbit/entry_interface_report": "deorbit_msgs/msg/EntryInterfaceReport",
-}
+from .errors import BagError
+from .qos import qos_profile
+from .reader import message_class
+from .runconfig import run_config
+from .schemas import type_description_hash
+from .writer import BagWriter
+
+# the contract topics in the root namespace, as `deorbit sim` runs the nodes
+DEFAULT_TOPICS: Dict[str, str] = {qualified(t): ty for t, ty in TOPIC_TYPES.items()}
 CLOCK_TOPIC = "/clock"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-EI_TYPE = "deorbit_msgs/msg/EntryInterfaceReport"
+EI_TYPE = TOPIC_TYPES[EI_TOPIC]
+RECORD_DEPTH = 1000                # keep-last depth of the recorder's subscriptions
 EXCLUDED_WITH_ALL = {"/rosout", "/parameter_events"}
 DISCOVERY_PERIOD_S = 0.2
 DRAIN_S = 0.3
@@ -56,25 +61,6 @@ DRAIN_S = 0.3
 def _abs(topic: str) -> str:
     topic = topic.strip()
     return topic if topic.startswith("/") else "/" + topic
-
-
-def load_metadata_json(value: Optional[str]) -> dict:
-    """--metadata-json: an inline JSON object or the path of a file holding one."""
-    if not value:
-        return {}
-    text = value
-    if not value.lstrip().startswith("{"):
-        p = Path(value)
-        if not p.is_file():
-            raise BagError(f"--metadata-json: neither a JSON object nor a file: {value!r}")
-        text = p.read_text(encoding="utf-8")
-    try:
-        data = json.loads(text)
-    except ValueError as exc:
-        raise BagError(f"--metadata-json: invalid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise BagError("--metadata-json: must be a JSON object")
-    return data
 
 
 def _duration_dict(d) -> dict:
@@ -104,15 +90,11 @@ def qos_to_dict(q) -> dict:
 
 def adapted_qos(offered):
     """Subscription QoS compatible with every offered publisher QoS (rosbag2's approach)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
                                     for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable
-                      else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                      else DurabilityPolicy.VOLATILE)
+    return rclpy_qos(QosSpec(depth=RECORD_DEPTH, reliable=reliable, transient_local=latched))
 
 
 class Recorder:
@@ -139,7 +121,6 @@ class Recorder:
         return self.all_topics and name not in EXCLUDED_WITH_ALL
 
     def discover(self):
-        from .reader import message_class
         for name, types in self.node.get_topic_names_and_types():
             if name in self.subscriptions or not self._wants(name) or not types:
                 continue
@@ -254,42 +235,3 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
             rclpy.shutdown(context=context)
         for s, h in old.items():
             signal.signal(s, h)
-
-
-def add_arguments(p: argparse.ArgumentParser, bag_required=True):
-    p.add_argument("--bag", required=bag_required, help="bag directory to create (must not exist "
-                   "or be empty)")
-    p.add_argument("--topics", nargs="+", metavar="TOPIC",
-                   help="topics to record (default: the deorbit topics)")
-    p.add_argument("--all", action="store_true", dest="all_topics",
-                   help="record every topic (except /rosout, /parameter_events)")
-    p.add_argument("--clock", action="store_true", help="record /clock too")
-    p.add_argument("--stop-on-ei", action="store_true",
-                   help="stop after the first EntryInterfaceReport")
-    p.add_argument("--duration-s", type=float, default=None, help="stop after N seconds")
-    p.add_argument("--metadata-json", default=None,
-                   help="run configuration: a JSON object, inline or a file")
-    p.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
-
-
-def run_from_args(args) -> int:
-    return run(args.bag, topics=args.topics, clock=args.clock, all_topics=args.all_topics,
-               stop_on_ei=args.stop_on_ei, duration_s=args.duration_s,
-               metadata=load_metadata_json(args.metadata_json), compression=args.compression)
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m deorbit_guidance.recording.recorder_node",
-                                description="Record deorbit topics into an MCAP bag")
-    add_arguments(p)
-    args = p.parse_args(argv)
-    try:
-        run_from_args(args)
-    except BagError as exc:
-        print(f"recorder: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

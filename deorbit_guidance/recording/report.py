@@ -1,4 +1,4 @@
-"""Run report from a bag: `deorbit report BAG --out DIR` (headless matplotlib, Agg).
+"""Run report from a bag (`deorbit report BAG --out DIR`): headless matplotlib (Agg) plots.
 
 Writes into DIR (PNG, FIG_W_PX x FIG_H_PX pixels each):
 
@@ -35,14 +35,14 @@ from typing import Dict, List
 
 import numpy as np
 
+from .errors import ReplayError, ReportError
+from .loading import build_config, load_recording
+from .replay import recorded_ei, target_point
+
 FIG_W_IN, FIG_H_IN, DPI = 8.0, 5.0, 100
 FIG_W_PX, FIG_H_PX = int(FIG_W_IN * DPI), int(FIG_H_IN * DPI)
 PLOTS = ("altitude.png", "thrust_angle.png", "ground_track.png", "ei_targets.png")
 OMEGA_EARTH_RADPS = 7.2921159e-5
-
-
-class ReportError(Exception):
-    """Bad bag or output directory (exit 2)."""
 
 
 def thrust_angle_deg(r, v, u) -> float:
@@ -103,8 +103,6 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    from .replay import ReplayError, build_config, load_recording, recorded_ei, _target_point
-
     try:
         rec = load_recording(bag_dir, need_ei=False)
         cfg = build_config(rec.guidance_params)
@@ -130,7 +128,7 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
         dirs.append(None if c is None else (c.direction_eci.x, c.direction_eci.y,
                                             c.direction_eci.z))
     burns = _burns(list(t), on)
-    tp = _target_point(cfg, st[0])
+    tp = target_point(cfg, st[0])
     ei = recorded_ei(rec, cfg, tp) if rec.ei is not None else None
 
     paths = {}
@@ -313,23 +311,3 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     sp.write_text("\n".join(lines), encoding="utf-8")
     paths["summary.md"] = sp
     return paths
-
-
-def _cmd_report(args):
-    from deorbit_guidance.cli import UsageError
-    try:
-        paths = make_report(args.bag, args.out)
-    except ReportError as exc:
-        raise UsageError(str(exc)) from None
-    for name, p in paths.items():
-        print(p)
-    return 0
-
-
-def register(subparsers):
-    p = subparsers.add_parser("report", help="plots and a Markdown summary of a recorded run",
-                              description="Headless PNG plots (altitude, thrust angle, ground "
-                              "track, EI vs targeting functions) and summary.md from a bag.")
-    p.add_argument("bag", help="bag directory")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.set_defaults(func=_cmd_report)

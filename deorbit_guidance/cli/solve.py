@@ -1,7 +1,4 @@
-"""`deorbit solve`: plan a deorbit from a catalogue case or a given state.
-
-Also holds the option parsing shared with `deorbit sim` (case/state/vehicle/site/targets).
-"""
+"""`deorbit solve`: plan a deorbit from a catalogue case or a given state."""
 from __future__ import annotations
 
 import json
@@ -11,10 +8,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from .cases import get_case
-from .config import GuidanceConfig, ConfigError, SEQUENCE_CHOICES
-from .constants import PROFILES, SITES, VEHICLES, Site, with_overrides
-from .targets import SET_NAMES, TargetSpec
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.config import MODE_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
+from deorbit_guidance.constants import PROFILES, SITES, VEHICLES, Site, with_overrides
+from deorbit_guidance.errors import UsageError
+from deorbit_guidance.planning import PlanError, plan_auto, plan_deorbit
+from deorbit_guidance.shuttle import ShuttleGuidance
+from deorbit_guidance.targets import SET_NAMES, TargetSpec
+
+from .options import parse_floats
 
 
 def add_common_options(p):
@@ -34,16 +36,16 @@ def add_common_options(p):
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def config_from_args(args, usage_error) -> GuidanceConfig:
-    """GuidanceConfig from parsed options; raises usage_error(msg) on bad input."""
+def config_from_args(args) -> GuidanceConfig:
+    """GuidanceConfig from parsed options; raises UsageError on bad input."""
     try:
         if args.vehicle not in VEHICLES:
-            raise usage_error(f"unknown vehicle {args.vehicle!r}; known: {', '.join(VEHICLES)}")
+            raise UsageError(f"unknown vehicle {args.vehicle!r}; known: {', '.join(VEHICLES)}")
         if args.profile not in PROFILES:
-            raise usage_error(f"unknown profile {args.profile!r}; known: {', '.join(PROFILES)}")
+            raise UsageError(f"unknown profile {args.profile!r}; known: {', '.join(PROFILES)}")
         site = SITES["ksc"]
         if args.site:
-            lat, lon = parse_floats(args.site, 2, "--site", usage_error)
+            lat, lon = parse_floats(args.site, 2, "--site")
             site = Site("custom", lat, lon)
         kw = {}
         if args.ei_speed is not None:
@@ -51,7 +53,7 @@ def config_from_args(args, usage_error) -> GuidanceConfig:
         if args.ei_fpa is not None:
             kw["fpa_deg"] = args.ei_fpa
         if args.targets not in SET_NAMES:
-            raise usage_error(f"unknown target set {args.targets!r}; use one of {', '.join(SET_NAMES)}")
+            raise UsageError(f"unknown target set {args.targets!r}; use one of {', '.join(SET_NAMES)}")
         targets = TargetSpec(args.targets, **kw)
         base = GuidanceConfig()
         limits = with_overrides(base.limits, crossrange_tol_m=None if args.crossrange_tol_km is None
@@ -59,56 +61,40 @@ def config_from_args(args, usage_error) -> GuidanceConfig:
         return GuidanceConfig(vehicle=VEHICLES[args.vehicle], site=site, profile=PROFILES[args.profile],
                               targets=targets, sequence=args.sequence, limits=limits)
     except (ConfigError, ValueError) as exc:
-        if isinstance(exc, usage_error):
-            raise
-        raise usage_error(str(exc)) from None
+        raise UsageError(str(exc)) from None
 
 
-def state_from_args(args, config, usage_error):
+def state_from_args(args, config):
     """(r_m, v_mps, mass_kg, case name) from --case/--state/--mass."""
     if args.case:
         try:
             r, v = get_case(args.case).state(config.profile.mu_m3ps2)
         except ValueError as exc:
-            raise usage_error(str(exc)) from None
+            raise UsageError(str(exc)) from None
         name = args.case
     elif args.state:
-        vals = parse_floats(args.state, 6, "--state", usage_error)
+        vals = parse_floats(args.state, 6, "--state")
         r, v = np.array(vals[:3]), np.array(vals[3:])
         name = "state"
     else:
-        raise usage_error("give --case or --state")
+        raise UsageError("give --case or --state")
     mass = config.vehicle.mass_kg if args.mass is None else args.mass
     if not math.isfinite(mass) or mass <= 0:
-        raise usage_error(f"--mass must be a positive number, got {mass}")
+        raise UsageError(f"--mass must be a positive number, got {mass}")
     return r, v, mass, name
-
-
-def parse_floats(text, n, opt, usage_error):
-    """n finite comma-separated numbers from an option value, or usage_error(msg)."""
-    try:
-        vals = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise usage_error(f"{opt} needs {n} comma-separated numbers, got {text!r}") from None
-    if len(vals) != n or not all(math.isfinite(x) for x in vals):
-        raise usage_error(f"{opt} needs {n} finite comma-separated numbers, got {text!r}")
-    return vals
 
 
 def register(sub):
     p = sub.add_parser("solve", help="plan the optimal deorbit burn(s) from a state")
     add_common_options(p)
-    p.add_argument("--mode", default="optimal", choices=("optimal", "shuttle"),
+    p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
                    help="optimal guidance (default) or the Shuttle-style targeting (Tempelman 1973)")
     p.set_defaults(func=run)
 
 
 def run(args):
-    from .cli import UsageError
-    from .planning import PlanError, plan_auto, plan_deorbit
-
-    config = config_from_args(args, UsageError)
-    r, v, mass, name = state_from_args(args, config, UsageError)
+    config = config_from_args(args)
+    r, v, mass, name = state_from_args(args, config)
     if getattr(args, "mode", "optimal") == "shuttle":
         return _run_shuttle(args, replace(config, mode="shuttle"), r, v, mass, name)
     try:
@@ -131,7 +117,6 @@ def run(args):
 
 def _run_shuttle(args, config, r, v, mass, name):
     """`deorbit solve --mode shuttle`: the Shuttle-style targeting from the state (coast, burn, coast)."""
-    from .shuttle import ShuttleGuidance
     g = ShuttleGuidance(config)
     first = g.update(0.0, r, v, mass)
     if g.first_plan is None:

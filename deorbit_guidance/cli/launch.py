@@ -1,25 +1,20 @@
-"""`deorbit sim`: fly a case in closed loop - over ROS 2 (separate processes) or in-process.
+"""`deorbit sim` over ROS 2: the nodes as child processes of this Python, and the run's output.
 
-Over DDS (default) it starts, as separate processes of this Python:
     python -m sim_node.node                              (plant, /clock, lockstep)
     python -m deorbit_guidance.nodes.guidance_node       (guidance)
-    python -m deorbit_guidance.recording.recorder_node --bag DIR   (with --bag, if present)
-with their parameters written as rclpy parameter files into the run directory, in a domain
-of their own (ROS_DOMAIN_ID from the pid or --domain-id, discovery on localhost, ROS logs in
-the run directory). The launcher subscribes to the (transient-local) EntryInterfaceReport,
-shows progress from GuidanceStatus on stderr, prints the report and shuts the children down
-(SIGINT, then SIGTERM / kill after a grace period). Exit 0 = EI reached, 1 = run failed
-(timeout, child crash, EI not reached), 2 = bad input.
+    python -m deorbit_guidance.cli.record --bag DIR      (recorder node, with --bag)
 
-`--in-process` runs deorbit_guidance.closed_loop.fly (same Plant, Guidance, step order) with
-no ROS at all; both give the same EI report.
+Parameters go into rclpy parameter files in the run directory; the children run in a domain of
+their own (ROS_DOMAIN_ID, discovery on localhost, ROS logs in the run directory). The launcher's
+own node subscribes to the (transient-local) EntryInterfaceReport and the GuidanceStatus
+(progress on stderr); at the end the children are stopped (SIGINT, then SIGTERM / kill after a
+grace period). A Setup (cli.sim.Setup) is the run's input: config, case name, r0, v0, mass_kg,
+plant_gravity.
 """
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
-import math
 import os
 import shlex
 import signal
@@ -27,123 +22,23 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-from .cli import UsageError
-from .closed_loop import DEFAULT_MAX_TIME_S, achieved_ei, fly, guidance_step
-from .interfaces import PHASE_NAMES, roundtrip_s
-from .config import GRAVITY_CHOICES, MODE_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
-from .constants import PROFILES, SITES, VEHICLES
-from .solve_cli import parse_floats
-from .targets import SET_NAMES
-from sim_node.gravity import GRAVITY_MODELS
+from deorbit_guidance.closed_loop import achieved_ei, guidance_step
+from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.errors import UsageError
+from deorbit_guidance.guidance import make_guidance
+from deorbit_guidance.interfaces import (EI_QOS, EI_TOPIC, PHASE_NAMES, STATE_QOS, STATUS_TOPIC,
+                                         Phase, roundtrip_s)
 
-PLANT_GRAVITIES = GRAVITY_MODELS
-RECORDER_MODULE = "deorbit_guidance.recording.recorder_node"
+RECORDER_NODE_MODULE = "deorbit_guidance.recording.recorder_node"
+RECORDER_MODULE = "deorbit_guidance.cli.record"      # its command line
 SIM_MODULE = "sim_node.node"
 GUIDANCE_MODULE = "deorbit_guidance.nodes.guidance_node"
+PACINGS = ("lockstep", "realtime")                   # the sim node's `pacing` parameter
 GRACE_S = 5.0
 RECORDER_GRACE_S = 15.0
 PROGRESS_EVERY_S = 2.0
-
-
-def register(subparsers):
-    p = subparsers.add_parser(
-        "sim", help="fly a case in closed loop (sim + guidance nodes over ROS 2, or in-process)",
-        description=__doc__.split("\n\n")[0])
-    p.add_argument("--case", default="circular-15", help="case name (default circular-15)")
-    p.add_argument("--state", metavar="x,y,z,vx,vy,vz",
-                   help="initial ECI state instead of a case (m, m/s)")
-    p.add_argument("--mass", type=float, metavar="KG", help="initial mass (default: vehicle's)")
-    p.add_argument("--vehicle", default="shuttle-oms", choices=sorted(VEHICLES))
-    p.add_argument("--site", metavar="LAT,LON",
-                   help=f"landing site, degrees, or a name ({', '.join(SITES)}; default ksc)")
-    p.add_argument("--targets", default="set3", choices=SET_NAMES)
-    p.add_argument("--sequence", default="CBC", choices=SEQUENCE_CHOICES)
-    p.add_argument("--plant-gravity", default="kepler", choices=PLANT_GRAVITIES)
-    p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES)
-    p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
-                   help="guidance: optimal (default) or shuttle (Tempelman 1973 targeting, target line)")
-    p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
-    p.add_argument("--bag", metavar="DIR", help="record the run (recorder node) into DIR")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--in-process", action="store_true",
-                   help="no ROS: run the same loop in this process")
-    p.add_argument("--timeout-s", type=float, default=900.0,
-                   help="wall-clock limit of the run (default 900)")
-    p.add_argument("--max-sim-time-s", type=float, default=DEFAULT_MAX_TIME_S,
-                   help="stop if EI is not reached within this simulated time")
-    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: from the pid, 1..100)")
-    p.add_argument("--pacing", default="lockstep", choices=("lockstep", "realtime"))
-    p.add_argument("--speed-factor", type=float, default=1.0,
-                   help="realtime pacing: simulated seconds per wall second")
-    p.add_argument("--command-timeout-s", type=float, default=30.0,
-                   help="lockstep: wall seconds the plant waits for each command")
-    p.add_argument("--run-dir", metavar="DIR",
-                   help="where parameter files and node logs go (default: a temp dir)")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    # test hook: a replacement guidance node command line (e.g. a scripted fake)
-    p.add_argument("--guidance-node-cmd", help=argparse.SUPPRESS)
-    p.set_defaults(func=run)
-
-
-# --- input ------------------------------------------------------------------------------
-@dataclass
-class Setup:
-    config: GuidanceConfig
-    case_name: str
-    r0: list
-    v0: list
-    mass_kg: float
-    plant_gravity: str
-
-
-def _floats(text, n, what):
-    return parse_floats(text, n, what, UsageError)
-
-
-def build_setup(args) -> Setup:
-    params = {"targets.set": args.targets, "guidance.sequence": args.sequence,
-              "guidance.gravity": args.guidance_gravity, "profile.name": args.profile,
-              "vehicle.name": args.vehicle, "guidance.mode": args.mode}
-    if args.site:
-        if args.site in SITES:
-            s = SITES[args.site]
-            params.update({"site.name": s.name, "site.lat_deg": s.lat_deg, "site.lon_deg": s.lon_deg})
-        else:
-            lat, lon = _floats(args.site, 2, "--site")
-            params.update({"site.name": "custom", "site.lat_deg": lat, "site.lon_deg": lon})
-    try:
-        config = GuidanceConfig.from_params(params)
-    except ConfigError as exc:
-        raise UsageError(str(exc)) from None
-    mu = config.profile.mu_m3ps2
-    if args.state:
-        x = _floats(args.state, 6, "--state")
-        r0, v0, case_name = x[:3], x[3:], "state"
-    else:
-        from .cases import get_case
-        try:
-            r, v = get_case(args.case).state(mu)
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
-        r0, v0, case_name = [float(c) for c in r], [float(c) for c in v], args.case
-    mass = config.vehicle.mass_kg if args.mass is None else args.mass
-    if not (math.isfinite(mass) and config.vehicle.dry_mass_kg <= mass <= 1e7):
-        raise UsageError(f"--mass must be between the dry mass {config.vehicle.dry_mass_kg:g} kg "
-                         f"and 1e7 kg, got {mass:g}")
-    if not (math.sqrt(sum(c * c for c in r0)) > config.profile.r_ref_m + config.targets.ei_altitude_m):
-        raise UsageError("the initial state must be above the entry interface")
-    for name, val, lo in (("--timeout-s", args.timeout_s, 0.0),
-                          ("--max-sim-time-s", args.max_sim_time_s, 1.0),
-                          ("--speed-factor", args.speed_factor, 1e-3),
-                          ("--command-timeout-s", args.command_timeout_s, 1e-3)):
-        if not (math.isfinite(val) and val > lo):
-            raise UsageError(f"{name} must be a finite number > {lo:g}, got {val}")
-    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
-        raise UsageError(f"--domain-id must be in 0..101, got {args.domain_id}")
-    return Setup(config, case_name, r0, v0, float(mass), args.plant_gravity)
 
 
 # --- parameter files ----------------------------------------------------------------------
@@ -175,7 +70,7 @@ def guidance_params(config: GuidanceConfig) -> dict:
     return diff
 
 
-def sim_params(setup: Setup, args, min_subscribers: int) -> dict:
+def sim_params(setup, args, min_subscribers: int) -> dict:
     return {"case": setup.case_name, "initial_state": list(setup.r0) + list(setup.v0),
             "mass_kg": setup.mass_kg, "vehicle": setup.config.vehicle.name,
             "plant.gravity": setup.plant_gravity, "plant.mu_m3ps2": setup.config.profile.mu_m3ps2,
@@ -186,7 +81,7 @@ def sim_params(setup: Setup, args, min_subscribers: int) -> dict:
             "min_state_subscribers": int(min_subscribers)}
 
 
-def run_metadata(setup: Setup, args, domain_id) -> dict:
+def run_metadata(setup, args, domain_id) -> dict:
     """Run configuration stored in the bag (recorder --metadata-json)."""
     return {"command": "deorbit sim", "case": setup.case_name, "initial_state": setup.r0 + setup.v0,
             "mass_kg": setup.mass_kg, "plant_gravity": setup.plant_gravity,
@@ -194,9 +89,8 @@ def run_metadata(setup: Setup, args, domain_id) -> dict:
             "ros_domain_id": domain_id, "guidance_params": setup.config.to_params()}
 
 
-def target_point_of(setup: Setup):
+def target_point_of(setup):
     """The target point the guidance picks at its first update (deterministic replay)."""
-    from .guidance import make_guidance
     g = make_guidance(setup.config)
     guidance_step(g, roundtrip_s(0.0), setup.r0, setup.v0, setup.mass_kg)
     return getattr(g, "target_point", None)
@@ -218,7 +112,9 @@ def print_report(rep: dict, as_json: bool, out=sys.stdout):
         print(f"  {k:<18} {val} {units.get(k, '')}".rstrip(), file=out)
 
 
-class _Progress:
+class Progress:
+    """Progress lines on stderr (every PROGRESS_EVERY_S of wall time)."""
+
     def __init__(self, enabled):
         self.enabled = enabled
         self.t0 = time.monotonic()
@@ -231,31 +127,12 @@ class _Progress:
             return
         self.last = now
         self.shown = True
-        extra = f" ({reason})" if phase == 6 and reason else ""
+        extra = f" ({reason})" if phase == Phase.FAULT and reason else ""
         print(f"[deorbit sim] wall {now - self.t0:6.1f} s  sim t {sim_t:8.1f} s  phase "
               f"{PHASE_NAMES.get(phase, phase)}{extra}", file=sys.stderr, flush=True)
 
 
 # --- running ---------------------------------------------------------------------------------
-def run(args):
-    setup = build_setup(args)
-    if args.in_process:
-        return run_in_process(setup, args)
-    return run_dds(setup, args)
-
-
-def run_in_process(setup: Setup, args):
-    if args.bag:
-        raise UsageError("--bag needs the ROS run (drop --in-process)")
-    prog = _Progress(not args.quiet)
-    rep = fly(setup.config, setup.r0, setup.v0, setup.mass_kg, setup.plant_gravity,
-              max_time_s=args.max_sim_time_s, case_name=setup.case_name,
-              progress=lambda t, out: prog(t, 6 if out is None else int(out.phase)))
-    rep["bag"] = None
-    print_report(rep, args.json)
-    return 0 if rep["reached"] else 1
-
-
 class _Child:
     def __init__(self, name, cmd, env, log_path, grace_s):
         self.name, self.cmd, self.log_path, self.grace_s = name, cmd, log_path, grace_s
@@ -311,7 +188,8 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _env_for(domain_id, log_dir):
+def env_for(domain_id, log_dir):
+    """The children's environment: their domain, discovery on localhost, logs in log_dir."""
     env = dict(os.environ)
     env.pop("ROS_LOCALHOST_ONLY", None)     # deprecated; conflicts with the discovery range
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -319,16 +197,17 @@ def _env_for(domain_id, log_dir):
     return env
 
 
-def run_dds(setup: Setup, args):
+def run_dds(setup, args):
+    """Runs `setup` over DDS (see the module doc); the exit code of `deorbit sim`."""
     domain_id = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
     run_dir = Path(args.run_dir) if args.run_dir else Path(tempfile.mkdtemp(prefix="deorbit-sim-"))
     run_dir.mkdir(parents=True, exist_ok=True)
     log_dir = run_dir / "ros_log"
-    env = _env_for(domain_id, log_dir)
+    env = env_for(domain_id, log_dir)
     want_bag = bool(args.bag)
-    have_recorder = importlib.util.find_spec(RECORDER_MODULE) is not None if want_bag else False
+    have_recorder = importlib.util.find_spec(RECORDER_NODE_MODULE) is not None if want_bag else False
     if want_bag and not have_recorder:
-        raise UsageError(f"--bag needs {RECORDER_MODULE}, which is not installed")
+        raise UsageError(f"--bag needs {RECORDER_NODE_MODULE}, which is not installed")
     if want_bag and Path(args.bag).exists() and (not Path(args.bag).is_dir()
                                                  or any(Path(args.bag).iterdir())):
         raise UsageError(f"--bag {args.bag}: exists and is not an empty directory")
@@ -347,7 +226,7 @@ def run_dds(setup: Setup, args):
     import rclpy
     from rclpy.context import Context
     from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus
-    from sim_node.node import EI_QOS, EI_TOPIC, STATE_QOS, STATUS_TOPIC
+    from deorbit_guidance.nodes.qos import qos_profile
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
@@ -356,7 +235,7 @@ def run_dds(setup: Setup, args):
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     got = {}
-    prog = _Progress(not args.quiet)
+    prog = Progress(not args.quiet)
 
     def on_ei(msg):
         got.setdefault("ei", msg)
@@ -365,8 +244,8 @@ def run_dds(setup: Setup, args):
         got["status"] = msg
         prog(msg.state_stamp.sec + msg.state_stamp.nanosec * 1e-9, msg.phase, msg.reason)
 
-    node.create_subscription(EntryInterfaceReport, EI_TOPIC, on_ei, EI_QOS)
-    node.create_subscription(GuidanceStatus, STATUS_TOPIC, on_status, STATE_QOS)
+    node.create_subscription(EntryInterfaceReport, EI_TOPIC, on_ei, qos_profile(EI_QOS))
+    node.create_subscription(GuidanceStatus, STATUS_TOPIC, on_status, qos_profile(STATE_QOS))
 
     py = sys.executable
     children = []

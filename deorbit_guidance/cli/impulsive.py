@@ -10,9 +10,13 @@ from __future__ import annotations
 import json
 import math
 
-from ..constants import EI_ALTITUDE_M, MU_THESIS_M3PS2, MU_WGS84_M3PS2, SHUTTLE_TARGETING
-from . import impulsive as imp
-from .thesis_tables import TABLE_4_2, TABLE_4_2_EI, TABLE_4_3, THESIS_MODEL_EI_ALTITUDE_OFFSET_M
+from deorbit_guidance.baselines import impulsive as imp
+from deorbit_guidance.baselines.thesis_tables import (TABLE_4_2, TABLE_4_2_EI, TABLE_4_3,
+                                                      THESIS_MODEL_EI_ALTITUDE_OFFSET_M)
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.constants import (EI_ALTITUDE_M, MU_THESIS_M3PS2, MU_WGS84_M3PS2,
+                                        SHUTTLE_TARGETING)
+from deorbit_guidance.errors import UsageError
 
 DEFAULT_EI_SPEED_MPS = 7879.5
 DEFAULT_EI_FPA_DEG = -1.0
@@ -35,7 +39,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _mu(text, usage_error):
+def _mu(text):
     t = str(text).strip().lower()
     if t == "wgs84":
         return MU_WGS84_M3PS2
@@ -44,16 +48,14 @@ def _mu(text, usage_error):
     try:
         mu = float(t)
     except ValueError:
-        raise usage_error(f"--mu must be wgs84, thesis or a number in m^3/s^2, got {text!r}") from None
+        raise UsageError(f"--mu must be wgs84, thesis or a number in m^3/s^2, got {text!r}") from None
     if not (math.isfinite(mu) and mu > 0):
-        raise usage_error(f"--mu must be a positive number, got {text!r}")
+        raise UsageError(f"--mu must be a positive number, got {text!r}")
     return mu
 
 
 def run(args):
-    from ..cli import UsageError
-
-    mu = _mu(args.mu, UsageError)
+    mu = _mu(args.mu)
     for name in ("altitude_km", "ei_speed", "ei_fpa", "ei_altitude_km"):
         val = getattr(args, name)
         if val is not None and not math.isfinite(val):
@@ -70,7 +72,6 @@ def run(args):
         elif args.altitude_km is not None:
             out = _single(args, mu, args.altitude_km * 1e3, 0.0, None)
         else:
-            from ..cases import get_case
             case = get_case(args.case)
             out = _single(args, mu, case.perigee_altitude_m, case.eccentricity, case)
     except ValueError as exc:
@@ -137,7 +138,6 @@ def _table_4_2(args, mu):
 
 def _table_4_3(args, mu):
     if args.ei_speed is not None or args.ei_fpa is not None:
-        from ..cli import UsageError
         raise UsageError("--table 4.3 has its own EI conditions; drop --ei-speed/--ei-fpa")
     he = args.ei_altitude_km * 1e3
     rows = []

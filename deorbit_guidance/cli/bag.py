@@ -1,39 +1,19 @@
-"""`deorbit record` and `deorbit bag info|repair`.
-
-    deorbit record --bag DIR [--topics T ...] [--all] [--clock] [--stop-on-ei]
-                   [--duration-s N] [--metadata-json JSON_OR_FILE]
-    deorbit bag info DIR
-    deorbit bag repair DIR [--keep-original]
-
-Bad bag directories and arguments exit 2 with one line (UsageError).
-"""
+"""`deorbit bag info|repair DIR`: inspect a bag, or make one left by a killed recorder readable."""
 from __future__ import annotations
 
 import json
 
-from .bagfile import BagError
-
-
-def _usage_error(exc: Exception):
-    from deorbit_guidance.cli import UsageError
-    return UsageError(str(exc))
-
-
-def _cmd_record(args):
-    from .recorder_node import run_from_args
-    try:
-        run_from_args(args)
-    except BagError as exc:
-        raise _usage_error(exc) from None
-    return 0
+from deorbit_guidance.errors import UsageError
+from deorbit_guidance.recording.errors import BagError
+from deorbit_guidance.recording.info import bag_info, format_info
+from deorbit_guidance.recording.repair import repair
 
 
 def _cmd_info(args):
-    from .bagfile import bag_info, format_info
     try:
         info = bag_info(args.dir)
     except BagError as exc:
-        raise _usage_error(exc) from None
+        raise UsageError(str(exc)) from None
     if args.json:
         print(json.dumps(info, indent=2, sort_keys=True))
     else:
@@ -42,11 +22,10 @@ def _cmd_info(args):
 
 
 def _cmd_repair(args):
-    from .bagfile import repair
     try:
         result = repair(args.dir, keep_original=args.keep_original)
     except BagError as exc:
-        raise _usage_error(exc) from None
+        raise UsageError(str(exc)) from None
     print(result.summary())
     for topic, count in sorted(result.topics.items()):
         print(f"  {topic}: {count} messages")
@@ -54,14 +33,6 @@ def _cmd_repair(args):
 
 
 def register(subparsers):
-    from .recorder_node import add_arguments
-
-    rec = subparsers.add_parser("record", help="record deorbit topics into an MCAP bag",
-                                description="Record topics of a running system into a "
-                                "rosbag2-compatible MCAP bag directory (Ctrl-C to stop).")
-    add_arguments(rec)
-    rec.set_defaults(func=_cmd_record)
-
     bag = subparsers.add_parser("bag", help="inspect or repair recorded bags")
     # same parser class as `deorbit` itself (argparse errors exit 2 with one line)
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, parser_class=type(bag))

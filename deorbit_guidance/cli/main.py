@@ -1,0 +1,51 @@
+"""The `deorbit` parser, built from the sub-command modules, and the entry point `main`.
+
+Each module in COMMAND_MODULES exposes `register(subparsers)`; they are imported when the parser
+is built (so `python -m deorbit_guidance.cli.record`, the recorder process, imports only what
+it needs).
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+from deorbit_guidance.errors import UsageError
+
+from .parser import Parser
+
+# in the order of `deorbit --help`
+COMMAND_MODULES = (
+    "deorbit_guidance.cli.solve",
+    "deorbit_guidance.cli.sim",
+    "deorbit_guidance.cli.record",
+    "deorbit_guidance.cli.bag",
+    "deorbit_guidance.cli.replay",
+    "deorbit_guidance.cli.report",
+    "deorbit_guidance.cli.bags",
+    "deorbit_guidance.cli.impulsive",
+    "deorbit_guidance.cli.validate",
+    "deorbit_guidance.cli.compare",
+)
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="deorbit", description="Autonomous optimal deorbit guidance")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"deorbit: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:            # e.g. piped into `head`
+        sys.stderr.close()
+        return 0

@@ -1,0 +1,146 @@
+"""`deorbit sim`: fly a case in closed loop - over ROS 2 (separate processes) or in-process.
+
+Over DDS (default) it starts, as separate processes of this Python:
+    python -m sim_node.node                              (plant, /clock, lockstep)
+    python -m deorbit_guidance.nodes.guidance_node       (guidance)
+    python -m deorbit_guidance.recording.recorder_node --bag DIR   (with --bag, if present)
+with their parameters written as rclpy parameter files into the run directory, in a domain
+of their own (ROS_DOMAIN_ID from the pid or --domain-id, discovery on localhost, ROS logs in
+the run directory). The launcher subscribes to the (transient-local) EntryInterfaceReport,
+shows progress from GuidanceStatus on stderr, prints the report and shuts the children down
+(SIGINT, then SIGTERM / kill after a grace period). Exit 0 = EI reached, 1 = run failed
+(timeout, child crash, EI not reached), 2 = bad input.
+
+`--in-process` runs deorbit_guidance.closed_loop.fly (same Plant, Guidance, step order) with
+no ROS at all; both give the same EI report. This module is the option handling (a Setup from
+the options) and the in-process run; the processes and the ROS side are in `launch`.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, fly
+from deorbit_guidance.config import (GRAVITY_CHOICES, MODE_CHOICES, SEQUENCE_CHOICES, ConfigError,
+                                     GuidanceConfig)
+from deorbit_guidance.constants import PROFILES, SITES, VEHICLES
+from deorbit_guidance.errors import UsageError
+from deorbit_guidance.interfaces import Phase
+from deorbit_guidance.targets import SET_NAMES
+from sim_node.gravity import GRAVITY_MODELS
+
+from .launch import PACINGS, Progress, print_report, run_dds
+from .options import parse_floats
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "sim", help="fly a case in closed loop (sim + guidance nodes over ROS 2, or in-process)",
+        description=__doc__.split("\n\n")[0])
+    p.add_argument("--case", default="circular-15", help="case name (default circular-15)")
+    p.add_argument("--state", metavar="x,y,z,vx,vy,vz",
+                   help="initial ECI state instead of a case (m, m/s)")
+    p.add_argument("--mass", type=float, metavar="KG", help="initial mass (default: vehicle's)")
+    p.add_argument("--vehicle", default="shuttle-oms", choices=sorted(VEHICLES))
+    p.add_argument("--site", metavar="LAT,LON",
+                   help=f"landing site, degrees, or a name ({', '.join(SITES)}; default ksc)")
+    p.add_argument("--targets", default="set3", choices=SET_NAMES)
+    p.add_argument("--sequence", default="CBC", choices=SEQUENCE_CHOICES)
+    p.add_argument("--plant-gravity", default="kepler", choices=GRAVITY_MODELS)
+    p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES)
+    p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
+                   help="guidance: optimal (default) or shuttle (Tempelman 1973 targeting, target line)")
+    p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
+    p.add_argument("--bag", metavar="DIR", help="record the run (recorder node) into DIR")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--in-process", action="store_true",
+                   help="no ROS: run the same loop in this process")
+    p.add_argument("--timeout-s", type=float, default=900.0,
+                   help="wall-clock limit of the run (default 900)")
+    p.add_argument("--max-sim-time-s", type=float, default=DEFAULT_MAX_TIME_S,
+                   help="stop if EI is not reached within this simulated time")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: from the pid, 1..100)")
+    p.add_argument("--pacing", default="lockstep", choices=PACINGS)
+    p.add_argument("--speed-factor", type=float, default=1.0,
+                   help="realtime pacing: simulated seconds per wall second")
+    p.add_argument("--command-timeout-s", type=float, default=30.0,
+                   help="lockstep: wall seconds the plant waits for each command")
+    p.add_argument("--run-dir", metavar="DIR",
+                   help="where parameter files and node logs go (default: a temp dir)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    # test hook: a replacement guidance node command line (e.g. a scripted fake)
+    p.add_argument("--guidance-node-cmd", help=argparse.SUPPRESS)
+    p.set_defaults(func=run)
+
+
+@dataclass
+class Setup:
+    config: GuidanceConfig
+    case_name: str
+    r0: list
+    v0: list
+    mass_kg: float
+    plant_gravity: str
+
+
+def build_setup(args) -> Setup:
+    params = {"targets.set": args.targets, "guidance.sequence": args.sequence,
+              "guidance.gravity": args.guidance_gravity, "profile.name": args.profile,
+              "vehicle.name": args.vehicle, "guidance.mode": args.mode}
+    if args.site:
+        if args.site in SITES:
+            s = SITES[args.site]
+            params.update({"site.name": s.name, "site.lat_deg": s.lat_deg, "site.lon_deg": s.lon_deg})
+        else:
+            lat, lon = parse_floats(args.site, 2, "--site")
+            params.update({"site.name": "custom", "site.lat_deg": lat, "site.lon_deg": lon})
+    try:
+        config = GuidanceConfig.from_params(params)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    mu = config.profile.mu_m3ps2
+    if args.state:
+        x = parse_floats(args.state, 6, "--state")
+        r0, v0, case_name = x[:3], x[3:], "state"
+    else:
+        try:
+            r, v = get_case(args.case).state(mu)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        r0, v0, case_name = [float(c) for c in r], [float(c) for c in v], args.case
+    mass = config.vehicle.mass_kg if args.mass is None else args.mass
+    if not (math.isfinite(mass) and config.vehicle.dry_mass_kg <= mass <= 1e7):
+        raise UsageError(f"--mass must be between the dry mass {config.vehicle.dry_mass_kg:g} kg "
+                         f"and 1e7 kg, got {mass:g}")
+    if not (math.sqrt(sum(c * c for c in r0)) > config.profile.r_ref_m + config.targets.ei_altitude_m):
+        raise UsageError("the initial state must be above the entry interface")
+    for name, val, lo in (("--timeout-s", args.timeout_s, 0.0),
+                          ("--max-sim-time-s", args.max_sim_time_s, 1.0),
+                          ("--speed-factor", args.speed_factor, 1e-3),
+                          ("--command-timeout-s", args.command_timeout_s, 1e-3)):
+        if not (math.isfinite(val) and val > lo):
+            raise UsageError(f"{name} must be a finite number > {lo:g}, got {val}")
+    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
+        raise UsageError(f"--domain-id must be in 0..101, got {args.domain_id}")
+    return Setup(config, case_name, r0, v0, float(mass), args.plant_gravity)
+
+
+def run(args):
+    setup = build_setup(args)
+    if args.in_process:
+        return run_in_process(setup, args)
+    return run_dds(setup, args)
+
+
+def run_in_process(setup: Setup, args):
+    if args.bag:
+        raise UsageError("--bag needs the ROS run (drop --in-process)")
+    prog = Progress(not args.quiet)
+    rep = fly(setup.config, setup.r0, setup.v0, setup.mass_kg, setup.plant_gravity,
+              max_time_s=args.max_sim_time_s, case_name=setup.case_name,
+              progress=lambda t, out: prog(t, int(Phase.FAULT) if out is None else int(out.phase)))
+    rep["bag"] = None
+    print_report(rep, args.json)
+    return 0 if rep["reached"] else 1
