@@ -195,3 +195,44 @@ def test_bag_without_run_config_exits_2(tmp_path, capsys):
     w.close()
     rc, _, err = _run(["replay", str(bag)], capsys)
     assert rc == 2 and ("deorbit_run_config" in err or "guidance_params" in err)
+
+
+# --- topics matched by relative name ---------------------------------------------------------
+
+def _renamespaced(src, dst, namespaces):
+    """A copy of bag `src` with every contract topic recorded once per namespace in `namespaces`
+    ('/' = as recorded; 'sat1' -> /sat1/deorbit/...)."""
+    from mcap.reader import make_reader
+    from deorbit_guidance.recording.bagdir import RUN_CONFIG_RECORD
+    from deorbit_guidance.recording.qos import parse_qos
+    from deorbit_guidance.recording.reader import read_metadata
+    w = BagWriter(dst, run_config=read_metadata(src)[RUN_CONFIG_RECORD])
+    with open(src / f"{src.name}_0.mcap", "rb") as f:
+        for schema, channel, msg in make_reader(f).iter_messages(log_time_order=True):
+            for ns in namespaces:
+                name = channel.topic if ns == "/" or channel.topic == "/clock" \
+                    else f"/{ns}{channel.topic}"
+                if name not in w.topics:
+                    w.add_topic(name, schema.name,
+                                parse_qos(channel.metadata.get("offered_qos_profiles", "")),
+                                channel.metadata.get("topic_type_hash", ""))
+                w.write(name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
+    w.close()
+    return dst
+
+
+def test_namespaced_bag_replays_like_the_original(tmp_path, capsys):
+    bag = _renamespaced(REF, tmp_path / "ns", ["sat1"])
+    argv = ["--mode", "open", "--until-s", "60", "--json"]
+    rc, out, err = _run(["replay", str(bag), *argv], capsys)
+    assert rc == 0, err
+    got = json.loads(out)
+    rc, out, _ = _run(["replay", str(REF), *argv], capsys)
+    want = json.loads(out)
+    assert got["open_loop"] == want["open_loop"] and got["states"] == want["states"] == 61
+
+
+def test_topic_in_two_namespaces_exits_2(tmp_path, capsys):
+    bag = _renamespaced(REF, tmp_path / "two", ["/", "sat1"])
+    rc, _, err = _run(["replay", str(bag), "--mode", "open", "--until-s", "5"], capsys)
+    assert rc == 2 and "several namespaces" in err
