@@ -1,0 +1,23 @@
+"""nodes.qos: the contract's QosSpec as rclpy profiles (the same the nodes used to spell out)."""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from deorbit_guidance.interfaces import CLOCK_QOS, EI_QOS, STATE_QOS, QosSpec
+from deorbit_guidance.nodes.qos import qos_profile
+
+
+def test_contract_profiles():
+    keep = HistoryPolicy.KEEP_LAST
+    assert qos_profile(STATE_QOS) == QoSProfile(history=keep, depth=10,
+                                                reliability=ReliabilityPolicy.RELIABLE,
+                                                durability=DurabilityPolicy.VOLATILE)
+    assert qos_profile(EI_QOS) == QoSProfile(history=keep, depth=1,
+                                             reliability=ReliabilityPolicy.RELIABLE,
+                                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    assert qos_profile(CLOCK_QOS) == QoSProfile(history=keep, depth=10,
+                                                reliability=ReliabilityPolicy.RELIABLE)
+
+
+def test_best_effort_and_depth():
+    q = qos_profile(QosSpec(depth=1000, reliable=False))
+    assert q.depth == 1000 and q.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert q.durability == DurabilityPolicy.VOLATILE
