@@ -16,8 +16,9 @@ from deorbit_guidance.baselines.impulsive import EIRelation
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES
-from deorbit_guidance.planning import (PlanError, Solver, _coast_si, _shifted, orbital_period_s,
-                                       plan_auto, plan_deorbit)
+# _coast_si: the planner's SI Kepler coast (kept bit for bit: the same states as before)
+from deorbit_guidance.planning import (PlanError, Solver, _coast_si, orbital_period_s, plan_auto,
+                                       plan_deorbit)
 from deorbit_guidance.shuttle import ShuttleGuidance
 from deorbit_guidance.targets import TargetSpec
 
@@ -139,10 +140,7 @@ def _same_opportunity(r, v, m, config, tgt):
                 # also from the CBC solution continued along the orbit to the Shuttle ignition
                 # (a cold BC solve may land on a worse local solution of the line set)
                 t_w = t_from - 1e-3         # just before: the warm start is then inside the burn
-                if hasattr(solver, "march"):
-                    warm = solver.march(cbc_plan, t_w)
-                else:                       # rotated along the orbit (exact on a circle)
-                    warm = _shifted(cbc_plan, t_w - cbc_plan._inner.t0_s)
+                warm = solver.march(cbc_plan, t_w)
                 if warm is not None:
                     tried.append(("continued from the CBC solution",
                                   solver.solve(t_from, rc, vc, m, warm=warm, quick=True)))
