@@ -63,13 +63,15 @@ def test_plumbing_with_scripted_guidance_matches_in_process(tmp_path):
 
 
 def test_closed_loop_dds_matches_in_process(tmp_path):
-    """The real guidance: circular-15, set5, CBC over DDS vs in-process.
+    """The real guidance: circular-15, set5, CBC over DDS vs in-process, recorded into a bag
+    that replays within the default tolerances.
 
     The site (28.615 N, 120 W) keeps the manual coast short (~1255 s; at KSC it is ~6 h),
     so the whole case is ~3200 s of simulated time.
     """
+    bag = tmp_path / "bag"
     args = ["--case", "circular-15", "--targets", "set5", "--sequence", "CBC",
-            "--site", "28.615,-120"]
+            "--site", "28.615,-120", "--bag", str(bag)]
     dds, info = _launch(tmp_path, 12, args, 120)
     cfg = GuidanceConfig.from_params({"targets.set": "set5", "guidance.sequence": "CBC",
                                       "site.name": "custom", "site.lat_deg": 28.615,
@@ -81,3 +83,10 @@ def test_closed_loop_dds_matches_in_process(tmp_path):
     # set5 targets reached in closed loop
     assert abs(dds["speed_mps"] - cfg.targets.speed_mps) < 1.0, info
     assert abs(dds["fpa_deg"] - cfg.targets.fpa_deg) < 0.01, info
+    # the recorder process (`python -m deorbit_guidance.cli.record`) wrote a bag that replays
+    assert dds["bag"] == str(bag), info
+    res = subprocess.run([PY, "-m", "deorbit_guidance.cli", "replay", str(bag), "--json"],
+                         cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, f"{res.stdout[-3000:]}\n{res.stderr[-2000:]}\n{info}"
+    rep = json.loads(res.stdout)
+    assert rep["ok"] and rep["case"] == "circular-15" and rep["states"] > 1000

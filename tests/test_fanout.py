@@ -20,23 +20,28 @@ def _target(send, kind, x):
 
 def _run(jobs, n_workers=2, timeout_s=20.0):
     done, messages, ticks = [], {}, []
+    active, most = set(), [0]        # jobs seen started and not yet ended (the parent's view)
 
     def on_done(job, outcome, value):
         done.append((job.key, outcome, value, job.wall_s))
+        active.discard(job.key)
 
     def on_message(job, msg):
         messages.setdefault(job.key, []).append(msg)
+        active.add(job.key)
+        most[0] = max(most[0], len(active))
 
     fan_out(jobs, _target, n_workers, timeout_s=timeout_s, on_done=on_done,
             on_message=on_message, on_tick=lambda running: ticks.append(len(running)),
             poll_s=0.05)
+    assert 1 <= most[0] <= n_workers and all(n <= n_workers for n in ticks)
     return done, messages, ticks
 
 
 def test_outcomes_and_messages():
     jobs = [Job("a", ("ok", 3.0)), Job("b", ("raise", 1.0)), Job("c", ("exit", 2.0)),
             Job("d", ("ok", 5.0))]
-    done, messages, ticks = _run(jobs)
+    done, messages, _ = _run(jobs)
     by = {k: (o, v) for k, o, v, _ in done}
     assert sorted(by) == ["a", "b", "c", "d"] and len(done) == 4
     assert by["a"] == ("result", 9.0) and by["d"] == ("result", 25.0)
@@ -44,7 +49,7 @@ def test_outcomes_and_messages():
     assert by["c"] == ("died", 3)
     assert messages["a"][0][:2] == ("started", 3.0) and messages["a"][1] == ("half", 1.5)
     assert len({messages[k][0][2] for k in "abcd"}) == 4          # one process per job
-    assert max(ticks) <= 2 and all(w >= 0.0 for *_, w in done)
+    assert all(w >= 0.0 for *_, w in done)
 
 
 def test_timeout_kills_the_worker():

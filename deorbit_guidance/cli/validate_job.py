@@ -158,7 +158,7 @@ def fill_errors(row, spec):
 def run_job(case, gravity, settings, timeout_s=None, heartbeat=None) -> dict:
     """Fly one job in this process; every failure is returned as a row."""
     wall0 = time.perf_counter()
-    where = {"t": 0.0, "phase": "IDLE", "hb": 0.0}
+    where = {"t": 0.0, "phase": "IDLE", "hb": 0.0, "timed_out": False}
 
     def elapsed():
         return time.perf_counter() - wall0
@@ -166,9 +166,16 @@ def run_job(case, gravity, settings, timeout_s=None, heartbeat=None) -> dict:
     def at():
         return f"sim t {where['t']:.0f} s, phase {where['phase']}"
 
+    def _timeout_row():
+        return blank_row(case, gravity, settings, "timeout",
+                         f"timeout after {timeout_s:g} s ({at()})", elapsed())
+
     old = None
     if timeout_s is not None and hasattr(signal, "setitimer"):
         def on_alarm(signum, frame):
+            # remembered too: raised inside a library call (e.g. a scipy callback) the
+            # exception can come back as another one, or as a failed guidance update
+            where["timed_out"] = True
             raise _CaseTimeout()
         old = signal.signal(signal.SIGALRM, on_alarm)
         signal.setitimer(signal.ITIMER_REAL, float(timeout_s))
@@ -178,6 +185,8 @@ def run_job(case, gravity, settings, timeout_s=None, heartbeat=None) -> dict:
             g = Guidance(setup.config)
 
             def progress(t, out):
+                if where["timed_out"]:
+                    raise _CaseTimeout()
                 where["t"] = t
                 where["phase"] = "FAULT" if out is None else PHASE_NAMES.get(int(out.phase), out.phase)
                 if g.plan is None:
@@ -197,11 +206,14 @@ def run_job(case, gravity, settings, timeout_s=None, heartbeat=None) -> dict:
                 signal.setitimer(signal.ITIMER_REAL, 0.0)
                 signal.signal(signal.SIGALRM, old)
     except _CaseTimeout:
-        return blank_row(case, gravity, settings, "timeout",
-                         f"timeout after {timeout_s:g} s ({at()})", elapsed())
+        return _timeout_row()
     except _Abort as exc:
+        if where["timed_out"]:
+            return _timeout_row()
         return blank_row(case, gravity, settings, "no plan", str(exc), elapsed())
     except Exception as exc:  # noqa: BLE001 - a failing case is a row, not a crash
+        if where["timed_out"]:
+            return _timeout_row()
         return blank_row(case, gravity, settings, "error",
                          f"{type(exc).__name__}: {exc} ({at()})", elapsed())
 
