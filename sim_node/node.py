@@ -13,7 +13,8 @@ pacing:
                       latest valid command.
 Invalid commands (valid=False, NaN, non-unit direction, wrong frame) are rejected with a
 logged reason and counted; the last valid command is held. The command logic is the one of
-the in-process loop (deorbit_guidance.closed_loop), so both give the same trajectory.
+the in-process loop (sim_node.engine.CommandHolder), so both give the same trajectory. Topics,
+QoS and frame are the contract's (deorbit_guidance.interfaces, QoS built by nodes.qos).
 
     python -m sim_node.node --ros-args --params-file config/sim.yaml
 """

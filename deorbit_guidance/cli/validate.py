@@ -139,7 +139,7 @@ def check_args(args):
     return cases, gravities, settings
 
 
-
+# --- the sweep (parent) -----------------------------------------------------------------
 def _job(send, case, gravity, settings, timeout_s):
     """In the worker: one job; heartbeats ("hb", sim t, phase) go to the parent."""
     return run_job(case, gravity, settings, timeout_s,
