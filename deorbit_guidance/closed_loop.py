@@ -34,7 +34,7 @@ def guidance_step(guidance, t_s, r_m, v_mps, mass_kg):
     try:
         out = guidance.update(float(t_s), np.array(r_m, dtype=float),
                               np.array(v_mps, dtype=float), float(mass_kg))
-    except Exception as exc:  # noqa: BLE001 - the loop must survive a guidance failure
+    except Exception as exc:  # the loop must survive a guidance failure
         return None, f"guidance update failed: {type(exc).__name__}: {exc}"
     return out, (out.reason if out is not None else "no output")
 

@@ -42,9 +42,7 @@ LAYERS: dict[str, int] = {
     # 8 adapters
     "deorbit_guidance.nodes": 8, "deorbit_guidance.recording": 8, "sim_node.node": 8,
     # 9 CLI
-    "deorbit_guidance.cli": 9, "deorbit_guidance.baselines.cli": 9,
-    "deorbit_guidance.launcher": 9, "deorbit_guidance.solve_cli": 9,
-    "deorbit_guidance.validate_cli": 9, "deorbit_guidance.compare_cli": 9,
+    "deorbit_guidance.cli": 9,
 }
 # The packages' own __init__ modules, matched exactly (as prefixes they would cover everything):
 # deorbit_guidance/__init__.py imports nothing; sim_node/__init__.py re-exports the plant.
@@ -211,9 +209,8 @@ def test_tarjan_finds_cycles():
     assert sorted(c for c in comps if len(c) > 1) == [["a", "b", "c"]]
 
 
-def test_layer_lookup_is_by_longest_prefix():
+def test_layer_lookup_is_by_prefix():
     assert layer_of("deorbit_guidance.baselines.impulsive") == 5
-    assert layer_of("deorbit_guidance.baselines.cli") == 9
     assert layer_of("deorbit_guidance.planning.solver") == 4
     assert layer_of("deorbit_guidance.cli.main") == 9
     assert layer_of("deorbit_guidance.planningx") is None

@@ -18,9 +18,12 @@ from pathlib import Path
 import pytest
 
 from deorbit_guidance.cli import main
-from deorbit_guidance.recording import bagfile
+from deorbit_guidance.recording.bagdir import MCAP_MAGIC
+from deorbit_guidance.recording.errors import ReplayError
 from deorbit_guidance.recording.golden import GOLDEN_RUNS
-from deorbit_guidance.recording.replay import DEFAULT_TOLERANCES, ReplayError, load_tolerances
+from deorbit_guidance.recording.runconfig import run_config
+from deorbit_guidance.recording.tolerances import DEFAULT_TOLERANCES, load_tolerances
+from deorbit_guidance.recording.writer import BagWriter
 
 # the bag reader deserializes with rclpy
 pytestmark = pytest.mark.ros
@@ -169,7 +172,7 @@ def test_garbage_bag_exits_2(tmp_path, capsys):
     rc, _, err = _run(["replay", str(bag)], capsys)
     assert rc == 2 and err.startswith("deorbit: error:")
     # MCAP magic followed by garbage
-    (bag / "bag_0.mcap").write_bytes(bagfile.MCAP_MAGIC + bytes(range(256)) * 8)
+    (bag / "bag_0.mcap").write_bytes(MCAP_MAGIC + bytes(range(256)) * 8)
     rc, _, err = _run(["replay", str(bag)], capsys)
     assert rc == 2 and err.startswith("deorbit: error:")
 
@@ -178,7 +181,7 @@ def test_wrong_types_exit_2(tmp_path, capsys):
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
     bag = tmp_path / "wrong"
-    w = bagfile.BagWriter(bag, run_config=bagfile.run_config(
+    w = BagWriter(bag, run_config=run_config(
         {"case": "x", "guidance_params": {}, "plant_gravity": "kepler"}))
     w.add_topic("/deorbit/vehicle_state", "std_msgs/msg/String")
     w.write("/deorbit/vehicle_state", serialize_message(String(data="hi")), 1)
@@ -191,9 +194,51 @@ def test_bag_without_run_config_exits_2(tmp_path, capsys):
     from deorbit_msgs.msg import VehicleState
     from rclpy.serialization import serialize_message
     bag = tmp_path / "noconf"
-    w = bagfile.BagWriter(bag)
+    w = BagWriter(bag)
     w.add_topic("/deorbit/vehicle_state", "deorbit_msgs/msg/VehicleState")
     w.write("/deorbit/vehicle_state", serialize_message(VehicleState()), 1)
     w.close()
     rc, _, err = _run(["replay", str(bag)], capsys)
     assert rc == 2 and ("deorbit_run_config" in err or "guidance_params" in err)
+
+
+# --- topics matched by relative name ---------------------------------------------------------
+
+def _renamespaced(src, dst, namespaces):
+    """A copy of bag `src` with every contract topic recorded once per namespace in `namespaces`
+    ('/' = as recorded; 'sat1' -> /sat1/deorbit/...)."""
+    from mcap.reader import make_reader
+
+    from deorbit_guidance.recording.bagdir import RUN_CONFIG_RECORD
+    from deorbit_guidance.recording.qos import parse_qos
+    from deorbit_guidance.recording.reader import read_metadata
+    w = BagWriter(dst, run_config=read_metadata(src)[RUN_CONFIG_RECORD])
+    with open(src / f"{src.name}_0.mcap", "rb") as f:
+        for schema, channel, msg in make_reader(f).iter_messages(log_time_order=True):
+            for ns in namespaces:
+                name = channel.topic if ns == "/" or channel.topic == "/clock" \
+                    else f"/{ns}{channel.topic}"
+                if name not in w.topics:
+                    w.add_topic(name, schema.name,
+                                parse_qos(channel.metadata.get("offered_qos_profiles", "")),
+                                channel.metadata.get("topic_type_hash", ""))
+                w.write(name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
+    w.close()
+    return dst
+
+
+def test_namespaced_bag_replays_like_the_original(tmp_path, capsys):
+    bag = _renamespaced(REF, tmp_path / "ns", ["sat1"])
+    argv = ["--mode", "open", "--until-s", "60", "--json"]
+    rc, out, err = _run(["replay", str(bag), *argv], capsys)
+    assert rc == 0, err
+    got = json.loads(out)
+    rc, out, _ = _run(["replay", str(REF), *argv], capsys)
+    want = json.loads(out)
+    assert got["open_loop"] == want["open_loop"] and got["states"] == want["states"] == 61
+
+
+def test_topic_in_two_namespaces_exits_2(tmp_path, capsys):
+    bag = _renamespaced(REF, tmp_path / "two", ["/", "sat1"])
+    rc, _, err = _run(["replay", str(bag), "--mode", "open", "--until-s", "5"], capsys)
+    assert rc == 2 and "several namespaces" in err

@@ -1,4 +1,4 @@
-"""Run report from a bag: `deorbit report BAG --out DIR` (headless matplotlib, Agg).
+"""Run report from a bag (`deorbit report BAG --out DIR`): headless matplotlib (Agg) plots.
 
 Writes into DIR (PNG, FIG_W_PX x FIG_H_PX pixels each):
 
@@ -35,14 +35,14 @@ from typing import Dict, List
 
 import numpy as np
 
+from .errors import ReplayError, ReportError
+from .loading import build_config, load_recording
+from .replay import recorded_ei, target_point
+
 FIG_W_IN, FIG_H_IN, DPI = 8.0, 5.0, 100
 FIG_W_PX, FIG_H_PX = int(FIG_W_IN * DPI), int(FIG_H_IN * DPI)
 PLOTS = ("altitude.png", "thrust_angle.png", "ground_track.png", "ei_targets.png")
 OMEGA_EARTH_RADPS = 7.2921159e-5
-
-
-class ReportError(Exception):
-    """Bad bag or output directory (exit 2)."""
 
 
 def thrust_angle_deg(r, v, u) -> float:
@@ -73,7 +73,7 @@ def lat_lon_deg(r, t_s, earth_angle_deg, omega=OMEGA_EARTH_RADPS):
 def _segments(x, y, jump=180.0):
     """Split a longitude track where it wraps (no lines across the map)."""
     xs, ys, out = [], [], []
-    for a, b in zip(x, y):
+    for a, b in zip(x, y, strict=True):
         if xs and abs(a - xs[-1]) > jump:
             out.append((xs, ys))
             xs, ys = [], []
@@ -86,7 +86,7 @@ def _segments(x, y, jump=180.0):
 
 def _burns(times, on) -> List[tuple]:
     out, start = [], None
-    for t, o in zip(times, on):
+    for t, o in zip(times, on, strict=True):
         if o and start is None:
             start = t
         elif not o and start is not None:
@@ -102,8 +102,6 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     import matplotlib
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
-
-    from .replay import ReplayError, build_config, load_recording, recorded_ei, _target_point
 
     try:
         rec = load_recording(bag_dir, need_ei=False)
@@ -130,7 +128,7 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
         dirs.append(None if c is None else (c.direction_eci.x, c.direction_eci.y,
                                             c.direction_eci.z))
     burns = _burns(list(t), on)
-    tp = _target_point(cfg, st[0])
+    tp = target_point(cfg, st[0])
     ei = recorded_ei(rec, cfg, tp) if rec.ei is not None else None
 
     paths = {}
@@ -177,7 +175,7 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     if ta:
         # one line per burn (no line across the coasts)
         seg_t, seg_a = [ta_t[0]], [ta[0]]
-        for a, b in zip(ta_t[1:], ta[1:]):
+        for a, b in zip(ta_t[1:], ta[1:], strict=True):
             if a - seg_t[-1] > 1.5:
                 ax.plot(seg_t, seg_a, ".-", ms=2, lw=1, color="C0")
                 seg_t, seg_a = [], []
@@ -209,7 +207,7 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     ax.plot([], [], lw=1, color="C0", label="ground track")
     burn_pts = [(lon[k], lat[k]) for k in range(len(st)) if on[k]]
     if burn_pts:
-        ax.plot(*zip(*burn_pts), ".", ms=2, color="C3", label="engine on")
+        ax.plot(*zip(*burn_pts, strict=True), ".", ms=2, color="C3", label="engine on")
     ax.plot([lon[0]], [lat[0]], "^", color="C2", label="start")
     site_lon = (cfg.site.lon_deg + 180.0) % 360.0 - 180.0
     ax.plot([site_lon], [cfg.site.lat_deg], "*", ms=14, color="C1",
@@ -313,23 +311,3 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     sp.write_text("\n".join(lines), encoding="utf-8")
     paths["summary.md"] = sp
     return paths
-
-
-def _cmd_report(args):
-    from deorbit_guidance.cli import UsageError
-    try:
-        paths = make_report(args.bag, args.out)
-    except ReportError as exc:
-        raise UsageError(str(exc)) from None
-    for name, p in paths.items():
-        print(p)
-    return 0
-
-
-def register(subparsers):
-    p = subparsers.add_parser("report", help="plots and a Markdown summary of a recorded run",
-                              description="Headless PNG plots (altitude, thrust angle, ground "
-                              "track, EI vs targeting functions) and summary.md from a bag.")
-    p.add_argument("bag", help="bag directory")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.set_defaults(func=_cmd_report)
