@@ -7,12 +7,14 @@ subscribes deorbit/thrust_command. At EI it publishes deorbit/entry_interface_re
 
 pacing:
   lockstep (default)  after publishing the state at t, wait for the ThrustCommand with
-                      state_stamp == t (or command_timeout_s of wall time: counted as a
-                      command timeout, the last valid command is held), then advance step_s.
+                      state_stamp == t (or command_timeout_s of wall time), then advance step_s.
   realtime            advance step_s every step_s / speed_factor seconds of wall time with the
                       latest valid command.
 Invalid commands (valid=False, NaN, non-unit direction, wrong frame) are rejected with a
-logged reason and counted; the last valid command is held. The command logic is the one of
+logged reason and counted. A valid command is obeyed for its hold_s from the state it answers
+and never longer: without a fresh one the engine takes the safe action (parameter safe_action,
+default engine off) and the step counts as a command timeout, during a burn or not
+(sim_node.engine.step_plant, as the in-process loop). The command logic is the one of
 the in-process loop (sim_node.engine.CommandHolder), so both give the same trajectory. Topics,
 QoS and frame are the contract's (deorbit_guidance.interfaces, QoS built by nodes.qos).
 
@@ -47,7 +49,7 @@ from deorbit_guidance.interfaces import (
 )
 from deorbit_guidance.nodes.qos import qos_profile
 
-from .engine import CommandHolder
+from .engine import CommandHolder, step_plant
 from .gravity import GRAVITY_MODELS
 from .plant import Plant
 
@@ -103,6 +105,10 @@ class SimNode(Node):
         self.declare_parameter("min_state_subscribers", 1, ParameterDescriptor(
             description="subscribers of the state topic to wait for before the first state",
             integer_range=[IntegerRange(from_value=0, to_value=100, step=1)], **ro))
+        self.declare_parameter("safe_action", "engine_off", ParameterDescriptor(
+            description="what the engine does without a fresh valid command (a command is good for "
+                        "its hold_s from the state it answers): engine_off | hold_last (unsafe, "
+                        "the old behaviour)", **ro))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         p = self.get_parameter
@@ -138,8 +144,10 @@ class SimNode(Node):
             raise ConfigError(str(exc)) from None
         self.step_s = p("step_s").value
         self.t_end = p("max_time_s").value
-        self.holder = CommandHolder()
-        self.command_timeouts = 0
+        try:
+            self.holder = CommandHolder(p("safe_action").value)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         self.stale_commands = 0
         self.sequence = 0
         self.finished = False
@@ -205,7 +213,7 @@ class SimNode(Node):
         if reason is not None:
             self.get_logger().warn(
                 f"rejected ThrustCommand for t={cmd.stamp_s:.3f} s: {reason} "
-                f"(rejected {self.holder.rejected}); holding the last valid command")
+                f"(rejected {self.holder.rejected}); the last valid command holds for its hold_s only")
 
     def _on_command(self, msg: ThrustCommand):
         stamp = (msg.state_stamp.sec, msg.state_stamp.nanosec)
@@ -249,13 +257,23 @@ class SimNode(Node):
             f"{'EI reached' if pl.done else 'stopped before EI'} at t={st.t_s:.3f} s: "
             f"h={rep['altitude_m']:.1f} m V={rep['speed_mps']:.3f} m/s "
             f"fpa={rep['fpa_deg']:.4f} deg, burn {m.burn_time_s:.3f} s, "
-            f"{m.propellant_used_kg:.3f} kg, command timeouts {self.command_timeouts}, "
-            f"rejected commands {self.holder.rejected}")
+            f"{m.propellant_used_kg:.3f} kg, command timeouts {self.command_timeouts} "
+            f"({self.holder.timeouts_burning} during a burn, {self.holder.timeouts_coasting} coasting; "
+            f"engine {self.holder.safe_action}), rejected commands {self.holder.rejected}")
         self.ei_pub.publish(m)
 
+    @property
+    def command_timeouts(self) -> int:
+        """Steps without a fresh valid command (sim_node.engine: cut to the safe action)."""
+        return self.holder.command_timeouts
+
     def _advance(self):
-        on, d, sw = self.holder.controls(self.plant.t_s)
-        self.plant.advance(self.step_s, on, d, sw)
+        before = self.holder.timeouts_burning
+        step_plant(self.plant, self.holder, self.step_s)
+        if self.holder.timeouts_burning > before:
+            self.get_logger().warn(
+                f"no fresh command at t={self.plant.t_s:.3f} s during a burn: engine "
+                f"{self.holder.safe_action} (burn timeouts {self.holder.timeouts_burning})")
 
     def _finished(self):
         return self.plant.done or self.plant.t_s >= self.t_end
@@ -294,10 +312,9 @@ class SimNode(Node):
             if self._answer is None:
                 if not rclpy.ok(context=self.context):
                     return
-                self.command_timeouts += 1
                 self.get_logger().warn(
                     f"no ThrustCommand for t={self.plant.t_s:.3f} s within {timeout:.3f} s "
-                    f"(command timeouts {self.command_timeouts}); holding the last valid command")
+                    f"(command timeouts {self.command_timeouts + 1}); the held command has expired")
             else:
                 self._offer(self._to_command(self._answer))
             self._awaited = None

@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from deorbit_guidance.closed_loop import achieved_ei, guidance_step
+from deorbit_guidance.closed_loop import achieved_ei, guidance_step, verdict
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
@@ -108,15 +108,20 @@ def print_report(rep: dict, as_json: bool, out=sys.stdout):
     if as_json:
         print(json.dumps(rep, indent=2, allow_nan=True), file=out)
         return
+    v = rep.get("verdict")
     units = {"time_s": "s", "altitude_m": "m", "speed_mps": "m/s", "fpa_deg": "deg",
              "range_angle_rad": "rad", "crossrange_km": "km", "burn_time_s": "s",
              "propellant_kg": "kg", "sim_time_s": "s", "wall_time_s": "s", "mass_kg": "kg"}
     print(f"EI {'reached' if rep.get('reached') else 'NOT reached'} ({rep.get('case', '')})", file=out)
-    for k, v in rep.items():
-        if k in ("reached", "case"):
+    for k, val in rep.items():
+        if k in ("reached", "case", "verdict", "ok"):
             continue
-        val = f"{v:.6f}" if isinstance(v, float) else str(v)
-        print(f"  {k:<18} {val} {units.get(k, '')}".rstrip(), file=out)
+        text = f"{val:.6f}" if isinstance(val, float) else str(val)
+        print(f"  {k:<18} {text} {units.get(k, '')}".rstrip(), file=out)
+    if v is not None:
+        print(f"verdict: {'ok' if v['ok'] else 'NOT ok'}", file=out)
+        for reason in v["reasons"]:
+            print(f"  - {reason}", file=out)
 
 
 class Progress:
@@ -257,6 +262,7 @@ def run_dds(setup, args):
 
     py = sys.executable
     children = []
+    guidance_alive = False
     failure = None
     old_handlers = {sig: signal.signal(sig, _raise_interrupt)
                     for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -294,6 +300,7 @@ def run_dds(setup, args):
                          if st is not None else " (no guidance status seen)")
                 failure = f"timeout: no EI report within {args.timeout_s:g} s{where}"
                 break
+        guidance_alive = all(c.poll() is None for c in children if c.name == "guidance_node")
     except KeyboardInterrupt:
         failure = "interrupted"
     finally:
@@ -328,5 +335,12 @@ def run_dds(setup, args):
     bad = {n: rc for n, rc in codes.items() if rc not in (0, -signal.SIGINT)}
     if bad:
         print(f"deorbit sim: warning: child exit codes {bad} (logs in {run_dir})", file=sys.stderr)
+    # the EI report carries the total of command timeouts only: over DDS every one counts
+    # against the verdict as if during a burn (conservative)
+    rep["timeouts_burning"] = rep["command_timeouts"]
+    rep["guidance_alive"] = guidance_alive
+    rep["guidance_reason"] = "" if guidance_alive else "the guidance node had exited before EI"
+    v = verdict(rep, setup.config)
+    rep["ok"], rep["verdict"] = v["ok"], v
     print_report(rep, args.json)
-    return 0 if m.reached else 1
+    return 0 if rep["ok"] else 1

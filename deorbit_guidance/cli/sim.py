@@ -8,8 +8,10 @@ with their parameters written as rclpy parameter files into the run directory, i
 of their own (ROS_DOMAIN_ID from the pid or --domain-id, discovery on localhost, ROS logs in
 the run directory). The launcher subscribes to the (transient-local) EntryInterfaceReport,
 shows progress from GuidanceStatus on stderr, prints the report and shuts the children down
-(SIGINT, then SIGTERM / kill after a grace period). Exit 0 = EI reached, 1 = run failed
-(timeout, child crash, EI not reached), 2 = bad input.
+(SIGINT, then SIGTERM / kill after a grace period). The report ends with a verdict
+(closed_loop.verdict): ok when EI is within 0.02 deg / 2 m/s of the targets and the crossrange
+limit, no command timed out during a burn and the guidance answered to the end. Exit 0 =
+verdict ok, 1 = not ok or run failed (timeout, child crash, EI not reached), 2 = bad input.
 
 `--in-process` runs deorbit_guidance.closed_loop.fly (same Plant, Guidance, step order) with
 no ROS at all; both give the same EI report. This module is the option handling (a Setup from
@@ -148,4 +150,4 @@ def run_in_process(setup: Setup, args):
               progress=lambda t, out: prog(t, int(Phase.FAULT) if out is None else int(out.phase)))
     rep["bag"] = None
     print_report(rep, args.json)
-    return 0 if rep["reached"] else 1
+    return 0 if rep["ok"] else 1

@@ -112,6 +112,9 @@ def run(args):
         print(json.dumps(_clean(out)))
     else:
         _print_summary(out)
+    if not plan.converged:            # the plan is printed (it says why); the exit code says it too
+        print(f"deorbit: solve did not converge: {plan.reason}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -121,7 +124,9 @@ def _run_shuttle(args, config, r, v, mass, name):
     first = g.update(0.0, r, v, mass)
     if g.first_plan is None:
         out = {"converged": False, "reason": first.reason, "case": name}
-        print(json.dumps(_clean(out)) if args.json else f"{name}: shuttle targeting failed: {first.reason}")
+        if args.json:
+            print(json.dumps(_clean(out)))
+        print(f"deorbit: shuttle targeting failed: {first.reason}", file=sys.stderr)
         return 1
     out = g.first_plan.as_dict()
     out["case"] = name
