@@ -106,6 +106,47 @@ def roundtrip_s(t_s: float) -> float:
     return stamp_to_s(*s_to_stamp(t_s))
 
 
+class StampCheck:
+    """The guidance side's check of incoming state stamps and sequence numbers.
+
+    `check(t_s, sequence)` returns (answer, note): answer is "new" (plan and answer), "repeat"
+    (a duplicated stamp: send the last answer again) or "refuse" (backwards or older than the
+    last answered state: answer invalid); note says why, or what else is odd (a gap far from
+    the expected cadence, states missed by sequence number: a queue overflow or a loss)."""
+
+    def __init__(self, period_s: float = HOLD_S, cadence_tol: float = 0.5):
+        self.period_s, self.cadence_tol = float(period_s), float(cadence_tol)
+        self.last_s: float | None = None
+        self.last_seq: int | None = None
+        self.missed = 0          # states skipped in the sequence numbers
+        self.refused = 0         # stamps backwards / older than the last answered
+        self.repeated = 0        # duplicated stamps
+
+    def check(self, t_s: float, sequence: int | None = None) -> tuple[str, str]:
+        if not math.isfinite(t_s) or t_s < 0.0:
+            self.refused += 1
+            return "refuse", f"state stamp {t_s!r} is not a finite time >= 0"
+        notes = []
+        if sequence is not None and self.last_seq is not None and sequence > self.last_seq + 1:
+            self.missed += sequence - self.last_seq - 1
+            notes.append(f"{sequence - self.last_seq - 1} state(s) missed before this one "
+                         f"({self.missed} in all: queue overflow or loss)")
+        if sequence is not None:
+            self.last_seq = max(sequence, self.last_seq if self.last_seq is not None else sequence)
+        last = self.last_s
+        if last is not None and t_s == last:
+            self.repeated += 1
+            return "repeat", "; ".join([f"duplicated state stamp t = {t_s:.3f} s (answered again)"] + notes)
+        if last is not None and t_s < last:
+            self.refused += 1
+            return "refuse", "; ".join([f"state stamp t = {t_s:.3f} s is older than the last answered "
+                                        f"t = {last:.3f} s (not planned for)"] + notes)
+        if last is not None and abs((t_s - last) - self.period_s) > self.cadence_tol * self.period_s:
+            notes.append(f"state {t_s - last:.3f} s after the last one, expected {self.period_s:g} s")
+        self.last_s = t_s
+        return "new", "; ".join(notes)
+
+
 # --- the thrust command -----------------------------------------------------------------------
 @dataclass(frozen=True)
 class Command:

@@ -349,3 +349,17 @@ def test_elliptic_15_bcbc_thesis_solves_without_an_exception():
     r, v = get_case("elliptic-15").state(cfg.profile.mu_m3ps2)
     plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
     assert plan.converged or plan.reason
+
+
+def test_stamp_check_names_backwards_duplicated_late_and_missed_states():
+    from deorbit_guidance.interfaces import StampCheck
+    s = StampCheck()
+    assert s.check(0.0, 0) == ("new", "")
+    assert s.check(1.0, 1) == ("new", "")
+    kind, note = s.check(1.0, 1)
+    assert kind == "repeat" and "duplicated" in note
+    kind, note = s.check(0.5, 2)
+    assert kind == "refuse" and "older than the last answered" in note
+    kind, note = s.check(561.0, 13)
+    assert kind == "new" and "expected 1 s" in note and "10 state(s) missed" in note
+    assert s.check(math.nan)[0] == "refuse" and (s.refused, s.repeated, s.missed) == (2, 1, 10)

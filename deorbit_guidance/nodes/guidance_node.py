@@ -42,6 +42,7 @@ from deorbit_guidance.interfaces import (
     STATE_TOPIC,
     STATUS_TOPIC,
     Phase,
+    StampCheck,
     check_state,
     command_from_output,
     stamp_to_s,
@@ -116,6 +117,8 @@ class GuidanceNode(Node):
         self._pending_config = None
         self._matched = False
         self.faults = 0
+        self.stamps = StampCheck()
+        self._last_answer = None          # (ThrustCommand, GuidanceStatus) of the last new state
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
@@ -167,10 +170,24 @@ class GuidanceNode(Node):
         if self._pending_config is not None:
             self.config, self._pending_config = self._pending_config, None
             self.guidance = self._factory(self.config)
-        reason = check_state(msg.header.frame_id, r, v, m)
+        kind, note = self.stamps.check(t, int(msg.sequence))
+        if kind == "repeat" and self._last_answer is not None:
+            c, st = self._last_answer
+            st.reason = note
+            self.cmd_pub.publish(c)
+            self.status_pub.publish(st)
+            return
         out = None
-        if reason is None:
-            out, reason = guidance_step(self.guidance, t, r, v, m)
+        if kind == "refuse":
+            reason = note
+        else:
+            reason = check_state(msg.header.frame_id, r, v, m)
+            if reason is None:
+                out, reason = guidance_step(self.guidance, t, r, v, m)
+            if note:
+                if out is not None:
+                    out.reason = f"{out.reason}; {note}" if out.reason else note
+                reason = f"{reason}; {note}" if reason else note
         cmd = command_from_output(out, t)
         self._wait_for_plant()
         c = ThrustCommand()
@@ -183,8 +200,11 @@ class GuidanceNode(Node):
         c.plan_id = cmd.plan_id
         c.state_stamp = stamp
         c.valid = cmd.valid
+        st = self._status(out, reason, stamp)
         self.cmd_pub.publish(c)
-        self.status_pub.publish(self._status(out, reason, stamp))
+        self.status_pub.publish(st)
+        if kind == "new":
+            self._last_answer = (c, st)
 
     def _status(self, out, reason, stamp) -> GuidanceStatus:
         s = GuidanceStatus()
