@@ -68,6 +68,19 @@ class Guidance:
         out = self._command(t_s, self.plan, None, solved=new)
         return out
 
+    def hold_answer(self, t_s) -> GuidanceOutput:
+        """The command for t_s from the current valid plan without solving (a node answers
+        with it while a solve for an earlier state still runs); flagged in the reason."""
+        plan = self.plan
+        t_s = float(t_s)
+        if plan is None or not plan.converged:
+            return GuidanceOutput(phase=Phase.FAULT, plan_id=self.plan_id, direction_eci=self._last_dir.copy(),
+                                  reason="no valid plan yet: the first plan is being solved")
+        phase = Phase.MANUAL_COAST if self.manual_end_s is not None and t_s + 1e-9 < self.manual_end_s else None
+        out = self._command(t_s, plan, phase, solved=None)
+        out.reason = f"answered from the current plan {self.plan_id} while a solve runs"
+        return out
+
     # ------------------------------------------------------------------------------------
     def _first(self, t_s, r, v, mass_kg):
         """The outer loop; a failure is retried after FIRST_RETRY_S, doubling to MAX_RETRY_S."""

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 
 import rclpy
@@ -119,6 +120,8 @@ class GuidanceNode(Node):
         self.faults = 0
         self.stamps = StampCheck()
         self._last_answer = None          # (ThrustCommand, GuidanceStatus) of the last new state
+        self._solving = threading.Event()  # a solve runs off the executor thread
+        self.answered_from_plan = 0        # states answered from the current plan meanwhile
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
@@ -164,30 +167,55 @@ class GuidanceNode(Node):
         self._matched = self.cmd_pub.get_subscription_count() > 0
 
     def _on_state(self, msg: VehicleState):
+        """Answer a state. A new one is solved off the executor thread (the executor stays free
+        for signals and states); while that solve runs, states are answered at once from the
+        current plan (flagged in the status). Duplicated stamps get the last answer again,
+        stamps going backwards an invalid command with the reason (interfaces.StampCheck)."""
         stamp = msg.header.stamp
         t = stamp_to_s(stamp.sec, stamp.nanosec)
-        r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
-        if self._pending_config is not None:
+        if self._pending_config is not None and not self._solving.is_set():
             self.config, self._pending_config = self._pending_config, None
             self.guidance = self._factory(self.config)
         kind, note = self.stamps.check(t, int(msg.sequence))
-        if kind == "repeat" and self._last_answer is not None:
+        if kind == "refuse":
+            self._publish(None, note, stamp, t, kind)
+        elif kind == "repeat" and self._last_answer is not None and not self._solving.is_set():
             c, st = self._last_answer
             st.reason = note
             self.cmd_pub.publish(c)
             self.status_pub.publish(st)
-            return
-        out = None
-        if kind == "refuse":
-            reason = note
+        elif self._solving.is_set() or kind == "repeat":
+            hold = getattr(self.guidance, "hold_answer", None)
+            out = hold(t) if hold is not None else None
+            reason = "a solve is running; no plan to answer from" if out is None else out.reason
+            if note:
+                reason = f"{reason}; {note}"
+                if out is not None:
+                    out.reason = reason
+            self.answered_from_plan += 1
+            self._publish(out, reason, stamp, t, "hold")
         else:
+            self._solving.set()
+            threading.Thread(target=self._solve_and_answer, args=(msg, stamp, t, note),
+                             name="guidance-solve", daemon=True).start()
+
+    def _solve_and_answer(self, msg, stamp, t, note):
+        """Plan for one state and publish its answer (on the solve thread)."""
+        try:
+            r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
             reason = check_state(msg.header.frame_id, r, v, m)
+            out = None
             if reason is None:
                 out, reason = guidance_step(self.guidance, t, r, v, m)
             if note:
                 if out is not None:
                     out.reason = f"{out.reason}; {note}" if out.reason else note
                 reason = f"{reason}; {note}" if reason else note
+            self._publish(out, reason, stamp, t, "new")
+        finally:
+            self._solving.clear()
+
+    def _publish(self, out, reason, stamp, t, kind):
         cmd = command_from_output(out, t)
         self._wait_for_plant()
         c = ThrustCommand()
