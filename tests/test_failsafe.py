@@ -363,3 +363,43 @@ def test_stamp_check_names_backwards_duplicated_late_and_missed_states():
     kind, note = s.check(561.0, 13)
     assert kind == "new" and "expected 1 s" in note and "10 state(s) missed" in note
     assert s.check(math.nan)[0] == "refuse" and (s.refused, s.repeated, s.missed) == (2, 1, 10)
+
+
+# --- the CLI contract ------------------------------------------------------------------------------
+def test_bag_info_finds_a_corrupted_chunk(tmp_path, capsys):
+    import shutil
+
+    from deorbit_guidance.cli import main
+    root = Path(__file__).resolve().parents[1] / "bags" / "circular-15-cbc"
+    bag = tmp_path / "circular-15-cbc"
+    shutil.copytree(root, bag)
+    assert main(["bag", "info", str(bag)]) == 0
+    assert "CRCs and decompression verified" in capsys.readouterr().out
+    f = bag / "circular-15-cbc_0.mcap"
+    b = bytearray(f.read_bytes())
+    for i in range(len(b) // 2, len(b) // 2 + 64):
+        b[i] ^= 0x5A
+    f.write_bytes(bytes(b))
+    assert main(["bag", "info", str(bag)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "corrupted data" in err
+
+
+def test_cli_input_files_never_give_a_traceback(tmp_path, capsys):
+    from deorbit_guidance.cli import main
+    binary = tmp_path / "tol.yaml"
+    binary.write_bytes(b"\xff\xfe\x00\x81 not text")
+    root = str(Path(__file__).resolve().parents[1] / "bags" / "circular-15-cbc")
+    assert main(["replay", root, "--tolerances", str(binary)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "UTF-8" in err
+    assert main(["report", root, "--out", "/proc/no/such/dir"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("deorbit: error:")
+
+
+def test_non_converged_solve_exits_1_with_the_reason(capsys):
+    from deorbit_guidance.cli import main
+    rc = main(["solve", "--case", "circular-15", "--mass", "51000"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and "did not converge" in err and "propellant" in err

@@ -37,6 +37,8 @@ def build_parser() -> Parser:
 
 
 def main(argv=None) -> int:
+    """Run one sub-command: bad input (UsageError, a file that cannot be read as it should or
+    an output that cannot be written) is one line on stderr and exit 2, never a traceback."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -49,3 +51,11 @@ def main(argv=None) -> int:
     except BrokenPipeError:            # e.g. piped into `head`
         sys.stderr.close()
         return 0
+    except UnicodeError as exc:        # a binary or non-UTF-8 input file
+        print(f"deorbit: error: an input file is not UTF-8 text ({exc.__class__.__name__}: "
+              f"{' '.join(str(exc).split())})", file=sys.stderr)
+        return 2
+    except OSError as exc:             # unreadable input, unwritable output
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"deorbit: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2

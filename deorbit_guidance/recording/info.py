@@ -18,7 +18,7 @@ def bag_info(bag_dir) -> dict:
     Raises BagError for a missing / invalid directory and for an unfinished bag (repair it).
     """
     bag_dir = Path(bag_dir)
-    out = {"path": str(bag_dir), "files": [], "topics": {}, "message_count": 0,
+    out = {"path": str(bag_dir), "files": [], "topics": {}, "message_count": 0, "chunks_verified": 0,
            "start_ns": None, "end_ns": None, "metadata": {}, "size_bytes": 0}
     for path in mcap_files(bag_dir):
         check_magic(path)
@@ -38,6 +38,7 @@ def bag_info(bag_dir) -> dict:
         if summary is None or summary.statistics is None:
             raise BagError(f"{path}: MCAP has no summary statistics")
         st = summary.statistics
+        out["chunks_verified"] += verify_chunks(path)
         out["files"].append(path.name)
         out["size_bytes"] += path.stat().st_size
         out["message_count"] += st.message_count
@@ -57,11 +58,31 @@ def bag_info(bag_dir) -> dict:
     return out
 
 
+def verify_chunks(path) -> int:
+    """Read every record of an MCAP file, decompressing each chunk and checking the chunk and
+    data-section CRCs; the number of chunks. Raises BagError naming the first bad one (a
+    summary alone does not show a corrupted chunk)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, breakup_chunk
+    n = 0
+    try:
+        with open(path, "rb") as f:
+            for rec in StreamReader(f, emit_chunks=True, validate_crcs=True).records:
+                if isinstance(rec, Chunk):
+                    n += 1
+                    breakup_chunk(rec, validate_crc=True)
+    except Exception as exc:       # noqa: BLE001 - zstd/lz4/CRC/record errors all mean a bad chunk
+        raise BagError(f"{path}: corrupted data after {n} good chunk(s) "
+                       f"({type(exc).__name__}: {' '.join(str(exc).split())})") from None
+    return n
+
+
 def format_info(info: dict) -> str:
     """The text of `deorbit bag info` for a bag_info dict."""
     lines = [f"bag:       {info['path']}",
              f"files:     {', '.join(info['files'])} ({info['size_bytes']} bytes)",
              f"messages:  {info['message_count']}",
+             f"chunks:    {info.get('chunks_verified', 0)} (CRCs and decompression verified)",
              f"duration:  {info['duration_s']:.3f} s"]
     if info["start_ns"] is not None:
         lines.append("start:     %s.%09d UTC" % (
