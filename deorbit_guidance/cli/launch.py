@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import shlex
 import signal
 import subprocess
@@ -196,6 +197,16 @@ def _stop_children(children):
     return {c.name: c.poll() for c in children}
 
 
+def plant_timeouts(log_path):
+    """(during a burn, coasting) command timeouts from the sim node's EI log line, or None."""
+    try:
+        text = Path(log_path).read_text(errors="replace")
+    except OSError:
+        return None
+    m = re.findall(r"\((\d+) during a burn, (\d+) coasting", text)
+    return (int(m[-1][0]), int(m[-1][1])) if m else None
+
+
 def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -263,6 +274,9 @@ def run_dds(setup, args):
     py = sys.executable
     children = []
     guidance_alive = False
+    respawns: list = []
+    faults_done: list = []
+    stopped = None                          # (child, wall time to continue it): a SIGSTOP fault
     failure = None
     old_handlers = {sig: signal.signal(sig, _raise_interrupt)
                     for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -278,13 +292,39 @@ def run_dds(setup, args):
             children.append(rec)
         gcmd = (shlex.split(args.guidance_node_cmd) if args.guidance_node_cmd
                 else [py, "-m", GUIDANCE_MODULE])
-        children.append(_Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],
-                               env, run_dir / "guidance_node.log", GRACE_S))
+        guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],
+                          env, run_dir / "guidance_node.log", GRACE_S)
+        children.append(guidance)
         children.append(_Child("sim_node", [py, "-m", SIM_MODULE, "--ros-args", "--params-file",
                                             str(spath)], env, run_dir / "sim_node.log", GRACE_S))
         deadline = wall0 + args.timeout_s
+        pending = sorted(getattr(args, "faults", []), key=lambda f: f[1])
         while "ei" not in got:
             executor.spin_once(timeout_sec=0.1)
+            st = got.get("status")
+            sim_t = st.state_stamp.sec + st.state_stamp.nanosec * 1e-9 if st is not None else -1.0
+            while pending and sim_t >= pending[0][1] and stopped is None:
+                action, at_s, dur_s = pending.pop(0)
+                print(f"[deorbit sim] fault: {action} guidance_node at sim t {sim_t:.0f} s", file=sys.stderr)
+                faults_done.append({"action": action, "sim_t_s": sim_t, "wall_s": dur_s})
+                if action == "kill":
+                    guidance.proc.send_signal(signal.SIGKILL)
+                else:
+                    guidance.proc.send_signal(signal.SIGSTOP)
+                    stopped = (guidance, time.monotonic() + dur_s)
+            if stopped is not None and time.monotonic() >= stopped[1]:
+                stopped[0].proc.send_signal(signal.SIGCONT)
+                stopped = None
+            if (getattr(args, "respawn", False) and guidance.poll() is not None and "ei" not in got
+                    and len(respawns) < args.max_respawns):
+                respawns.append({"exit": guidance.poll(), "sim_t_s": sim_t})
+                print(f"[deorbit sim] guidance_node exited ({guidance.poll()}) at sim t {sim_t:.0f} s: "
+                      f"respawn {len(respawns)}", file=sys.stderr)
+                guidance.log.close()
+                children.remove(guidance)
+                guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],
+                                  env, run_dir / f"guidance_node.{len(respawns)}.log", GRACE_S)
+                children.append(guidance)
             for c in children:
                 rc = c.poll()
                 if rc is not None and "ei" not in got:
@@ -306,6 +346,8 @@ def run_dds(setup, args):
     finally:
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
+        if stopped is not None and stopped[0].poll() is None:
+            stopped[0].proc.send_signal(signal.SIGCONT)
         codes = _stop_children(children)
         node.destroy_node()
         executor.shutdown()
@@ -335,9 +377,11 @@ def run_dds(setup, args):
     bad = {n: rc for n, rc in codes.items() if rc not in (0, -signal.SIGINT)}
     if bad:
         print(f"deorbit sim: warning: child exit codes {bad} (logs in {run_dir})", file=sys.stderr)
-    # the EI report carries the total of command timeouts only: over DDS every one counts
-    # against the verdict as if during a burn (conservative)
-    rep["timeouts_burning"] = rep["command_timeouts"]
+    # the EI report carries the total of command timeouts; the plant's log line at EI splits
+    # it by phase (else every one counts against the verdict as if during a burn)
+    split = plant_timeouts(run_dir / "sim_node.log")
+    rep["timeouts_burning"], rep["timeouts_coasting"] = split if split else (rep["command_timeouts"], 0)
+    rep["respawns"], rep["faults"] = respawns, faults_done
     rep["guidance_alive"] = guidance_alive
     rep["guidance_reason"] = "" if guidance_alive else "the guidance node had exited before EI"
     v = verdict(rep, setup.config)

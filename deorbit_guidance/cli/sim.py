@@ -77,6 +77,11 @@ def register(subparsers):
     p.add_argument("--run-dir", metavar="DIR",
                    help="where parameter files and node logs go (default: a temp dir)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--respawn", action="store_true",
+                   help="restart the guidance node when it exits before EI (as ROS 2 launch's respawn=True)")
+    p.add_argument("--max-respawns", type=int, default=3, help="with --respawn: at most this many restarts")
+    # fault injection for the fault table (validation/faults.py): kill@SIM_S or stop@SIM_S:WALL_S
+    p.add_argument("--fault", action="append", default=[], help=argparse.SUPPRESS)
     # test hook: a replacement guidance node command line (e.g. a scripted fake)
     p.add_argument("--guidance-node-cmd", help=argparse.SUPPRESS)
     p.set_defaults(func=run)
@@ -129,9 +134,26 @@ def build_setup(args) -> Setup:
                           ("--command-timeout-s", args.command_timeout_s, 1e-3)):
         if not (math.isfinite(val) and val > lo):
             raise UsageError(f"{name} must be a finite number > {lo:g}, got {val}")
+    args.faults = [parse_fault(f) for f in args.fault]
+    if args.max_respawns < 0:
+        raise UsageError(f"--max-respawns must be >= 0, got {args.max_respawns}")
     if args.domain_id is not None and not 0 <= args.domain_id <= 101:
         raise UsageError(f"--domain-id must be in 0..101, got {args.domain_id}")
     return Setup(config, case_name, r0, v0, float(mass), args.plant_gravity)
+
+
+def parse_fault(text: str):
+    """'kill@25560' or 'stop@25560:5' -> (action, sim time s, wall seconds)."""
+    action, _, rest = str(text).partition("@")
+    at, _, dur = rest.partition(":")
+    try:
+        at_s, dur_s = float(at), float(dur or 0.0)
+    except ValueError:
+        raise UsageError(f"--fault {text!r}: use kill@SIM_S or stop@SIM_S:WALL_S") from None
+    if action not in ("kill", "stop") or not (math.isfinite(at_s) and at_s >= 0 and math.isfinite(dur_s)
+                                              and dur_s >= 0):
+        raise UsageError(f"--fault {text!r}: use kill@SIM_S or stop@SIM_S:WALL_S")
+    return action, at_s, dur_s
 
 
 def run(args):
