@@ -101,7 +101,7 @@ def verdict(rep: dict, config: GuidanceConfig, tolerances: Tolerances = DEFAULT_
             (met if cr <= lim else failed).append(f"EI crossrange {cr:.1f} km (limit {lim:.0f} km)")
     burning = int(rep.get("timeouts_burning", 0) or 0)
     if burning:
-        failed.append(f"{burning} command timeout(s) during a burn (engine {rep.get('safe_action', 'engine_off')})")
+        failed.append(f"{burning} command timeout(s) during a burn (safe action: {rep.get('safe_action', 'engine_off')})")
     else:
         met.append("no command timeout during a burn")
     alive = rep.get("guidance_alive")
