@@ -403,3 +403,30 @@ def test_non_converged_solve_exits_1_with_the_reason(capsys):
     rc = main(["solve", "--case", "circular-15", "--mass", "51000"])
     err = capsys.readouterr().err.strip()
     assert rc == 1 and "did not converge" in err and "propellant" in err
+
+
+def test_hold_answer_flies_the_current_plan_or_says_there_is_none():
+    from deorbit_guidance.solution import Arc, Plan
+    g = Guidance(CFG)
+    out = g.hold_answer(5.0)
+    assert out.phase == Phase.FAULT and not out.valid and "first plan" in out.reason
+    g.plan = Plan(True, "", "BC", "set3", 0.0, arcs=[Arc("coast", 0.0, 100.0), Arc("burn", 100.0, 50.0),
+                                                       Arc("coast", 150.0, 1000.0)])
+    g.plan_id = 3
+    out = g.hold_answer(10.0)
+    assert out.valid and not out.engine_on and "current plan 3" in out.reason
+
+
+def test_fault_options_and_the_plant_log_split(tmp_path):
+    from deorbit_guidance.cli.launch import plant_timeouts
+    from deorbit_guidance.cli.sim import parse_fault
+    from deorbit_guidance.errors import UsageError
+    assert parse_fault("stop@2080:5") == ("stop", 2080.0, 5.0)
+    assert parse_fault("kill@10") == ("kill", 10.0, 0.0)
+    for bad in ("bogus", "kill@x", "stop@-1:2", "boom@1"):
+        with pytest.raises(UsageError):
+            parse_fault(bad)
+    log = tmp_path / "sim_node.log"
+    log.write_text("EI reached ... command timeouts 12 (10 during a burn, 2 coasting; engine engine_off)\n")
+    assert plant_timeouts(log) == (10, 2)
+    assert plant_timeouts("/no/such/log") is None
