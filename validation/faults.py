@@ -187,7 +187,7 @@ def dds_table(b0, b1, domain_ids=(45, 46, 47, 48, 49)):
         err = [ln for ln in p.stderr.splitlines() if ln.startswith("deorbit sim: failed")]
         if rep is None:
             rows.append({"scenario": name, "fault": what, "reached": False, "exit": p.returncode, "ok": False,
-                         "reasons": [(err[0] if err else p.stderr.strip().splitlines()[-1:] or ["?"])[0]
+                         "reasons": [(err[0] if err else (p.stderr.strip().splitlines() or ["?"])[-1])
                                      .replace("deorbit sim: failed: ", "")], "wall_s": wall,
                          "fpa_err_deg": None, "speed_err_mps": None, "burn_time_s": None,
                          "timeouts_burning": None, "timeouts_coasting": None, "respawns": None})

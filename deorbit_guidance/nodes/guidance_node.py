@@ -192,6 +192,11 @@ class GuidanceNode(Node):
                 reason = f"{reason}; {note}"
                 if out is not None:
                     out.reason = reason
+            if out is None or not out.valid:
+                # no valid plan yet (the first plan is being solved): no command, so a lockstep
+                # plant keeps waiting its command timeout instead of racing ahead engine-off
+                self.status_pub.publish(self._status(out, reason, stamp))
+                return
             self.answered_from_plan += 1
             self._publish(out, reason, stamp, t, "hold")
         else:
