@@ -33,8 +33,9 @@ from deorbit_guidance.config import (
     GuidanceConfig,
 )
 from deorbit_guidance.constants import PROFILES, SITES, VEHICLES
-from deorbit_guidance.errors import UsageError
-from deorbit_guidance.interfaces import Phase
+from deorbit_guidance.errors import PlanError, UsageError
+from deorbit_guidance.interfaces import FRAME_ID, Phase, check_state
+from deorbit_guidance.planning.outer_loop import reachable_site
 from deorbit_guidance.targets import SET_NAMES
 from sim_node.gravity import GRAVITY_MODELS
 
@@ -128,6 +129,16 @@ def build_setup(args) -> Setup:
                          f"and 1e7 kg, got {mass:g}")
     if not (math.sqrt(sum(c * c for c in r0)) > config.profile.r_ref_m + config.targets.ei_altitude_m):
         raise UsageError("the initial state must be above the entry interface")
+    # the guidance's own checks, before any process starts: a state the vehicle cannot be in,
+    # a landing site the orbit never comes near
+    why = check_state(FRAME_ID, r0, v0, mass, config)
+    if why is not None and mass > config.vehicle.dry_mass_kg:
+        raise UsageError(why)
+    if config.mode == "optimal":
+        try:
+            reachable_site(0.0, r0, v0, config)
+        except PlanError as exc:
+            raise UsageError(str(exc)) from None
     for name, val, lo in (("--timeout-s", args.timeout_s, 0.0),
                           ("--max-sim-time-s", args.max_sim_time_s, 1.0),
                           ("--speed-factor", args.speed_factor, 1e-3),
