@@ -430,3 +430,12 @@ def test_fault_options_and_the_plant_log_split(tmp_path):
     log.write_text("EI reached ... command timeouts 12 (10 during a burn, 2 coasting; engine engine_off)\n")
     assert plant_timeouts(log) == (10, 2)
     assert plant_timeouts("/no/such/log") is None
+
+
+@pytest.mark.parametrize("extra, words", [(["--mass", "1e7"], "full mass"),
+                                          (["--state", "6778137,0,0,0,7551.9,1331.6"], "unreachable landing site")])
+def test_sim_refuses_impossible_input_before_any_process_starts(extra, words, capsys):
+    from deorbit_guidance.cli import main
+    assert main(["sim", "--in-process", "--quiet", "--max-sim-time-s", "10", *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err
