@@ -30,10 +30,12 @@ from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.interfaces import (
+    COMMAND_TOPIC,
     EI_QOS,
     EI_TOPIC,
     PHASE_NAMES,
     STATE_QOS,
+    STATE_TOPIC,
     STATUS_TOPIC,
     Phase,
     roundtrip_s,
@@ -197,6 +199,17 @@ def _stop_children(children):
     return {c.name: c.poll() for c in children}
 
 
+def latency_summary(ms: list) -> dict:
+    """Count, median, 99th percentile and max of answer latencies (ms)."""
+    if not ms:
+        return {"count": 0}
+    xs = sorted(ms)
+
+    def q(p):
+        return xs[min(len(xs) - 1, int(p * (len(xs) - 1) + 0.5))]
+    return {"count": len(xs), "median": q(0.5), "p99": q(0.99), "max": xs[-1]}
+
+
 def plant_timeouts(log_path):
     """(during a burn, coasting) command timeouts from the sim node's EI log line, or None."""
     try:
@@ -238,7 +251,8 @@ def run_dds(setup, args):
     gpath, spath = run_dir / "guidance.yaml", run_dir / "sim.yaml"
     gpar = dict(guidance_params(setup.config), use_sim_time=True)
     gpath.write_text(params_yaml("guidance_node", gpar))
-    spath.write_text(params_yaml("sim_node", sim_params(setup, args, 2 if have_recorder else 1)))
+    # the plant waits for the guidance, the recorder and this launcher (it measures the answer latency)
+    spath.write_text(params_yaml("sim_node", sim_params(setup, args, (2 if have_recorder else 1) + 1)))
 
     # the launcher's own ROS context, in the run's domain (env set before init: logging)
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
@@ -247,7 +261,7 @@ def run_dds(setup, args):
                                             "ROS_LOG_DIR")})
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     import rclpy
-    from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus
+    from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus, ThrustCommand, VehicleState
     from rclpy.context import Context
 
     from deorbit_guidance.nodes.qos import qos_profile
@@ -270,6 +284,19 @@ def run_dds(setup, args):
 
     node.create_subscription(EntryInterfaceReport, EI_TOPIC, on_ei, qos_profile(EI_QOS))
     node.create_subscription(GuidanceStatus, STATUS_TOPIC, on_status, qos_profile(STATE_QOS))
+    # answer latency as this process sees it: a state's arrival to its command's arrival
+    seen_state: dict = {}
+    latency_ms: list = []
+
+    def on_state(msg):
+        seen_state[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = time.monotonic()
+
+    def on_command(msg):
+        t = seen_state.pop((msg.state_stamp.sec, msg.state_stamp.nanosec), None)
+        if t is not None:
+            latency_ms.append((time.monotonic() - t) * 1e3)
+    node.create_subscription(VehicleState, STATE_TOPIC, on_state, qos_profile(STATE_QOS))
+    node.create_subscription(ThrustCommand, COMMAND_TOPIC, on_command, qos_profile(STATE_QOS))
 
     py = sys.executable
     children = []
@@ -382,6 +409,7 @@ def run_dds(setup, args):
     split = plant_timeouts(run_dir / "sim_node.log")
     rep["timeouts_burning"], rep["timeouts_coasting"] = split if split else (rep["command_timeouts"], 0)
     rep["respawns"], rep["faults"] = respawns, faults_done
+    rep["answer_latency_ms"] = latency_summary(latency_ms)
     rep["guidance_alive"] = guidance_alive
     rep["guidance_reason"] = "" if guidance_alive else "the guidance node had exited before EI"
     v = verdict(rep, setup.config)
