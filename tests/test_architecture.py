@@ -37,7 +37,7 @@ LAYERS: dict[str, int] = {
     # 6 cycle & plant
     "deorbit_guidance.guidance": 6, "sim_node.plant": 6, "sim_node.engine": 6,
     # 7 loop
-    "deorbit_guidance.closed_loop": 7,
+    "deorbit_guidance.closed_loop": 7, "deorbit_guidance.open_loop": 7,
     # 8 adapters
     "deorbit_guidance.nodes": 8, "deorbit_guidance.recording": 8, "sim_node.node": 8,
     # 9 CLI

@@ -8,9 +8,9 @@ import pytest
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.kepler import coast_si
+from deorbit_guidance.open_loop import fly_open_loop
 from deorbit_guidance.planning import PlanError, Solver, check_state, plan_deorbit, remaining_sequence
 from deorbit_guidance.targets import TargetSpec
-from validation.open_loop import fly_open_loop
 
 
 @pytest.fixture(scope="module")

@@ -34,9 +34,9 @@ from deorbit_guidance.cli.validate_md import git_commit
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES
 from deorbit_guidance.kepler import coast_si, propagate, time_to_radius
+from deorbit_guidance.open_loop import fly_open_loop
 from deorbit_guidance.planning import Arc, ei_conditions, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
-from validation.open_loop import fly_open_loop
 
 ROOT = Path(__file__).resolve().parents[1]
 # (case, sequence, profile): burns from 145 s to 1,860 s (circular-25: a primer near zero mid-burn)

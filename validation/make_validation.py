@@ -23,9 +23,9 @@ from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES, SHUTTLE_TARGETING
 from deorbit_guidance.kepler import coast_si
+from deorbit_guidance.open_loop import fly_open_loop
 from deorbit_guidance.planning import Solver, plan_deorbit
 from deorbit_guidance.targets import TargetSpec
-from validation.open_loop import fly_open_loop
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "tests" / "data"          # the thesis tables, vendored (tests/data/README.md)

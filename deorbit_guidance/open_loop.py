@@ -1,6 +1,6 @@
 """Fly a plan open loop through an independent high-accuracy integrator.
 
-Inverse-square gravity (or the plant's zonal model, `gravity=`), DOP853 at rtol 1e-12, the
+Inverse-square gravity (or the plant's zonal model, `gravity=`), DOP853 (rtol 1e-12 unless given), the
 plan's thrust direction (primer vector) sampled from `Plan.direction_at`, exact switching
 times, EI by event location. Nothing here uses the solver's arc models, so the miss
 measures their accuracy.
@@ -10,11 +10,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from deorbit_guidance.planning import ei_conditions
 from sim_node.gravity import acceleration
 
+from .solution import ei_conditions
 
-def fly_open_loop(plan, r_m, v_mps, mass_kg, config, max_coast_s=2.0e5, gravity="point"):
+
+def fly_open_loop(plan, r_m, v_mps, mass_kg, config, max_coast_s=2.0e5, gravity="point", rtol=1e-12):
     """EI conditions reached by flying `plan` from its state; dict or None (no EI).
     `gravity`: "point" (inverse square) or a plant model ("j2", "j2j3j4")."""
     mu = config.profile.mu_m3ps2
@@ -43,7 +44,7 @@ def fly_open_loop(plan, r_m, v_mps, mass_kg, config, max_coast_s=2.0e5, gravity=
         t_end = t + arc.duration_s if not (last and arc.kind == "coast") else t + max_coast_s
         if t_end <= t:
             continue
-        sol = solve_ivp(rhs, (t, t_end), y, method="DOP853", rtol=1e-12, atol=1e-6,
+        sol = solve_ivp(rhs, (t, t_end), y, method="DOP853", rtol=rtol, atol=1e-6,
                         args=(arc.kind == "burn", t, t_end), events=ei_event, max_step=20.0 if arc.kind == "burn" else np.inf)
         if sol.t_events[0].size:
             te, ye = sol.t_events[0][0], sol.y_events[0][0]
