@@ -20,6 +20,52 @@ class ConfigError(ValueError):
     """A configuration value is out of range or unknown (message says which)."""
 
 
+# groups whose `<group>.name` selects a preset (constants.VEHICLES / SITES / PROFILES)
+PRESET_GROUPS = ("vehicle", "site", "profile")
+
+
+def _site(params: dict, p: dict) -> Site:
+    """The landing site: a known name alone is looked up in constants.SITES; a name that is
+    not known needs site.lat_deg and site.lon_deg (a custom site); coordinates without a name
+    make a site named 'custom' (so an unknown name never silently flies to the default)."""
+    given = [k for k in ("site.lat_deg", "site.lon_deg") if k in params]
+    if "site.name" in params and not given:
+        name = str(params["site.name"])
+        if name not in SITES:
+            raise ConfigError(f"unknown site {name!r}; known: {', '.join(SITES)} "
+                              f"(or give site.lat_deg and site.lon_deg for a custom site)")
+        return SITES[name]
+    if given and len(given) < 2 and "site.name" not in params:
+        raise ConfigError("a custom site needs both site.lat_deg and site.lon_deg")
+    name = str(params.get("site.name", "custom" if given else p["site.name"]))
+    return Site(name, _float(p["site.lat_deg"], "site.lat_deg"), _float(p["site.lon_deg"], "site.lon_deg"))
+
+
+def _float(value, name: str) -> float:
+    """A float parameter: floats and integer values (35 for 35.0); bools and text refused."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def merge_params(base: dict, changes: dict) -> dict:
+    """Explicit parameters `base` with `changes` applied as the user meant them.
+
+    Explicit means given (by a parameter file, the command line, a set-parameters call or a
+    bag's recorded configuration), whatever the value: a value equal to the default is not
+    dropped (profile.name: thesis with profile.earth_angle_deg: 0.0 stays at 0 deg). A change
+    of `<group>.name` (vehicle, site, profile) selects that preset again, so the group's other
+    keys of `base` go unless `changes` gives them too.
+    """
+    out = dict(base)
+    for group in PRESET_GROUPS:
+        if f"{group}.name" in changes:
+            for k in [k for k in out if k.startswith(group + ".") and k not in changes]:
+                del out[k]
+    out.update(changes)
+    return out
+
+
 @dataclass(frozen=True)
 class GuidanceConfig:
     vehicle: Vehicle = field(default_factory=lambda: VEHICLES["shuttle-oms"])
@@ -99,7 +145,7 @@ class GuidanceConfig:
                 vehicle = Vehicle(str(p["vehicle.name"]), float(p["vehicle.thrust_n"]),
                                   float(p["vehicle.mass_flow_kgps"]), float(p["vehicle.mass_kg"]),
                                   float(p["vehicle.isp_s"]), float(p["vehicle.dry_mass_kg"]))
-            site = Site(str(p["site.name"]), float(p["site.lat_deg"]), float(p["site.lon_deg"]))
+            site = _site(params, p)
             if "profile.name" in params and params["profile.name"] not in PROFILES and not any(
                     k.startswith("profile.") and k != "profile.name" for k in params):
                 raise ConfigError(f"unknown profile {params['profile.name']!r}; known: {', '.join(PROFILES)}")

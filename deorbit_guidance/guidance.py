@@ -68,6 +68,10 @@ class Guidance:
         if not plan.converged:
             return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
                                   solve_time_ms=plan.solve_time_ms)
+        short = short_burn(plan, self.config.limits.burn_time_min_s)
+        if short is not None:
+            return GuidanceOutput(phase=Phase.FAULT, reason=short, iterations=plan.iterations,
+                                  solve_time_ms=plan.solve_time_ms)
         self.plan = self.first_plan = plan
         self.plan_id = 1
         self.target_point = plan.target_unit
@@ -110,6 +114,17 @@ class Guidance:
             solve_time_ms=src.solve_time_ms if solved is not None else 0.0, plan_id=self.plan_id,
             arcs=arcs, ei=ei, burn_time_to_go_s=burn_to_go,
             propellant_to_go_kg=burn_to_go * self.config.vehicle.mass_flow_kgps)
+
+
+def short_burn(plan: Plan, burn_time_min_s: float) -> str | None:
+    """Why `plan` is refused under limits.burn_time_min_s (a burn arc shorter than the
+    shortest burn the engine can give), or None. Checked on the outer loop's plan: later
+    re-solves shorten the burn in progress by design."""
+    for a in plan.arcs:
+        if a.kind == "burn" and a.duration_s < burn_time_min_s:
+            return (f"planned burn of {a.duration_s:.3f} s is shorter than "
+                    f"limits.burn_time_min_s = {burn_time_min_s:g} s")
+    return None
 
 
 def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EIConditions:

@@ -24,11 +24,13 @@ STATE_TOPIC = "deorbit/vehicle_state"
 COMMAND_TOPIC = "deorbit/thrust_command"
 STATUS_TOPIC = "deorbit/guidance_status"
 EI_TOPIC = "deorbit/entry_interface_report"
+TARGET_TOPIC = "deorbit/guidance_target"      # latched: the target point and flown sequence
 TOPIC_TYPES = {
     STATE_TOPIC: "deorbit_msgs/msg/VehicleState",
     COMMAND_TOPIC: "deorbit_msgs/msg/ThrustCommand",
     STATUS_TOPIC: "deorbit_msgs/msg/GuidanceStatus",
     EI_TOPIC: "deorbit_msgs/msg/EntryInterfaceReport",
+    TARGET_TOPIC: "deorbit_msgs/msg/GuidanceTarget",
 }
 
 
@@ -48,6 +50,7 @@ class QosSpec:
 
 STATE_QOS = QosSpec(depth=10)                        # states, commands, statuses
 EI_QOS = QosSpec(depth=1, transient_local=True)      # latched: a late subscriber still sees it
+TARGET_QOS = QosSpec(depth=1, transient_local=True)   # latched, like the EI report
 CLOCK_QOS = QosSpec(depth=10)
 
 

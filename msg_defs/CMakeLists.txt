@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlannedArc.msg"
   "msg/GuidanceStatus.msg"
   "msg/EntryInterfaceReport.msg"
+  "msg/GuidanceTarget.msg"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

@@ -20,12 +20,14 @@ QoS and frame are the contract's (deorbit_guidance.interfaces, QoS built by node
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
 
 import rclpy
-from deorbit_msgs.msg import EntryInterfaceReport, ThrustCommand, VehicleState
+
+from deorbit_msgs.msg import EntryInterfaceReport, GuidanceTarget, ThrustCommand, VehicleState
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -35,12 +37,13 @@ from deorbit_guidance import interfaces
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.closed_loop import report
 from deorbit_guidance.config import ConfigError, GuidanceConfig
-from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES
+from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES, Site
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     EI_TOPIC,
     FRAME_ID,
     STATE_TOPIC,
+    TARGET_TOPIC,
     Command,
     s_to_stamp,
     stamp_to_s,
@@ -57,6 +60,23 @@ PACINGS = ("lockstep", "realtime")      # also the choices of `deorbit sim --pac
 STATE_QOS = qos_profile(interfaces.STATE_QOS)
 EI_QOS = qos_profile(interfaces.EI_QOS)
 CLOCK_QOS = qos_profile(interfaces.CLOCK_QOS)
+TARGET_QOS = qos_profile(interfaces.TARGET_QOS)
+
+
+def report_config(msg: GuidanceTarget) -> tuple:
+    """(GuidanceConfig, target unit vector) that measure EI as the guidance that sent `msg`."""
+    base = GuidanceConfig()
+    profile = dataclasses.replace(base.profile, name=msg.profile or base.profile.name,
+                                  mu_m3ps2=float(msg.mu_m3ps2),
+                                  earth_angle_deg=float(msg.earth_angle_deg),
+                                  crossrange=msg.crossrange, r_ref_m=float(msg.r_ref_m),
+                                  omega_earth_radps=float(msg.omega_earth_radps))
+    targets = dataclasses.replace(base.targets, ei_altitude_m=float(msg.ei_altitude_m))
+    cfg = dataclasses.replace(base, site=Site(msg.site_name, float(msg.site_lat_deg),
+                                              float(msg.site_lon_deg)),
+                              profile=profile, targets=targets)
+    t = msg.target_unit_eci
+    return cfg, (float(t.x), float(t.y), float(t.z))
 
 
 def _frange(lo, hi):
@@ -146,15 +166,19 @@ class SimNode(Node):
         self._awaited = None        # (sec, nanosec) of the state waiting for its command
         self._answer = None
         self._timer = None
-        # EI report fields that need the guidance's target: filled by whoever knows it
-        # (the launcher recomputes the full report); here the config only gives r_ref.
+        # EI report fields that need the guidance's target (range angle, crossrange): from the
+        # guidance's latched GuidanceTarget; without one they stay NaN
         self._report_config = GuidanceConfig()
+        self._target = None
+        self.flown_sequence = ""
 
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self.state_pub = self.create_publisher(VehicleState, STATE_TOPIC, STATE_QOS)
         self.ei_pub = self.create_publisher(EntryInterfaceReport, EI_TOPIC, EI_QOS)
         self.cmd_sub = self.create_subscription(ThrustCommand, COMMAND_TOPIC, self._on_command,
                                                 STATE_QOS)
+        self.target_sub = self.create_subscription(GuidanceTarget, TARGET_TOPIC, self._on_target,
+                                                   TARGET_QOS)
         self.get_logger().info(
             f"case {self.case_name}, plant gravity {gravity}, mass {self.plant.mass_kg:.3f} kg, "
             f"pacing {self.pacing}, step {self.step_s} s")
@@ -224,9 +248,23 @@ class SimNode(Node):
             return
         self._offer(cmd)
 
+    def _on_target(self, msg: GuidanceTarget):
+        """The guidance fixed (or re-fixed) its target: measure EI against it."""
+        try:
+            cfg, tp = report_config(msg)
+        except (ValueError, TypeError) as exc:
+            self.get_logger().warn(f"ignored GuidanceTarget: {exc}")
+            return
+        if not all(math.isfinite(c) for c in tp):
+            self.get_logger().warn("ignored GuidanceTarget: non-finite target point")
+            return
+        self._report_config, self._target = cfg, tp
+        self.flown_sequence = msg.sequence
+
     def _publish_ei(self):
         pl = self.plant
-        rep = report(pl, self._report_config, None, self.command_timeouts, 0.0, self.case_name)
+        rep = report(pl, self._report_config, self._target, self.command_timeouts, 0.0,
+                     self.case_name)
         st = pl.ei_state if pl.ei_state is not None else pl.state
         m = EntryInterfaceReport()
         m.header.stamp.sec, m.header.stamp.nanosec = s_to_stamp(st.t_s)

@@ -69,12 +69,12 @@ def params_yaml(node_name: str, params: dict) -> str:
 
 
 def guidance_params(config: GuidanceConfig) -> dict:
-    """The guidance node parameters that reproduce `config` (differences from defaults)."""
-    defaults = GuidanceConfig().to_params()
-    diff = {k: v for k, v in config.to_params().items() if v != defaults[k]}
-    if GuidanceConfig.from_params(diff) != config:
+    """The guidance node parameters that reproduce `config`: all of them, explicit (a value
+    equal to a default must not let a preset override it)."""
+    full = config.to_params()
+    if GuidanceConfig.from_params(full) != config:
         raise RuntimeError("internal error: guidance parameters do not reproduce the config")
-    return diff
+    return full
 
 
 def sim_params(setup, args, min_subscribers: int) -> dict:

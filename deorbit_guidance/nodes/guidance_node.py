@@ -21,11 +21,12 @@ import sys
 import time
 
 import rclpy
-from deorbit_msgs.msg import GuidanceStatus, PlannedArc, ThrustCommand, VehicleState
+from deorbit_msgs.msg import GuidanceStatus, GuidanceTarget, PlannedArc, ThrustCommand, VehicleState
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from deorbit_guidance.closed_loop import guidance_step
 from deorbit_guidance.config import (
@@ -34,13 +35,17 @@ from deorbit_guidance.config import (
     SEQUENCE_CHOICES,
     ConfigError,
     GuidanceConfig,
+    merge_params,
 )
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     FRAME_ID,
+    HOLD_S,
     STATE_QOS,
     STATE_TOPIC,
     STATUS_TOPIC,
+    TARGET_QOS,
+    TARGET_TOPIC,
     Phase,
     check_state,
     command_from_output,
@@ -50,6 +55,7 @@ from deorbit_guidance.nodes.qos import qos_profile
 from deorbit_guidance.targets import SET_NAMES
 
 QOS = qos_profile(STATE_QOS)  # states in, commands and statuses out
+LATCHED_QOS = qos_profile(TARGET_QOS)  # the target: reliable, transient-local
 MATCH_WAIT_S = 10.0          # first command: wait this long for the plant's subscription
 CROSSRANGE_CHOICES = ("plane", "target")   # profile.crossrange (checked by GuidanceConfig)
 
@@ -104,9 +110,13 @@ class GuidanceNode(Node):
     def __init__(self, guidance_factory=None, **kwargs):
         super().__init__("guidance_node", **kwargs)
         self._defaults = GuidanceConfig().to_params()
+        self._float_overrides()
+        # explicit = given in a parameter file, on the command line or by a set-parameters call,
+        # whatever the value (a value equal to the default still beats a preset)
+        self._explicit = {n for n in self._defaults if n in self._parameter_overrides}
         for name, value in self._defaults.items():
             self.declare_parameter(name, value, descriptor(name, value))
-        self.config = GuidanceConfig.from_params(self._overrides(self._current()))
+        self.config = GuidanceConfig.from_params(self._explicit_values(self._current()))
         if guidance_factory is None:
             # imported here: a node run with a test double does not load the planner
             from deorbit_guidance.guidance import make_guidance  # by guidance.mode
@@ -114,11 +124,15 @@ class GuidanceNode(Node):
         self._factory = guidance_factory
         self.guidance = self._factory(self.config)
         self._pending_config = None
+        self._pending_explicit = None
+        self._published_target = None     # (id of the guidance object, target) sent
+        self._last_state_s = None
         self._matched = False
         self.faults = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
+        self.target_pub = self.create_publisher(GuidanceTarget, TARGET_TOPIC, LATCHED_QOS)
         self.state_sub = self.create_subscription(VehicleState, STATE_TOPIC, self._on_state, QOS)
         self.get_logger().info(
             f"targets {self.config.targets.name}, sequence {self.config.sequence}, "
@@ -129,23 +143,39 @@ class GuidanceNode(Node):
     def _current(self) -> dict:
         return {n: self.get_parameter(n).value for n in self._defaults}
 
-    def _overrides(self, values: dict) -> dict:
-        """Parameters that differ from the defaults (from_params applies named presets)."""
-        return {k: v for k, v in values.items() if v != self._defaults[k]}
+    def _float_overrides(self):
+        """Integer values given for float parameters (site.lat_deg:=35) become floats, so
+        rclpy's static typing does not refuse them at declaration."""
+        for name, default in self._defaults.items():
+            prm = self._parameter_overrides.get(name)
+            if (isinstance(default, float) and prm is not None
+                    and prm.type_ == Parameter.Type.INTEGER):
+                self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE,
+                                                            float(prm.value))
+
+    def _explicit_values(self, values: dict, names=None) -> dict:
+        """The explicitly given parameters (from_params applies named presets to the rest)."""
+        names = self._explicit if names is None else names
+        return {k: v for k, v in values.items() if k in names}
 
     def _on_set_parameters(self, params):
         values = self._current()
+        changes = {}
         for prm in params:
             if prm.name not in values:
                 continue            # e.g. use_sim_time
             if isinstance(prm.value, float) and not math.isfinite(prm.value):
                 return SetParametersResult(successful=False, reason=f"{prm.name} must be finite")
-            values[prm.name] = prm.value
+            changes[prm.name] = prm.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        explicit = merge_params(self._explicit_values(values, self._pending_explicit), changes)
         try:
-            cfg = GuidanceConfig.from_params(self._overrides(values))
+            cfg = GuidanceConfig.from_params(explicit)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=f"invalid configuration: {exc}")
-        if cfg != self.config:
+        self._pending_explicit = set(explicit)
+        if cfg != (self._pending_config or self.config):
             self._pending_config = cfg
             self.get_logger().info("configuration changed; replanning at the next state")
         return SetParametersResult(successful=True)
@@ -164,13 +194,18 @@ class GuidanceNode(Node):
         stamp = msg.header.stamp
         t = stamp_to_s(stamp.sec, stamp.nanosec)
         r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
+        if self._pending_explicit is not None:
+            self._explicit, self._pending_explicit = self._pending_explicit, None
         if self._pending_config is not None:
             self.config, self._pending_config = self._pending_config, None
             self.guidance = self._factory(self.config)
+            self._published_target = None
         reason = check_state(msg.header.frame_id, r, v, m)
         out = None
         if reason is None:
             out, reason = guidance_step(self.guidance, t, r, v, m)
+        warning = self._contract_warning(msg, t)
+        self._last_state_s = t
         cmd = command_from_output(out, t)
         self._wait_for_plant()
         c = ThrustCommand()
@@ -184,7 +219,66 @@ class GuidanceNode(Node):
         c.state_stamp = stamp
         c.valid = cmd.valid
         self.cmd_pub.publish(c)
-        self.status_pub.publish(self._status(out, reason, stamp))
+        self._publish_target(stamp)
+        status = self._status(out, reason, stamp)
+        if warning:
+            status.reason = f"{status.reason}; {warning}" if status.reason else warning
+        self.status_pub.publish(status)
+
+    def _contract_warning(self, msg: VehicleState, t_s: float) -> str:
+        """What the state says that the guidance's model does not match (status reason, logged):
+        a plant whose engine is not the node's vehicle.* model, or states further apart than
+        the hold interval HOLD_S that every command covers (docs/interfaces.md)."""
+        notes = []
+        thrust = float(self.config.vehicle.thrust_n)
+        if msg.engine_on and abs(float(msg.thrust_n) - thrust) > 1e-6 * thrust:
+            notes.append(f"plant thrust {float(msg.thrust_n):.6g} N is not vehicle.thrust_n "
+                         f"{thrust:.6g} N: the guidance flies the wrong engine model")
+        if self._last_state_s is not None and t_s - self._last_state_s > HOLD_S + 1e-6:
+            notes.append(f"states {t_s - self._last_state_s:.6g} s apart: a command covers "
+                         f"{HOLD_S:g} s (hold_s); use a plant step of at most {HOLD_S:g} s")
+        text = "; ".join(notes)
+        if text:
+            self.get_logger().warn(text, throttle_duration_sec=10.0)
+        return text
+
+    # --- the target (latched) -------------------------------------------------------------
+    def flown_sequence(self) -> str:
+        """The sequence the guidance flies (the outer loop's choice for 'auto'), else the
+        configured one."""
+        seq = getattr(getattr(self.guidance, "first_plan", None), "sequence", None)
+        return seq if isinstance(seq, str) and seq else self.config.sequence
+
+    def _publish_target(self, stamp):
+        """Publish GuidanceTarget once per guidance object as soon as it has a target point."""
+        tp = getattr(self.guidance, "target_point", None)
+        if tp is None:
+            return
+        key = (id(self.guidance), tuple(float(c) for c in tp))
+        if key == self._published_target:
+            return
+        self._published_target = key
+        cfg = self.config
+        m = GuidanceTarget()
+        m.header.stamp = stamp
+        m.header.frame_id = FRAME_ID
+        m.target_unit_eci.x, m.target_unit_eci.y, m.target_unit_eci.z = key[1]
+        m.sequence = self.flown_sequence()
+        m.targets = cfg.targets.name
+        m.site_name = cfg.site.name
+        m.site_lat_deg, m.site_lon_deg = float(cfg.site.lat_deg), float(cfg.site.lon_deg)
+        m.earth_angle_deg = float(cfg.profile.earth_angle_deg)
+        m.omega_earth_radps = float(cfg.profile.omega_earth_radps)
+        m.r_ref_m = float(cfg.profile.r_ref_m)
+        m.ei_altitude_m = float(cfg.targets.ei_altitude_m)
+        m.mu_m3ps2 = float(cfg.profile.mu_m3ps2)
+        m.crossrange = cfg.profile.crossrange
+        m.profile = cfg.profile.name
+        m.plan_id = int(getattr(self.guidance, "plan_id", 0)) & 0xFFFFFFFF
+        self.target_pub.publish(m)
+        self.get_logger().info(
+            f"target fixed: sequence {m.sequence}, point ({m.target_unit_eci.x:.6f}, "
+            f"{m.target_unit_eci.y:.6f}, {m.target_unit_eci.z:.6f})")
 
     def _status(self, out, reason, stamp) -> GuidanceStatus:
         s = GuidanceStatus()
@@ -192,7 +286,7 @@ class GuidanceNode(Node):
         s.header.frame_id = FRAME_ID
         s.state_stamp = stamp
         s.targets = self.config.targets.name
-        s.sequence = self.config.sequence
+        s.sequence = self.flown_sequence()
         nan = float("nan")
         if out is None:
             self.faults += 1
@@ -210,9 +304,6 @@ class GuidanceNode(Node):
         s.reason = str(out.reason)
         s.iterations = max(0, int(out.iterations)) & 0xFFFFFFFF
         s.solve_time_ms = float(out.solve_time_ms)
-        seq = getattr(out, "sequence", None)
-        if isinstance(seq, str) and seq:
-            s.sequence = seq
         for kind, start, dur in out.arcs or ():
             a = PlannedArc()
             a.kind = PlannedArc.KIND_BURN if kind == "burn" else PlannedArc.KIND_COAST

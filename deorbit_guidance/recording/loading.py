@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional
 
-from deorbit_guidance.config import ConfigError, GuidanceConfig
+from deorbit_guidance.config import ConfigError, GuidanceConfig, merge_params
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     EI_TOPIC,
@@ -189,11 +189,10 @@ def parse_overrides(items) -> Dict[str, object]:
 def build_config(guidance_params: dict, overrides: Optional[dict] = None):
     """GuidanceConfig of the recorded parameters with `overrides` applied on top.
 
-    Built like the guidance node builds it: from the parameters that differ from the
-    defaults (so named presets apply the same way)."""
-    defaults = GuidanceConfig().to_params()
-    params = {k: v for k, v in guidance_params.items() if k not in defaults or v != defaults[k]}
-    params.update(overrides or {})
+    Every recorded parameter is explicit (a value equal to a default is kept, so a preset
+    cannot override it); an override of `<group>.name` selects that preset again
+    (config.merge_params)."""
+    params = merge_params(dict(guidance_params), dict(overrides or {}))
     try:
         return GuidanceConfig.from_params(params)
     except ConfigError as exc:
