@@ -162,6 +162,7 @@ class SimNode(Node):
         self.command_timeouts = 0
         self.stale_commands = 0
         self.sequence = 0
+        self._firing = False        # engine firing at the end of the last step
         self.finished = False
         self._awaited = None        # (sec, nanosec) of the state waiting for its command
         self._answer = None
@@ -207,8 +208,9 @@ class SimNode(Node):
         m.position_m.x, m.position_m.y, m.position_m.z = (float(c) for c in r)
         m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z = (float(c) for c in v)
         m.mass_kg = float(pl.mass_kg)
-        on, _, _ = self.holder.controls(pl.t_s)
-        burning = on and pl.mass_kg > pl.dry_mass_kg
+        # the engine as it was at this state's time: firing at the end of the step that
+        # reached it (the plant does not know the answer to this state yet)
+        burning = self._firing and pl.mass_kg > pl.dry_mass_kg
         m.engine_on = bool(burning)
         m.thrust_n = float(pl.thrust_n) if burning else 0.0
         m.sequence = self.sequence & 0xFFFFFFFF
@@ -294,6 +296,7 @@ class SimNode(Node):
     def _advance(self):
         on, d, sw = self.holder.controls(self.plant.t_s)
         self.plant.advance(self.step_s, on, d, sw)
+        self._firing = (not on) if 0.0 <= sw < self.step_s else on
 
     def _finished(self):
         return self.plant.done or self.plant.t_s >= self.t_end

@@ -60,6 +60,13 @@ MATCH_WAIT_S = 10.0          # first command: wait this long for the plant's sub
 CROSSRANGE_CHOICES = ("plane", "target")   # profile.crossrange (checked by GuidanceConfig)
 
 _BIG = 1e9
+# standard-message views (deorbit_guidance.nodes.adapters), off by default
+ADAPTER_SWITCHES = {
+    "adapters.odometry_in": "accept nav_msgs/Odometry (ECI) on deorbit/odometry as the state",
+    "adapters.thrust_vector_out": "publish the thrust [N, ECI] as geometry_msgs/Vector3Stamped",
+    "adapters.plan_path": "publish the predicted trajectory to EI as nav_msgs/Path (latched)",
+    "adapters.diagnostics": "publish diagnostic_msgs/DiagnosticArray on /diagnostics",
+}
 # name -> (low, high, description); ranges are inclusive (rclpy), finer checks in from_params
 _RANGES = {
     "vehicle.thrust_n": (1e-6, _BIG, "engine thrust [N]"),
@@ -130,14 +137,76 @@ class GuidanceNode(Node):
         self._matched = False
         self.faults = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._declare_adapters()
         self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
         self.target_pub = self.create_publisher(GuidanceTarget, TARGET_TOPIC, LATCHED_QOS)
         self.state_sub = self.create_subscription(VehicleState, STATE_TOPIC, self._on_state, QOS)
+        self._create_adapters()
         self.get_logger().info(
             f"targets {self.config.targets.name}, sequence {self.config.sequence}, "
             f"guidance gravity {self.config.gravity}, profile {self.config.profile.name}, "
             f"site {self.config.site.name} ({self.config.site.lat_deg}, {self.config.site.lon_deg})")
+
+    # --- standard-message views (nodes.adapters) --------------------------------------------
+    def _declare_adapters(self):
+        ro = dict(read_only=True)
+        for name, text in ADAPTER_SWITCHES.items():
+            self.declare_parameter(name, False, ParameterDescriptor(description=text, **ro))
+        self.declare_parameter("adapters.plan_path_period_s", 10.0, ParameterDescriptor(
+            description="nav_msgs/Path: at most one per this much simulation time [s]",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e5, step=0.0)],
+            **ro))
+
+    def _create_adapters(self):
+        from deorbit_guidance.nodes import adapters as ad
+        self._ad = ad
+        on = {n: bool(self.get_parameter(n).value) for n in ADAPTER_SWITCHES}
+        self.odom_sub = self.vector_pub = self.path_pub = self.diag_pub = None
+        self._mass_estimate = None
+        self._odom_count = 0
+        self._path_due_s = -math.inf
+        if on["adapters.odometry_in"]:
+            from nav_msgs.msg import Odometry
+            v = self.config.vehicle
+            self._mass_estimate = ad.MassEstimate(v.mass_kg, v.mass_flow_kgps, v.dry_mass_kg)
+            self.odom_sub = self.create_subscription(Odometry, ad.ODOMETRY_TOPIC,
+                                                     self._on_odometry, QOS)
+        if on["adapters.thrust_vector_out"]:
+            from geometry_msgs.msg import Vector3Stamped
+            self.vector_pub = self.create_publisher(Vector3Stamped, ad.THRUST_VECTOR_TOPIC, QOS)
+        if on["adapters.plan_path"]:
+            from nav_msgs.msg import Path
+            self.path_pub = self.create_publisher(Path, ad.PLAN_PATH_TOPIC, LATCHED_QOS)
+        if on["adapters.diagnostics"]:
+            from diagnostic_msgs.msg import DiagnosticArray
+            self.diag_pub = self.create_publisher(DiagnosticArray, ad.DIAGNOSTICS_TOPIC, QOS)
+
+    def _on_odometry(self, msg):
+        """nav_msgs/Odometry in ECI: answered like a VehicleState with the estimated mass."""
+        self._odom_count += 1
+        self._on_state(self._ad.state_from_odometry(msg, self._mass_estimate.mass_kg,
+                                                    self._odom_count))
+
+    def _publish_views(self, cmd, stamp, t_s, r, v, m, status):
+        ad = self._ad
+        if self._mass_estimate is not None:
+            self._mass_estimate.commanded(cmd.engine_on, cmd.switch_after_s, cmd.valid)
+        if self.vector_pub is not None:
+            self.vector_pub.publish(ad.thrust_vector(cmd.engine_on, cmd.valid, cmd.direction,
+                                                     self.config.vehicle.thrust_n, stamp))
+        if self.diag_pub is not None:
+            self.diag_pub.publish(ad.diagnostics(status, f"{self.get_fully_qualified_name()}: "
+                                                 "deorbit guidance",
+                                                 self.get_fully_qualified_name(), self.faults))
+        plan = getattr(self.guidance, "plan", None)
+        if (self.path_pub is not None and plan is not None and getattr(plan, "converged", False)
+                and t_s >= self._path_due_s and status.phase != int(Phase.FAULT)):
+            self._path_due_s = t_s + float(self.get_parameter("adapters.plan_path_period_s").value)
+            try:
+                self.path_pub.publish(ad.plan_path(plan, t_s, r, v, m, self.config))
+            except (ValueError, ArithmeticError) as exc:
+                self.get_logger().warn(f"no plan path: {exc}", throttle_duration_sec=30.0)
 
     # --- parameters ----------------------------------------------------------------------
     def _current(self) -> dict:
@@ -209,7 +278,7 @@ class GuidanceNode(Node):
         cmd = command_from_output(out, t)
         self._wait_for_plant()
         c = ThrustCommand()
-        c.header.stamp = self.get_clock().now().to_msg()
+        c.header.stamp = self._issue_stamp(stamp)
         c.header.frame_id = FRAME_ID
         c.engine_on = cmd.engine_on
         c.direction_eci.x, c.direction_eci.y, c.direction_eci.z = cmd.direction
@@ -224,6 +293,15 @@ class GuidanceNode(Node):
         if warning:
             status.reason = f"{status.reason}; {warning}" if status.reason else warning
         self.status_pub.publish(status)
+        self._publish_views(cmd, stamp, t, r, v, m, status)
+
+    def _issue_stamp(self, state_stamp):
+        """header.stamp of an answer: the node's clock, never earlier than the state answered
+        (with use_sim_time the /clock message of a step can arrive after its state)."""
+        now = self.get_clock().now().to_msg()
+        if (now.sec, now.nanosec) < (state_stamp.sec, state_stamp.nanosec):
+            return state_stamp
+        return now
 
     def _contract_warning(self, msg: VehicleState, t_s: float) -> str:
         """What the state says that the guidance's model does not match (status reason, logged):
@@ -282,7 +360,7 @@ class GuidanceNode(Node):
 
     def _status(self, out, reason, stamp) -> GuidanceStatus:
         s = GuidanceStatus()
-        s.header.stamp = self.get_clock().now().to_msg()
+        s.header.stamp = self._issue_stamp(stamp)
         s.header.frame_id = FRAME_ID
         s.state_stamp = stamp
         s.targets = self.config.targets.name

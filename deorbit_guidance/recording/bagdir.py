@@ -78,9 +78,14 @@ def bag_information(files: List[str], topics, stats: Stats,
         "files": [{"path": f, "starting_time": {"nanoseconds_since_epoch": int(start)},
                    "duration": {"nanoseconds": int(duration)},
                    "message_count": int(stats.count)} for f in files],
-        "custom_data": None,
+        "custom_data": custom_strings(custom_data),
         "ros_distro": ROS_DISTRO,
     }
+
+
+def custom_strings(run_cfg: Optional[Dict[str, str]]) -> Optional[Dict[str, str]]:
+    """rosbag2's custom_data (a map of strings) of a run configuration; None when empty."""
+    return {str(k): str(v) for k, v in run_cfg.items()} if run_cfg else None
 
 
 def rosbag2_record(info: dict) -> Dict[str, str]:
@@ -94,7 +99,7 @@ def write_metadata_yaml(bag_dir: Path, info: dict, run_cfg: Optional[Dict[str, s
     """metadata.yaml (atomically replaced), with the run configuration as custom_data."""
     info = dict(info)
     if run_cfg:
-        info["custom_data"] = {str(k): str(v) for k, v in run_cfg.items()}
+        info["custom_data"] = custom_strings(run_cfg)
     text = yaml.safe_dump({"rosbag2_bagfile_information": info}, default_flow_style=False,
                           sort_keys=False)
     tmp = bag_dir / (METADATA_FILE + ".tmp")

@@ -98,10 +98,31 @@ def check_report(rep: dict) -> List[str]:
     bt = float(rep.get("burn_time_s", 0.0))
     if not 1.0 < bt < 3000.0:
         bad.append(f"burn time {bt:.1f} s outside (1, 3000)")
-    for k in ("range_angle_rad", "crossrange_km"):
+    for k in ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km",
+              "burn_time_s", "propellant_kg", "mass_kg"):
         if not math.isfinite(float(rep.get(k, float("nan")))):
             bad.append(f"{k} is not finite")
     return bad
+
+
+# EntryInterfaceReport field -> key of the run report (deorbit sim --json, summary.md)
+EI_FIELDS = {"time_s": "time_s", "altitude_m": "altitude_m", "speed_mps": "speed_mps",
+             "fpa_deg": "fpa_deg", "range_angle_rad": "range_angle_rad",
+             "crossrange_km": "crossrange_km", "propellant_used_kg": "propellant_kg",
+             "burn_time_s": "burn_time_s", "mass_kg": "mass_kg"}
+
+
+def ei_mismatch(msg, rep: dict, rel_tol: float = 1e-12) -> str:
+    """'' if every EntryInterfaceReport field is finite and equals the run report, else why."""
+    bad = []
+    for field_name, key in EI_FIELDS.items():
+        got = float(getattr(msg, field_name))
+        want = float(rep.get(key, float("nan")))
+        if not math.isfinite(got):
+            bad.append(f"{field_name} is not finite")
+        elif not math.isclose(got, want, rel_tol=rel_tol, abs_tol=1e-12):
+            bad.append(f"{field_name} {got!r} != report {want!r}")
+    return "; ".join(bad)
 
 
 def _domain(base: int, i: int) -> int:
@@ -136,6 +157,9 @@ def _record(run: GoldenRun, dom: int, timeout_s: float, log):
         recd = load_recording(bag)
     except ReplayError as exc:
         return None, rep, work, f"new bag unreadable ({exc})", True
+    mismatch = ei_mismatch(recd.ei, rep)
+    if mismatch:
+        return None, rep, work, f"the bag's EI report {mismatch}", False
     gaps, unanswered = recd.missing_states(), recd.unanswered_states()
     if gaps or unanswered:
         return None, rep, work, (f"incomplete recording ({gaps} states missing, {unanswered} "

@@ -10,8 +10,9 @@ from typing import List
 
 import yaml
 
-# rmw infinite duration, as rosbag2 writes it for Fast DDS
-INFINITE_TIME = {"sec": 9223372036854775807, "nsec": 4294967295}
+# rmw's infinite duration (RMW_DURATION_INFINITE = INT64_MAX ns) as rosbag2 writes it: split
+# into whole seconds and the nanosecond rest of 9223372036854775807 ns
+INFINITE_TIME = {"sec": 9223372036, "nsec": 854775807}
 
 
 def qos_profile(history="keep_last", depth=10, reliability="reliable", durability="volatile",

@@ -41,7 +41,7 @@ from deorbit_guidance.interfaces import EI_TOPIC, TOPIC_TYPES, QosSpec, qualifie
 from deorbit_guidance.nodes.qos import qos_profile as rclpy_qos
 
 from .errors import BagError
-from .qos import qos_profile
+from .qos import INFINITE_TIME, qos_profile
 from .reader import message_class
 from .runconfig import run_config
 from .schemas import type_description_hash
@@ -66,7 +66,7 @@ def _abs(topic: str) -> str:
 def _duration_dict(d) -> dict:
     ns = int(d.nanoseconds)
     if ns >= 2**63 - 1 or ns < 0:
-        return {"sec": 9223372036854775807, "nsec": 4294967295}
+        return dict(INFINITE_TIME)
     return {"sec": ns // 10**9, "nsec": ns % 10**9}
 
 

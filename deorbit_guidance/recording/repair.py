@@ -220,7 +220,7 @@ def repair(bag_dir, *, compression: str = "zstd", keep_original: bool = False) -
             qos = parse_qos(ch.metadata.get("offered_qos_profiles", ""))
             topics.append((ch.topic, schema.name if schema else "", qos,
                            ch.metadata.get("topic_type_hash", ""), counts[cid]))
-        info = bag_information([path.name], topics, stats)
+        info = bag_information([path.name], topics, stats, run_cfg)
         w.add_metadata(ROSBAG2_RECORD, rosbag2_record(info))
         w.finish()
         out.flush()

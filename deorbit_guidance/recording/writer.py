@@ -178,7 +178,8 @@ class BagWriter:
         if self._closed:
             return self.info
         topics = [(t.name, t.type, t.qos, t.type_hash, t.count) for t in self._topics.values()]
-        self.info = bag_information([self.file_name], topics, self._stats)
+        # the embedded copy (the `rosbag2` record) equals metadata.yaml, custom_data included
+        self.info = bag_information([self.file_name], topics, self._stats, self.run_config)
         self.add_metadata(ROSBAG2_RECORD, rosbag2_record(self.info))
         self._writer.finish()
         self._stream.flush()
