@@ -205,6 +205,35 @@ def env_for(domain_id, log_dir):
     return env
 
 
+def drive_lifecycle(node, executor, target: str, deadline: float, children) -> str | None:
+    """Configure, then activate the managed guidance node `target` (its change_state service);
+    the reason of a failure, or None."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    client = node.create_client(ChangeState, f"{target}/change_state")
+    try:
+        while not client.service_is_ready():
+            executor.spin_once(timeout_sec=0.1)
+            for c in children:
+                if c.poll() is not None:
+                    return f"{c.name} exited with code {c.poll()} before the lifecycle:\n{c.tail()}"
+            if time.monotonic() > deadline:
+                return f"timeout: no lifecycle service {target}/change_state"
+        for tid, label in ((Transition.TRANSITION_CONFIGURE, "configure"),
+                           (Transition.TRANSITION_ACTIVATE, "activate")):
+            fut = client.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            while not fut.done():
+                executor.spin_once(timeout_sec=0.1)
+                if time.monotonic() > deadline:
+                    return f"timeout: guidance node did not {label}"
+            if not fut.result().success:
+                return f"guidance node refused to {label}"
+    finally:
+        node.destroy_client(client)
+    return None
+
+
 def run_dds(setup, args):
     """Runs `setup` over DDS (see the module doc); the exit code of `deorbit sim`."""
     domain_id = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
@@ -221,7 +250,10 @@ def run_dds(setup, args):
         raise UsageError(f"--bag {args.bag}: exists and is not an empty directory")
 
     gpath, spath = run_dir / "guidance.yaml", run_dir / "sim.yaml"
+    managed = not args.guidance_node_cmd       # our guidance node: the launcher drives its lifecycle
     gpar = dict(guidance_params(setup.config), use_sim_time=True)
+    if managed:
+        gpar["autostart"] = False
     gpath.write_text(params_yaml("guidance_node", gpar))
     spath.write_text(params_yaml("sim_node", sim_params(setup, args, 2 if have_recorder else 1)))
 
@@ -278,7 +310,9 @@ def run_dds(setup, args):
         children.append(_Child("sim_node", [py, "-m", SIM_MODULE, "--ros-args", "--params-file",
                                             str(spath)], env, run_dir / "sim_node.log", GRACE_S))
         deadline = wall0 + args.timeout_s
-        while "ei" not in got:
+        if managed:
+            failure = drive_lifecycle(node, executor, "/guidance_node", deadline, children)
+        while "ei" not in got and not failure:
             executor.spin_once(timeout_sec=0.1)
             for c in children:
                 rc = c.poll()

@@ -25,7 +25,7 @@ from deorbit_msgs.msg import GuidanceStatus, GuidanceTarget, PlannedArc, ThrustC
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
 from deorbit_guidance.closed_loop import guidance_step
@@ -111,8 +111,15 @@ def _vec(v):
     return [float(v.x), float(v.y), float(v.z)]
 
 
-class GuidanceNode(Node):
-    """Answers every VehicleState with a ThrustCommand and a GuidanceStatus."""
+class GuidanceNode(LifecycleNode):
+    """Answers every VehicleState with a ThrustCommand and a GuidanceStatus.
+
+    A managed (lifecycle) node, as ros2/demos lifecycle_py: parameters are validated at
+    construction (bad ones stop the node, exit code 2); configure builds the guidance and its
+    topics; activate answers states; deactivate answers them with engine-off commands;
+    cleanup drops the guidance and the topics. With `autostart` (default true) the node
+    configures and activates itself, so `guidance_node` alone answers states.
+    """
 
     def __init__(self, guidance_factory=None, **kwargs):
         super().__init__("guidance_node", **kwargs)
@@ -129,7 +136,9 @@ class GuidanceNode(Node):
             from deorbit_guidance.guidance import make_guidance  # by guidance.mode
             guidance_factory = make_guidance
         self._factory = guidance_factory
-        self.guidance = self._factory(self.config)
+        self.guidance = None
+        self._active = False
+        self.cmd_pub = self.status_pub = self.target_pub = self.state_sub = None
         self._pending_config = None
         self._pending_explicit = None
         self._published_target = None     # (id of the guidance object, target) sent
@@ -138,15 +147,72 @@ class GuidanceNode(Node):
         self.faults = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._declare_adapters()
+        self.declare_parameter("autostart", True, ParameterDescriptor(
+            description="configure and activate at start (false: wait for lifecycle transitions)",
+            read_only=True))
+        if self.get_parameter("autostart").value:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    # --- lifecycle -----------------------------------------------------------------------
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        """Parameters (pending changes applied), the guidance (target fixed at the first
+        state) and the topics."""
+        self._apply_pending()
+        self.guidance = self._factory(self.config)
+        self._published_target = None
+        self._last_state_s = None
         self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
         self.target_pub = self.create_publisher(GuidanceTarget, TARGET_TOPIC, LATCHED_QOS)
         self.state_sub = self.create_subscription(VehicleState, STATE_TOPIC, self._on_state, QOS)
         self._create_adapters()
         self.get_logger().info(
-            f"targets {self.config.targets.name}, sequence {self.config.sequence}, "
+            f"configured: targets {self.config.targets.name}, sequence {self.config.sequence}, "
             f"guidance gravity {self.config.gravity}, profile {self.config.profile.name}, "
             f"site {self.config.site.name} ({self.config.site.lat_deg}, {self.config.site.lon_deg})")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self._active = True
+        self.get_logger().info("active: answering states")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._active = False
+        self.get_logger().info("inactive: answering states with engine-off commands")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._destroy_topics()
+        self.guidance = None
+        self.get_logger().info("cleaned up")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self._active = False
+        self._destroy_topics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _destroy_topics(self):
+        for name in ("state_sub", "odom_sub"):
+            sub = getattr(self, name, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
+                setattr(self, name, None)
+        for name in ("cmd_pub", "status_pub", "target_pub", "vector_pub", "path_pub", "diag_pub"):
+            pub = getattr(self, name, None)
+            if pub is not None:
+                self.destroy_publisher(pub)
+                setattr(self, name, None)
+
+    def _apply_pending(self):
+        if self._pending_explicit is not None:
+            self._explicit, self._pending_explicit = self._pending_explicit, None
+        if self._pending_config is not None:
+            self.config, self._pending_config = self._pending_config, None
+            return True
+        return False
 
     # --- standard-message views (nodes.adapters) --------------------------------------------
     def _declare_adapters(self):
@@ -263,14 +329,14 @@ class GuidanceNode(Node):
         stamp = msg.header.stamp
         t = stamp_to_s(stamp.sec, stamp.nanosec)
         r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
-        if self._pending_explicit is not None:
-            self._explicit, self._pending_explicit = self._pending_explicit, None
-        if self._pending_config is not None:
-            self.config, self._pending_config = self._pending_config, None
+        if self._apply_pending():
             self.guidance = self._factory(self.config)
             self._published_target = None
         reason = check_state(msg.header.frame_id, r, v, m)
         out = None
+        if not self._active:
+            self._answer_inactive(msg, t)
+            return
         if reason is None:
             out, reason = guidance_step(self.guidance, t, r, v, m)
         warning = self._contract_warning(msg, t)
@@ -294,6 +360,33 @@ class GuidanceNode(Node):
             status.reason = f"{status.reason}; {warning}" if status.reason else warning
         self.status_pub.publish(status)
         self._publish_views(cmd, stamp, t, r, v, m, status)
+
+    def _answer_inactive(self, msg, t_s):
+        """Deactivated: a valid engine-off command (the plant stops firing) and an IDLE status."""
+        stamp = msg.header.stamp
+        c = ThrustCommand()
+        c.header.stamp = self._issue_stamp(stamp)
+        c.header.frame_id = FRAME_ID
+        c.engine_on = False
+        c.direction_eci.x, c.direction_eci.y, c.direction_eci.z = 1.0, 0.0, 0.0
+        c.switch_after_s = -1.0
+        c.hold_s = HOLD_S
+        c.state_stamp = stamp
+        c.valid = True
+        self.cmd_pub.publish(c)
+        s = GuidanceStatus()
+        s.header.stamp = c.header.stamp
+        s.header.frame_id = FRAME_ID
+        s.state_stamp = stamp
+        s.phase = int(Phase.IDLE)
+        s.reason = "inactive (lifecycle): engine off"
+        s.sequence = self.flown_sequence()
+        s.targets = self.config.targets.name
+        nan = float("nan")
+        s.ei_time_s = s.ei_altitude_m = s.ei_speed_mps = s.ei_fpa_deg = nan
+        s.ei_range_angle_rad = s.ei_crossrange_km = nan
+        s.propellant_to_go_kg = s.burn_time_to_go_s = nan
+        self.status_pub.publish(s)
 
     def _issue_stamp(self, state_stamp):
         """header.stamp of an answer: the node's clock, never earlier than the state answered
