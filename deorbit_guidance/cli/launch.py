@@ -35,7 +35,9 @@ from deorbit_guidance.interfaces import (
     PHASE_NAMES,
     STATE_QOS,
     STATUS_TOPIC,
+    TOPIC_TYPES,
     Phase,
+    qualified,
     roundtrip_s,
 )
 
@@ -94,7 +96,8 @@ def run_metadata(setup, args, domain_id) -> dict:
     return {"command": "deorbit sim", "case": setup.case_name, "initial_state": setup.r0 + setup.v0,
             "mass_kg": setup.mass_kg, "plant_gravity": setup.plant_gravity,
             "pacing": args.pacing, "speed_factor": args.speed_factor, "step_s": 1.0,
-            "ros_domain_id": domain_id, "guidance_params": setup.config.to_params()}
+            "ros_domain_id": domain_id, "namespace": namespace_of(args),
+            "guidance_params": setup.config.to_params()}
 
 
 def target_point_of(setup):
@@ -205,23 +208,49 @@ def env_for(domain_id, log_dir):
     return env
 
 
+def namespace_of(args) -> str:
+    """The run's ROS namespace ('/' = none) from --namespace."""
+    ns = (getattr(args, "namespace", None) or "/").strip()
+    return "/" + ns.strip("/") if ns.strip("/") else "/"
+
+
+def ros_args_for(ns: str) -> list:
+    """Remappings that put a node into the vehicle's namespace: its relative topics by __ns,
+    and /clock onto <ns>/clock, so two plants in one domain do not share a time source."""
+    if ns == "/":
+        return []
+    return ["-r", f"__ns:={ns}", "-r", f"/clock:={qualified('clock', ns)}"]
+
+
 def drive_lifecycle(node, executor, target: str, deadline: float, children) -> str | None:
     """Configure, then activate the managed guidance node `target` (its change_state service);
     the reason of a failure, or None."""
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
 
     client = node.create_client(ChangeState, f"{target}/change_state")
+    getter = node.create_client(GetState, f"{target}/get_state")
     try:
-        while not client.service_is_ready():
+        while not (client.service_is_ready() and getter.service_is_ready()):
             executor.spin_once(timeout_sec=0.1)
             for c in children:
                 if c.poll() is not None:
                     return f"{c.name} exited with code {c.poll()} before the lifecycle:\n{c.tail()}"
             if time.monotonic() > deadline:
                 return f"timeout: no lifecycle service {target}/change_state"
-        for tid, label in ((Transition.TRANSITION_CONFIGURE, "configure"),
-                           (Transition.TRANSITION_ACTIVATE, "activate")):
+        fut = getter.call_async(GetState.Request())
+        while not fut.done():
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                return "timeout: guidance node did not say its lifecycle state"
+        state = fut.result().current_state.id
+        steps = {State.PRIMARY_STATE_UNCONFIGURED: ((Transition.TRANSITION_CONFIGURE, "configure"),
+                                                   (Transition.TRANSITION_ACTIVATE, "activate")),
+                 State.PRIMARY_STATE_INACTIVE: ((Transition.TRANSITION_ACTIVATE, "activate"),),
+                 State.PRIMARY_STATE_ACTIVE: ()}.get(state)
+        if steps is None:
+            return f"guidance node in lifecycle state {fut.result().current_state.label!r}"
+        for tid, label in steps:
             fut = client.call_async(ChangeState.Request(transition=Transition(id=tid)))
             while not fut.done():
                 executor.spin_once(timeout_sec=0.1)
@@ -231,6 +260,7 @@ def drive_lifecycle(node, executor, target: str, deadline: float, children) -> s
                 return f"guidance node refused to {label}"
     finally:
         node.destroy_client(client)
+        node.destroy_client(getter)
     return None
 
 
@@ -254,8 +284,10 @@ def run_dds(setup, args):
     gpar = dict(guidance_params(setup.config), use_sim_time=True)
     if managed:
         gpar["autostart"] = False
-    gpath.write_text(params_yaml("guidance_node", gpar))
-    spath.write_text(params_yaml("sim_node", sim_params(setup, args, 2 if have_recorder else 1)))
+    # '/**': each process runs one node, whatever its namespace (a plain 'guidance_node' key
+    # matches only /guidance_node)
+    gpath.write_text(params_yaml("/**", gpar))
+    spath.write_text(params_yaml("/**", sim_params(setup, args, 2 if have_recorder else 1)))
 
     # the launcher's own ROS context, in the run's domain (env set before init: logging)
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
@@ -285,8 +317,12 @@ def run_dds(setup, args):
         got["status"] = msg
         prog(msg.state_stamp.sec + msg.state_stamp.nanosec * 1e-9, msg.phase, msg.reason)
 
-    node.create_subscription(EntryInterfaceReport, EI_TOPIC, on_ei, qos_profile(EI_QOS))
-    node.create_subscription(GuidanceStatus, STATUS_TOPIC, on_status, qos_profile(STATE_QOS))
+    ns = namespace_of(args)
+    node.create_subscription(EntryInterfaceReport, qualified(EI_TOPIC, ns), on_ei,
+                             qos_profile(EI_QOS))
+    node.create_subscription(GuidanceStatus, qualified(STATUS_TOPIC, ns), on_status,
+                             qos_profile(STATE_QOS))
+    ros_ns = ros_args_for(ns)
 
     py = sys.executable
     children = []
@@ -298,20 +334,26 @@ def run_dds(setup, args):
         if have_recorder:
             meta = run_dir / "run_config.json"
             meta.write_text(json.dumps(run_metadata(setup, args, domain_id), indent=1))
-            rec = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag), "--clock",
+            topics = (["--clock"] if ns == "/" else
+                      ["--topics", *(qualified(t, ns) for t in TOPIC_TYPES), qualified("clock", ns)])
+            rec = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag),
+                                      *topics,
                                       "--stop-on-ei", "--metadata-json", str(meta)],
                          env, run_dir / "recorder.log", RECORDER_GRACE_S)
             rec.self_stopping = True
             children.append(rec)
         gcmd = (shlex.split(args.guidance_node_cmd) if args.guidance_node_cmd
                 else [py, "-m", GUIDANCE_MODULE])
-        children.append(_Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],
+        children.append(_Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath),
+                                                        *ros_ns],
                                env, run_dir / "guidance_node.log", GRACE_S))
         children.append(_Child("sim_node", [py, "-m", SIM_MODULE, "--ros-args", "--params-file",
-                                            str(spath)], env, run_dir / "sim_node.log", GRACE_S))
+                                            str(spath), *ros_ns], env, run_dir / "sim_node.log",
+                               GRACE_S))
         deadline = wall0 + args.timeout_s
         if managed:
-            failure = drive_lifecycle(node, executor, "/guidance_node", deadline, children)
+            failure = drive_lifecycle(node, executor, qualified("guidance_node", ns), deadline,
+                                      children)
         while "ei" not in got and not failure:
             executor.spin_once(timeout_sec=0.1)
             for c in children:

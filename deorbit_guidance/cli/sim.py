@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from dataclasses import dataclass
 
 from deorbit_guidance.cases import get_case
@@ -67,6 +68,9 @@ def register(subparsers):
     p.add_argument("--max-sim-time-s", type=float, default=DEFAULT_MAX_TIME_S,
                    help="stop if EI is not reached within this simulated time")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: from the pid, 1..100)")
+    p.add_argument("--namespace", metavar="NS", default="/",
+                   help="ROS namespace of this vehicle's nodes (e.g. /v1: topics /v1/deorbit/..., "
+                        "clock /v1/clock), so several vehicles share one domain")
     p.add_argument("--pacing", default="lockstep", choices=PACINGS)
     p.add_argument("--speed-factor", type=float, default=1.0,
                    help="realtime pacing: simulated seconds per wall second")
@@ -127,6 +131,10 @@ def build_setup(args) -> Setup:
                           ("--command-timeout-s", args.command_timeout_s, 1e-3)):
         if not (math.isfinite(val) and val > lo):
             raise UsageError(f"{name} must be a finite number > {lo:g}, got {val}")
+    ns = getattr(args, "namespace", "/") or "/"
+    if ns.strip("/") and not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*",
+                                          ns.strip("/")):
+        raise UsageError(f"--namespace {ns!r}: not a ROS namespace (e.g. /v1)")
     if args.domain_id is not None and not 0 <= args.domain_id <= 101:
         raise UsageError(f"--domain-id must be in 0..101, got {args.domain_id}")
     return Setup(config, case_name, r0, v0, float(mass), args.plant_gravity)

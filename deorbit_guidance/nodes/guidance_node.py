@@ -162,7 +162,6 @@ class GuidanceNode(LifecycleNode):
         self.guidance = self._factory(self.config)
         self._published_target = None
         self._last_state_s = None
-        self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
         self.target_pub = self.create_publisher(GuidanceTarget, TARGET_TOPIC, LATCHED_QOS)
         self.state_sub = self.create_subscription(VehicleState, STATE_TOPIC, self._on_state, QOS)
@@ -174,6 +173,10 @@ class GuidanceNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state) -> TransitionCallbackReturn:
+        # the command publisher appears at the first activation: a plant that waits for a
+        # command publisher (the sim node does) starts only when its states will be answered
+        if self.cmd_pub is None:
+            self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
         self._active = True
         self.get_logger().info("active: answering states")
         return super().on_activate(state)
@@ -329,6 +332,8 @@ class GuidanceNode(LifecycleNode):
         stamp = msg.header.stamp
         t = stamp_to_s(stamp.sec, stamp.nanosec)
         r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
+        if self.cmd_pub is None:
+            return                  # configured, never activated: states are not answered
         if self._apply_pending():
             self.guidance = self._factory(self.config)
             self._published_target = None
