@@ -64,7 +64,7 @@ GOLDEN_RUNS = (
                "--site", SHORT_COAST_SITE, "--plant-gravity", "j2"),
               "circular-15 with a J2 plant (guidance keeps its Kepler model)"),
 )
-ELLIPTIC_CANDIDATES = ()   # see bags/README.md: no elliptic case gave a converged plan in time
+ELLIPTIC_CANDIDATES = ()   # elliptic-1-cbc is a named run; no other elliptic candidate yet
 
 
 def runs_by_name():
