@@ -79,11 +79,11 @@ def test_infinite_qos_duration_as_rosbag2_writes_it():
 
 
 def test_embedded_metadata_equals_metadata_yaml(tmp_path):
+    from deorbit_msgs.msg import VehicleState
     from mcap.reader import make_reader
+    from rclpy.serialization import serialize_message
 
     from deorbit_guidance.recording.writer import BagWriter
-    from deorbit_msgs.msg import VehicleState
-    from rclpy.serialization import serialize_message
 
     bag = tmp_path / "b"
     w = BagWriter(str(bag), run_config={"case": "x", "guidance_params": {"a": 1}})

@@ -11,8 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from deorbit_guidance.errors import UsageError
-from deorbit_guidance.recording.errors import ReplayError
 from deorbit_guidance.recording.bags_readme import readme_markdown
+from deorbit_guidance.recording.errors import ReplayError
 from deorbit_guidance.recording.golden import GOLDEN_RUNS, default_bags_dir, regenerate, runs_by_name
 
 
