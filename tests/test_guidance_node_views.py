@@ -89,6 +89,10 @@ def test_lifecycle_and_standard_views(tmp_path):
             id=Transition.TRANSITION_ACTIVATE))).success
         p.wait(lambda: n.count_publishers("deorbit/thrust_command") > 0, 60, "command publisher",
                [g])
+        # a transition the current state does not have is refused, the node lives on
+        assert not call(change, ChangeState.Request(transition=Transition(
+            id=Transition.TRANSITION_CONFIGURE))).success
+        assert call(get, GetState.Request()).current_state.id == State.PRIMARY_STATE_ACTIVE
         p.wait(lambda: n.count_publishers("/diagnostics") > 0
                and n.count_publishers("deorbit/thrust_vector") > 0, 60, "views", [g])
 

@@ -25,7 +25,9 @@ from deorbit_msgs.msg import GuidanceStatus, GuidanceTarget, PlannedArc, ThrustC
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.lifecycle.node import LifecycleNodeMixin
 from rclpy.parameter import Parameter
 
 from deorbit_guidance.closed_loop import guidance_step
@@ -196,6 +198,18 @@ class GuidanceNode(LifecycleNode):
         self._active = False
         self._destroy_topics()
         return TransitionCallbackReturn.SUCCESS
+
+    def _LifecycleNodeMixin__on_change_state(self, req, resp):
+        """change_state service: a transition the current state does not have (configure
+        while active, ...) is refused with success false; rclpy would raise out of the
+        service callback and stop the node."""
+        try:
+            return LifecycleNodeMixin._LifecycleNodeMixin__on_change_state(self, req, resp)
+        except _rclpy.RCLError as exc:
+            self.get_logger().warn(f"lifecycle transition {req.transition.id} refused: "
+                                   f"{' '.join(str(exc).split())[:120]}")
+            resp.success = False
+            return resp
 
     def _destroy_topics(self):
         for name in ("state_sub", "odom_sub"):
