@@ -1,16 +1,18 @@
-"""ROS 2 guidance node: a thin rclpy wrapper around deorbit_guidance.guidance.Guidance.
+"""ROS 2 guidance node: a managed (lifecycle) rclpy wrapper around deorbit_guidance.guidance.
 
-Parameters: the flat GuidanceConfig keys (GuidanceConfig().to_params(), e.g. `targets.set`,
-`guidance.sequence`, `site.lat_deg`), declared with descriptors and ranges, loaded with
-`--ros-args --params-file config/guidance.yaml` and validated by GuidanceConfig.from_params.
-Runtime changes are validated by an on-set-parameters callback (refused with a reason) and
-take effect at the next state (the guidance is rebuilt and replans from there).
+The contract (topics, QoS, timing, phases, parameters) is docs/interfaces.md. Parameters: the
+flat GuidanceConfig keys (descriptors in nodes.params), validated by GuidanceConfig.from_params
+from the parameters given explicitly (a given value equal to a default still beats a preset);
+runtime changes are validated by an on-set-parameters callback and take effect at the next
+state (the guidance is rebuilt and replans from there). `autostart` (default true) configures
+and activates the node by itself; otherwise a lifecycle manager (`deorbit sim`) does.
 
-On each deorbit/vehicle_state: the state is checked (frame 'eci', finite, mass > 0); a bad
-state gets a GuidanceStatus with PHASE_FAULT and the reason plus an invalid ThrustCommand
-(so a lockstep plant does not wait for a timeout). Otherwise Guidance.update runs and a
-ThrustCommand (state_stamp = the state's stamp, hold_s = 1) and a GuidanceStatus are
-published. The step logic is shared with the in-process loop (deorbit_guidance.closed_loop).
+On each deorbit/vehicle_state (or nav_msgs/Odometry with `adapters.odometry_in`): a bad state
+gets a GuidanceStatus with PHASE_FAULT and the reason plus an invalid ThrustCommand (so a
+lockstep plant does not wait for a timeout); otherwise Guidance.update runs and a ThrustCommand
+(state_stamp = the state's stamp, hold_s = 1) and a GuidanceStatus are published, the latched
+GuidanceTarget once the target is fixed, and the enabled standard-message views
+(nodes.adapters). Deactivated, the node answers with engine-off commands.
 
     python -m deorbit_guidance.nodes.guidance_node --ros-args --params-file config/guidance.yaml
 """
@@ -32,9 +34,6 @@ from rclpy.parameter import Parameter
 
 from deorbit_guidance.closed_loop import guidance_step
 from deorbit_guidance.config import (
-    GRAVITY_CHOICES,
-    MODE_CHOICES,
-    SEQUENCE_CHOICES,
     ConfigError,
     GuidanceConfig,
     merge_params,
@@ -53,62 +52,12 @@ from deorbit_guidance.interfaces import (
     command_from_output,
     stamp_to_s,
 )
+from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, descriptor
 from deorbit_guidance.nodes.qos import qos_profile
-from deorbit_guidance.targets import SET_NAMES
 
 QOS = qos_profile(STATE_QOS)  # states in, commands and statuses out
 LATCHED_QOS = qos_profile(TARGET_QOS)  # the target: reliable, transient-local
 MATCH_WAIT_S = 10.0          # first command: wait this long for the plant's subscription
-CROSSRANGE_CHOICES = ("plane", "target")   # profile.crossrange (checked by GuidanceConfig)
-
-_BIG = 1e9
-# standard-message views (deorbit_guidance.nodes.adapters), off by default
-ADAPTER_SWITCHES = {
-    "adapters.odometry_in": "accept nav_msgs/Odometry (ECI) on deorbit/odometry as the state",
-    "adapters.thrust_vector_out": "publish the thrust [N, ECI] as geometry_msgs/Vector3Stamped",
-    "adapters.plan_path": "publish the predicted trajectory to EI as nav_msgs/Path (latched)",
-    "adapters.diagnostics": "publish diagnostic_msgs/DiagnosticArray on /diagnostics",
-}
-# name -> (low, high, description); ranges are inclusive (rclpy), finer checks in from_params
-_RANGES = {
-    "vehicle.thrust_n": (1e-6, _BIG, "engine thrust [N]"),
-    "vehicle.mass_flow_kgps": (1e-9, 1e6, "engine mass flow [kg/s]"),
-    "vehicle.mass_kg": (1e-6, _BIG, "nominal initial mass [kg]"),
-    "vehicle.isp_s": (1e-6, 1e5, "specific impulse [s] (reported delta-V only)"),
-    "vehicle.dry_mass_kg": (0.0, _BIG, "dry mass [kg]: burning stops there"),
-    "site.lat_deg": (-90.0, 90.0, "landing site geodetic latitude [deg]"),
-    "site.lon_deg": (-180.0, 360.0, "landing site east longitude [deg]"),
-    "profile.mu_m3ps2": (1e13, 1e15, "gravitational parameter [m^3/s^2]"),
-    "profile.earth_angle_deg": (-360.0, 360.0, "Greenwich sidereal angle at t=0 [deg]"),
-    "targets.ei_altitude_m": (1.0, 1e6, "EI altitude above R_ref [m]"),
-    "targets.speed_mps": (1000.0, 12000.0, "set5: EI inertial speed [m/s]"),
-    "targets.fpa_deg": (-90.0, 90.0, "set5: EI flight-path angle [deg]"),
-    "targets.range_angle_rad": (0.0, 2 * math.pi, "set2/set4: EI range angle [rad]"),
-    "limits.crossrange_tol_m": (1e-3, 1e8, "acceptable crossrange at EI [m]"),
-    "limits.burn_time_min_s": (1e-6, 1e5, "shortest admissible burn [s]"),
-    "limits.burn_time_max_s": (1e-6, 1e5, "longest admissible burn [s]"),
-    "limits.search_step_s": (1e-3, 1e5, "manual-coast search step [s]"),
-}
-_CHOICES = {
-    "guidance.sequence": SEQUENCE_CHOICES,
-    "guidance.gravity": GRAVITY_CHOICES,
-    "guidance.mode": MODE_CHOICES,
-    "targets.set": SET_NAMES,
-    "profile.crossrange": CROSSRANGE_CHOICES,
-}
-
-
-def descriptor(name: str, value) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=name)
-    if name in _RANGES:
-        lo, hi, text = _RANGES[name]
-        d.description = text
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    elif name in _CHOICES:
-        d.description = f"one of {', '.join(_CHOICES[name])}"
-    return d
-
-
 def _vec(v):
     return [float(v.x), float(v.y), float(v.z)]
 
