@@ -12,11 +12,10 @@ from rclpy.parameter import Parameter
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
-from fake_guidance import FakeGuidance
-
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import ConfigError
 from deorbit_guidance.nodes.guidance_node import GuidanceNode
+from fake_guidance import FakeGuidance
 
 pytestmark = pytest.mark.ros
 
