@@ -1,12 +1,22 @@
 # Guidance node parameters (rclpy parameter-file format).
 #   python -m deorbit_guidance.nodes.guidance_node --ros-args --params-file config/guidance.yaml
 # Keys are the flat GuidanceConfig parameters (deorbit_guidance/config.py): nested here,
-# e.g. targets: {set: ...} is the parameter `targets.set`. Floats need a decimal point.
-# Only values that differ from the built-in defaults matter; choosing a named
-# profile/vehicle applies its preset unless its fields are changed too.
+# e.g. targets: {set: ...} is the parameter `targets.set`. Integer values are accepted for
+# float parameters (lat_deg: 35). The contract and every parameter: docs/interfaces.md.
+# Every key given here is explicit and wins over a preset, whatever its value: to fly a
+# named profile/vehicle/site preset, give its `name` and delete its other keys here
+# (e.g. profile: {name: "thesis"} alone gives the thesis mu, 351.06 deg and 'target').
+# A site name that is not a known site needs lat_deg and lon_deg.
 guidance_node:
   ros__parameters:
     use_sim_time: true
+    autostart: true            # configure + activate at start (false: a lifecycle manager does)
+    adapters:                  # standard-message views (docs/interfaces.md), off by default
+      odometry_in: false       # nav_msgs/Odometry (ECI) on deorbit/odometry as the state
+      thrust_vector_out: false # geometry_msgs/Vector3Stamped thrust [N] on deorbit/thrust_vector
+      plan_path: false         # nav_msgs/Path to EI on deorbit/plan_path (latched)
+      plan_path_period_s: 10.0
+      diagnostics: false       # diagnostic_msgs/DiagnosticArray on /diagnostics
     vehicle:
       name: "shuttle-oms"
       thrust_n: 53378.6

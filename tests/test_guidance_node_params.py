@@ -80,3 +80,19 @@ def test_wrong_engine_and_long_steps_are_reported(make_node):
     assert "wrong engine model" in statuses[-1].reason
     n._on_state(state(3, True, 53378.6))                 # 2 s after the previous state
     assert "2 s apart" in statuses[-1].reason and "engine model" not in statuses[-1].reason
+
+
+def test_config_file_loads_and_gives_the_defaults(monkeypatch, tmp_path):
+    from deorbit_guidance.config import GuidanceConfig
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
+    ctx = Context()
+    path = Path(__file__).resolve().parents[1] / "config" / "guidance.yaml"
+    rclpy.init(args=["--ros-args", "--params-file", str(path)], context=ctx, domain_id=68)
+    try:
+        n = GuidanceNode(guidance_factory=FakeGuidance, context=ctx)
+        assert n.config == GuidanceConfig()
+        assert n.get_parameter("autostart").value is True
+        assert n.get_parameter("adapters.plan_path").value is False
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
