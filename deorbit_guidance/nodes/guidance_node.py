@@ -220,8 +220,9 @@ class GuidanceNode(LifecycleNode):
         self._on_state(self._ad.state_from_odometry(msg, self._mass_estimate.mass_kg,
                                                     self._odom_count))
 
-    def _publish_views(self, cmd, stamp, t_s, r, v, m, status):
+    def _publish_views(self, cmd, stamp, t_s, msg, status):
         ad = self._ad
+        r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
         if self._mass_estimate is not None:
             self._mass_estimate.commanded(cmd.engine_on, cmd.switch_after_s, cmd.valid)
         if self.vector_pub is not None:
@@ -294,19 +295,30 @@ class GuidanceNode(LifecycleNode):
     def _on_state(self, msg: VehicleState):
         stamp = msg.header.stamp
         t = stamp_to_s(stamp.sec, stamp.nanosec)
+        if self._gate(msg, t):
+            return
         r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
+        reason = check_state(msg.header.frame_id, r, v, m)
+        out = None
+        if reason is None:
+            out, reason = guidance_step(self.guidance, t, r, v, m)
+        self._publish(out, reason, stamp, t, msg)
+
+    def _gate(self, msg, t_s) -> bool:
+        """Lifecycle and parameter changes before a state is answered; True: handled here
+        (never activated: not answered; deactivated: an engine-off answer)."""
         if self.cmd_pub is None:
-            return                  # configured, never activated: states are not answered
+            return True
         if self._apply_pending():
             self.guidance = self._factory(self.config)
             self._published_target = None
-        reason = check_state(msg.header.frame_id, r, v, m)
-        out = None
         if not self._active:
-            self._answer_inactive(msg, t)
-            return
-        if reason is None:
-            out, reason = guidance_step(self.guidance, t, r, v, m)
+            self._answer_inactive(msg, t_s)
+            return True
+        return False
+
+    def _publish(self, out, reason, stamp, t, msg):
+        """The answer to one state: command, target (once fixed), status, views."""
         warning = self._contract_warning(msg, t)
         self._last_state_s = t
         cmd = command_from_output(out, t)
@@ -327,7 +339,7 @@ class GuidanceNode(LifecycleNode):
         if warning:
             status.reason = f"{status.reason}; {warning}" if status.reason else warning
         self.status_pub.publish(status)
-        self._publish_views(cmd, stamp, t, r, v, m, status)
+        self._publish_views(cmd, stamp, t, msg, status)
 
     def _answer_inactive(self, msg, t_s):
         """Deactivated: a valid engine-off command (the plant stops firing) and an IDLE status."""
