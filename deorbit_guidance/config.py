@@ -20,8 +20,9 @@ class ConfigError(ValueError):
     """A configuration value is out of range or unknown (message says which)."""
 
 
-# groups whose `<group>.name` selects a preset (constants.VEHICLES / SITES / PROFILES)
-PRESET_GROUPS = ("vehicle", "site", "profile")
+# `<group>.name` selects a preset (constants.VEHICLES / SITES / PROFILES) -> the key prefixes
+# that preset sets (a parameter group the profile presets too belongs under "profile")
+PRESET_GROUPS = {"vehicle": ("vehicle.",), "site": ("site.",), "profile": ("profile.",)}
 
 
 def _site(params: dict, p: dict) -> Site:
@@ -58,9 +59,9 @@ def merge_params(base: dict, changes: dict) -> dict:
     keys of `base` go unless `changes` gives them too.
     """
     out = dict(base)
-    for group in PRESET_GROUPS:
+    for group, prefixes in PRESET_GROUPS.items():
         if f"{group}.name" in changes:
-            for k in [k for k in out if k.startswith(group + ".") and k not in changes]:
+            for k in [k for k in out if k.startswith(prefixes) and k not in changes]:
                 del out[k]
     out.update(changes)
     return out
