@@ -91,12 +91,14 @@ class Guidance:
             plan = (plan_auto if self.config.sequence == "auto" else plan_deorbit)(t_s, r, v, mass_kg, self.config)
         except PlanError as exc:               # e.g. an unreachable landing site
             plan = Plan(False, str(exc), self.config.sequence, self.config.targets.name, t_s)
-        if not plan.converged:
+        short = short_burn(plan, self.config.limits.burn_time_min_s) if plan.converged else None
+        if not plan.converged or short is not None:
+            reason = short or plan.reason
             wait = min(FIRST_RETRY_S * 2.0 ** self.first_failures, MAX_RETRY_S)
             self.first_failures += 1
             self.retry_at_s = t_s + wait
-            self._first_reason = f"first plan failed ({plan.reason})"
-            return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
+            self._first_reason = f"first plan failed ({reason})"
+            return GuidanceOutput(phase=Phase.FAULT, reason=reason, iterations=plan.iterations,
                                   solve_time_ms=plan.solve_time_ms, plan_id=self.plan_id,
                                   direction_eci=self._last_dir.copy())
         self.retry_at_s = None
@@ -142,6 +144,17 @@ class Guidance:
             solve_time_ms=src.solve_time_ms if solved is not None else 0.0, plan_id=self.plan_id,
             arcs=arcs, ei=ei, burn_time_to_go_s=burn_to_go,
             propellant_to_go_kg=burn_to_go * self.config.vehicle.mass_flow_kgps)
+
+
+def short_burn(plan: Plan, burn_time_min_s: float) -> str | None:
+    """Why `plan` is refused under limits.burn_time_min_s (a burn arc shorter than the
+    shortest burn the engine can give), or None. Checked on the outer loop's plan: later
+    re-solves shorten the burn in progress by design."""
+    for a in plan.arcs:
+        if a.kind == "burn" and a.duration_s < burn_time_min_s:
+            return (f"planned burn of {a.duration_s:.3f} s is shorter than "
+                    f"limits.burn_time_min_s = {burn_time_min_s:g} s")
+    return None
 
 
 def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EIConditions:

@@ -36,6 +36,7 @@ class CommandHolder:
         self.timeouts_coasting = 0     # steps without a fresh command while coasting
         self.last_timeout_s: float | None = None
         self.last_step_fresh = False   # the last step ran on a fresh command throughout
+        self.firing = False            # the engine at the end of the last step (step_plant)
 
     @property
     def command_timeouts(self) -> int:
@@ -129,6 +130,7 @@ def step_plant(plant, holder: CommandHolder, dt_s: float):
         if dur <= 0.0:
             continue
         res = plant.advance(dur, on, d, sw)
+        holder.firing = (not on) if 0.0 <= sw < dur else on      # the engine at the segment's end
         if plant.done:
             break
     return res

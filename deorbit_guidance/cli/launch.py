@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import os
 import re
 import shlex
@@ -37,7 +38,9 @@ from deorbit_guidance.interfaces import (
     STATE_QOS,
     STATE_TOPIC,
     STATUS_TOPIC,
+    TOPIC_TYPES,
     Phase,
+    qualified,
     roundtrip_s,
 )
 
@@ -72,12 +75,12 @@ def params_yaml(node_name: str, params: dict) -> str:
 
 
 def guidance_params(config: GuidanceConfig) -> dict:
-    """The guidance node parameters that reproduce `config` (differences from defaults)."""
-    defaults = GuidanceConfig().to_params()
-    diff = {k: v for k, v in config.to_params().items() if v != defaults[k]}
-    if GuidanceConfig.from_params(diff) != config:
+    """The guidance node parameters that reproduce `config`: all of them, explicit (a value
+    equal to a default must not let a preset override it)."""
+    full = config.to_params()
+    if GuidanceConfig.from_params(full) != config:
         raise RuntimeError("internal error: guidance parameters do not reproduce the config")
-    return diff
+    return full
 
 
 def sim_params(setup, args, min_subscribers: int) -> dict:
@@ -96,7 +99,8 @@ def run_metadata(setup, args, domain_id) -> dict:
     return {"command": "deorbit sim", "case": setup.case_name, "initial_state": setup.r0 + setup.v0,
             "mass_kg": setup.mass_kg, "plant_gravity": setup.plant_gravity,
             "pacing": args.pacing, "speed_factor": args.speed_factor, "step_s": 1.0,
-            "ros_domain_id": domain_id, "guidance_params": setup.config.to_params()}
+            "ros_domain_id": domain_id, "namespace": namespace_of(args),
+            "guidance_params": setup.config.to_params()}
 
 
 def target_point_of(setup):
@@ -233,6 +237,62 @@ def env_for(domain_id, log_dir):
     return env
 
 
+def namespace_of(args) -> str:
+    """The run's ROS namespace ('/' = none) from --namespace."""
+    ns = (getattr(args, "namespace", None) or "/").strip()
+    return "/" + ns.strip("/") if ns.strip("/") else "/"
+
+
+def ros_args_for(ns: str) -> list:
+    """Remappings that put a node into the vehicle's namespace: its relative topics by __ns,
+    and /clock onto <ns>/clock, so two plants in one domain do not share a time source."""
+    if ns == "/":
+        return []
+    return ["-r", f"__ns:={ns}", "-r", f"/clock:={qualified('clock', ns)}"]
+
+
+def drive_lifecycle(node, executor, target: str, deadline: float, children) -> str | None:
+    """Configure, then activate the managed guidance node `target` (its change_state service);
+    the reason of a failure, or None."""
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    client = node.create_client(ChangeState, f"{target}/change_state")
+    getter = node.create_client(GetState, f"{target}/get_state")
+    try:
+        while not (client.service_is_ready() and getter.service_is_ready()):
+            executor.spin_once(timeout_sec=0.1)
+            for c in children:
+                if c.poll() is not None:
+                    return f"{c.name} exited with code {c.poll()} before the lifecycle:\n{c.tail()}"
+            if time.monotonic() > deadline:
+                return f"timeout: no lifecycle service {target}/change_state"
+        fut = getter.call_async(GetState.Request())
+        while not fut.done():
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                return "timeout: guidance node did not say its lifecycle state"
+        state = fut.result().current_state.id
+        steps = {State.PRIMARY_STATE_UNCONFIGURED: ((Transition.TRANSITION_CONFIGURE, "configure"),
+                                                   (Transition.TRANSITION_ACTIVATE, "activate")),
+                 State.PRIMARY_STATE_INACTIVE: ((Transition.TRANSITION_ACTIVATE, "activate"),),
+                 State.PRIMARY_STATE_ACTIVE: ()}.get(state)
+        if steps is None:
+            return f"guidance node in lifecycle state {fut.result().current_state.label!r}"
+        for tid, label in steps:
+            fut = client.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            while not fut.done():
+                executor.spin_once(timeout_sec=0.1)
+                if time.monotonic() > deadline:
+                    return f"timeout: guidance node did not {label}"
+            if not fut.result().success:
+                return f"guidance node refused to {label}"
+    finally:
+        node.destroy_client(client)
+        node.destroy_client(getter)
+    return None
+
+
 def run_dds(setup, args):
     """Runs `setup` over DDS (see the module doc); the exit code of `deorbit sim`."""
     domain_id = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
@@ -249,10 +309,15 @@ def run_dds(setup, args):
         raise UsageError(f"--bag {args.bag}: exists and is not an empty directory")
 
     gpath, spath = run_dir / "guidance.yaml", run_dir / "sim.yaml"
+    managed = not args.guidance_node_cmd       # our guidance node: the launcher drives its lifecycle
     gpar = dict(guidance_params(setup.config), use_sim_time=True)
-    gpath.write_text(params_yaml("guidance_node", gpar))
+    if managed:
+        gpar["autostart"] = False
+    # '/**': each process runs one node, whatever its namespace (a plain 'guidance_node' key
+    # matches only /guidance_node)
+    gpath.write_text(params_yaml("/**", gpar))
     # the plant waits for the guidance, the recorder and this launcher (it measures the answer latency)
-    spath.write_text(params_yaml("sim_node", sim_params(setup, args, (2 if have_recorder else 1) + 1)))
+    spath.write_text(params_yaml("/**", sim_params(setup, args, (2 if have_recorder else 1) + 1)))
 
     # the launcher's own ROS context, in the run's domain (env set before init: logging)
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
@@ -282,8 +347,10 @@ def run_dds(setup, args):
         got["status"] = msg
         prog(msg.state_stamp.sec + msg.state_stamp.nanosec * 1e-9, msg.phase, msg.reason)
 
-    node.create_subscription(EntryInterfaceReport, EI_TOPIC, on_ei, qos_profile(EI_QOS))
-    node.create_subscription(GuidanceStatus, STATUS_TOPIC, on_status, qos_profile(STATE_QOS))
+    ns = namespace_of(args)
+    node.create_subscription(EntryInterfaceReport, qualified(EI_TOPIC, ns), on_ei, qos_profile(EI_QOS))
+    node.create_subscription(GuidanceStatus, qualified(STATUS_TOPIC, ns), on_status, qos_profile(STATE_QOS))
+    ros_ns = ros_args_for(ns)
     # answer latency as this process sees it: a state's arrival to its command's arrival
     seen_state: dict = {}
     latency_ms: list = []
@@ -295,8 +362,8 @@ def run_dds(setup, args):
         t = seen_state.pop((msg.state_stamp.sec, msg.state_stamp.nanosec), None)
         if t is not None:
             latency_ms.append((time.monotonic() - t) * 1e3)
-    node.create_subscription(VehicleState, STATE_TOPIC, on_state, qos_profile(STATE_QOS))
-    node.create_subscription(ThrustCommand, COMMAND_TOPIC, on_command, qos_profile(STATE_QOS))
+    node.create_subscription(VehicleState, qualified(STATE_TOPIC, ns), on_state, qos_profile(STATE_QOS))
+    node.create_subscription(ThrustCommand, qualified(COMMAND_TOPIC, ns), on_command, qos_profile(STATE_QOS))
 
     py = sys.executable
     children = []
@@ -312,21 +379,28 @@ def run_dds(setup, args):
         if have_recorder:
             meta = run_dir / "run_config.json"
             meta.write_text(json.dumps(run_metadata(setup, args, domain_id), indent=1))
-            rec = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag), "--clock",
+            topics = (["--clock"] if ns == "/" else
+                      ["--topics", *(qualified(t, ns) for t in TOPIC_TYPES), qualified("clock", ns)])
+            rec = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag),
+                                      *topics,
                                       "--stop-on-ei", "--metadata-json", str(meta)],
                          env, run_dir / "recorder.log", RECORDER_GRACE_S)
             rec.self_stopping = True
             children.append(rec)
         gcmd = (shlex.split(args.guidance_node_cmd) if args.guidance_node_cmd
                 else [py, "-m", GUIDANCE_MODULE])
-        guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],
+        guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath), *ros_ns],
                           env, run_dir / "guidance_node.log", GRACE_S)
         children.append(guidance)
         children.append(_Child("sim_node", [py, "-m", SIM_MODULE, "--ros-args", "--params-file",
-                                            str(spath)], env, run_dir / "sim_node.log", GRACE_S))
+                                            str(spath), *ros_ns], env, run_dir / "sim_node.log",
+                               GRACE_S))
         deadline = wall0 + args.timeout_s
         pending = sorted(getattr(args, "faults", []), key=lambda f: f[1])
-        while "ei" not in got:
+        if managed:
+            failure = drive_lifecycle(node, executor, qualified("guidance_node", ns), deadline,
+                                      children)
+        while "ei" not in got and not failure:
             executor.spin_once(timeout_sec=0.1)
             st = got.get("status")
             sim_t = st.state_stamp.sec + st.state_stamp.nanosec * 1e-9 if st is not None else -1.0
@@ -349,7 +423,9 @@ def run_dds(setup, args):
                       f"respawn {len(respawns)}", file=sys.stderr)
                 guidance.log.close()
                 children.remove(guidance)
-                guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath)],
+                # a respawned node configures and activates itself (no lifecycle driver now)
+                guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath), *ros_ns,
+                                                           "-p", "autostart:=true"],
                                   env, run_dir / f"guidance_node.{len(respawns)}.log", GRACE_S)
                 children.append(guidance)
             for c in children:
@@ -392,11 +468,16 @@ def run_dds(setup, args):
     m = got["ei"]
     pos = [m.position_m.x, m.position_m.y, m.position_m.z]
     vel = [m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z]
-    try:
-        tp = target_point_of(setup) if not args.guidance_node_cmd else None
-    except ModuleNotFoundError:
-        tp = None
-    rep = achieved_ei(pos, vel, m.time_s, setup.config, tp)
+    rep = achieved_ei(pos, vel, m.time_s, setup.config, None)
+    if math.isfinite(m.range_angle_rad) and math.isfinite(m.crossrange_km):
+        # measured by the plant against the guidance's published target (GuidanceTarget)
+        rep.update(range_angle_rad=float(m.range_angle_rad), crossrange_km=float(m.crossrange_km))
+    else:
+        try:
+            tp = target_point_of(setup) if not args.guidance_node_cmd else None
+        except ModuleNotFoundError:
+            tp = None
+        rep = achieved_ei(pos, vel, m.time_s, setup.config, tp)
     rep.update(burn_time_s=m.burn_time_s, propellant_kg=m.propellant_used_kg, sim_time_s=m.time_s,
                wall_time_s=wall, command_timeouts=int(m.command_timeouts), reached=bool(m.reached),
                mass_kg=m.mass_kg, case=m.case_name, bag=str(args.bag) if want_bag else None,

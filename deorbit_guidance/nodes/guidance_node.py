@@ -1,18 +1,24 @@
-"""ROS 2 guidance node: a thin rclpy wrapper around deorbit_guidance.guidance.Guidance.
+"""ROS 2 guidance node: a managed (lifecycle) rclpy wrapper around deorbit_guidance.guidance.
 
-Parameters: the flat GuidanceConfig keys (GuidanceConfig().to_params(), e.g. `targets.set`,
-`guidance.sequence`, `site.lat_deg`), declared with descriptors and ranges, loaded with
-`--ros-args --params-file config/guidance.yaml` and validated by GuidanceConfig.from_params.
-Runtime changes are validated by an on-set-parameters callback (refused with a reason) and
-take effect at the next state (the guidance is rebuilt and replans from there).
+The contract (topics, QoS, timing, phases, parameters) is docs/interfaces.md. Parameters: the
+flat GuidanceConfig keys (descriptors in nodes.params), validated by GuidanceConfig.from_params
+from the parameters given explicitly (a given value equal to a default still beats a preset);
+runtime changes are validated by an on-set-parameters callback and take effect at the next
+state (the guidance is rebuilt and replans from there). `autostart` (default true) configures
+and activates the node by itself; otherwise a lifecycle manager (`deorbit sim`) does.
 
-On each deorbit/vehicle_state: the state is checked (frame 'eci', finite, mass > 0); a bad
-state gets a GuidanceStatus with PHASE_FAULT and the reason plus an invalid ThrustCommand
-(so a lockstep plant does not wait for a timeout). Otherwise Guidance.update runs and a
-ThrustCommand (state_stamp = the state's stamp, hold_s = 1) and a GuidanceStatus are
-published. The step logic is shared with the in-process loop (deorbit_guidance.closed_loop).
+On each deorbit/vehicle_state (or nav_msgs/Odometry with `adapters.odometry_in`): a bad state
+gets a GuidanceStatus with PHASE_FAULT and the reason plus an invalid ThrustCommand (so a
+lockstep plant does not wait for a timeout); otherwise Guidance.update runs and a ThrustCommand
+(state_stamp = the state's stamp, hold_s = 1) and a GuidanceStatus are published, the latched
+GuidanceTarget once the target is fixed, and the enabled standard-message views
+(nodes.adapters). Deactivated, the node answers with engine-off commands.
 
     python -m deorbit_guidance.nodes.guidance_node --ros-args --params-file config/guidance.yaml
+
+Length: one node class whose lifecycle callbacks, threaded answering and parameter handling
+share its state; message building and the standard-message views are in nodes/messages.py and
+nodes/adapters.py.
 """
 from __future__ import annotations
 
@@ -22,100 +28,81 @@ import threading
 import time
 
 import rclpy
-from deorbit_msgs.msg import GuidanceStatus, PlannedArc, ThrustCommand, VehicleState
+from deorbit_msgs.msg import GuidanceStatus, GuidanceTarget, PlannedArc, ThrustCommand, VehicleState
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.lifecycle.node import LifecycleNodeMixin
+from rclpy.parameter import Parameter
 
 from deorbit_guidance.closed_loop import guidance_step
 from deorbit_guidance.config import (
-    GRAVITY_CHOICES,
-    MODE_CHOICES,
-    SEQUENCE_CHOICES,
     ConfigError,
     GuidanceConfig,
+    merge_params,
 )
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     FRAME_ID,
+    HOLD_S,
     STATE_QOS,
     STATE_TOPIC,
     STATUS_TOPIC,
+    TARGET_QOS,
+    TARGET_TOPIC,
     Phase,
     StampCheck,
     check_state,
     command_from_output,
     stamp_to_s,
 )
+from deorbit_guidance.nodes.messages import blank_status, target_message
+from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, descriptor
 from deorbit_guidance.nodes.qos import qos_profile
-from deorbit_guidance.targets import SET_NAMES
 
 QOS = qos_profile(STATE_QOS)  # states in, commands and statuses out
+LATCHED_QOS = qos_profile(TARGET_QOS)  # the target: reliable, transient-local
 MATCH_WAIT_S = 10.0          # first command: wait this long for the plant's subscription
-CROSSRANGE_CHOICES = ("plane", "target")   # profile.crossrange (checked by GuidanceConfig)
-
-_BIG = 1e9
-# name -> (low, high, description); ranges are inclusive (rclpy), finer checks in from_params
-_RANGES = {
-    "vehicle.thrust_n": (1e-6, _BIG, "engine thrust [N]"),
-    "vehicle.mass_flow_kgps": (1e-9, 1e6, "engine mass flow [kg/s]"),
-    "vehicle.mass_kg": (1e-6, _BIG, "nominal initial mass [kg]"),
-    "vehicle.isp_s": (1e-6, 1e5, "specific impulse [s] (reported delta-V only)"),
-    "vehicle.dry_mass_kg": (0.0, _BIG, "dry mass [kg]: burning stops there"),
-    "site.lat_deg": (-90.0, 90.0, "landing site geodetic latitude [deg]"),
-    "site.lon_deg": (-180.0, 360.0, "landing site east longitude [deg]"),
-    "profile.mu_m3ps2": (1e13, 1e15, "gravitational parameter [m^3/s^2]"),
-    "profile.earth_angle_deg": (-360.0, 360.0, "Greenwich sidereal angle at t=0 [deg]"),
-    "targets.ei_altitude_m": (1.0, 1e6, "EI altitude above R_ref [m]"),
-    "targets.speed_mps": (1000.0, 12000.0, "set5: EI inertial speed [m/s]"),
-    "targets.fpa_deg": (-90.0, 90.0, "set5: EI flight-path angle [deg]"),
-    "targets.range_angle_rad": (0.0, 2 * math.pi, "set2/set4: EI range angle [rad]"),
-    "limits.crossrange_tol_m": (1e-3, 1e8, "acceptable crossrange at EI [m]"),
-    "limits.burn_time_min_s": (1e-6, 1e5, "shortest admissible burn [s]"),
-    "limits.burn_time_max_s": (1e-6, 1e5, "longest admissible burn [s]"),
-    "limits.search_step_s": (1e-3, 1e5, "manual-coast search step [s]"),
-}
-_CHOICES = {
-    "guidance.sequence": SEQUENCE_CHOICES,
-    "guidance.gravity": GRAVITY_CHOICES,
-    "guidance.mode": MODE_CHOICES,
-    "targets.set": SET_NAMES,
-    "profile.crossrange": CROSSRANGE_CHOICES,
-}
-
-
-def descriptor(name: str, value) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=name)
-    if name in _RANGES:
-        lo, hi, text = _RANGES[name]
-        d.description = text
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    elif name in _CHOICES:
-        d.description = f"one of {', '.join(_CHOICES[name])}"
-    return d
 
 
 def _vec(v):
     return [float(v.x), float(v.y), float(v.z)]
 
 
-class GuidanceNode(Node):
-    """Answers every VehicleState with a ThrustCommand and a GuidanceStatus."""
+class GuidanceNode(LifecycleNode):
+    """Answers every VehicleState with a ThrustCommand and a GuidanceStatus.
+
+    A managed (lifecycle) node, as ros2/demos lifecycle_py: parameters are validated at
+    construction (bad ones stop the node, exit code 2); configure builds the guidance and its
+    topics; activate answers states; deactivate answers them with engine-off commands;
+    cleanup drops the guidance and the topics. With `autostart` (default true) the node
+    configures and activates itself, so `guidance_node` alone answers states.
+    """
 
     def __init__(self, guidance_factory=None, **kwargs):
         super().__init__("guidance_node", **kwargs)
         self._defaults = GuidanceConfig().to_params()
+        self._float_overrides()
+        # explicit = given in a parameter file, on the command line or by a set-parameters call,
+        # whatever the value (a value equal to the default still beats a preset)
+        self._explicit = {n for n in self._defaults if n in self._parameter_overrides}
         for name, value in self._defaults.items():
             self.declare_parameter(name, value, descriptor(name, value))
-        self.config = GuidanceConfig.from_params(self._overrides(self._current()))
+        self.config = GuidanceConfig.from_params(self._explicit_values(self._current()))
         if guidance_factory is None:
             # imported here: a node run with a test double does not load the planner
             from deorbit_guidance.guidance import make_guidance  # by guidance.mode
             guidance_factory = make_guidance
         self._factory = guidance_factory
-        self.guidance = self._factory(self.config)
+        self.guidance = None
+        self._active = False
+        self.cmd_pub = self.status_pub = self.target_pub = self.state_sub = None
         self._pending_config = None
+        self._pending_explicit = None
+        self._published_target = None     # (id of the guidance object, target) sent
+        self._last_state_s = None
         self._matched = False
         self.faults = 0
         self.stamps = StampCheck()
@@ -123,35 +110,187 @@ class GuidanceNode(Node):
         self._solving = threading.Event()  # a solve runs off the executor thread
         self.answered_from_plan = 0        # states answered from the current plan meanwhile
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
+        self._declare_adapters()
+        self.declare_parameter("autostart", True, ParameterDescriptor(
+            description="configure and activate at start (false: wait for lifecycle transitions)",
+            read_only=True))
+        if self.get_parameter("autostart").value:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    # --- lifecycle -----------------------------------------------------------------------
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        """Parameters (pending changes applied), the guidance (target fixed at the first
+        state) and the topics."""
+        self._apply_pending()
+        self.guidance = self._factory(self.config)
+        self._published_target = None
+        self._last_state_s = None
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
+        self.target_pub = self.create_publisher(GuidanceTarget, TARGET_TOPIC, LATCHED_QOS)
         self.state_sub = self.create_subscription(VehicleState, STATE_TOPIC, self._on_state, QOS)
+        self._create_adapters()
         self.get_logger().info(
-            f"targets {self.config.targets.name}, sequence {self.config.sequence}, "
+            f"configured: targets {self.config.targets.name}, sequence {self.config.sequence}, "
             f"guidance gravity {self.config.gravity}, profile {self.config.profile.name}, "
             f"site {self.config.site.name} ({self.config.site.lat_deg}, {self.config.site.lon_deg})")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        # the command publisher appears at the first activation: a plant that waits for a
+        # command publisher (the sim node does) starts only when its states will be answered
+        if self.cmd_pub is None:
+            self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
+        self._active = True
+        self.get_logger().info("active: answering states")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._active = False
+        self.get_logger().info("inactive: answering states with engine-off commands")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._destroy_topics()
+        self.guidance = None
+        self.get_logger().info("cleaned up")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self._active = False
+        self._destroy_topics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _LifecycleNodeMixin__on_change_state(self, req, resp):
+        """change_state service: a transition the current state does not have (configure
+        while active, ...) is refused with success false; rclpy would raise out of the
+        service callback and stop the node."""
+        try:
+            return LifecycleNodeMixin._LifecycleNodeMixin__on_change_state(self, req, resp)
+        except _rclpy.RCLError as exc:
+            self.get_logger().warn(f"lifecycle transition {req.transition.id} refused: "
+                                   f"{' '.join(str(exc).split())[:120]}")
+            resp.success = False
+            return resp
+
+    def _destroy_topics(self):
+        for name in ("state_sub", "odom_sub"):
+            sub = getattr(self, name, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
+                setattr(self, name, None)
+        for name in ("cmd_pub", "status_pub", "target_pub", "vector_pub", "path_pub", "diag_pub"):
+            pub = getattr(self, name, None)
+            if pub is not None:
+                self.destroy_publisher(pub)
+                setattr(self, name, None)
+
+    def _apply_pending(self):
+        if self._pending_explicit is not None:
+            self._explicit, self._pending_explicit = self._pending_explicit, None
+        if self._pending_config is not None:
+            self.config, self._pending_config = self._pending_config, None
+            return True
+        return False
+
+    # --- standard-message views (nodes.adapters) --------------------------------------------
+    def _declare_adapters(self):
+        ro = dict(read_only=True)
+        for name, text in ADAPTER_SWITCHES.items():
+            self.declare_parameter(name, False, ParameterDescriptor(description=text, **ro))
+        self.declare_parameter("adapters.plan_path_period_s", 10.0, ParameterDescriptor(
+            description="nav_msgs/Path: at most one per this much simulation time [s]",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e5, step=0.0)],
+            **ro))
+
+    def _create_adapters(self):
+        from deorbit_guidance.nodes import adapters as ad
+        self._ad = ad
+        on = {n: bool(self.get_parameter(n).value) for n in ADAPTER_SWITCHES}
+        self.odom_sub = self.vector_pub = self.path_pub = self.diag_pub = None
+        self._mass_estimate = None
+        self._odom_count = 0
+        self._path_due_s = -math.inf
+        if on["adapters.odometry_in"]:
+            from nav_msgs.msg import Odometry
+            v = self.config.vehicle
+            self._mass_estimate = ad.MassEstimate(v.mass_kg, v.mass_flow_kgps, v.dry_mass_kg)
+            self.odom_sub = self.create_subscription(Odometry, ad.ODOMETRY_TOPIC,
+                                                     self._on_odometry, QOS)
+        if on["adapters.thrust_vector_out"]:
+            from geometry_msgs.msg import Vector3Stamped
+            self.vector_pub = self.create_publisher(Vector3Stamped, ad.THRUST_VECTOR_TOPIC, QOS)
+        if on["adapters.plan_path"]:
+            from nav_msgs.msg import Path
+            self.path_pub = self.create_publisher(Path, ad.PLAN_PATH_TOPIC, LATCHED_QOS)
+        if on["adapters.diagnostics"]:
+            from diagnostic_msgs.msg import DiagnosticArray
+            self.diag_pub = self.create_publisher(DiagnosticArray, ad.DIAGNOSTICS_TOPIC, QOS)
+
+    def _on_odometry(self, msg):
+        """nav_msgs/Odometry in ECI: answered like a VehicleState with the estimated mass."""
+        self._odom_count += 1
+        self._on_state(self._ad.state_from_odometry(msg, self._mass_estimate.mass_kg,
+                                                    self._odom_count))
+
+    def _publish_views(self, cmd, stamp, t_s, msg, status):
+        ad = self._ad
+        r, v, m = _vec(msg.position_m), _vec(msg.velocity_mps), float(msg.mass_kg)
+        if self._mass_estimate is not None:
+            self._mass_estimate.commanded(cmd.engine_on, cmd.switch_after_s, cmd.valid)
+        if self.vector_pub is not None:
+            self.vector_pub.publish(ad.thrust_vector(cmd.engine_on, cmd.valid, cmd.direction,
+                                                     self.config.vehicle.thrust_n, stamp))
+        if self.diag_pub is not None:
+            self.diag_pub.publish(ad.diagnostics(status, f"{self.get_fully_qualified_name()}: "
+                                                 "deorbit guidance",
+                                                 self.get_fully_qualified_name(), self.faults))
+        plan = getattr(self.guidance, "plan", None)
+        if (self.path_pub is not None and plan is not None and getattr(plan, "converged", False)
+                and t_s >= self._path_due_s and status.phase != int(Phase.FAULT)):
+            self._path_due_s = t_s + float(self.get_parameter("adapters.plan_path_period_s").value)
+            try:
+                self.path_pub.publish(ad.plan_path(plan, t_s, r, v, m, self.config))
+            except (ValueError, ArithmeticError) as exc:
+                self.get_logger().warn(f"no plan path: {exc}", throttle_duration_sec=30.0)
 
     # --- parameters ----------------------------------------------------------------------
     def _current(self) -> dict:
         return {n: self.get_parameter(n).value for n in self._defaults}
 
-    def _overrides(self, values: dict) -> dict:
-        """Parameters that differ from the defaults (from_params applies named presets)."""
-        return {k: v for k, v in values.items() if v != self._defaults[k]}
+    def _float_overrides(self):
+        """Integer values given for float parameters (site.lat_deg:=35) become floats, so
+        rclpy's static typing does not refuse them at declaration."""
+        for name, default in self._defaults.items():
+            prm = self._parameter_overrides.get(name)
+            if (isinstance(default, float) and prm is not None
+                    and prm.type_ == Parameter.Type.INTEGER):
+                self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE,
+                                                            float(prm.value))
+
+    def _explicit_values(self, values: dict, names=None) -> dict:
+        """The explicitly given parameters (from_params applies named presets to the rest)."""
+        names = self._explicit if names is None else names
+        return {k: v for k, v in values.items() if k in names}
 
     def _on_set_parameters(self, params):
         values = self._current()
+        changes = {}
         for prm in params:
             if prm.name not in values:
                 continue            # e.g. use_sim_time
             if isinstance(prm.value, float) and not math.isfinite(prm.value):
                 return SetParametersResult(successful=False, reason=f"{prm.name} must be finite")
-            values[prm.name] = prm.value
+            changes[prm.name] = prm.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        explicit = merge_params(self._explicit_values(values, self._pending_explicit), changes)
         try:
-            cfg = GuidanceConfig.from_params(self._overrides(values))
+            cfg = GuidanceConfig.from_params(explicit)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=f"invalid configuration: {exc}")
-        if cfg != self.config:
+        self._pending_explicit = set(explicit)
+        if cfg != (self._pending_config or self.config):
             self._pending_config = cfg
             self.get_logger().info("configuration changed; replanning at the next state")
         return SetParametersResult(successful=True)
@@ -173,12 +312,11 @@ class GuidanceNode(Node):
         stamps going backwards an invalid command with the reason (interfaces.StampCheck)."""
         stamp = msg.header.stamp
         t = stamp_to_s(stamp.sec, stamp.nanosec)
-        if self._pending_config is not None and not self._solving.is_set():
-            self.config, self._pending_config = self._pending_config, None
-            self.guidance = self._factory(self.config)
+        if self._gate(msg, t):
+            return
         kind, note = self.stamps.check(t, int(msg.sequence))
         if kind == "refuse":
-            self._publish(None, note, stamp, t, kind)
+            self._publish(None, note, stamp, t, kind, msg)
         elif kind == "repeat" and self._last_answer is not None and not self._solving.is_set():
             c, st = self._last_answer
             st.reason = note
@@ -198,7 +336,7 @@ class GuidanceNode(Node):
                 self.status_pub.publish(self._status(out, reason, stamp))
                 return
             self.answered_from_plan += 1
-            self._publish(out, reason, stamp, t, "hold")
+            self._publish(out, reason, stamp, t, "hold", msg)
         else:
             self._solving.set()
             threading.Thread(target=self._solve_and_answer, args=(msg, stamp, t, note),
@@ -216,15 +354,31 @@ class GuidanceNode(Node):
                 if out is not None:
                     out.reason = f"{out.reason}; {note}" if out.reason else note
                 reason = f"{reason}; {note}" if reason else note
-            self._publish(out, reason, stamp, t, "new")
+            self._publish(out, reason, stamp, t, "new", msg)
         finally:
             self._solving.clear()
 
-    def _publish(self, out, reason, stamp, t, kind):
+    def _gate(self, msg, t_s) -> bool:
+        """Lifecycle and parameter changes before a state is answered; True: handled here
+        (never activated: not answered; deactivated: an engine-off answer)."""
+        if self.cmd_pub is None:
+            return True
+        if not self._solving.is_set() and self._apply_pending():      # never under a running solve
+            self.guidance = self._factory(self.config)
+            self._published_target = None
+        if not self._active:
+            self._answer_inactive(msg, t_s)
+            return True
+        return False
+
+    def _publish(self, out, reason, stamp, t, kind, msg):
+        """The answer to one state: command, target (once fixed), status, views."""
+        warning = self._contract_warning(msg, t)
+        self._last_state_s = t
         cmd = command_from_output(out, t)
         self._wait_for_plant()
         c = ThrustCommand()
-        c.header.stamp = self.get_clock().now().to_msg()
+        c.header.stamp = self._issue_stamp(stamp)
         c.header.frame_id = FRAME_ID
         c.engine_on = cmd.engine_on
         c.direction_eci.x, c.direction_eci.y, c.direction_eci.z = cmd.direction
@@ -235,17 +389,82 @@ class GuidanceNode(Node):
         c.valid = cmd.valid
         st = self._status(out, reason, stamp)
         self.cmd_pub.publish(c)
+        self._publish_target(stamp)
+        if warning:
+            st.reason = f"{st.reason}; {warning}" if st.reason else warning
         self.status_pub.publish(st)
         if kind == "new":
             self._last_answer = (c, st)
+        self._publish_views(cmd, stamp, t, msg, st)
+
+    def _answer_inactive(self, msg, t_s):
+        """Deactivated: a valid engine-off command (the plant stops firing) and an IDLE status."""
+        stamp = msg.header.stamp
+        c = ThrustCommand()
+        c.header.stamp = self._issue_stamp(stamp)
+        c.header.frame_id = FRAME_ID
+        c.engine_on = False
+        c.direction_eci.x, c.direction_eci.y, c.direction_eci.z = 1.0, 0.0, 0.0
+        c.switch_after_s = -1.0
+        c.hold_s = HOLD_S
+        c.state_stamp = stamp
+        c.valid = True
+        self.cmd_pub.publish(c)
+        s = blank_status(c.header.stamp, stamp, self.flown_sequence(), self.config.targets.name)
+        s.phase = int(Phase.IDLE)
+        s.reason = "inactive (lifecycle): engine off"
+        self.status_pub.publish(s)
+
+    def _issue_stamp(self, state_stamp):
+        """header.stamp of an answer: the node's clock, never earlier than the state answered
+        (with use_sim_time the /clock message of a step can arrive after its state)."""
+        now = self.get_clock().now().to_msg()
+        if (now.sec, now.nanosec) < (state_stamp.sec, state_stamp.nanosec):
+            return state_stamp
+        return now
+
+    def _contract_warning(self, msg: VehicleState, t_s: float) -> str:
+        """What the state says that the guidance's model does not match (status reason, logged):
+        a plant whose engine is not the node's vehicle.* model, or states further apart than
+        the hold interval HOLD_S that every command covers (docs/interfaces.md)."""
+        notes = []
+        thrust = float(self.config.vehicle.thrust_n)
+        if msg.engine_on and abs(float(msg.thrust_n) - thrust) > 1e-6 * thrust:
+            notes.append(f"plant thrust {float(msg.thrust_n):.6g} N is not vehicle.thrust_n "
+                         f"{thrust:.6g} N: the guidance flies the wrong engine model")
+        if self._last_state_s is not None and t_s - self._last_state_s > HOLD_S + 1e-6:
+            notes.append(f"states {t_s - self._last_state_s:.6g} s apart: a command covers "
+                         f"{HOLD_S:g} s (hold_s); use a plant step of at most {HOLD_S:g} s")
+        text = "; ".join(notes)
+        if text:
+            self.get_logger().warn(text, throttle_duration_sec=10.0)
+        return text
+
+    # --- the target (latched) -------------------------------------------------------------
+    def flown_sequence(self) -> str:
+        """The sequence the guidance flies (the outer loop's choice for 'auto'), else the
+        configured one."""
+        seq = getattr(getattr(self.guidance, "first_plan", None), "sequence", None)
+        return seq if isinstance(seq, str) and seq else self.config.sequence
+
+    def _publish_target(self, stamp):
+        """Publish GuidanceTarget once per guidance object as soon as it has a target point."""
+        tp = getattr(self.guidance, "target_point", None)
+        if tp is None:
+            return
+        key = (id(self.guidance), tuple(float(c) for c in tp))
+        if key == self._published_target:
+            return
+        self._published_target = key
+        m = target_message(self.config, key[1], self.flown_sequence(), stamp,
+                           int(getattr(self.guidance, "plan_id", 0)))
+        self.target_pub.publish(m)
+        self.get_logger().info(
+            f"target fixed: sequence {m.sequence}, point ({m.target_unit_eci.x:.6f}, "
+            f"{m.target_unit_eci.y:.6f}, {m.target_unit_eci.z:.6f})")
 
     def _status(self, out, reason, stamp) -> GuidanceStatus:
-        s = GuidanceStatus()
-        s.header.stamp = self.get_clock().now().to_msg()
-        s.header.frame_id = FRAME_ID
-        s.state_stamp = stamp
-        s.targets = self.config.targets.name
-        s.sequence = self.config.sequence
+        s = blank_status(self._issue_stamp(stamp), stamp, self.flown_sequence(), self.config.targets.name)
         nan = float("nan")
         if out is None:
             self.faults += 1
@@ -254,18 +473,12 @@ class GuidanceNode(Node):
             s.phase = int(Phase.FAULT)
             s.converged = False
             s.reason = str(reason)
-            s.ei_time_s = s.ei_altitude_m = s.ei_speed_mps = s.ei_fpa_deg = nan
-            s.ei_range_angle_rad = s.ei_crossrange_km = nan
-            s.propellant_to_go_kg = s.burn_time_to_go_s = nan
             return s
         s.phase = int(out.phase)
         s.converged = bool(out.converged)
         s.reason = str(out.reason)
         s.iterations = max(0, int(out.iterations)) & 0xFFFFFFFF
         s.solve_time_ms = float(out.solve_time_ms)
-        seq = getattr(out, "sequence", None)
-        if isinstance(seq, str) and seq:
-            s.sequence = seq
         for kind, start, dur in out.arcs or ():
             a = PlannedArc()
             a.kind = PlannedArc.KIND_BURN if kind == "burn" else PlannedArc.KIND_COAST
