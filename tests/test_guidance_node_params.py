@@ -2,6 +2,7 @@
 values for float parameters, unknown site names refused, the state's thrust checked against
 the node's vehicle model, states further apart than the hold interval reported."""
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -74,12 +75,17 @@ def test_wrong_engine_and_long_steps_are_reported(make_node):
         m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z = (float(c) for c in v)
         m.mass_kg, m.engine_on, m.thrust_n = 95000.0, engine_on, thrust_n
         return m
-    n._on_state(state(0, False, 0.0))
-    assert "thrust" not in statuses[-1].reason
-    n._on_state(state(1, True, 26689.3))                 # half the node's vehicle.thrust_n
-    assert "wrong engine model" in statuses[-1].reason
-    n._on_state(state(3, True, 53378.6))                 # 2 s after the previous state
-    assert "2 s apart" in statuses[-1].reason and "engine model" not in statuses[-1].reason
+    def answer(msg):
+        """The status answering msg (the node solves off the executor thread)."""
+        n._on_state(msg)
+        deadline = time.monotonic() + 30.0
+        while n._solving.is_set() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        return statuses[-1]
+    assert "thrust" not in answer(state(0, False, 0.0)).reason
+    assert "wrong engine model" in answer(state(1, True, 26689.3)).reason    # half vehicle.thrust_n
+    st = answer(state(3, True, 53378.6))                                     # 2 s after the previous
+    assert "2 s apart" in st.reason and "engine model" not in st.reason
 
 
 def test_config_file_loads_and_gives_the_defaults(monkeypatch, tmp_path):
