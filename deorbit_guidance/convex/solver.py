@@ -1,0 +1,550 @@
+"""Successive convexification of the deorbit burn after Pinson (2016), with the deorbit changes
+of the design digest §15: one SOCP per iteration over the burn window (socp.BurnSOCP), the
+coast to EI as an exact map linearised about the previous iterate, a trust region and virtual
+control on the EI conditions, and an outer bounded Brent search over the ignition time (CBC).
+
+Public inputs and outputs are SI/ECI. Every iterate's reference is the exact (RK4)
+propagation of the previous SOCP's thrust history, so the merit −z_f + W·|ψ| is measured on
+a real trajectory; the trapezoidal rule's defect between the SOCP model and that propagation
+is carried into the terminal constraint, so the converged plan meets the EI conditions on
+the propagated trajectory, not only on the discretised one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import time
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ..config import GuidanceConfig
+from ..constants import J2, R_EQ_J2_M
+from ..errors import PlanError
+from ..site import crossrange_rad, range_angle_rad
+from ..targets import TerminalConditions
+from ..units import Scales
+from .dynamics import CoastMap, coast, gravity, gravity_gradient, propagate_burn, rtn_frame
+from .socp import VIRTUAL_CONTROL_WEIGHT, get_problem
+
+DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
+MIN_NODES, MAX_NODES = 41, 301
+MAX_ITER = 30
+POS_TOL_M = 0.5              # Pinson's convergence test: max position change between iterates
+PSI_TOL = 1e-8               # EI conditions (row-normalised, nondimensional state units)
+COST_TOL = 1e-10             # change of z_f between iterates
+TRUST0, TRUST_MIN = 0.1, 1e-9  # trust-region scale κ (≤ 1), shrunk ×¼ on a rejected step
+TRUST_X = 0.02               # κ·TRUST_X bounds the burn-end state change (nondim, ~128 km)
+TRUST_U = 0.5                # κ·TRUST_U·T·√N bounds the control change (all nodes)
+TRUST_S = 0.5                # κ·(TRUST_S·s̄ + 20 s) bounds the burn-length change
+_DEBUG = bool(__import__('os').environ.get('CONVEX_DEBUG'))
+GRAVITY_FORMS = ("jacobian", "pinson")
+
+
+@dataclass
+class ConvexArc:
+    kind: str               # "coast" | "burn"
+    start_s: float          # from the plan's state time
+    duration_s: float
+
+
+@dataclass
+class ConvexPlan:
+    """A convex (SOCP) deorbit plan from one state; times are from t0_s unless named _abs."""
+    converged: bool
+    reason: str
+    sequence: str
+    targets: str
+    t0_s: float
+    arcs: list = field(default_factory=list)
+    ei: dict | None = None
+    burn_time_s: float = 0.0             # full-thrust equivalent: propellant / ṁ
+    propellant_kg: float = 0.0
+    delta_v_mps: float = 0.0
+    ignition_s: float = 0.0
+    window_s: float = 0.0
+    n_nodes: int = 0
+    times_s: np.ndarray | None = None    # node times (from t0_s)
+    direction_eci: np.ndarray | None = None   # thrust direction at the nodes (N, 3)
+    thrust_fraction: np.ndarray | None = None  # σ m / T_max at the nodes
+    primer_eci: np.ndarray | None = None      # unit primer from the SOCP duals (N, 3)
+    primer_norm: np.ndarray | None = None     # |p_j| (normalised to 1 at ignition)
+    primer_alignment_min: float = float("nan")  # min cos(thrust, dual primer) on burning nodes
+    slack_max_mps2: float = float("nan")      # max(σ − |u|) over the nodes (physical units)
+    virtual_control: float = float("nan")
+    burns: int = 0
+    intermediate_nodes: int = 0
+    iterations: int = 0
+    socp_solves: int = 0
+    solve_time_ms: float = 0.0
+    position_change_m: list = field(default_factory=list)
+    manual_coast_s: float = 0.0
+    target_unit: np.ndarray | None = None
+    mass_kg: float = 0.0
+    status: str = ""
+    _u_eci: np.ndarray | None = None          # acceleration history (nondim) for warm starts
+    _s: np.ndarray | None = None
+    _frame: np.ndarray | None = None          # RTN rows at the ignition state
+    _time_unit_s: float = 1.0
+
+    @property
+    def valid(self) -> bool:
+        return self.converged
+
+    @property
+    def cutoff_s(self) -> float:
+        """Engine cut-off (from t0_s) of the full-thrust burn that uses the same propellant."""
+        return self.ignition_s + self.burn_time_s
+
+    def direction_at(self, dt_s: float):
+        """Unit ECI thrust direction dt_s after t0_s (linear between nodes), None outside burns."""
+        if self.times_s is None or not (self.ignition_s - 1e-9 <= dt_s <= self.cutoff_s + 1e-9):
+            return None
+        t = self.times_s + self.ignition_s
+        d = np.array([np.interp(dt_s, t, self.direction_eci[:, i]) for i in range(3)])
+        n = np.linalg.norm(d)
+        return d / n if n > 0 else None
+
+    def as_dict(self) -> dict:
+        return {
+            "method": "convex", "converged": self.converged, "reason": self.reason,
+            "sequence": self.sequence, "targets": self.targets, "manual_coast_s": self.manual_coast_s,
+            "arcs": [{"kind": a.kind, "start_s": a.start_s, "duration_s": a.duration_s} for a in self.arcs],
+            "burn_time_s": self.burn_time_s, "propellant_kg": self.propellant_kg,
+            "delta_v_mps": self.delta_v_mps, "ei": self.ei, "iterations": self.iterations,
+            "socp_solves": self.socp_solves, "solve_time_ms": self.solve_time_ms,
+            "slack_max_mps2": self.slack_max_mps2, "virtual_control": self.virtual_control,
+            "burns": self.burns, "intermediate_nodes": self.intermediate_nodes,
+            "primer_alignment_min": self.primer_alignment_min, "window_s": self.window_s,
+            "n_nodes": self.n_nodes,
+        }
+
+
+class _Budget(Exception):
+    pass
+
+
+class _Context:
+    """Everything fixed for one solve: scales, engine, targets, coast map."""
+
+    def __init__(self, config: GuidanceConfig, mass_kg: float, target_unit, gravity_form="jacobian"):
+        if gravity_form not in GRAVITY_FORMS:
+            raise PlanError(f"gravity_form must be one of {', '.join(GRAVITY_FORMS)}, got {gravity_form!r}")
+        self.config = config
+        veh = config.vehicle
+        self.sc = Scales(config.profile.mu_m3ps2, mass_kg, config.profile.r_ref_m)
+        self.T = veh.thrust_n / (mass_kg * self.sc.accel_mps2)             # T/m0 (nondim)
+        self.c = (veh.thrust_n / veh.mass_flow_kgps) / self.sc.velocity_mps  # T/ṁ: ż = −σ/c
+        self.j2 = J2 * (R_EQ_J2_M / self.sc.length_m) ** 2 if config.gravity == "j2" else 0.0
+        self.zdry = math.log(max(veh.dry_mass_kg, 1e-9) / mass_kg) if veh.dry_mass_kg > 0 else -50.0
+        self.term = TerminalConditions(config.targets, self.sc.velocity_mps,
+                                       target_unit if config.targets.uses_site else None,
+                                       self.sc.length_m)
+        self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
+        self.coast_map = CoastMap(self.term.r_ei, self.j2, self.sc)
+        self.gravity_form = gravity_form
+        self.mass_kg = mass_kg
+
+
+@dataclass
+class _Ref:
+    """A reference: burn length, controls and their exact propagation to EI."""
+    sbar: float
+    u: np.ndarray
+    r: np.ndarray
+    v: np.ndarray
+    z: np.ndarray
+    t_ei: float
+    r_ei: np.ndarray
+    v_ei: np.ndarray
+    psi: np.ndarray          # ψ rows 2..k, normalised
+    J: np.ndarray            # their gradient wrt the burn-end state (normalised rows)
+    merit: float
+
+
+def _full_thrust(ctx, times):
+    """T/m and its derivative along a full-thrust burn, m = 1 − q t (q = T/c), and z = ln m."""
+    q = ctx.T / ctx.c
+    m = 1.0 - q * times
+    return ctx.T / m, np.log(m)
+
+
+def _evaluate(ctx, r0, v0, sbar, u):
+    """Propagate the controls u at the nodes t = s̄ τ exactly, coast to EI, linearise ψ there."""
+    n = len(u)
+    times = sbar * np.linspace(0.0, 1.0, n)
+    if 1.0 - ctx.T / ctx.c * sbar <= math.exp(ctx.zdry):
+        return None
+    a, z = _full_thrust(ctx, times)
+    r, v, _ = propagate_burn(r0, v0, times, u, a, ctx.c, ctx.j2)
+    hit = ctx.coast_map(r[-1], v[-1])
+    if hit is None:
+        return None
+    t_ei, re, ve, D = hit
+    psi, G = ctx.term.psi_grad(re[None], ve[None])
+    psi, G = psi[0, 1:], G[0][:, 1:].T                  # drop |r| = r_EI (met by the event)
+    J = G @ D
+    scale = np.linalg.norm(J, axis=1)
+    scale[scale == 0] = 1.0
+    psi, J = psi / scale, J / scale[:, None]
+    merit = sbar + VIRTUAL_CONTROL_WEIGHT * float(np.abs(psi).sum())
+    return _Ref(sbar, u, r, v, z, t_ei, re, ve, psi, J, merit)
+
+
+def _linear_model(ctx, ref):
+    """Gravity about the reference, g(r) ≈ G r + c (Kepler gradient, or Pinson Option 5)."""
+    g = gravity(ref.r, ctx.j2)
+    if ctx.gravity_form == "jacobian":
+        G = gravity_gradient(ref.r)
+    else:
+        rn = np.linalg.norm(ref.r, axis=1)
+        G = -np.eye(3)[None] / rn[:, None, None] ** 3
+    c = g - np.einsum("nij,nj->ni", G, ref.r)
+    return g, G, c
+
+
+def _trapezoid(r0, v0, times, u, G, c):
+    """The SOCP's own (trapezoidal, linear-gravity) propagation of u: its burn-end state."""
+    x = np.r_[r0, v0]
+    I6 = np.eye(6)
+    Aj = np.zeros((6, 6))
+    Aj[:3, 3:] = np.eye(3)
+    Ap = Aj.copy()
+    for j in range(1, len(times)):
+        h = 0.5 * (times[j] - times[j - 1])
+        Aj[3:, :3], Ap[3:, :3] = G[j], G[j - 1]
+        rhs = (I6 + h * Ap) @ x + h * np.r_[np.zeros(3), u[j] + u[j - 1] + c[j] + c[j - 1]]
+        x = np.linalg.solve(I6 - h * Aj, rhs)
+    return x
+
+
+def _inner(ctx, r0, v0, sbar, u, deadline, stats):
+    """Successive convexification of one full-thrust burn from (r0, v0) (nondim), burn length
+    by time dilation. Returns (status, ref, socp, history of max position change in m)."""
+    n = len(u)
+    tau = np.linspace(0.0, 1.0, n)
+    ref = _evaluate(ctx, r0, v0, sbar, u)
+    if ref is None:
+        return "reference coast does not reach the EI radius", None, None, []
+    prob = get_problem(n, len(ref.psi))
+    kappa = TRUST0
+    hist = []
+    q = ctx.T / ctx.c
+    s_unit = 1.0 / ctx.sc.time_s
+    for it in range(MAX_ITER):
+        if time.perf_counter() > deadline:
+            raise _Budget()
+        sb = ref.sbar
+        times = sb * tau
+        g, G, c = _linear_model(ctx, ref)
+        hb = 0.5 * sb / (n - 1)
+        xw_model = _trapezoid(r0, v0, times, ref.u, G, c)
+        # the trapezoidal defect: the constraint ψ̄ + J (x_w + d − x̄) = ν with d = x̄ − x_model
+        # (x̄ the exact end, x_model the SOCP's own for the same controls) is J (x_w − x_model) + ψ̄
+        xbar = xw_model
+        f = ref.u + g
+        m = 1.0 - q * times
+        status = prob.solve(r0=r0, v0=v0, hb=hb, vsum=ref.v[1:] + ref.v[:-1], fsum=f[1:] + f[:-1],
+                            hG=hb * G, hc=hb * c, sig_bar=ctx.T / m, sig_der=ctx.T * q * tau / m ** 2,
+                            J=ref.J, b=ref.J @ xbar - ref.psi, xbar=xbar, delta=kappa * TRUST_X,
+                            delta_s=kappa * (TRUST_S * sb + 20.0 * s_unit), ds_min=0.5 * s_unit - sb,
+                            ubar=ref.u, delta_u=kappa * TRUST_U * ctx.T * math.sqrt(n))
+        stats["socp"] += 1
+        if status not in ("optimal", "optimal_inaccurate"):
+            kappa *= 0.25
+            if kappa < TRUST_MIN:
+                return f"SOCP {status}", ref, prob, hist
+            continue
+        ds = float(prob.ds.value)
+        cand = _evaluate(ctx, r0, v0, sb + ds, np.asarray(prob.u.value))
+        if _DEBUG:
+            print(f"  it {it} kappa {kappa:.2e} ds {ds * ctx.sc.time_s:+.6f} s nu {np.max(np.abs(prob.nu.value)):.2e} "
+                  f"psi_ref {np.max(np.abs(ref.psi)):.2e} psi_new {np.max(np.abs(cand.psi)) if cand else float('nan'):.2e} "
+                  f"dmerit {(cand.merit - ref.merit) if cand else float('nan'):+.3e}")
+        if cand is None or cand.merit > ref.merit + 1e-13:
+            kappa *= 0.25
+            if kappa < TRUST_MIN:
+                return "trust region collapsed", ref, prob, hist
+            continue
+        dr = float(np.max(np.linalg.norm(cand.r - ref.r, axis=1))) * ctx.sc.length_m
+        hist.append(dr)
+        ref = cand
+        stats["iterations"] += 1
+        stats["nu"] = float(np.max(np.abs(prob.nu.value))) if prob.nu.value is not None else 0.0
+        stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
+        kappa = min(1.0, 2.0 * kappa)
+        if np.max(np.abs(ref.psi)) < PSI_TOL and (dr < POS_TOL_M or abs(ds) < COST_TOL):
+            return "", ref, prob, hist
+    return f"no convergence in {MAX_ITER} iterations", ref, prob, hist
+
+
+def _cold_burn(ctx, r0, v0):
+    """k = 0 reference: a full-thrust burn against the velocity (velocity-following), its
+    length chosen where the EI conditions are best met (least row-normalised |ψ|)."""
+    T, c = ctx.T, ctx.c
+    dt = DT_TARGET_S / ctx.sc.time_s
+    t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
+    r, v, z, t = np.array(r0, float), np.array(v0, float), 0.0, 0.0
+    best, best_t, worse = math.inf, None, 0
+
+    def acc(rr, vv, zz):
+        return gravity(rr, ctx.j2) - T * math.exp(-zz) * vv / np.linalg.norm(vv)
+
+    while t < t_max:
+        for _ in range(2):                  # RK2 steps of dt/2: a guess only
+            k1 = acc(r, v, z)
+            rm, vm, zm = r + 0.25 * dt * v, v + 0.25 * dt * k1, z - 0.25 * dt * T * math.exp(-z) / c
+            k2 = acc(rm, vm, zm)
+            r, v = r + 0.5 * dt * vm, v + 0.5 * dt * k2
+            z = z - 0.5 * dt * T * math.exp(-zm) / c
+            t += 0.5 * dt
+        hit = ctx.coast_map(r, v, jacobian=True)
+        if hit is None:
+            continue
+        _, re, ve, D = hit
+        psi, G = ctx.term.psi_grad(re[None], ve[None])
+        J = G[0][:, 1:].T @ D
+        err = float(np.linalg.norm(psi[0, 1:] / np.linalg.norm(J, axis=1)))
+        if err < best:
+            best, best_t, worse = err, t, 0
+        else:
+            worse += 1
+            if worse > 60:
+                break
+    if best_t is None:
+        raise PlanError("no retrograde burn within the burn-time bound reaches the EI radius")
+    return best_t
+
+
+def _cold_controls(ctx, r0, v0, sbar, n):
+    """Full-thrust controls against the velocity of a Kepler coast (a guess) at n nodes."""
+    times = sbar * np.linspace(0.0, 1.0, n)
+    a, _ = _full_thrust(ctx, times)
+    u = np.zeros((n, 3))
+    r, v = np.array(r0, float), np.array(v0, float)
+    for j in range(n):
+        u[j] = -a[j] * v / np.linalg.norm(v)
+        if j + 1 < n:
+            h = times[j + 1] - times[j]
+            acc = gravity(r, ctx.j2) + u[j]
+            r, v = r + h * v + 0.5 * h * h * acc, v + h * acc
+    return u
+
+
+def _nodes_for(ctx, sbar):
+    return int(np.clip(round(sbar * ctx.sc.time_s / DT_TARGET_S) + 1, MIN_NODES, MAX_NODES))
+
+
+def _warm_controls(ctx, warm: ConvexPlan, t_s, r0, v0, sbar, n, mode):
+    """Full-thrust controls at n nodes over [t_s, t_s + s̄] from an earlier plan's directions:
+    'time' resamples them at the same absolute times (a later guidance cycle), 'rotate'
+    carries them, relative to ignition, from the frame of its ignition state to this one (a
+    different ignition time)."""
+    old_t = warm.times_s + warm.ignition_s + warm.t0_s            # absolute s
+    d_old = warm.direction_eci
+    times = sbar * np.linspace(0.0, 1.0, n)
+    if mode == "time":
+        q = t_s + times * ctx.sc.time_s
+    else:
+        q = old_t[0] + times * ctx.sc.time_s * (old_t[-1] - old_t[0]) / max(sbar * ctx.sc.time_s, 1e-9)
+    d = np.stack([np.interp(q, old_t, d_old[:, i]) for i in range(3)], 1)
+    if mode != "time":
+        d = d @ (rtn_frame(r0, v0).T @ warm._frame).T
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    a, _ = _full_thrust(ctx, times)
+    return a[:, None] * d
+
+
+def _solve_bc(ctx, t_s, r0, v0, warm, deadline, stats, warm_mode="rotate"):
+    """One full-thrust burn from (r0, v0) (nondim) at t_s; returns (status, ref, prob, hist)."""
+    if warm is not None and warm.direction_eci is not None:
+        sbar = warm.burn_time_s / ctx.sc.time_s
+        if warm_mode == "time":
+            sbar -= (t_s - warm.t0_s - warm.ignition_s) / ctx.sc.time_s
+            n = warm.n_nodes
+        else:
+            n = _nodes_for(ctx, sbar)
+        sbar = max(sbar, 1.0 / ctx.sc.time_s)
+        u = _warm_controls(ctx, warm, t_s, r0, v0, sbar, n, warm_mode)
+        res = _inner(ctx, r0, v0, sbar, u, deadline, stats)
+        if not res[0]:
+            return res
+    sbar = _cold_burn(ctx, r0, v0)
+    n = _nodes_for(ctx, sbar)
+    return _inner(ctx, r0, v0, sbar, _cold_controls(ctx, r0, v0, sbar, n), deadline, stats)
+
+
+def _ei_dict(ctx, r, v, time_s, t_abs_s):
+    """EI report in SI (the keys of planning.ei_conditions)."""
+    cfg = ctx.config
+    rn, vn = float(np.linalg.norm(r)), float(np.linalg.norm(v))
+    out = {"time_s": float(time_s), "altitude_m": rn - cfg.profile.r_ref_m, "speed_mps": vn,
+           "fpa_deg": math.degrees(math.asin(float(r @ v) / (rn * vn))),
+           "range_angle_rad": float("nan"), "crossrange_km": float("nan")}
+    if ctx.target_unit is not None:
+        out["range_angle_rad"] = range_angle_rad(r, ctx.target_unit)
+        out["crossrange_km"] = crossrange_rad(r, v, t_abs_s, cfg.site, cfg.profile,
+                                              ctx.target_unit) * cfg.profile.r_ref_m / 1e3
+    return out
+
+
+def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
+    """ConvexPlan from the last iterate (SI), with the slack and dual-primer checks."""
+    cfg = ctx.config
+    sc = ctx.sc
+    plan = ConvexPlan(converged=not status, reason=status, sequence=seq, targets=cfg.targets.name, t0_s=t_s)
+    plan.iterations, plan.socp_solves = stats["iterations"], stats["socp"]
+    plan.target_unit, plan.mass_kg = ctx.target_unit, ctx.mass_kg
+    plan.position_change_m = hist
+    plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+    if ref is None:
+        return plan
+    n = len(ref.u)
+    plan.times_s = ref.sbar * np.linspace(0.0, 1.0, n) * sc.time_s
+    plan.ignition_s = lead_s
+    plan.n_nodes = n
+    plan._frame = rtn_frame(ref.r[0], ref.v[0])
+    un = np.linalg.norm(ref.u, axis=1)
+    plan.direction_eci = ref.u / np.where(un > 0, un, 1.0)[:, None]
+    a, _ = _full_thrust(ctx, ref.sbar * np.linspace(0.0, 1.0, n))
+    plan.thrust_fraction = un / a
+    plan.burn_time_s = ref.sbar * sc.time_s
+    plan.window_s = plan.burn_time_s
+    plan.slack_max_mps2 = stats.get("slack", float("nan")) * sc.accel_mps2
+    m_end = ctx.mass_kg * math.exp(ref.z[-1])
+    plan.propellant_kg = ctx.mass_kg - m_end
+    plan.delta_v_mps = cfg.vehicle.delta_v_mps(ctx.mass_kg, m_end)
+    t_ei_s = plan.burn_time_s + ref.t_ei * sc.time_s
+    plan.ei = _ei_dict(ctx, ref.r_ei * sc.length_m, ref.v_ei * sc.velocity_mps, lead_s + t_ei_s,
+                       t_s + lead_s + t_ei_s)
+    plan.virtual_control = float(stats.get("nu", float("nan")))
+    plan.burns = 1
+    plan.intermediate_nodes = int(np.sum(plan.thrust_fraction < 0.999))
+    arcs = [ConvexArc("coast", 0.0, lead_s)] if seq.startswith("C") else []
+    arcs.append(ConvexArc("burn", lead_s, plan.burn_time_s))
+    arcs.append(ConvexArc("coast", plan.cutoff_s, t_ei_s - plan.burn_time_s))
+    plan.arcs = arcs
+    # primer vector from the duals of the velocity rows: u_j enters rows j-1 and j (trapezoid)
+    if prob is not None and prob.vel[0].dual_value is not None:
+        lam = prob.velocity_duals()
+        p = np.zeros((n, 3))
+        p[1:] += lam
+        p[:-1] += lam
+        pn = np.linalg.norm(p, axis=1)
+        sign = 1.0 if float(np.sum(p * ref.u)) >= 0 else -1.0
+        p = sign * p
+        plan.primer_eci = p / np.where(pn > 0, pn, 1.0)[:, None]
+        plan.primer_norm = pn / pn[0] if pn[0] > 0 else pn
+        plan.primer_alignment_min = float(np.min(np.sum(plan.primer_eci * plan.direction_eci, axis=1)))
+    if not status:
+        lim = cfg.limits
+        if not (lim.burn_time_min_s <= plan.burn_time_s <= lim.burn_time_max_s):
+            plan.converged, plan.reason = False, f"burn time {plan.burn_time_s:.1f} s outside the limits"
+    return plan
+
+
+def _check_state(r_m, v_mps, mass_kg, config):
+    r = np.asarray(r_m, float)
+    v = np.asarray(v_mps, float)
+    if r.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(r)) and np.all(np.isfinite(v))):
+        raise PlanError("state must be 3 finite position and 3 finite velocity components")
+    if not (math.isfinite(mass_kg) and mass_kg > config.vehicle.dry_mass_kg):
+        raise PlanError(f"mass {mass_kg} kg must be finite and above the dry mass {config.vehicle.dry_mass_kg} kg")
+    if np.linalg.norm(r) <= config.profile.r_ref_m + config.targets.ei_altitude_m:
+        raise PlanError("state is at or below EI")
+    if 0.5 * v @ v - config.profile.mu_m3ps2 / np.linalg.norm(r) >= 0:
+        raise PlanError("state is on an escape trajectory (energy >= 0)")
+    return r, v
+
+
+def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=None, sequence="BC",
+                 warm: ConvexPlan | None = None, budget_s: float = 30.0, coast_s: float | None = None,
+                 coast_bounds_s: tuple | None = None, gravity_form: str = "jacobian") -> ConvexPlan:
+    """Convex (SOCP) deorbit plan from the ECI state (r_m, v_mps, mass_kg) at t_s.
+
+    sequence 'BC': ignition at t_s, one burn, coast to EI. 'CBC': a leading coast first, of
+    coast_s if given, else found by a bounded Brent search on the propellant over
+    coast_bounds_s (default: warm's coast ± a quarter orbit, or one orbit from t_s after a
+    coarse 8-point scan). target_unit is the targeted point 1_HAC (needed by the sets that
+    use the site). warm: an earlier ConvexPlan (a later guidance cycle resamples its thrust
+    history at the same absolute times). gravity_form 'jacobian' linearises the Kepler term
+    about the previous iterate, 'pinson' keeps only its dominant −μ/|r̄|³ (Pinson Option 5).
+    Never raises for a plan that fails: the ConvexPlan says why (converged False).
+    """
+    t_start = time.perf_counter()
+    deadline = t_start + budget_s
+    if sequence not in ("BC", "CBC"):
+        raise PlanError(f"the convex method plans BC and CBC, not {sequence!r}")
+    r, v = _check_state(r_m, v_mps, mass_kg, config)
+    ctx = _Context(config, float(mass_kg), target_unit, gravity_form)
+    sc = ctx.sc
+    r0, v0 = r / sc.length_m, v / sc.velocity_mps
+    stats = {"iterations": 0, "socp": 0}
+    try:
+        if sequence == "BC" or coast_s is not None:
+            lead = 0.0 if sequence == "BC" else float(coast_s)
+            rc, vc = coast(r0, v0, lead / sc.time_s, ctx.j2, sc)
+            mode = "time" if (warm is not None and sequence == "BC" and warm.t0_s + warm.ignition_s <= t_s + 1e-6
+                              and t_s < warm.t0_s + warm.cutoff_s) else "rotate"
+            res = _solve_bc(ctx, t_s + lead, rc, vc, warm, deadline, stats, mode)
+            return _finish(ctx, t_s, lead, sequence, *res, stats, t_start)
+        return _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, coast_bounds_s)
+    except _Budget:
+        plan = ConvexPlan(False, f"budget of {budget_s:.1f} s exceeded", sequence, config.targets.name, t_s)
+        plan.iterations, plan.socp_solves = stats["iterations"], stats["socp"]
+        plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        return plan
+
+
+def _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, bounds):
+    sc = ctx.sc
+    period = 2 * math.pi / math.sqrt((2.0 / np.linalg.norm(r0) - v0 @ v0) ** 3)     # nondim
+    if bounds is None:
+        if warm is not None and warm.sequence == "CBC" and warm.times_s is not None:
+            c0 = warm.t0_s + warm.ignition_s - t_s
+            bounds = (max(0.0, c0 - 0.25 * period * sc.time_s), c0 + 0.25 * period * sc.time_s)
+        else:
+            bounds = (0.0, period * sc.time_s)
+    lo, hi = bounds
+    cache = {}
+    ref_plan = [warm]
+
+    def run(c_s):
+        key = round(c_s, 6)
+        if key in cache:
+            return cache[key]
+        rc, vc = coast(r0, v0, c_s / sc.time_s, ctx.j2, sc)
+        res = _solve_bc(ctx, t_s + c_s, rc, vc, ref_plan[0], deadline, stats, "rotate")
+        plan = _finish(ctx, t_s, c_s, "CBC", *res, stats, t_start)
+        cache[key] = plan
+        if plan.converged:
+            ref_plan[0] = plan
+        return plan
+
+    def cost(c_s):
+        p = run(c_s)
+        return p.propellant_kg if p.converged else 1e12
+
+    if warm is None:
+        grid = np.linspace(lo, hi, 9)[:-1] if hi - lo >= 0.99 * period * sc.time_s else np.linspace(lo, hi, 8)
+        vals = [cost(c) for c in grid]
+        k = int(np.argmin(vals))
+        if vals[k] >= 1e12:
+            best = run(grid[k])
+            best.reason = best.reason or "no converged ignition time"
+            best.converged = False
+            return best
+        step = grid[1] - grid[0]
+        a, b = max(lo, grid[k] - step), min(hi if hi - lo < 0.99 * period * sc.time_s else hi, grid[k] + step)
+        ref_plan[0] = run(grid[k])
+    else:
+        a, b = lo, hi
+    res = minimize_scalar(cost, bounds=(a, b), method="bounded", options={"xatol": 0.5})
+    cands = [p for p in cache.values() if p.converged]
+    if not cands:
+        plan = run(res.x)
+        return plan
+    best = min(cands, key=lambda p: p.propellant_kg)
+    best.iterations, best.socp_solves = stats["iterations"], stats["socp"]
+    best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+    return best
