@@ -1,5 +1,6 @@
 """Convex (SOCP) deorbit guidance after Pinson (2016): successive convexification of the
 deorbit burn with lossless thrust relaxation (docs/convex.md, issue 19)."""
-from .solver import ConvexArc, ConvexPlan, solve_convex
+from .guidance import ConvexGuidance
+from .solver import ConvexArc, ConvexPlan, solve_convex, warm_from_directions
 
-__all__ = ["ConvexArc", "ConvexPlan", "solve_convex"]
+__all__ = ["ConvexArc", "ConvexGuidance", "ConvexPlan", "solve_convex", "warm_from_directions"]

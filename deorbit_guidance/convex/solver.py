@@ -29,8 +29,9 @@ from .socp import VIRTUAL_CONTROL_WEIGHT, get_problem
 
 DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
 MIN_NODES, MAX_NODES = 41, 301
-MAX_ITER = 30
+MAX_ITER = 60
 POS_TOL_M = 0.5              # Pinson's convergence test: max position change between iterates
+FLOOR_PSI_TOL = 1e-7          # ... accepted when no better step is found (trust-region floor)
 PSI_TOL = 1e-8               # EI conditions (row-normalised, nondimensional state units)
 COST_TOL = 1e-10             # change of z_f between iterates
 TRUST0, TRUST_MIN = 0.1, 1e-9  # trust-region scale κ (≤ 1), shrunk ×¼ on a rejected step
@@ -222,33 +223,17 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
     """Successive convexification of one full-thrust burn from (r0, v0) (nondim), burn length
     by time dilation. Returns (status, ref, socp, history of max position change in m)."""
     n = len(u)
-    tau = np.linspace(0.0, 1.0, n)
     ref = _evaluate(ctx, r0, v0, sbar, u)
     if ref is None:
         return "reference coast does not reach the EI radius", None, None, []
     prob = get_problem(n, len(ref.psi))
     kappa = TRUST0
     hist = []
-    q = ctx.T / ctx.c
-    s_unit = 1.0 / ctx.sc.time_s
     for it in range(MAX_ITER):
         if time.perf_counter() > deadline:
             raise _Budget()
         sb = ref.sbar
-        times = sb * tau
-        g, G, c = _linear_model(ctx, ref)
-        hb = 0.5 * sb / (n - 1)
-        xw_model = _trapezoid(r0, v0, times, ref.u, G, c)
-        # the trapezoidal defect: the constraint ψ̄ + J (x_w + d − x̄) = ν with d = x̄ − x_model
-        # (x̄ the exact end, x_model the SOCP's own for the same controls) is J (x_w − x_model) + ψ̄
-        xbar = xw_model
-        f = ref.u + g
-        m = 1.0 - q * times
-        status = prob.solve(r0=r0, v0=v0, hb=hb, vsum=ref.v[1:] + ref.v[:-1], fsum=f[1:] + f[:-1],
-                            hG=hb * G, hc=hb * c, sig_bar=ctx.T / m, sig_der=ctx.T * q * tau / m ** 2,
-                            J=ref.J, b=ref.J @ xbar - ref.psi, xbar=xbar, delta=kappa * TRUST_X,
-                            delta_s=kappa * (TRUST_S * sb + 20.0 * s_unit), ds_min=0.5 * s_unit - sb,
-                            ubar=ref.u, delta_u=kappa * TRUST_U * ctx.T * math.sqrt(n))
+        status = prob.solve(**_params(ctx, r0, v0, ref, kappa))
         stats["socp"] += 1
         if status not in ("optimal", "optimal_inaccurate"):
             kappa *= 0.25
@@ -264,6 +249,8 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
         if cand is None or cand.merit > ref.merit + 1e-13:
             kappa *= 0.25
             if kappa < TRUST_MIN:
+                if np.max(np.abs(ref.psi)) < FLOOR_PSI_TOL:
+                    return _polish(ctx, r0, v0, ref, prob, hist, stats)   # no better step: a local optimum
                 return "trust region collapsed", ref, prob, hist
             continue
         dr = float(np.max(np.linalg.norm(cand.r - ref.r, axis=1))) * ctx.sc.length_m
@@ -274,60 +261,133 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
         stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
         kappa = min(1.0, 2.0 * kappa)
         if np.max(np.abs(ref.psi)) < PSI_TOL and (dr < POS_TOL_M or abs(ds) < COST_TOL):
-            return "", ref, prob, hist
+            return _polish(ctx, r0, v0, ref, prob, hist, stats)
     return f"no convergence in {MAX_ITER} iterations", ref, prob, hist
 
 
-def _cold_burn(ctx, r0, v0):
-    """k = 0 reference: a full-thrust burn against the velocity (velocity-following), its
-    length chosen where the EI conditions are best met (least row-normalised |ψ|)."""
+def _steer(r, v, alpha, beta):
+    """Unit thrust direction: against the velocity, pitched by alpha toward the radial
+    direction (in plane) and yawed by beta out of plane."""
+    vh = v / np.linalg.norm(v)
+    n = np.cross(r, v)
+    n /= np.linalg.norm(n)
+    up = np.cross(vh, n)                 # in-plane, perpendicular to v, away from the centre
+    return -math.cos(alpha) * math.cos(beta) * vh + math.sin(alpha) * up + math.cos(alpha) * math.sin(beta) * n
+
+
+def _burn_guess(ctx, r0, v0, tb, alpha, beta, dt):
+    """Full-thrust burn of length tb with the fixed steering angles (RK2, a guess only)."""
     T, c = ctx.T, ctx.c
-    dt = DT_TARGET_S / ctx.sc.time_s
-    t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
-    r, v, z, t = np.array(r0, float), np.array(v0, float), 0.0, 0.0
-    best, best_t, worse = math.inf, None, 0
+    n = max(2, int(math.ceil(tb / dt)))
+    h = tb / n
+    r, v, z = np.array(r0, float), np.array(v0, float), 0.0
 
     def acc(rr, vv, zz):
-        return gravity(rr, ctx.j2) - T * math.exp(-zz) * vv / np.linalg.norm(vv)
+        return gravity(rr, ctx.j2) + T * math.exp(-zz) * _steer(rr, vv, alpha, beta)
 
-    while t < t_max:
-        for _ in range(2):                  # RK2 steps of dt/2: a guess only
-            k1 = acc(r, v, z)
-            rm, vm, zm = r + 0.25 * dt * v, v + 0.25 * dt * k1, z - 0.25 * dt * T * math.exp(-z) / c
-            k2 = acc(rm, vm, zm)
-            r, v = r + 0.5 * dt * vm, v + 0.5 * dt * k2
-            z = z - 0.5 * dt * T * math.exp(-zm) / c
-            t += 0.5 * dt
-        hit = ctx.coast_map(r, v, jacobian=True)
-        if hit is None:
-            continue
-        _, re, ve, D = hit
-        psi, G = ctx.term.psi_grad(re[None], ve[None])
-        J = G[0][:, 1:].T @ D
-        err = float(np.linalg.norm(psi[0, 1:] / np.linalg.norm(J, axis=1)))
-        if err < best:
-            best, best_t, worse = err, t, 0
-        else:
-            worse += 1
-            if worse > 60:
-                break
-    if best_t is None:
-        raise PlanError("no retrograde burn within the burn-time bound reaches the EI radius")
-    return best_t
+    for _ in range(n):
+        k1 = acc(r, v, z)
+        rm, vm, zm = r + 0.5 * h * v, v + 0.5 * h * k1, z - 0.5 * h * T * math.exp(-z) / c
+        k2 = acc(rm, vm, zm)
+        r, v = r + h * vm, v + h * k2
+        z -= h * T * math.exp(-zm) / c
+    return r, v
 
 
-def _cold_controls(ctx, r0, v0, sbar, n):
-    """Full-thrust controls against the velocity of a Kepler coast (a guess) at n nodes."""
+def _guess_residual(ctx, r, v):
+    """Row-normalised ψ rows 2..k at EI after the coast from (r, v), or a perigee penalty."""
+    hit = ctx.coast_map(r, v, jacobian=True)
+    k1 = ctx.term.k - 1
+    if hit is None:
+        h = np.linalg.norm(np.cross(r, v))
+        energy = 0.5 * v @ v - 1.0 / np.linalg.norm(r)
+        e = math.sqrt(max(0.0, 1.0 + 2.0 * energy * h * h))
+        rp = h * h / (1.0 + e)
+        return np.full(k1, 1.0 + 10.0 * max(rp - ctx.term.r_ei, 0.0))
+    _, re, ve, D = hit
+    psi, G = ctx.term.psi_grad(re[None], ve[None])
+    J = G[0][:, 1:].T @ D
+    return psi[0, 1:] / np.linalg.norm(J, axis=1)
+
+
+def _params(ctx, r0, v0, ref, kappa):
+    n = len(ref.u)
+    tau = np.linspace(0.0, 1.0, n)
+    q = ctx.T / ctx.c
+    s_unit = 1.0 / ctx.sc.time_s
+    sb = ref.sbar
+    times = sb * tau
+    g, G, c = _linear_model(ctx, ref)
+    hb = 0.5 * sb / (n - 1)
+    xbar = _trapezoid(r0, v0, times, ref.u, G, c)
+    f = ref.u + g
+    m = 1.0 - q * times
+    return dict(r0=r0, v0=v0, hb=hb, vsum=ref.v[1:] + ref.v[:-1], fsum=f[1:] + f[:-1],
+                hG=hb * G, hc=hb * c, sig_bar=ctx.T / m, sig_der=ctx.T * q * tau / m ** 2,
+                J=ref.J, b=ref.J @ xbar - ref.psi, xbar=xbar, delta=kappa * TRUST_X,
+                delta_s=kappa * (TRUST_S * sb + 20.0 * s_unit), ds_min=0.5 * s_unit - sb,
+                ubar=ref.u, delta_u=kappa * TRUST_U * ctx.T * math.sqrt(n))
+
+
+def _polish(ctx, r0, v0, ref, prob, hist, stats):
+    """One more SOCP about the converged reference with the trust region opened wide, so
+    that no trust-region multiplier enters the duals the primer is read from (at a local
+    optimum the solution stays where it is); its step is kept only if it is no worse."""
+    status = prob.solve(**_params(ctx, r0, v0, ref, 1e3))
+    stats["socp"] += 1
+    if status in ("optimal", "optimal_inaccurate"):
+        stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
+        cand = _evaluate(ctx, r0, v0, ref.sbar + float(prob.ds.value), np.asarray(prob.u.value))
+        stats["polish_step_m"] = (float(np.max(np.linalg.norm(cand.r - ref.r, axis=1))) * ctx.sc.length_m
+                                  if cand is not None else float("nan"))
+        if cand is not None and cand.merit <= ref.merit + 1e-12 and np.max(np.abs(cand.psi)) < FLOOR_PSI_TOL:
+            ref = cand
+    return "", ref, prob, hist
+
+
+def _cold_burn(ctx, r0, v0):
+    """k = 0 reference: a full-thrust burn steered at fixed angles to the local velocity
+    (pitch, and yaw when the set has a crossrange condition), its length and angles fitted
+    to the EI conditions by least squares (a scan over the length against the velocity
+    first). Returns (s̄, alpha, beta)."""
+    from scipy.optimize import least_squares
+    dt = 4.0 / ctx.sc.time_s
+    t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
+    grid = np.geomspace(5.0 / ctx.sc.time_s, t_max, 24)
+    errs = [float(np.linalg.norm(_guess_residual(ctx, *_burn_guess(ctx, r0, v0, tb, 0.0, 0.0, dt))))
+            for tb in grid]
+    tb0 = float(grid[int(np.argmin(errs))])
+    n_ang = 2 if ctx.term.k - 1 >= 3 else 1
+
+    def fun(x):
+        return _guess_residual(ctx, *_burn_guess(ctx, r0, v0, x[0] * tb0, x[1], x[2] if n_ang == 2 else 0.0, dt))
+
+    best = None
+    for a0 in (0.0, -0.3, 0.3):
+        x0 = np.array([1.0, a0] + ([0.0] if n_ang == 2 else []))
+        lb = [1e-3, -1.4] + ([-1.0] if n_ang == 2 else [])
+        ub = [t_max / tb0, 1.4] + ([1.0] if n_ang == 2 else [])
+        sol = least_squares(fun, x0, bounds=(lb, ub), x_scale=1.0, max_nfev=60)
+        if best is None or sol.cost < best.cost:
+            best = sol
+        if best.cost < 1e-10:
+            break
+    x = best.x
+    return x[0] * tb0, x[1], (x[2] if n_ang == 2 else 0.0)
+
+
+def _cold_controls(ctx, r0, v0, sbar, n, alpha=0.0, beta=0.0):
+    """Full-thrust controls at the guess's steering angles along its own path, at n nodes."""
     times = sbar * np.linspace(0.0, 1.0, n)
     a, _ = _full_thrust(ctx, times)
     u = np.zeros((n, 3))
     r, v = np.array(r0, float), np.array(v0, float)
     for j in range(n):
-        u[j] = -a[j] * v / np.linalg.norm(v)
+        u[j] = a[j] * _steer(r, v, alpha, beta)
         if j + 1 < n:
             h = times[j + 1] - times[j]
-            acc = gravity(r, ctx.j2) + u[j]
-            r, v = r + h * v + 0.5 * h * h * acc, v + h * acc
+            rr, vv = _burn_guess(ctx, r, v, h, alpha, beta, h)
+            r, v = rr, vv
     return u
 
 
@@ -369,9 +429,26 @@ def _solve_bc(ctx, t_s, r0, v0, warm, deadline, stats, warm_mode="rotate"):
         res = _inner(ctx, r0, v0, sbar, u, deadline, stats)
         if not res[0]:
             return res
-    sbar = _cold_burn(ctx, r0, v0)
+    sbar, alpha, beta = _cold_burn(ctx, r0, v0)
     n = _nodes_for(ctx, sbar)
-    return _inner(ctx, r0, v0, sbar, _cold_controls(ctx, r0, v0, sbar, n), deadline, stats)
+    res = _inner(ctx, r0, v0, sbar, _cold_controls(ctx, r0, v0, sbar, n, alpha, beta), deadline, stats)
+    if res[1] is None and (alpha or beta):     # the fitted guess misses EI: the plain retro burn
+        res = _inner(ctx, r0, v0, sbar, _cold_controls(ctx, r0, v0, sbar, n), deadline, stats)
+    return res
+
+
+def warm_from_directions(t0_s, ignition_s, burn_time_s, direction_fn, r_ign_m, v_ign_mps, n_nodes=None):
+    """A warm start for solve_convex from another method's burn: direction_fn(dt) is its unit
+    thrust direction dt seconds after ignition (e.g. the indirect plan's primer; design
+    digest §15.5.4: the indirect trajectory as the k = 0 reference). r/v_ign: the state at
+    ignition (for the frame the directions are carried in)."""
+    n = n_nodes or int(np.clip(round(burn_time_s / DT_TARGET_S) + 1, MIN_NODES, MAX_NODES))
+    p = ConvexPlan(True, "", "BC", "", float(t0_s))
+    p.ignition_s, p.burn_time_s, p.n_nodes = float(ignition_s), float(burn_time_s), n
+    p.times_s = np.linspace(0.0, burn_time_s, n)
+    p.direction_eci = np.array([direction_fn(float(t)) for t in p.times_s])
+    p._frame = rtn_frame(np.asarray(r_ign_m, float), np.asarray(v_ign_mps, float))
+    return p
 
 
 def _ei_dict(ctx, r, v, time_s, t_abs_s):
@@ -521,9 +598,16 @@ def _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, bounds):
             ref_plan[0] = plan
         return plan
 
+    tol_m = ctx.config.limits.crossrange_tol_m
+
     def cost(c_s):
+        # propellant, plus a penalty that leads the search back to where the EI crossrange is
+        # within the tolerance (the outer loop's acceptance rule, docs/conventions.md)
         p = run(c_s)
-        return p.propellant_kg if p.converged else 1e12
+        if not p.converged:
+            return 1e12
+        xr = p.ei["crossrange_km"] * 1e3
+        return p.propellant_kg + (1e3 + 1e-2 * (xr - tol_m) if np.isfinite(xr) and xr > tol_m else 0.0)
 
     if warm is None:
         grid = np.linspace(lo, hi, 9)[:-1] if hi - lo >= 0.99 * period * sc.time_s else np.linspace(lo, hi, 8)
@@ -540,7 +624,7 @@ def _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, bounds):
     else:
         a, b = lo, hi
     res = minimize_scalar(cost, bounds=(a, b), method="bounded", options={"xatol": 0.5})
-    cands = [p for p in cache.values() if p.converged]
+    cands = [p for p in cache.values() if p.converged and not (p.ei["crossrange_km"] * 1e3 > tol_m)]
     if not cands:
         plan = run(res.x)
         return plan

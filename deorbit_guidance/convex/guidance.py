@@ -1,0 +1,136 @@
+"""Closed-loop guidance with the convex method: the same contract as guidance.Guidance.
+
+The first update fixes the targeted point (planning.choose_target, the thesis rule) and its
+manual coast ((⌊t_k/P⌋ − 1)·P), then finds the ignition time by the convex CBC search over
+the next orbit (bounded Brent on the propellant). After that: no solves on the long coast; in
+the last RESOLVE_BEFORE_S before ignition the burn is re-solved with the ignition time held;
+during the burn every cycle re-solves the rest of the burn from the current state (BC,
+ignition now), warm-started from the last plan at the same absolute times; the last
+LAST_BURN_HOLD_S of the burn and the final coast fly the last plan. A failed solve keeps the
+last valid plan and says so; with none the command is flagged invalid.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import GuidanceConfig
+from ..errors import PlanError
+from ..interfaces import HOLD_S, GuidanceOutput, Phase
+from .solver import ConvexPlan, _check_state, solve_convex
+
+RESOLVE_BEFORE_S = 5.0
+LAST_BURN_HOLD_S = 3.0
+FIRST_BUDGET_S = 120.0
+CYCLE_BUDGET_S = 10.0
+
+
+class ConvexGuidance:
+    """One vehicle's convex guidance state across cycles (update() → GuidanceOutput)."""
+
+    def __init__(self, config: GuidanceConfig):
+        self.config = config
+        self.plan: ConvexPlan | None = None
+        self.first_plan: ConvexPlan | None = None
+        self.target_point = None
+        self.plan_id = 0
+        self._ignition_abs = None
+        self._cutoff_abs = None
+        self._last_dir = np.array([1.0, 0.0, 0.0])
+        self.cycle_times_ms: list = []
+
+    # ------------------------------------------------------------------------------------
+    def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
+        try:
+            r, v = _check_state(r_m, v_mps, float(mass_kg), self.config)
+        except PlanError as exc:
+            return GuidanceOutput(phase=Phase.FAULT, reason=str(exc), plan_id=self.plan_id,
+                                  direction_eci=self._last_dir.copy())
+        t_s = float(t_s)
+        if self.plan is None:
+            return self._first(t_s, r, v, float(mass_kg))
+        solved = None
+        if t_s < self._ignition_abs:
+            if self._ignition_abs - t_s <= RESOLVE_BEFORE_S:
+                solved = solve_convex(t_s, r, v, mass_kg, self.config, self.target_point, "CBC", warm=self.plan,
+                                      budget_s=CYCLE_BUDGET_S, coast_s=self._ignition_abs - t_s)
+        elif t_s < self._cutoff_abs - LAST_BURN_HOLD_S:
+            solved = solve_convex(t_s, r, v, mass_kg, self.config, self.target_point, "BC", warm=self.plan,
+                                  budget_s=CYCLE_BUDGET_S)
+        if solved is not None:
+            self.cycle_times_ms.append(solved.solve_time_ms)
+            if solved.converged:
+                self._adopt(solved)
+        return self._command(t_s, solved)
+
+    # ------------------------------------------------------------------------------------
+    def _first(self, t_s, r, v, mass_kg):
+        from ..planning import choose_target          # the thesis's target-point rule (read-only)
+        cfg = self.config
+        mu = cfg.profile.mu_m3ps2
+        a = 1.0 / (2.0 / np.linalg.norm(r) - (v @ v) / mu)
+        period = 2 * math.pi * math.sqrt(a ** 3 / mu)
+        plan = None
+        for other in (False, True):
+            pt = choose_target(t_s, r, v, cfg, other)
+            c0 = max((math.floor((pt.site_time_s - t_s) / period) - 1) * period, 0.0)
+            cand = solve_convex(t_s, r, v, mass_kg, cfg, pt.unit, "CBC", budget_s=FIRST_BUDGET_S,
+                                coast_bounds_s=(c0, c0 + period))
+            cand.manual_coast_s = c0
+            if cand.converged and cand.ei["crossrange_km"] * 1e3 > cfg.limits.crossrange_tol_m:
+                cand.converged = False
+                cand.reason = f"EI crossrange {cand.ei['crossrange_km']:.0f} km above the tolerance"
+            if plan is None or cand.converged:
+                plan = cand
+            if cand.converged:
+                self.target_point = pt.unit
+                break
+        self.cycle_times_ms.append(plan.solve_time_ms)
+        if not plan.converged:
+            return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
+                                  solve_time_ms=plan.solve_time_ms)
+        self.first_plan = plan
+        self._adopt(plan)
+        return self._command(t_s, plan)
+
+    def _adopt(self, plan):
+        self.plan = plan
+        self.plan_id += 1
+        self._ignition_abs = plan.t0_s + plan.ignition_s
+        self._cutoff_abs = plan.t0_s + plan.cutoff_s
+
+    def _command(self, t_s, solved) -> GuidanceOutput:
+        """Command for [t_s, t_s + HOLD_S) from the current plan."""
+        plan = self.plan
+        dt = t_s - plan.t0_s
+        ig, co = self._ignition_abs - t_s, self._cutoff_abs - t_s
+        on, switch, direction = False, -1.0, None
+        if ig > 1e-9:
+            phase = Phase.MANUAL_COAST if t_s < plan.t0_s + plan.manual_coast_s else Phase.COAST
+            if ig < HOLD_S:
+                switch = ig
+                direction = plan.direction_at(plan.ignition_s + 1e-9)
+        elif co > 1e-9:
+            on, phase = True, Phase.BURN
+            direction = plan.direction_at(dt + min(0.5 * HOLD_S, 0.5 * co))
+            if co < HOLD_S:
+                switch = co
+        else:
+            phase = Phase.FINAL_COAST
+        if direction is not None:
+            self._last_dir = direction
+        arcs = [(a.kind, a.start_s - dt, a.duration_s) for a in plan.arcs if a.start_s + a.duration_s > dt + 1e-9]
+        arcs = [(k, max(s, 0.0), d + min(s, 0.0)) for k, s, d in arcs]
+        ei = dict(plan.ei) if plan.ei else None
+        if ei:
+            ei["time_s"] -= dt
+        burn_to_go = max(0.0, co - max(ig, 0.0))
+        src = solved if solved is not None else plan
+        return GuidanceOutput(
+            engine_on=on, direction_eci=self._last_dir.copy(), switch_after_s=switch, valid=True, phase=phase,
+            converged=src.converged, reason=src.reason if solved is not None else "",
+            iterations=src.iterations if solved is not None else 0,
+            solve_time_ms=src.solve_time_ms if solved is not None else 0.0, plan_id=self.plan_id,
+            arcs=arcs, ei=ei, burn_time_to_go_s=burn_to_go,
+            propellant_to_go_kg=burn_to_go * self.config.vehicle.mass_flow_kgps)
