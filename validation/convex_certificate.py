@@ -39,7 +39,7 @@ def _angle_deg(a, b):
     return math.degrees(math.acos(c))
 
 
-def certify(case_name: str, set_name: str, budget_s: float = 60.0) -> dict:
+def certify(case_name: str, set_name: str, budget_s: float = 40.0, cold_budget_s: float = 20.0) -> dict:
     """One row: the indirect plan and the convex plan from its state and ignition time."""
     cfg = GuidanceConfig(targets=TargetSpec(name=set_name))
     r, v = get_case(case_name).state(cfg.profile.mu_m3ps2)
@@ -66,7 +66,9 @@ def certify(case_name: str, set_name: str, budget_s: float = 60.0) -> dict:
     rc, vc = rc * sc.length_m, vc * sc.velocity_mps
     t = time.perf_counter()
     cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, "CBC" if lead > 0 else "BC",
-                       budget_s=budget_s, coast_s=lead if lead > 0 else None)
+                       budget_s=cold_budget_s, coast_s=lead if lead > 0 else None)
+    row["cold_converged"] = bool(cvx.converged)
+    row["cold_s"] = time.perf_counter() - t
     row["reference"] = "cold"
     if not cvx.converged:
         # the cold k = 0 reference did not lead to a solution: start from the indirect burn
@@ -177,7 +179,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cases", default="all")
     ap.add_argument("--sets", default="set3,set5")
-    ap.add_argument("--budget-s", type=float, default=60.0)
+    ap.add_argument("--budget-s", type=float, default=40.0, help="per case, started from the indirect burn")
+    ap.add_argument("--cold-budget-s", type=float, default=20.0, help="per case, cold start")
     ap.add_argument("--deadline-utc", default=None, help="HH:MM: start no new row after this time (UTC)")
     ap.add_argument("--out", default="docs/convex.md")
     ap.add_argument("--json", default="docs/convex.json")
@@ -201,14 +204,14 @@ def main(argv=None):
     import subprocess
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     meta = {"command": "python -m validation.convex_certificate " + " ".join(argv if argv is not None else sys.argv[1:]),
-            "commit": commit, "budget_s": a.budget_s, "requested": len(cases) * len(sets),
+            "commit": commit, "budget_s": a.budget_s, "cold_budget_s": a.cold_budget_s, "requested": len(cases) * len(sets),
             "deadline": a.deadline_utc or "none"}
     rows = []
     for name in cases:
         for s in sets:
             if deadline is not None and _dt.datetime.now(_dt.timezone.utc) >= deadline:
                 break
-            row = certify(name, s, a.budget_s)
+            row = certify(name, s, a.budget_s, a.cold_budget_s)
             rows.append(row)
             print(json.dumps({k: row.get(k) for k in ("case", "set", "prop_diff_pct", "convex_converged",
                                                          "slack_max_mps2", "primer_angle_interior_max_deg",

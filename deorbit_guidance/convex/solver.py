@@ -29,7 +29,8 @@ from .socp import VIRTUAL_CONTROL_WEIGHT, get_problem
 
 DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
 MIN_NODES, MAX_NODES = 41, 301
-MAX_ITER = 60
+MAX_ITER = 40
+CONTINUE_PSI = 3e-4          # a cold guess missing EI by more starts with the speed homotopy
 POS_TOL_M = 0.5              # Pinson's convergence test: max position change between iterates
 FLOOR_PSI_TOL = 1e-7          # ... accepted when no better step is found (trust-region floor)
 PSI_TOL = 1e-8               # EI conditions (row-normalised, nondimensional state units)
@@ -275,12 +276,12 @@ def _steer(r, v, alpha, beta):
     return -math.cos(alpha) * math.cos(beta) * vh + math.sin(alpha) * up + math.cos(alpha) * math.sin(beta) * n
 
 
-def _burn_guess(ctx, r0, v0, tb, alpha, beta, dt):
+def _burn_guess(ctx, r0, v0, tb, alpha, beta, dt, z0=0.0):
     """Full-thrust burn of length tb with the fixed steering angles (RK2, a guess only)."""
     T, c = ctx.T, ctx.c
-    n = max(2, int(math.ceil(tb / dt)))
+    n = max(1, int(math.ceil(tb / dt - 1e-9)))
     h = tb / n
-    r, v, z = np.array(r0, float), np.array(v0, float), 0.0
+    r, v, z = np.array(r0, float), np.array(v0, float), z0
 
     def acc(rr, vv, zz):
         return gravity(rr, ctx.j2) + T * math.exp(-zz) * _steer(rr, vv, alpha, beta)
@@ -353,27 +354,45 @@ def _cold_burn(ctx, r0, v0):
     from scipy.optimize import least_squares
     dt = 4.0 / ctx.sc.time_s
     t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
-    grid = np.geomspace(5.0 / ctx.sc.time_s, t_max, 24)
-    errs = [float(np.linalg.norm(_guess_residual(ctx, *_burn_guess(ctx, r0, v0, tb, 0.0, 0.0, dt))))
-            for tb in grid]
-    tb0 = float(grid[int(np.argmin(errs))])
+    # scan: for each pitch, one march in 8-s steps, the EI error read at every step
+    scan = []
+    h = 8.0 / ctx.sc.time_s
+    for alpha in np.radians(np.arange(-80.0, 81.0, 10.0)):
+        r, v, t = np.array(r0, float), np.array(v0, float), 0.0
+        best_a, worse = (math.inf, 0.0), 0
+        while t < t_max:
+            r, v = _burn_guess(ctx, r, v, h, alpha, 0.0, h, z0=_full_thrust(ctx, np.array([t]))[1][0])
+            t += h
+            err = float(np.linalg.norm(_guess_residual(ctx, r, v)))
+            if err < best_a[0]:
+                best_a, worse = (err, t), 0
+            elif best_a[0] < 1.0:
+                worse += 1
+                if worse > 40:
+                    break
+        scan.append((best_a[0], best_a[1], alpha))
+    scan.sort()
     n_ang = 2 if ctx.term.k - 1 >= 3 else 1
-
-    def fun(x):
-        return _guess_residual(ctx, *_burn_guess(ctx, r0, v0, x[0] * tb0, x[1], x[2] if n_ang == 2 else 0.0, dt))
-
     best = None
-    for a0 in (0.0, -0.3, 0.3):
+    for err0, tb0, a0 in scan[:3]:
+        if not math.isfinite(err0):
+            continue
+
+        def fun(x, tb0=tb0):
+            return _guess_residual(ctx, *_burn_guess(ctx, r0, v0, x[0] * tb0, x[1], x[2] if n_ang == 2 else 0.0, dt))
+
         x0 = np.array([1.0, a0] + ([0.0] if n_ang == 2 else []))
-        lb = [1e-3, -1.4] + ([-1.0] if n_ang == 2 else [])
-        ub = [t_max / tb0, 1.4] + ([1.0] if n_ang == 2 else [])
-        sol = least_squares(fun, x0, bounds=(lb, ub), x_scale=1.0, max_nfev=60)
-        if best is None or sol.cost < best.cost:
-            best = sol
-        if best.cost < 1e-10:
+        lb = [1e-3, -1.5] + ([-1.0] if n_ang == 2 else [])
+        ub = [max(t_max / tb0, 1.0 + 1e-6), 1.5] + ([1.0] if n_ang == 2 else [])
+        sol = least_squares(fun, x0, bounds=(lb, ub), max_nfev=60)
+        if best is None or sol.cost < best[0].cost:
+            best = (sol, tb0)
+        if best[0].cost < 1e-12:
             break
-    x = best.x
-    return x[0] * tb0, x[1], (x[2] if n_ang == 2 else 0.0)
+    if best is None:
+        raise PlanError("no steered burn within the burn-time bound reaches the EI radius")
+    x = best[0].x
+    return x[0] * best[1], x[1], (x[2] if n_ang == 2 else 0.0)
 
 
 def _cold_controls(ctx, r0, v0, sbar, n, alpha=0.0, beta=0.0):
@@ -431,10 +450,52 @@ def _solve_bc(ctx, t_s, r0, v0, warm, deadline, stats, warm_mode="rotate"):
             return res
     sbar, alpha, beta = _cold_burn(ctx, r0, v0)
     n = _nodes_for(ctx, sbar)
-    res = _inner(ctx, r0, v0, sbar, _cold_controls(ctx, r0, v0, sbar, n, alpha, beta), deadline, stats)
-    if res[1] is None and (alpha or beta):     # the fitted guess misses EI: the plain retro burn
-        res = _inner(ctx, r0, v0, sbar, _cold_controls(ctx, r0, v0, sbar, n), deadline, stats)
-    return res
+    u = _cold_controls(ctx, r0, v0, sbar, n, alpha, beta)
+    if _evaluate(ctx, r0, v0, sbar, u) is None and (alpha or beta):
+        u = _cold_controls(ctx, r0, v0, sbar, n)     # the fitted guess misses EI: the plain retro burn
+    ref = _evaluate(ctx, r0, v0, sbar, u)
+    if ref is not None and np.max(np.abs(ref.psi)) > CONTINUE_PSI:
+        res = _continue_speed(ctx, r0, v0, sbar, u, deadline, stats)
+        if res is not None:
+            return res
+    return _inner(ctx, r0, v0, sbar, u, deadline, stats)
+
+
+def _continue_speed(ctx, r0, v0, sbar, u, deadline, stats, steps=4, max_halvings=3):
+    """Homotopy in the EI speed condition when the cold solve fails (the guess cannot meet
+    every EI condition, e.g. above the transfer-apogee limit; docs/shooting.md): start with
+    the speed target moved to what the guess reaches (TerminalConditions.speed_offset), and
+    move it back to the target in steps, each warm-started from the last. None if it fails."""
+    ref = _evaluate(ctx, r0, v0, sbar, u)
+    if ref is None:
+        return None
+    term = ctx.term
+    off0 = term.offset_for(ref.r_ei, ref.v_ei)
+    if not math.isfinite(off0) or off0 == 0.0:
+        return None
+    cur, frac, step = ref, 1.0, 1.0 / steps
+    res = None
+    try:
+        term.speed_offset = off0
+        res = _inner(ctx, r0, v0, cur.sbar, cur.u, deadline, stats)
+        if res[0]:
+            return None
+        cur = res[1]
+        halvings = 0
+        while frac > 0.0:
+            nxt = max(0.0, frac - step)
+            term.speed_offset = off0 * nxt
+            trial = _inner(ctx, r0, v0, cur.sbar, cur.u, deadline, stats)
+            if trial[0]:
+                halvings += 1
+                if halvings > max_halvings:
+                    return None
+                step *= 0.5
+                continue
+            res, cur, frac = trial, trial[1], nxt
+        return res
+    finally:
+        term.speed_offset = 0.0
 
 
 def warm_from_directions(t0_s, ignition_s, burn_time_s, direction_fn, r_ign_m, v_ign_mps, n_nodes=None):
