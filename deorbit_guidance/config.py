@@ -15,6 +15,7 @@ from .targets import TargetSpec
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
 GRAVITY_CHOICES = ("kepler", "j2")
 MODE_CHOICES = ("optimal", "shuttle")     # optimal guidance | Shuttle-style targeting (Tempelman 1973)
+METHOD_CHOICES = ("indirect", "convex")   # optimal solver: multiple shooting | SOCP (deorbit_guidance/convex)
 
 
 class ConfigError(ValueError):
@@ -31,10 +32,13 @@ class GuidanceConfig:
     limits: GuidanceLimits = field(default_factory=GuidanceLimits)
     gravity: str = "kepler"
     mode: str = "optimal"
+    method: str = "indirect"
 
     def __post_init__(self):
         if self.mode not in MODE_CHOICES:
             raise ConfigError(f"guidance mode must be one of {', '.join(MODE_CHOICES)}, got {self.mode!r}")
+        if self.method not in METHOD_CHOICES:
+            raise ConfigError(f"guidance method must be one of {', '.join(METHOD_CHOICES)}, got {self.method!r}")
         if self.sequence not in SEQUENCE_CHOICES:
             raise ConfigError(f"sequence must be one of {', '.join(SEQUENCE_CHOICES)}, got {self.sequence!r}")
         if self.gravity not in GRAVITY_CHOICES:
@@ -77,7 +81,7 @@ class GuidanceConfig:
             "targets.relation_offset_mps": t.relation_offset_mps,
             "targets.line_c1_mps": t.line_c1_mps, "targets.line_c2": t.line_c2,
             "guidance.sequence": self.sequence, "guidance.gravity": self.gravity,
-            "guidance.mode": self.mode,
+            "guidance.mode": self.mode, "guidance.method": self.method,
             "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
             "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
         }
@@ -124,7 +128,7 @@ class GuidanceConfig:
             limits = GuidanceLimits(float(p["limits.crossrange_tol_m"]), float(p["limits.burn_time_min_s"]),
                                     float(p["limits.burn_time_max_s"]), float(p["limits.search_step_s"]))
             return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]),
-                       str(p["guidance.mode"]))
+                       str(p["guidance.mode"]), str(p["guidance.method"]))
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:

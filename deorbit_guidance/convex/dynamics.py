@@ -92,11 +92,14 @@ def coast(r, v, dt, j2, scales=None):
     return r1 / L, v1 / V
 
 
+FD_STEP = 1e-7          # nondimensional (0.6 m, 0.8 mm/s): forward differences of the J2 coast
+
+
 class CoastMap:
-    """Exact coast from the burn-window end x_w = (r, v) to the first descending crossing of
-    the EI radius: F(x_w) = (t_EI, r_EI, v_EI), with the event-corrected Kepler Jacobian
-    ∂(r, v)_EI/∂x_w = (I − ẋ r̂ᵀ/(r̂·v)) Φ (the linearisation of the successive
-    convexification; with J2 the value is the J2 coast and the Jacobian the Kepler one)."""
+    """Exact coast from the burn end x_w = (r, v) to the first descending crossing of the EI
+    radius: F(x_w) = (t_EI, r_EI, v_EI), with its Jacobian for the successive convexification:
+    Kepler: the event-corrected STM ∂(r, v)_EI/∂x_w = (I − ẋ r̂ᵀ/(r̂·v)) Φ (Battin's Φ);
+    J2 (perturbed.coast_to_radius_j2): forward differences of the same coast."""
 
     def __init__(self, r_ei, j2, scales):
         self.r_ei = r_ei
@@ -114,18 +117,39 @@ class CoastMap:
             return None
         re, ve, stm = propagate(r, v, float(t), want_stm=jacobian)
         if self.j2:
-            sc = self.scales
-            L, T, V = sc.length_m, sc.time_s, sc.velocity_mps
-            hit = coast_to_radius_j2(r * L, v * V, self.r_ei * L, sc.mu_m3ps2, t * T)
+            hit = self._j2(r, v, t)
             if hit is None:
                 return None
-            t, re, ve = hit[0] / T, hit[1] / L, hit[2] / V
+            t, re, ve = hit
+            if not jacobian:
+                return t, re, ve, None
+            # J2 changes the EI sensitivities by ~10 % over a half-orbit coast: forward
+            # differences of the J2 coast itself (each ends on the EI radius: event-corrected)
+            D = np.empty((6, 6))
+            x0, xe = np.r_[r, v], np.r_[re, ve]
+            for i in range(6):
+                x = x0.copy()
+                x[i] += FD_STEP
+                h = self._j2(x[:3], x[3:], t)
+                if h is None:
+                    return None
+                D[:, i] = (np.r_[h[1], h[2]] - xe) / FD_STEP
+            return t, re, ve, D
         if not jacobian:
             return t, re, ve, None
         rh = re / np.linalg.norm(re)
         xdot = np.r_[ve, -re / np.linalg.norm(re) ** 3]
         proj = np.eye(6) - np.outer(xdot, np.r_[rh, np.zeros(3)]) / float(rh @ ve)
         return t, re, ve, proj @ stm
+
+
+    def _j2(self, r, v, t_guess):
+        sc = self.scales
+        L, T, V = sc.length_m, sc.time_s, sc.velocity_mps
+        hit = coast_to_radius_j2(r * L, v * V, self.r_ei * L, sc.mu_m3ps2, t_guess * T)
+        if hit is None:
+            return None
+        return hit[0] / T, hit[1] / L, hit[2] / V
 
 
 def rtn_frame(r, v):

@@ -93,9 +93,13 @@ class BurnSOCP:
         for name, val in values.items():
             getattr(self, name).value = val
         try:
-            self.problem.solve(solver=cp.CLARABEL, warm_start=True)
-        except cp.error.SolverError as exc:
-            return f"solver error: {exc}"
+            self.problem.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError:
+            try:                     # Clarabel stopped early (insufficient progress): looser, longer
+                self.problem.solve(solver=cp.CLARABEL, max_iter=400, tol_gap_abs=1e-7, tol_gap_rel=1e-7,
+                                   tol_feas=1e-7, static_regularization_constant=1e-7)
+            except cp.error.SolverError as exc:
+                return f"solver error: {exc}"
         return self.problem.status
 
     def velocity_duals(self):

@@ -29,13 +29,14 @@ from .socp import VIRTUAL_CONTROL_WEIGHT, get_problem
 
 DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
 MIN_NODES, MAX_NODES = 41, 301
-MAX_ITER = 40
+MAX_ITER = 60
 CONTINUE_PSI = 3e-4          # a cold guess missing EI by more starts with the speed homotopy
 POS_TOL_M = 0.5              # Pinson's convergence test: max position change between iterates
-FLOOR_PSI_TOL = 1e-7          # ... accepted when no better step is found (trust-region floor)
-PSI_TOL = 1e-8               # EI conditions (row-normalised, nondimensional state units)
-COST_TOL = 1e-10             # change of z_f between iterates
-TRUST0, TRUST_MIN = 0.1, 1e-9  # trust-region scale κ (≤ 1), shrunk ×¼ on a rejected step
+FLOOR_PSI_TOL = 1e-6          # ... accepted when no better step is found (trust-region floor)
+PSI_TOL = 1e-7               # EI conditions (row-normalised, nondimensional state units: 0.6 m, 0.8 mm/s)
+COST_TOL = 1.2e-7             # change of the burn length between iterates (1e-4 s)
+TRUST0, TRUST_MIN = 0.1, 1e-9
+STOP_KAPPA = 1e-2            # a feasible iterate whose steps keep failing below this trust is final  # trust-region scale κ (≤ 1), shrunk ×¼ on a rejected step
 TRUST_X = 0.02               # κ·TRUST_X bounds the burn-end state change (nondim, ~128 km)
 TRUST_U = 0.5                # κ·TRUST_U·T·√N bounds the control change (all nodes)
 TRUST_S = 0.5                # κ·(TRUST_S·s̄ + 20 s) bounds the burn-length change
@@ -237,6 +238,10 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
         status = prob.solve(**_params(ctx, r0, v0, ref, kappa))
         stats["socp"] += 1
         if status not in ("optimal", "optimal_inaccurate"):
+            if _DEBUG:
+                print(f"  it {it} kappa {kappa:.2e} SOCP status {status}")
+            if hist and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
+                return _polish(ctx, r0, v0, ref, prob, hist, stats)
             kappa *= 0.25
             if kappa < TRUST_MIN:
                 return f"SOCP {status}", ref, prob, hist
@@ -248,6 +253,8 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
                   f"psi_ref {np.max(np.abs(ref.psi)):.2e} psi_new {np.max(np.abs(cand.psi)) if cand else float('nan'):.2e} "
                   f"dmerit {(cand.merit - ref.merit) if cand else float('nan'):+.3e}")
         if cand is None or cand.merit > ref.merit + 1e-13:
+            if hist and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
+                return _polish(ctx, r0, v0, ref, prob, hist, stats)   # feasible, and no step improves it
             kappa *= 0.25
             if kappa < TRUST_MIN:
                 if np.max(np.abs(ref.psi)) < FLOOR_PSI_TOL:

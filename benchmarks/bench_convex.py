@@ -1,0 +1,109 @@
+"""Convex method speed on this machine: compile, cold and warm solves, and optionally the
+closed loop with ConvexGuidance and the plant.
+
+    nice -n 10 .venv/bin/python benchmarks/bench_convex.py [--case circular-15] [--targets set3]
+        [--repeat 5] [--closed-loop] [--json out.json]
+
+compile: the first solve_convex in the process (cvxpy builds and compiles the DPP problem once
+         per node count; later solves only update its Parameters)
+cold:    solve_convex from the indirect plan's ignition state, no warm start (fitted steered-burn
+         guess, then successive convexification)
+warm:    the re-solve one guidance cycle (1 s) later from the state the plan flies to, warm-
+         started from the plan (what ConvexGuidance does every second of the burn)
+closed loop: ConvexGuidance + sim_node.plant.Plant via closed_loop.fly; the EI miss and the
+         guidance cycle times (first update = target point + ignition search)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.convex import ConvexGuidance, solve_convex
+from deorbit_guidance.convex.dynamics import coast, propagate_burn
+from deorbit_guidance.planning import plan_deorbit
+from deorbit_guidance.targets import TargetSpec
+from deorbit_guidance.units import Scales
+
+
+def stats(xs):
+    xs = sorted(xs)
+    return {"n": len(xs), "median_ms": statistics.median(xs), "max_ms": xs[-1], "min_ms": xs[0]}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--case", default="circular-15")
+    ap.add_argument("--targets", default="set3")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--closed-loop", action="store_true")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    cfg = GuidanceConfig(targets=TargetSpec(name=a.targets))
+    r, v = get_case(a.case).state(cfg.profile.mu_m3ps2)
+    m0 = cfg.vehicle.mass_kg
+    ind = plan_deorbit(0.0, r, v, m0, cfg)
+    lead = [x for x in ind.arcs if x.kind == "burn"][0].start_s
+    sc = Scales(cfg.profile.mu_m3ps2, m0, cfg.profile.r_ref_m)
+    rc, vc = coast(r / sc.length_m, v / sc.velocity_mps, (ind.manual_coast_s + lead) / sc.time_s, 0.0)
+    rc, vc = rc * sc.length_m, vc * sc.velocity_mps
+    t_ig = ind.t0_s + lead
+    out = {"case": a.case, "targets": a.targets}
+
+    t = time.perf_counter()
+    first = solve_convex(t_ig, rc, vc, m0, cfg, ind.target_unit, "BC")
+    out["compile_and_cold_ms"] = (time.perf_counter() - t) * 1e3
+    cold = []
+    for _ in range(a.repeat):
+        t = time.perf_counter()
+        p = solve_convex(t_ig, rc, vc, m0, cfg, ind.target_unit, "BC")
+        cold.append((time.perf_counter() - t) * 1e3)
+    out["cold"] = stats(cold)
+    out["cold_socp_solves"] = p.socp_solves
+    out["propellant_kg"] = {"convex": p.propellant_kg, "indirect": ind.propellant_kg,
+                            "diff_pct": 100 * (p.propellant_kg / ind.propellant_kg - 1)}
+    # the state 1 s into the burn, flown exactly along the plan
+    r0, v0 = rc / sc.length_m, vc / sc.velocity_mps
+    tt = np.linspace(0.0, 1.0, 3)
+    acc = cfg.vehicle.thrust_n / (m0 - cfg.vehicle.mass_flow_kgps * tt) / sc.accel_mps2
+    u = np.array([p.direction_at(x) for x in tt]) * acc[:, None]
+    c_nd = cfg.vehicle.thrust_n / cfg.vehicle.mass_flow_kgps / sc.velocity_mps
+    r1, v1, _ = propagate_burn(r0, v0, tt / sc.time_s, u, np.linalg.norm(u, axis=1), c_nd, 0.0)
+    m1 = m0 - cfg.vehicle.mass_flow_kgps
+    warm, socps = [], []
+    for _ in range(a.repeat):
+        t = time.perf_counter()
+        w = solve_convex(t_ig + 1.0, r1[-1] * sc.length_m, v1[-1] * sc.velocity_mps, m1, cfg, ind.target_unit,
+                         "BC", warm=p)
+        warm.append((time.perf_counter() - t) * 1e3)
+        socps.append(w.socp_solves)
+    out["warm"] = stats(warm)
+    out["warm_socp_solves"] = max(socps)
+    out["warm_converged"] = bool(w.converged)
+    out["warm_cutoff_change_s"] = (t_ig + 1.0 + w.burn_time_s) - (t_ig + p.burn_time_s)
+    assert first.converged and p.converged
+    if a.closed_loop:
+        from deorbit_guidance.closed_loop import fly
+        g = ConvexGuidance(cfg)
+        t = time.perf_counter()
+        rep = fly(cfg, r, v, m0, guidance=g, case_name=a.case)
+        fpa, speed = cfg.targets.ideal(rep["range_angle_rad"])
+        ct = g.cycle_times_ms
+        out["closed_loop"] = {"wall_s": time.perf_counter() - t, "reached": rep["reached"],
+                              "fpa_miss_deg": rep["fpa_deg"] - fpa, "speed_miss_mps": rep["speed_mps"] - speed,
+                              "propellant_kg": rep["propellant_kg"], "first_update_ms": ct[0],
+                              "cycles_solved": len(ct) - 1, "cycle": stats(ct[1:]) if len(ct) > 1 else None}
+    print(json.dumps(out, indent=1, default=float))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=1, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,158 @@
+"""The convex (SOCP) method: relaxation tight, EI conditions met, propellant and primer against
+the indirect plan on circular-15 (Set 3 and Set 5), re-use of the compiled problem, warm
+re-solves, bad input; the closed loop is marked slow."""
+import math
+
+import numpy as np
+import pytest
+
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.config import ConfigError, GuidanceConfig
+from deorbit_guidance.constants import J2, R_EQ_J2_M
+from deorbit_guidance.convex import ConvexGuidance, solve_convex
+from deorbit_guidance.convex.dynamics import coast
+from deorbit_guidance.convex.socp import get_problem
+from deorbit_guidance.errors import PlanError
+from deorbit_guidance.planning import plan_deorbit
+from deorbit_guidance.targets import TargetSpec
+from deorbit_guidance.units import Scales
+
+
+def _setup(set_name, case="circular-15", gravity="kepler"):
+    cfg = GuidanceConfig(targets=TargetSpec(name=set_name), gravity=gravity)
+    r, v = get_case(case).state(cfg.profile.mu_m3ps2)
+    ind = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert ind.converged
+    sc = Scales(cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg, cfg.profile.r_ref_m)
+    j2 = J2 * (R_EQ_J2_M / sc.length_m) ** 2 if gravity == "j2" else 0.0      # the indirect's manual coast
+    rc, vc = coast(r / sc.length_m, v / sc.velocity_mps, ind.manual_coast_s / sc.time_s, j2, sc)
+    return cfg, ind, rc * sc.length_m, vc * sc.velocity_mps
+
+
+@pytest.fixture(scope="module", params=["set3", "set5"])
+def solved(request):
+    cfg, ind, rc, vc = _setup(request.param)
+    lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
+    cvx = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit,
+                       "CBC" if lead > 0 else "BC", coast_s=lead if lead > 0 else None, budget_s=60)
+    return cfg, ind, cvx, lead, rc, vc
+
+
+def test_converges_with_a_tight_relaxation(solved):
+    cfg, _, cvx, *_ = solved
+    assert cvx.converged, cvx.reason
+    # max(σ − |u|) against a thrust acceleration of 0.56 m/s²
+    assert 0.0 <= cvx.slack_max_mps2 < 1e-5
+    assert cvx.virtual_control < 1e-6
+    assert np.all(cvx.thrust_fraction > 1 - 1e-5)          # full thrust: the engine does not throttle
+
+
+def test_ei_conditions_met(solved):
+    cfg, _, cvx, *_ = solved
+    fpa, speed = cfg.targets.ideal(cvx.ei["range_angle_rad"])
+    assert abs(cvx.ei["altitude_m"] - cfg.targets.ei_altitude_m) < 1e-3
+    assert abs(cvx.ei["fpa_deg"] - fpa) < 1e-5
+    assert abs(cvx.ei["speed_mps"] - speed) < 1e-3
+
+
+def test_propellant_and_primer_match_the_indirect_plan(solved):
+    _, ind, cvx, lead, *_ = solved
+    assert abs(cvx.propellant_kg / ind.propellant_kg - 1.0) < 0.002     # the issue's 0.2 %
+    assert abs(cvx.propellant_kg / ind.propellant_kg - 1.0) < 2e-5      # what it achieves here
+    assert abs(cvx.burn_time_s - ind.burn_time_s) < 0.05
+    # the primer recovered from the SOCP duals is the thrust direction and the indirect primer
+    assert cvx.primer_alignment_min > 0.99999
+    worst = 0.0
+    for k in range(1, cvx.n_nodes - 1):
+        d = ind.direction_at(lead + cvx.times_s[k])
+        worst = max(worst, math.degrees(math.acos(min(1.0, float(d @ cvx.primer_eci[k])))))
+    assert worst < 0.2
+
+
+def test_warm_resolve_mid_burn_keeps_the_cutoff(solved):
+    cfg, ind, cvx, lead, rc, vc = solved
+    # fly 20 s of the convex burn exactly, then re-solve from there with the plan as warm start
+    from deorbit_guidance.convex.dynamics import propagate_burn
+    sc = Scales(cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg, cfg.profile.r_ref_m)
+    r0, v0 = coast(rc / sc.length_m, vc / sc.velocity_mps, lead / sc.time_s, 0.0)
+    t = np.linspace(0.0, 20.0, 41)
+    acc = cfg.vehicle.thrust_n / (cfg.vehicle.mass_kg - cfg.vehicle.mass_flow_kgps * t)
+    u = np.array([cvx.direction_at(lead + tt) for tt in t]) * (acc / sc.accel_mps2)[:, None]
+    T_nd = cfg.vehicle.thrust_n / (cfg.vehicle.mass_kg * sc.accel_mps2)
+    c_nd = cfg.vehicle.thrust_n / cfg.vehicle.mass_flow_kgps / sc.velocity_mps
+    r1, v1, _ = propagate_burn(r0, v0, t / sc.time_s, u, np.linalg.norm(u, axis=1), c_nd, 0.0)
+    m1 = cfg.vehicle.mass_kg - 20.0 * cfg.vehicle.mass_flow_kgps
+    t1 = ind.t0_s + lead + 20.0
+    again = solve_convex(t1, r1[-1] * sc.length_m, v1[-1] * sc.velocity_mps, m1, cfg, ind.target_unit, "BC",
+                         warm=cvx, budget_s=30)
+    assert again.converged, again.reason
+    assert again.socp_solves <= 8
+    assert abs((t1 + again.burn_time_s) - (ind.t0_s + cvx.cutoff_s)) < 0.05
+    assert T_nd > 0
+
+
+def test_pinson_option5_gravity_is_feasible_but_not_better(solved):
+    """Pinson's Option 5 (only −μ/|r̄|³ in A) converges to a fixed point that is feasible for the
+    true dynamics but optimal for the frozen gravity field, so it can cost a little more than the
+    gradient linearisation (which satisfies the true problem's optimality conditions)."""
+    cfg, ind, cvx, lead, rc, vc = solved
+    p5 = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit, "CBC" if lead > 0 else "BC",
+                      coast_s=lead if lead > 0 else None, gravity_form="pinson", budget_s=60)
+    assert p5.converged, p5.reason
+    fpa, speed = cfg.targets.ideal(p5.ei["range_angle_rad"])
+    assert abs(p5.ei["fpa_deg"] - fpa) < 1e-4 and abs(p5.ei["speed_mps"] - speed) < 1e-2
+    assert cvx.propellant_kg - 0.01 <= p5.propellant_kg < cvx.propellant_kg * 1.002
+
+
+def test_compiled_problem_is_dpp_and_reused():
+    a = get_problem(41, 2)
+    assert a.problem.is_dcp(dpp=True)
+    assert get_problem(41, 2) is a
+
+
+@pytest.mark.slow
+def test_j2_plan_meets_ei_under_the_j2_coast():
+    cfg, ind, rc, vc = _setup("set5", gravity="j2")
+    lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
+    cvx = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit, "CBC", coast_s=lead,
+                       budget_s=120)
+    assert cvx.converged, cvx.reason
+    assert abs(cvx.ei["fpa_deg"] - cfg.targets.fpa_deg) < 1e-4
+    assert abs(cvx.ei["speed_mps"] - cfg.targets.speed_mps) < 1e-2
+
+
+def test_bad_input_is_rejected():
+    cfg = GuidanceConfig(targets=TargetSpec(name="set5"))
+    r, v = get_case("circular-15").state(cfg.profile.mu_m3ps2)
+    with pytest.raises(PlanError, match="BC and CBC"):
+        solve_convex(0.0, r, v, cfg.vehicle.mass_kg, cfg, None, "BCB")
+    with pytest.raises(PlanError, match="finite"):
+        solve_convex(0.0, r * np.nan, v, cfg.vehicle.mass_kg, cfg, None, "BC")
+    with pytest.raises(PlanError, match="dry mass"):
+        solve_convex(0.0, r, v, cfg.vehicle.dry_mass_kg, cfg, None, "BC")
+    with pytest.raises(PlanError, match="gravity_form"):
+        solve_convex(0.0, r, v, cfg.vehicle.mass_kg, cfg, None, "BC", gravity_form="nope")
+    out = ConvexGuidance(cfg).update(0.0, r * 0.5, v, cfg.vehicle.mass_kg)
+    assert out.phase.name == "FAULT" and "EI" in out.reason
+
+
+def test_config_method_option():
+    assert GuidanceConfig().method == "indirect"
+    cfg = GuidanceConfig.from_params({"guidance.method": "convex"})
+    assert cfg.method == "convex"
+    assert GuidanceConfig.from_params(cfg.to_params()) == cfg
+    with pytest.raises(ConfigError, match="method"):
+        GuidanceConfig(method="direct")
+
+
+@pytest.mark.slow
+def test_closed_loop_circular15_reaches_ei():
+    from deorbit_guidance.closed_loop import fly
+    cfg = GuidanceConfig(targets=TargetSpec(name="set3"))
+    r, v = get_case("circular-15").state(cfg.profile.mu_m3ps2)
+    g = ConvexGuidance(cfg)
+    rep = fly(cfg, r, v, cfg.vehicle.mass_kg, guidance=g)
+    assert rep["reached"]
+    fpa, speed = cfg.targets.ideal(rep["range_angle_rad"])
+    assert abs(rep["fpa_deg"] - fpa) < 0.02
+    assert abs(rep["speed_mps"] - speed) < 2.0
