@@ -69,18 +69,22 @@ def certify(case_name: str, set_name: str, budget_s: float = 40.0, cold_budget_s
                        budget_s=cold_budget_s, coast_s=lead if lead > 0 else None)
     row["cold_converged"] = bool(cvx.converged)
     row["cold_s"] = time.perf_counter() - t
+    row["cold_prop_diff_pct"] = (100.0 * (cvx.propellant_kg / ind.propellant_kg - 1.0) if cvx.converged
+                                 else float("nan"))
+    row["cold_reason"] = cvx.reason
     row["reference"] = "cold"
-    if not cvx.converged:
-        # the cold k = 0 reference did not lead to a solution: start from the indirect burn
-        # (digest §15.5.4); the row says so
+    if not cvx.converged or cvx.propellant_kg > ind.propellant_kg * (1 + PROP_TOL_PCT / 100):
+        # the cold k = 0 reference failed, or found another (worse) local optimum: start from
+        # the indirect burn (digest §15.5.4); the better converged plan is the row's
         r_ig, v_ig = coast(rc / sc.length_m, vc / sc.velocity_mps, lead / sc.time_s, 0.0)
         warm = warm_from_directions(ind.t0_s, lead, ind.burn_time_s,
                                     lambda dt: ind.direction_at(lead + min(dt, ind.burn_time_s - 1e-6)),
                                     r_ig * sc.length_m, v_ig * sc.velocity_mps)
-        cold_reason = cvx.reason
-        cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, "CBC" if lead > 0 else "BC",
+        alt = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, "CBC" if lead > 0 else "BC",
                            budget_s=budget_s, coast_s=lead if lead > 0 else None, warm=warm)
-        row["reference"] = f"indirect (cold: {cold_reason})"
+        if alt.converged and (not cvx.converged or alt.propellant_kg < cvx.propellant_kg):
+            cvx = alt
+            row["reference"] = "indirect"
     row["convex_s"] = time.perf_counter() - t
     row["convex_converged"] = bool(cvx.converged)
     row["convex_reason"] = cvx.reason
@@ -112,8 +116,11 @@ def certify(case_name: str, set_name: str, budget_s: float = 40.0, cold_budget_s
         ang_u.append(_angle_deg(cvx.direction_eci[k], d_ind))
         if cvx.primer_eci is not None:
             ang_p.append(_angle_deg(cvx.primer_eci[k], d_ind))
+    inner = ang_p[1:-1]
     row["primer_angle_max_deg"] = max(ang_p) if ang_p else float("nan")
-    row["primer_angle_interior_max_deg"] = max(ang_p[1:-1]) if len(ang_p) > 2 else float("nan")
+    row["primer_angle_interior_max_deg"] = max(inner) if inner else float("nan")
+    row["primer_angle_median_deg"] = float(np.median(inner)) if inner else float("nan")
+    row["primer_within_1deg"] = float(np.mean(np.array(inner) <= 1.0)) if inner else float("nan")
     row["thrust_angle_max_deg"] = max(ang_u) if ang_u else float("nan")
     row["dual_alignment_min"] = cvx.primer_alignment_min
     return row
