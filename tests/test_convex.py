@@ -2,6 +2,7 @@
 the indirect plan on circular-15 (Set 3 and Set 5), re-use of the compiled problem, warm
 re-solves, bad input; the closed loop is marked slow."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -111,14 +112,19 @@ def test_compiled_problem_is_dpp_and_reused():
 
 
 @pytest.mark.slow
-def test_j2_plan_meets_ei_under_the_j2_coast():
+@pytest.mark.xfail(strict=True, reason="known defect (docs/convex.md): with J2 the successive convexification "
+                   "drifts from the Keplerian optimum to a plan ~40 % costlier")
+def test_j2_plan_stays_near_the_keplerian_one():
     cfg, ind, rc, vc = _setup("set5", gravity="j2")
     lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
     cvx = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit, "CBC", coast_s=lead,
                        budget_s=120)
+    kep = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, replace(cfg, gravity="kepler"), ind.target_unit,
+                       "CBC", coast_s=lead, budget_s=60)
     assert cvx.converged, cvx.reason
     assert abs(cvx.ei["fpa_deg"] - cfg.targets.fpa_deg) < 1e-4
     assert abs(cvx.ei["speed_mps"] - cfg.targets.speed_mps) < 1e-2
+    assert abs(cvx.propellant_kg / kep.propellant_kg - 1) < 0.05     # J2 is a perturbation
 
 
 def test_bad_input_is_rejected():

@@ -36,6 +36,7 @@ FLOOR_PSI_TOL = 1e-6          # ... accepted when no better step is found (trust
 PSI_TOL = 1e-7               # EI conditions (row-normalised, nondimensional state units: 0.6 m, 0.8 mm/s)
 COST_TOL = 1.2e-7             # change of the burn length between iterates (1e-4 s)
 TRUST0, TRUST_MIN = 0.1, 1e-9
+POLISH_KAPPA = 1e3            # trust scale of the final (dual) solve
 STOP_KAPPA = 1e-2            # a feasible iterate whose steps keep failing below this trust is final  # trust-region scale κ (≤ 1), shrunk ×¼ on a rejected step
 TRUST_X = 0.02               # κ·TRUST_X bounds the burn-end state change (nondim, ~128 km)
 TRUST_U = 0.5                # κ·TRUST_U·T·√N bounds the control change (all nodes)
@@ -73,6 +74,7 @@ class ConvexPlan:
     primer_eci: np.ndarray | None = None      # unit primer from the SOCP duals (N, 3)
     primer_norm: np.ndarray | None = None     # |p_j| (normalised to 1 at ignition)
     primer_alignment_min: float = float("nan")  # min cos(thrust, dual primer) on burning nodes
+    polish_step_m: float = float("nan")       # how far the final (dual) solve moved the path
     slack_max_mps2: float = float("nan")      # max(σ − |u|) over the nodes (physical units)
     virtual_control: float = float("nan")
     burns: int = 0
@@ -338,10 +340,12 @@ def _params(ctx, r0, v0, ref, kappa):
 
 
 def _polish(ctx, r0, v0, ref, prob, hist, stats):
-    """One more SOCP about the converged reference with the trust region opened wide, so
-    that no trust-region multiplier enters the duals the primer is read from (at a local
-    optimum the solution stays where it is); its step is kept only if it is no worse."""
-    status = prob.solve(**_params(ctx, r0, v0, ref, 1e3))
+    """One more SOCP about the converged reference with the trust region opened wide, so that
+    no trust-region multiplier enters the duals the primer is read from (at a local optimum
+    the solution stays where it is); its step is kept only if it is no worse. How far its
+    solution moved is reported (ConvexPlan.polish_step_m): when it moved, its duals belong to
+    another linearised solution and the dual primer is not that of the plan."""
+    status = prob.solve(**_params(ctx, r0, v0, ref, POLISH_KAPPA))
     stats["socp"] += 1
     if status in ("optimal", "optimal_inaccurate"):
         stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
@@ -563,6 +567,7 @@ def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     plan.ei = _ei_dict(ctx, ref.r_ei * sc.length_m, ref.v_ei * sc.velocity_mps, lead_s + t_ei_s,
                        t_s + lead_s + t_ei_s)
     plan.virtual_control = float(stats.get("nu", float("nan")))
+    plan.polish_step_m = float(stats.get("polish_step_m", float("nan")))
     plan.burns = 1
     plan.intermediate_nodes = int(np.sum(plan.thrust_fraction < 0.999))
     arcs = [ConvexArc("coast", 0.0, lead_s)] if seq.startswith("C") else []
@@ -621,6 +626,19 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
     if sequence not in ("BC", "CBC"):
         raise PlanError(f"the convex method plans BC and CBC, not {sequence!r}")
     r, v = _check_state(r_m, v_mps, mass_kg, config)
+    if config.gravity == "j2" and warm is None:
+        # J2 is a perturbation: start from the Keplerian plan (a cold J2 start can settle on
+        # another, far costlier local optimum)
+        from dataclasses import replace
+        kep = solve_convex(t_s, r, v, mass_kg, replace(config, gravity="kepler"), target_unit, sequence,
+                           budget_s=budget_s, coast_s=coast_s, coast_bounds_s=coast_bounds_s,
+                           gravity_form=gravity_form)
+        if kep.converged:
+            warm = kep
+            if sequence == "CBC" and coast_s is None:
+                coast_s = kep.ignition_s
+        budget_s = max(budget_s - (time.perf_counter() - t_start), 1.0)
+        deadline = time.perf_counter() + budget_s
     ctx = _Context(config, float(mass_kg), target_unit, gravity_form)
     sc = ctx.sc
     r0, v0 = r / sc.length_m, v / sc.velocity_mps
