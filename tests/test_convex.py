@@ -79,7 +79,6 @@ def test_warm_resolve_mid_burn_keeps_the_cutoff(solved):
     t = np.linspace(0.0, 20.0, 41)
     acc = cfg.vehicle.thrust_n / (cfg.vehicle.mass_kg - cfg.vehicle.mass_flow_kgps * t)
     u = np.array([cvx.direction_at(lead + tt) for tt in t]) * (acc / sc.accel_mps2)[:, None]
-    T_nd = cfg.vehicle.thrust_n / (cfg.vehicle.mass_kg * sc.accel_mps2)
     c_nd = cfg.vehicle.thrust_n / cfg.vehicle.mass_flow_kgps / sc.velocity_mps
     r1, v1, _ = propagate_burn(r0, v0, t / sc.time_s, u, np.linalg.norm(u, axis=1), c_nd, 0.0)
     m1 = cfg.vehicle.mass_kg - 20.0 * cfg.vehicle.mass_flow_kgps
@@ -89,7 +88,6 @@ def test_warm_resolve_mid_burn_keeps_the_cutoff(solved):
     assert again.converged, again.reason
     assert again.socp_solves <= 8
     assert abs((t1 + again.burn_time_s) - (ind.t0_s + cvx.cutoff_s)) < 0.05
-    assert T_nd > 0
 
 
 def test_pinson_option5_gravity_is_feasible_but_not_better(solved):

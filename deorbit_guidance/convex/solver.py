@@ -86,11 +86,7 @@ class ConvexPlan:
     manual_coast_s: float = 0.0
     target_unit: np.ndarray | None = None
     mass_kg: float = 0.0
-    status: str = ""
-    _u_eci: np.ndarray | None = None          # acceleration history (nondim) for warm starts
-    _s: np.ndarray | None = None
-    _frame: np.ndarray | None = None          # RTN rows at the ignition state
-    _time_unit_s: float = 1.0
+    _frame: np.ndarray | None = None          # RTN rows at the ignition state (warm starts)
 
     @property
     def valid(self) -> bool:
