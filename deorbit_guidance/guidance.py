@@ -167,4 +167,7 @@ def make_guidance(config: GuidanceConfig):
     if config.mode == "shuttle":
         from .shuttle import ShuttleGuidance
         return ShuttleGuidance(config)
+    if config.method == "convex":
+        from .convex import ConvexGuidance
+        return ConvexGuidance(config)
     return Guidance(config)

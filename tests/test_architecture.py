@@ -34,7 +34,7 @@ LAYERS: dict[str, int] = {
     # 4 planner
     "deorbit_guidance.planning": 4,
     # 5 other methods
-    "deorbit_guidance.shuttle": 5, "deorbit_guidance.baselines": 5,
+    "deorbit_guidance.shuttle": 5, "deorbit_guidance.baselines": 5, "deorbit_guidance.convex": 5,
     # 6 cycle & plant
     "deorbit_guidance.guidance": 6, "sim_node.plant": 6, "sim_node.engine": 6,
     # 7 loop

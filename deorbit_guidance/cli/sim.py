@@ -28,6 +28,7 @@ from deorbit_guidance.cases import get_case
 from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, fly
 from deorbit_guidance.config import (
     GRAVITY_CHOICES,
+    METHOD_CHOICES,
     MODE_CHOICES,
     SEQUENCE_CHOICES,
     ConfigError,
@@ -61,6 +62,8 @@ def register(subparsers):
     p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES)
     p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
                    help="guidance: optimal (default) or shuttle (Tempelman 1973 targeting, target line)")
+    p.add_argument("--method", default="indirect", choices=METHOD_CHOICES,
+                   help="optimal guidance's solver: indirect shooting (default) or convex (SOCP, Pinson 2016)")
     p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
     p.add_argument("--bag", metavar="DIR", help="record the run (recorder node) into DIR")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -105,7 +108,8 @@ class Setup:
 def build_setup(args) -> Setup:
     params = {"targets.set": args.targets, "guidance.sequence": args.sequence,
               "guidance.gravity": args.guidance_gravity, "profile.name": args.profile,
-              "vehicle.name": args.vehicle, "guidance.mode": args.mode}
+              "vehicle.name": args.vehicle, "guidance.mode": args.mode,
+              "guidance.method": args.method}
     if args.site:
         if args.site in SITES:
             s = SITES[args.site]

@@ -9,7 +9,13 @@ from dataclasses import replace
 import numpy as np
 
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.config import MODE_CHOICES, SEQUENCE_CHOICES, ConfigError, GuidanceConfig
+from deorbit_guidance.config import (
+    METHOD_CHOICES,
+    MODE_CHOICES,
+    SEQUENCE_CHOICES,
+    ConfigError,
+    GuidanceConfig,
+)
 from deorbit_guidance.constants import PROFILES, SITES, VEHICLES, Site, with_overrides
 from deorbit_guidance.errors import PlanError, UsageError
 from deorbit_guidance.planning import plan_auto, plan_deorbit
@@ -84,11 +90,24 @@ def state_from_args(args, config):
     return r, v, mass, name
 
 
+def _convex_plan(config, r, v, mass):
+    """`--method convex`: the convex guidance's first plan (target point, manual coast, ignition
+    search) from the state; one burn (BC/CBC)."""
+    from deorbit_guidance.convex import ConvexGuidance
+    g = ConvexGuidance(config)
+    out = g.update(0.0, r, v, mass)
+    if g.first_plan is None:
+        raise PlanError(out.reason or "the convex method found no plan")
+    return g.first_plan
+
+
 def register(sub):
     p = sub.add_parser("solve", help="plan the optimal deorbit burn(s) from a state")
     add_common_options(p)
     p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
                    help="optimal guidance (default) or the Shuttle-style targeting (Tempelman 1973)")
+    p.add_argument("--method", default="indirect", choices=METHOD_CHOICES,
+                   help="the optimal guidance's solver: indirect shooting (default) or convex (SOCP, Pinson 2016)")
     p.set_defaults(func=run)
 
 
@@ -98,7 +117,10 @@ def run(args):
     if getattr(args, "mode", "optimal") == "shuttle":
         return _run_shuttle(args, replace(config, mode="shuttle"), r, v, mass, name)
     try:
-        plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
+        if getattr(args, "method", "indirect") == "convex":
+            plan = _convex_plan(replace(config, method="convex"), r, v, mass)
+        else:
+            plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
     except PlanError as exc:
         raise UsageError(str(exc)) from None
     out = plan.as_dict()

@@ -158,3 +158,10 @@ def rtn_frame(r, v):
     n = np.cross(r, v)
     en = n / np.linalg.norm(n)
     return np.array([er, np.cross(en, er), en])
+
+
+def full_thrust(ctx, times):
+    """T/m and its derivative along a full-thrust burn, m = 1 − q t (q = T/c), and z = ln m."""
+    q = ctx.T / ctx.c
+    m = 1.0 - q * times
+    return ctx.T / m, np.log(m)

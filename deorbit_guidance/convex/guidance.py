@@ -17,8 +17,8 @@ import numpy as np
 
 from ..config import GuidanceConfig
 from ..errors import PlanError
-from ..interfaces import HOLD_S, GuidanceOutput, Phase
-from .solver import ConvexPlan, _check_state, solve_convex
+from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
+from .solver import ConvexPlan, solve_convex
 
 RESOLVE_BEFORE_S = 5.0
 LAST_BURN_HOLD_S = 3.0
@@ -35,15 +35,15 @@ class ConvexGuidance:
         self.first_plan: ConvexPlan | None = None
         self.target_point = None
         self.plan_id = 0
-        self._ignition_abs = None
-        self._cutoff_abs = None
+        self._ignition_abs = math.inf         # absolute ignition and cutoff of the current plan
+        self._cutoff_abs = math.inf
         self._last_dir = np.array([1.0, 0.0, 0.0])
         self.cycle_times_ms: list = []
 
     # ------------------------------------------------------------------------------------
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
-            r, v = _check_state(r_m, v_mps, float(mass_kg), self.config)
+            r, v = require_state(r_m, v_mps, float(mass_kg), self.config)
         except PlanError as exc:
             return GuidanceOutput(phase=Phase.FAULT, reason=str(exc), plan_id=self.plan_id,
                                   direction_eci=self._last_dir.copy())
@@ -66,7 +66,7 @@ class ConvexGuidance:
 
     # ------------------------------------------------------------------------------------
     def _first(self, t_s, r, v, mass_kg):
-        from ..planning import choose_target          # the thesis's target-point rule (read-only)
+        from ..planning import choose_target  # the thesis's target-point rule (read-only)
         cfg = self.config
         mu = cfg.profile.mu_m3ps2
         a = 1.0 / (2.0 / np.linalg.norm(r) - (v @ v) / mu)
@@ -103,6 +103,7 @@ class ConvexGuidance:
     def _command(self, t_s, solved) -> GuidanceOutput:
         """Command for [t_s, t_s + HOLD_S) from the current plan."""
         plan = self.plan
+        assert plan is not None                 # commands follow the first plan
         dt = t_s - plan.t0_s
         ig, co = self._ignition_abs - t_s, self._cutoff_abs - t_s
         on, switch, direction = False, -1.0, None
@@ -122,9 +123,7 @@ class ConvexGuidance:
             self._last_dir = direction
         arcs = [(a.kind, a.start_s - dt, a.duration_s) for a in plan.arcs if a.start_s + a.duration_s > dt + 1e-9]
         arcs = [(k, max(s, 0.0), d + min(s, 0.0)) for k, s, d in arcs]
-        ei = dict(plan.ei) if plan.ei else None
-        if ei:
-            ei["time_s"] -= dt
+        ei = plan.ei.shifted(dt) if plan.ei is not None else None
         burn_to_go = max(0.0, co - max(ig, 0.0))
         src = solved if solved is not None else plan
         return GuidanceOutput(

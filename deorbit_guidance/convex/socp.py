@@ -82,7 +82,7 @@ class BurnSOCP:
                  cp.norm(cp.vec(u - self.ubar, order="F"), 2) <= self.delta_u,
                  ds >= self.ds_min]
         self.problem = cp.Problem(cp.Minimize(ds + VIRTUAL_CONTROL_WEIGHT * cp.norm1(self.nu)), cons)
-        assert self.problem.is_dcp(dpp=True)
+        assert self.problem.is_dcp(dpp=True)  # type: ignore[call-arg]
 
     def solve(self, **values):
         """Set the parameters (keyword = attribute name) and solve; returns cvxpy's status."""

@@ -8,12 +8,16 @@ propagation of the previous SOCP's thrust history, so the merit −z_f + W·|ψ|
 a real trajectory; the trapezoidal rule's defect between the SOCP model and that propagation
 is carried into the terminal constraint, so the converged plan meets the EI conditions on
 the propagated trajectory, not only on the discretised one.
+
+Length: the iteration, its reference propagation, the warm starts and the CBC ignition search
+share one problem context; the cold start (cold_start.py), dynamics (dynamics.py) and the SOCP
+(socp.py) are split out.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import math
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -21,10 +25,12 @@ from scipy.optimize import minimize_scalar
 from ..config import GuidanceConfig
 from ..constants import J2, R_EQ_J2_M
 from ..errors import PlanError
-from ..site import crossrange_rad, range_angle_rad
+from ..interfaces import require_state
+from ..solution import EIConditions, ei_conditions
 from ..targets import TerminalConditions
 from ..units import Scales
-from .dynamics import CoastMap, coast, gravity, gravity_gradient, propagate_burn, rtn_frame
+from .cold_start import cold_burn, cold_controls
+from .dynamics import CoastMap, coast, full_thrust, gravity, gravity_gradient, propagate_burn, rtn_frame
 from .socp import VIRTUAL_CONTROL_WEIGHT, get_problem
 
 DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
@@ -61,7 +67,7 @@ class ConvexPlan:
     targets: str
     t0_s: float
     arcs: list = field(default_factory=list)
-    ei: dict | None = None
+    ei: EIConditions | None = None
     burn_time_s: float = 0.0             # full-thrust equivalent: propellant / ṁ
     propellant_kg: float = 0.0
     delta_v_mps: float = 0.0
@@ -99,7 +105,7 @@ class ConvexPlan:
 
     def direction_at(self, dt_s: float):
         """Unit ECI thrust direction dt_s after t0_s (linear between nodes), None outside burns."""
-        if self.times_s is None or not (self.ignition_s - 1e-9 <= dt_s <= self.cutoff_s + 1e-9):
+        if self.times_s is None or self.direction_eci is None or not (self.ignition_s - 1e-9 <= dt_s <= self.cutoff_s + 1e-9):
             return None
         t = self.times_s + self.ignition_s
         d = np.array([np.interp(dt_s, t, self.direction_eci[:, i]) for i in range(3)])
@@ -112,7 +118,7 @@ class ConvexPlan:
             "sequence": self.sequence, "targets": self.targets, "manual_coast_s": self.manual_coast_s,
             "arcs": [{"kind": a.kind, "start_s": a.start_s, "duration_s": a.duration_s} for a in self.arcs],
             "burn_time_s": self.burn_time_s, "propellant_kg": self.propellant_kg,
-            "delta_v_mps": self.delta_v_mps, "ei": self.ei, "iterations": self.iterations,
+            "delta_v_mps": self.delta_v_mps, "ei": None if self.ei is None else dict(self.ei), "iterations": self.iterations,
             "socp_solves": self.socp_solves, "solve_time_ms": self.solve_time_ms,
             "slack_max_mps2": self.slack_max_mps2, "virtual_control": self.virtual_control,
             "burns": self.burns, "intermediate_nodes": self.intermediate_nodes,
@@ -163,20 +169,13 @@ class _Ref:
     merit: float
 
 
-def _full_thrust(ctx, times):
-    """T/m and its derivative along a full-thrust burn, m = 1 − q t (q = T/c), and z = ln m."""
-    q = ctx.T / ctx.c
-    m = 1.0 - q * times
-    return ctx.T / m, np.log(m)
-
-
 def _evaluate(ctx, r0, v0, sbar, u):
     """Propagate the controls u at the nodes t = s̄ τ exactly, coast to EI, linearise ψ there."""
     n = len(u)
     times = sbar * np.linspace(0.0, 1.0, n)
     if 1.0 - ctx.T / ctx.c * sbar <= math.exp(ctx.zdry):
         return None
-    a, z = _full_thrust(ctx, times)
+    a, z = full_thrust(ctx, times)
     r, v, _ = propagate_burn(r0, v0, times, u, a, ctx.c, ctx.j2)
     hit = ctx.coast_map(r[-1], v[-1])
     if hit is None:
@@ -271,51 +270,6 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
     return f"no convergence in {MAX_ITER} iterations", ref, prob, hist
 
 
-def _steer(r, v, alpha, beta):
-    """Unit thrust direction: against the velocity, pitched by alpha toward the radial
-    direction (in plane) and yawed by beta out of plane."""
-    vh = v / np.linalg.norm(v)
-    n = np.cross(r, v)
-    n /= np.linalg.norm(n)
-    up = np.cross(vh, n)                 # in-plane, perpendicular to v, away from the centre
-    return -math.cos(alpha) * math.cos(beta) * vh + math.sin(alpha) * up + math.cos(alpha) * math.sin(beta) * n
-
-
-def _burn_guess(ctx, r0, v0, tb, alpha, beta, dt, z0=0.0):
-    """Full-thrust burn of length tb with the fixed steering angles (RK2, a guess only)."""
-    T, c = ctx.T, ctx.c
-    n = max(1, int(math.ceil(tb / dt - 1e-9)))
-    h = tb / n
-    r, v, z = np.array(r0, float), np.array(v0, float), z0
-
-    def acc(rr, vv, zz):
-        return gravity(rr, ctx.j2) + T * math.exp(-zz) * _steer(rr, vv, alpha, beta)
-
-    for _ in range(n):
-        k1 = acc(r, v, z)
-        rm, vm, zm = r + 0.5 * h * v, v + 0.5 * h * k1, z - 0.5 * h * T * math.exp(-z) / c
-        k2 = acc(rm, vm, zm)
-        r, v = r + h * vm, v + h * k2
-        z -= h * T * math.exp(-zm) / c
-    return r, v
-
-
-def _guess_residual(ctx, r, v):
-    """Row-normalised ψ rows 2..k at EI after the coast from (r, v), or a perigee penalty."""
-    hit = ctx.coast_map(r, v, jacobian=True)
-    k1 = ctx.term.k - 1
-    if hit is None:
-        h = np.linalg.norm(np.cross(r, v))
-        energy = 0.5 * v @ v - 1.0 / np.linalg.norm(r)
-        e = math.sqrt(max(0.0, 1.0 + 2.0 * energy * h * h))
-        rp = h * h / (1.0 + e)
-        return np.full(k1, 1.0 + 10.0 * max(rp - ctx.term.r_ei, 0.0))
-    _, re, ve, D = hit
-    psi, G = ctx.term.psi_grad(re[None], ve[None])
-    J = G[0][:, 1:].T @ D
-    return psi[0, 1:] / np.linalg.norm(J, axis=1)
-
-
 def _params(ctx, r0, v0, ref, kappa):
     n = len(ref.u)
     tau = np.linspace(0.0, 1.0, n)
@@ -353,70 +307,6 @@ def _polish(ctx, r0, v0, ref, prob, hist, stats):
     return "", ref, prob, hist
 
 
-def _cold_burn(ctx, r0, v0):
-    """k = 0 reference: a full-thrust burn steered at fixed angles to the local velocity
-    (pitch, and yaw when the set has a crossrange condition), its length and angles fitted
-    to the EI conditions by least squares (a scan over the length against the velocity
-    first). Returns (s̄, alpha, beta)."""
-    from scipy.optimize import least_squares
-    dt = 4.0 / ctx.sc.time_s
-    t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
-    # scan: for each pitch, one march in 8-s steps, the EI error read at every step
-    scan = []
-    h = 8.0 / ctx.sc.time_s
-    for alpha in np.radians(np.arange(-80.0, 81.0, 10.0)):
-        r, v, t = np.array(r0, float), np.array(v0, float), 0.0
-        best_a, worse = (math.inf, 0.0), 0
-        while t < t_max:
-            r, v = _burn_guess(ctx, r, v, h, alpha, 0.0, h, z0=_full_thrust(ctx, np.array([t]))[1][0])
-            t += h
-            err = float(np.linalg.norm(_guess_residual(ctx, r, v)))
-            if err < best_a[0]:
-                best_a, worse = (err, t), 0
-            elif best_a[0] < 1.0:
-                worse += 1
-                if worse > 40:
-                    break
-        scan.append((best_a[0], best_a[1], alpha))
-    scan.sort()
-    n_ang = 2 if ctx.term.k - 1 >= 3 else 1
-    best = None
-    for err0, tb0, a0 in scan[:3]:
-        if not math.isfinite(err0):
-            continue
-
-        def fun(x, tb0=tb0):
-            return _guess_residual(ctx, *_burn_guess(ctx, r0, v0, x[0] * tb0, x[1], x[2] if n_ang == 2 else 0.0, dt))
-
-        x0 = np.array([1.0, a0] + ([0.0] if n_ang == 2 else []))
-        lb = [1e-3, -1.5] + ([-1.0] if n_ang == 2 else [])
-        ub = [max(t_max / tb0, 1.0 + 1e-6), 1.5] + ([1.0] if n_ang == 2 else [])
-        sol = least_squares(fun, x0, bounds=(lb, ub), max_nfev=60)
-        if best is None or sol.cost < best[0].cost:
-            best = (sol, tb0)
-        if best[0].cost < 1e-12:
-            break
-    if best is None:
-        raise PlanError("no steered burn within the burn-time bound reaches the EI radius")
-    x = best[0].x
-    return x[0] * best[1], x[1], (x[2] if n_ang == 2 else 0.0)
-
-
-def _cold_controls(ctx, r0, v0, sbar, n, alpha=0.0, beta=0.0):
-    """Full-thrust controls at the guess's steering angles along its own path, at n nodes."""
-    times = sbar * np.linspace(0.0, 1.0, n)
-    a, _ = _full_thrust(ctx, times)
-    u = np.zeros((n, 3))
-    r, v = np.array(r0, float), np.array(v0, float)
-    for j in range(n):
-        u[j] = a[j] * _steer(r, v, alpha, beta)
-        if j + 1 < n:
-            h = times[j + 1] - times[j]
-            rr, vv = _burn_guess(ctx, r, v, h, alpha, beta, h)
-            r, v = rr, vv
-    return u
-
-
 def _nodes_for(ctx, sbar):
     return int(np.clip(round(sbar * ctx.sc.time_s / DT_TARGET_S) + 1, MIN_NODES, MAX_NODES))
 
@@ -426,6 +316,7 @@ def _warm_controls(ctx, warm: ConvexPlan, t_s, r0, v0, sbar, n, mode):
     'time' resamples them at the same absolute times (a later guidance cycle), 'rotate'
     carries them, relative to ignition, from the frame of its ignition state to this one (a
     different ignition time)."""
+    assert warm.times_s is not None and warm.direction_eci is not None      # a solved plan
     old_t = warm.times_s + warm.ignition_s + warm.t0_s            # absolute s
     d_old = warm.direction_eci
     times = sbar * np.linspace(0.0, 1.0, n)
@@ -437,7 +328,7 @@ def _warm_controls(ctx, warm: ConvexPlan, t_s, r0, v0, sbar, n, mode):
     if mode != "time":
         d = d @ (rtn_frame(r0, v0).T @ warm._frame).T
     d /= np.linalg.norm(d, axis=1)[:, None]
-    a, _ = _full_thrust(ctx, times)
+    a, _ = full_thrust(ctx, times)
     return a[:, None] * d
 
 
@@ -455,11 +346,11 @@ def _solve_bc(ctx, t_s, r0, v0, warm, deadline, stats, warm_mode="rotate"):
         res = _inner(ctx, r0, v0, sbar, u, deadline, stats)
         if not res[0]:
             return res
-    sbar, alpha, beta = _cold_burn(ctx, r0, v0)
+    sbar, alpha, beta = cold_burn(ctx, r0, v0)
     n = _nodes_for(ctx, sbar)
-    u = _cold_controls(ctx, r0, v0, sbar, n, alpha, beta)
+    u = cold_controls(ctx, r0, v0, sbar, n, alpha, beta)
     if _evaluate(ctx, r0, v0, sbar, u) is None and (alpha or beta):
-        u = _cold_controls(ctx, r0, v0, sbar, n)     # the fitted guess misses EI: the plain retro burn
+        u = cold_controls(ctx, r0, v0, sbar, n)     # the fitted guess misses EI: the plain retro burn
     ref = _evaluate(ctx, r0, v0, sbar, u)
     if ref is not None and np.max(np.abs(ref.psi)) > CONTINUE_PSI:
         res = _continue_speed(ctx, r0, v0, sbar, u, deadline, stats)
@@ -519,20 +410,6 @@ def warm_from_directions(t0_s, ignition_s, burn_time_s, direction_fn, r_ign_m, v
     return p
 
 
-def _ei_dict(ctx, r, v, time_s, t_abs_s):
-    """EI report in SI (the keys of planning.ei_conditions)."""
-    cfg = ctx.config
-    rn, vn = float(np.linalg.norm(r)), float(np.linalg.norm(v))
-    out = {"time_s": float(time_s), "altitude_m": rn - cfg.profile.r_ref_m, "speed_mps": vn,
-           "fpa_deg": math.degrees(math.asin(float(r @ v) / (rn * vn))),
-           "range_angle_rad": float("nan"), "crossrange_km": float("nan")}
-    if ctx.target_unit is not None:
-        out["range_angle_rad"] = range_angle_rad(r, ctx.target_unit)
-        out["crossrange_km"] = crossrange_rad(r, v, t_abs_s, cfg.site, cfg.profile,
-                                              ctx.target_unit) * cfg.profile.r_ref_m / 1e3
-    return out
-
-
 def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     """ConvexPlan from the last iterate (SI), with the slack and dual-primer checks."""
     cfg = ctx.config
@@ -551,7 +428,7 @@ def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     plan._frame = rtn_frame(ref.r[0], ref.v[0])
     un = np.linalg.norm(ref.u, axis=1)
     plan.direction_eci = ref.u / np.where(un > 0, un, 1.0)[:, None]
-    a, _ = _full_thrust(ctx, ref.sbar * np.linspace(0.0, 1.0, n))
+    a, _ = full_thrust(ctx, ref.sbar * np.linspace(0.0, 1.0, n))
     plan.thrust_fraction = un / a
     plan.burn_time_s = ref.sbar * sc.time_s
     plan.window_s = plan.burn_time_s
@@ -560,8 +437,8 @@ def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     plan.propellant_kg = ctx.mass_kg - m_end
     plan.delta_v_mps = cfg.vehicle.delta_v_mps(ctx.mass_kg, m_end)
     t_ei_s = plan.burn_time_s + ref.t_ei * sc.time_s
-    plan.ei = _ei_dict(ctx, ref.r_ei * sc.length_m, ref.v_ei * sc.velocity_mps, lead_s + t_ei_s,
-                       t_s + lead_s + t_ei_s)
+    plan.ei = ei_conditions(ref.r_ei * sc.length_m, ref.v_ei * sc.velocity_mps, lead_s + t_ei_s,
+                            t_s + lead_s + t_ei_s, ctx.config, ctx.target_unit)
     plan.virtual_control = float(stats.get("nu", float("nan")))
     plan.polish_step_m = float(stats.get("polish_step_m", float("nan")))
     plan.burns = 1
@@ -589,20 +466,6 @@ def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     return plan
 
 
-def _check_state(r_m, v_mps, mass_kg, config):
-    r = np.asarray(r_m, float)
-    v = np.asarray(v_mps, float)
-    if r.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(r)) and np.all(np.isfinite(v))):
-        raise PlanError("state must be 3 finite position and 3 finite velocity components")
-    if not (math.isfinite(mass_kg) and mass_kg > config.vehicle.dry_mass_kg):
-        raise PlanError(f"mass {mass_kg} kg must be finite and above the dry mass {config.vehicle.dry_mass_kg} kg")
-    if np.linalg.norm(r) <= config.profile.r_ref_m + config.targets.ei_altitude_m:
-        raise PlanError("state is at or below EI")
-    if 0.5 * v @ v - config.profile.mu_m3ps2 / np.linalg.norm(r) >= 0:
-        raise PlanError("state is on an escape trajectory (energy >= 0)")
-    return r, v
-
-
 def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=None, sequence="BC",
                  warm: ConvexPlan | None = None, budget_s: float = 30.0, coast_s: float | None = None,
                  coast_bounds_s: tuple | None = None, gravity_form: str = "jacobian") -> ConvexPlan:
@@ -621,7 +484,7 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
     deadline = t_start + budget_s
     if sequence not in ("BC", "CBC"):
         raise PlanError(f"the convex method plans BC and CBC, not {sequence!r}")
-    r, v = _check_state(r_m, v_mps, mass_kg, config)
+    r, v = require_state(r_m, v_mps, mass_kg, config)
     if config.gravity == "j2" and warm is None:
         # J2 is a perturbation: start from the Keplerian plan (a cold J2 start can settle on
         # another, far costlier local optimum)
@@ -641,12 +504,12 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
     stats = {"iterations": 0, "socp": 0}
     try:
         if sequence == "BC" or coast_s is not None:
-            lead = 0.0 if sequence == "BC" else float(coast_s)
+            lead = float(coast_s) if sequence != "BC" and coast_s is not None else 0.0
             rc, vc = coast(r0, v0, lead / sc.time_s, ctx.j2, sc)
             mode = "time" if (warm is not None and sequence == "BC" and warm.t0_s + warm.ignition_s <= t_s + 1e-6
                               and t_s < warm.t0_s + warm.cutoff_s) else "rotate"
-            res = _solve_bc(ctx, t_s + lead, rc, vc, warm, deadline, stats, mode)
-            return _finish(ctx, t_s, lead, sequence, *res, stats, t_start)
+            status, ref, prob, hist = _solve_bc(ctx, t_s + lead, rc, vc, warm, deadline, stats, mode)
+            return _finish(ctx, t_s, lead, sequence, status, ref, prob, hist, stats, t_start)
         return _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, coast_bounds_s)
     except _Budget:
         plan = ConvexPlan(False, f"budget of {budget_s:.1f} s exceeded", sequence, config.targets.name, t_s)
@@ -673,8 +536,8 @@ def _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, bounds):
         if key in cache:
             return cache[key]
         rc, vc = coast(r0, v0, c_s / sc.time_s, ctx.j2, sc)
-        res = _solve_bc(ctx, t_s + c_s, rc, vc, ref_plan[0], deadline, stats, "rotate")
-        plan = _finish(ctx, t_s, c_s, "CBC", *res, stats, t_start)
+        status, ref, prob, hist = _solve_bc(ctx, t_s + c_s, rc, vc, ref_plan[0], deadline, stats, "rotate")
+        plan = _finish(ctx, t_s, c_s, "CBC", status, ref, prob, hist, stats, t_start)
         cache[key] = plan
         if plan.converged:
             ref_plan[0] = plan

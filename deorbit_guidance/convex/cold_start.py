@@ -1,0 +1,120 @@
+"""The convex method's cold start (the k = 0 reference): a full-thrust burn steered at fixed
+angles to the local velocity, its length and angles fitted to the EI conditions."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import PlanError
+from .dynamics import full_thrust, gravity
+
+
+def steer(r, v, alpha, beta):
+    """Unit thrust direction: against the velocity, pitched by alpha toward the radial
+    direction (in plane) and yawed by beta out of plane."""
+    vh = v / np.linalg.norm(v)
+    n = np.cross(r, v)
+    n /= np.linalg.norm(n)
+    up = np.cross(vh, n)                 # in-plane, perpendicular to v, away from the centre
+    return -math.cos(alpha) * math.cos(beta) * vh + math.sin(alpha) * up + math.cos(alpha) * math.sin(beta) * n
+
+
+def burn_guess(ctx, r0, v0, tb, alpha, beta, dt, z0=0.0):
+    """Full-thrust burn of length tb with the fixed steering angles (RK2, a guess only)."""
+    T, c = ctx.T, ctx.c
+    n = max(1, int(math.ceil(tb / dt - 1e-9)))
+    h = tb / n
+    r, v, z = np.array(r0, float), np.array(v0, float), z0
+
+    def acc(rr, vv, zz):
+        return gravity(rr, ctx.j2) + T * math.exp(-zz) * steer(rr, vv, alpha, beta)
+
+    for _ in range(n):
+        k1 = acc(r, v, z)
+        rm, vm, zm = r + 0.5 * h * v, v + 0.5 * h * k1, z - 0.5 * h * T * math.exp(-z) / c
+        k2 = acc(rm, vm, zm)
+        r, v = r + h * vm, v + h * k2
+        z -= h * T * math.exp(-zm) / c
+    return r, v
+
+
+def guess_residual(ctx, r, v):
+    """Row-normalised ψ rows 2..k at EI after the coast from (r, v), or a perigee penalty."""
+    hit = ctx.coast_map(r, v, jacobian=True)
+    k1 = ctx.term.k - 1
+    if hit is None:
+        h = np.linalg.norm(np.cross(r, v))
+        energy = 0.5 * v @ v - 1.0 / np.linalg.norm(r)
+        e = math.sqrt(max(0.0, 1.0 + 2.0 * energy * h * h))
+        rp = h * h / (1.0 + e)
+        return np.full(k1, 1.0 + 10.0 * max(rp - ctx.term.r_ei, 0.0))
+    _, re, ve, D = hit
+    psi, G = ctx.term.psi_grad(re[None], ve[None])
+    J = G[0][:, 1:].T @ D
+    return psi[0, 1:] / np.linalg.norm(J, axis=1)
+
+
+def cold_burn(ctx, r0, v0):
+    """k = 0 reference: a full-thrust burn steered at fixed angles to the local velocity
+    (pitch, and yaw when the set has a crossrange condition), its length and angles fitted
+    to the EI conditions by least squares (a scan over the length against the velocity
+    first). Returns (s̄, alpha, beta)."""
+    from scipy.optimize import least_squares
+    dt = 4.0 / ctx.sc.time_s
+    t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
+    # scan: for each pitch, one march in 8-s steps, the EI error read at every step
+    scan = []
+    h = 8.0 / ctx.sc.time_s
+    for alpha in np.radians(np.arange(-80.0, 81.0, 10.0)):
+        r, v, t = np.array(r0, float), np.array(v0, float), 0.0
+        best_a, worse = (math.inf, 0.0), 0
+        while t < t_max:
+            r, v = burn_guess(ctx, r, v, h, alpha, 0.0, h, z0=full_thrust(ctx, np.array([t]))[1][0])
+            t += h
+            err = float(np.linalg.norm(guess_residual(ctx, r, v)))
+            if err < best_a[0]:
+                best_a, worse = (err, t), 0
+            elif best_a[0] < 1.0:
+                worse += 1
+                if worse > 40:
+                    break
+        scan.append((best_a[0], best_a[1], alpha))
+    scan.sort()
+    n_ang = 2 if ctx.term.k - 1 >= 3 else 1
+    best = None
+    for err0, tb0, a0 in scan[:3]:
+        if not math.isfinite(err0):
+            continue
+
+        def fun(x, tb0=tb0):
+            return guess_residual(ctx, *burn_guess(ctx, r0, v0, x[0] * tb0, x[1], x[2] if n_ang == 2 else 0.0, dt))
+
+        x0 = np.array([1.0, a0] + ([0.0] if n_ang == 2 else []))
+        lb = [1e-3, -1.5] + ([-1.0] if n_ang == 2 else [])
+        ub = [max(t_max / tb0, 1.0 + 1e-6), 1.5] + ([1.0] if n_ang == 2 else [])
+        sol = least_squares(fun, x0, bounds=(lb, ub), max_nfev=60)
+        if best is None or sol.cost < best[0].cost:
+            best = (sol, tb0)
+        if best[0].cost < 1e-12:
+            break
+    if best is None:
+        raise PlanError("no steered burn within the burn-time bound reaches the EI radius")
+    x = best[0].x
+    return x[0] * best[1], x[1], (x[2] if n_ang == 2 else 0.0)
+
+
+def cold_controls(ctx, r0, v0, sbar, n, alpha=0.0, beta=0.0):
+    """Full-thrust controls at the guess's steering angles along its own path, at n nodes."""
+    times = sbar * np.linspace(0.0, 1.0, n)
+    a, _ = full_thrust(ctx, times)
+    u = np.zeros((n, 3))
+    r, v = np.array(r0, float), np.array(v0, float)
+    for j in range(n):
+        u[j] = a[j] * steer(r, v, alpha, beta)
+        if j + 1 < n:
+            h = times[j + 1] - times[j]
+            rr, vv = burn_guess(ctx, r, v, h, alpha, beta, h)
+            r, v = rr, vv
+    return u
+
