@@ -125,11 +125,13 @@ def run(args):
         raise UsageError(str(exc)) from None
     out = plan.as_dict()
     out["case"] = name
-    # arc start times from the input state (the manual coast comes first)
+    # arc start times from the input state (an indirect plan starts after its manual coast; a
+    # convex plan's arcs are from the input state already, its first coast includes it)
+    shift = 0.0 if getattr(args, "method", "indirect") == "convex" else plan.manual_coast_s
     for a in out["arcs"]:
-        a["start_s"] += plan.manual_coast_s
+        a["start_s"] += shift
     if out["ei"]:
-        out["ei"]["time_s"] += plan.manual_coast_s
+        out["ei"]["time_s"] += shift
     if args.json:
         print(json.dumps(_clean(out)))
     else:
