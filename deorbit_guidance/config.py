@@ -8,8 +8,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
-from .constants import (VEHICLES, SITES, PROFILES, Vehicle, Site, Profile, GuidanceLimits,
-                        TargetingFunctions)
+from .constants import (VEHICLES, SITES, PROFILES, PROFILE_EI_CONSTRAINTS, EIConstraints, Vehicle, Site,
+                        Profile, GuidanceLimits, TargetingFunctions)
 from .targets import TargetSpec
 
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
@@ -31,8 +31,20 @@ class GuidanceConfig:
     limits: GuidanceLimits = field(default_factory=GuidanceLimits)
     gravity: str = "kepler"
     mode: str = "optimal"
+    # operational EI constraints; None = the profile's preset (on for standard, off for thesis)
+    ei_constraints: EIConstraints | None = None
 
     def __post_init__(self):
+        if self.ei_constraints is None:
+            object.__setattr__(self, "ei_constraints",
+                               PROFILE_EI_CONSTRAINTS.get(self.profile.name, PROFILE_EI_CONSTRAINTS["standard"]))
+        ec = self.ei_constraints
+        if not (all(math.isfinite(x) for x in (ec.ei_range_min_rad, ec.ei_range_max_rad, ec.min_final_coast_s,
+                                                ec.floor_altitude_m))
+                and 0.0 <= ec.ei_range_min_rad < ec.ei_range_max_rad <= math.pi
+                and ec.min_final_coast_s >= 0.0 and 0.0 <= ec.floor_altitude_m <= self.targets.ei_altitude_m):
+            raise ConfigError("ei_constraints: need 0 <= ei_range_min_rad < ei_range_max_rad <= pi, "
+                              "min_final_coast_s >= 0 and 0 <= floor_altitude_m <= targets.ei_altitude_m")
         if self.mode not in MODE_CHOICES:
             raise ConfigError(f"guidance mode must be one of {', '.join(MODE_CHOICES)}, got {self.mode!r}")
         if self.sequence not in SEQUENCE_CHOICES:
@@ -59,6 +71,7 @@ class GuidanceConfig:
     # --- flat parameters (ROS / CLI / bag metadata) ----------------------------------------
     def to_params(self) -> dict:
         v, s, p, t, lim, tf = self.vehicle, self.site, self.profile, self.targets, self.limits, self.targets.functions
+        ec = self.ei_constraints
         return {
             "vehicle.name": v.name, "vehicle.thrust_n": v.thrust_n, "vehicle.mass_flow_kgps": v.mass_flow_kgps,
             "vehicle.mass_kg": v.mass_kg, "vehicle.isp_s": v.isp_s, "vehicle.dry_mass_kg": v.dry_mass_kg,
@@ -80,6 +93,10 @@ class GuidanceConfig:
             "guidance.mode": self.mode,
             "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
             "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
+            "ei_constraints.ei_range_min_rad": ec.ei_range_min_rad,
+            "ei_constraints.ei_range_max_rad": ec.ei_range_max_rad,
+            "ei_constraints.min_final_coast_s": ec.min_final_coast_s,
+            "ei_constraints.floor_altitude_m": ec.floor_altitude_m,
         }
 
     @classmethod
@@ -123,8 +140,16 @@ class GuidanceConfig:
                                  float(p["targets.line_c1_mps"]), float(p["targets.line_c2"]))
             limits = GuidanceLimits(float(p["limits.crossrange_tol_m"]), float(p["limits.burn_time_min_s"]),
                                     float(p["limits.burn_time_max_s"]), float(p["limits.search_step_s"]))
+            if ("profile.name" in params and params["profile.name"] in PROFILES
+                    and not any(k.startswith("ei_constraints.") for k in params)):
+                ei_constraints = PROFILE_EI_CONSTRAINTS[params["profile.name"]]   # the profile's preset
+            else:
+                ei_constraints = EIConstraints(float(p["ei_constraints.ei_range_min_rad"]),
+                                               float(p["ei_constraints.ei_range_max_rad"]),
+                                               float(p["ei_constraints.min_final_coast_s"]),
+                                               float(p["ei_constraints.floor_altitude_m"]))
             return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]),
-                       str(p["guidance.mode"]))
+                       str(p["guidance.mode"]), ei_constraints)
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:

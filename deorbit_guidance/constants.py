@@ -148,6 +148,38 @@ class GuidanceLimits:
     min_altitude_margin_m: float = 0.0       # no pass below EI radius before EI
 
 
+@dataclass(frozen=True)
+class EIConstraints:
+    """Operational constraints on the EI a plan delivers (docs/usable_ei.md): what an entry
+    vehicle can fly, beyond the thesis's terminal conditions.
+
+    ei_range_min_rad / ei_range_max_rad: window for the range angle Θ_EI from EI to the
+        targeted point (default the targeting functions' domain, thesis 3.100-3.103:
+        Θ ∈ [1.1, 1.4] rad, 7,016-8,929 km); [0, π] switches it off.
+    min_final_coast_s: least coast from the last cutoff to EI (engine off and entry
+        attitude well before EI; Shuttle: about 25-34 min). 0 switches it off and lets a
+        plan end its last burn at EI.
+    floor_altitude_m: no arc before EI passes below this altitude (default the EI altitude).
+    """
+    ei_range_min_rad: float = 1.1
+    ei_range_max_rad: float = 1.4
+    min_final_coast_s: float = 600.0
+    floor_altitude_m: float = EI_ALTITUDE_M
+
+    @property
+    def window_active(self) -> bool:
+        return self.ei_range_min_rad > 0.0 or self.ei_range_max_rad < math.pi
+
+    def in_window(self, theta_rad: float, tol_rad: float = 0.0) -> bool:
+        return self.ei_range_min_rad - tol_rad <= theta_rad <= self.ei_range_max_rad + tol_rad
+
+
+# the thesis's own problem: no range window, no minimum coast (its tables stay reproducible);
+# the floor is the EI altitude in both (the thesis's "no pass below EI before EI")
+EI_CONSTRAINTS_OFF = EIConstraints(0.0, math.pi, 0.0, EI_ALTITUDE_M)
+PROFILE_EI_CONSTRAINTS = {"standard": EIConstraints(), "thesis": EI_CONSTRAINTS_OFF}
+
+
 def with_overrides(obj, **kw):
     """dataclasses.replace that ignores None values (CLI/ROS parameter plumbing)."""
     return replace(obj, **{k: v for k, v in kw.items() if v is not None})

@@ -97,6 +97,55 @@ def ei_conditions(r_m, v_mps, time_s, t_abs_s, config, target_unit) -> EIConditi
                         float(math.degrees(math.asin(r @ v / (rn * vn)))), float(theta), float(cr))
 
 
+# --- usability: the operational EI constraints ----------------------------------------------
+@dataclass(frozen=True)
+class Usability:
+    """Whether an EI (planned or achieved) is one an entry vehicle can fly, and why not
+    (docs/usable_ei.md): Θ_EI inside the range window, the engine off at least
+    min_final_coast_s before EI, no pass below the floor before EI, crossrange within tolerance."""
+    usable: bool
+    reasons: tuple
+    ei_range_rad: float
+    ei_range_min_rad: float
+    ei_range_max_rad: float
+    final_coast_s: float
+    min_final_coast_s: float
+    min_altitude_before_ei_m: float
+    floor_altitude_m: float
+    crossrange_km: float
+    crossrange_tol_km: float
+
+    def as_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["reasons"] = list(self.reasons)
+        return d
+
+
+def assess_usability(ei: EIConditions, final_coast_s: float, min_altitude_before_ei_m: float, constraints,
+                     crossrange_tol_m: float) -> Usability:
+    """The Usability of an EI against the EIConstraints (constants.EIConstraints) and the
+    crossrange tolerance. final_coast_s: from the last engine cutoff to EI (0 when a burn
+    ends at EI); min_altitude_before_ei_m: lowest altitude before the final descent to EI."""
+    c = constraints
+    reasons = []
+    th = float(ei.range_angle_rad)
+    if c.window_active and math.isfinite(th) and not c.in_window(th):
+        reasons.append(f"EI range {th:.3f} rad outside the window [{c.ei_range_min_rad:.3f}, "
+                       f"{c.ei_range_max_rad:.3f}] rad")
+    if c.min_final_coast_s > 0 and not final_coast_s >= c.min_final_coast_s:
+        what = "the last burn ends at EI" if final_coast_s <= 0 else f"final coast {final_coast_s:.0f} s"
+        reasons.append(f"{what}: engine off less than {c.min_final_coast_s:.0f} s before EI")
+    if math.isfinite(min_altitude_before_ei_m) and min_altitude_before_ei_m < c.floor_altitude_m - 1.0:
+        reasons.append(f"passes {min_altitude_before_ei_m / 1e3:.1f} km before EI, below the "
+                       f"{c.floor_altitude_m / 1e3:.1f} km floor")
+    cr = float(ei.crossrange_km)
+    if math.isfinite(cr) and cr * 1e3 > crossrange_tol_m:
+        reasons.append(f"crossrange {cr:.0f} km above the {crossrange_tol_m / 1e3:.0f} km tolerance")
+    return Usability(not reasons, tuple(reasons), th, c.ei_range_min_rad, c.ei_range_max_rad, float(final_coast_s),
+                     c.min_final_coast_s, float(min_altitude_before_ei_m), c.floor_altitude_m, cr,
+                     crossrange_tol_m / 1e3)
+
+
 # --- plans ---------------------------------------------------------------------------------
 @dataclass
 class Arc:
@@ -121,6 +170,7 @@ class SolvedProblem:
     j2_offset: np.ndarray | None = None     # J2-aware guidance: EI state offset (RTN, nondim)
     j2_time_offset_s: float = 0.0           # and the J2 EI time less the Keplerian one
     coast_gradient: float | None = None     # dBT/dc of a leading coast at this solution
+    range_pin_rad: float | None = None      # EI range held at this bound (the window's active bound)
 
     @property
     def eng_q(self):
@@ -148,6 +198,11 @@ class Plan:
     _inner: SolvedProblem | None = None   # the solved problem, for warm starts
     candidates: list = field(default_factory=list)   # --sequence auto: every candidate
     note: str = ""                    # e.g. a requested sequence that degenerated
+    usability: Usability | None = None   # the operational EI constraints (None: not converged)
+
+    @property
+    def usable(self) -> bool:
+        return self.converged and self.usability is not None and self.usability.usable
 
     @property
     def valid(self) -> bool:
@@ -163,6 +218,7 @@ class Plan:
             "iterations": self.iterations, "solve_time_ms": self.solve_time_ms,
             **({"candidates": self.candidates} if self.candidates else {}),
             **({"note": self.note} if self.note else {}),
+            **({"usable": self.usable, "usability": self.usability.as_dict()} if self.usability else {}),
         }
 
     def direction_at(self, dt_s: float):

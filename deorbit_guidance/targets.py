@@ -130,9 +130,9 @@ class TerminalConditions:
         self.k = {"set1": 4, "set2": 4, "line": 2}.get(spec.name, 3)
         self.r_ei = (length_unit_m + spec.ei_altitude_m) / length_unit_m
         self.vu = velocity_unit_mps
-        if spec.uses_site:
-            if u_hac is None:
-                raise ValueError(f"{spec.name} needs the targeted landing-site unit vector")
+        if spec.uses_site and u_hac is None:
+            raise ValueError(f"{spec.name} needs the targeted landing-site unit vector")
+        if u_hac is not None:        # (kept for every set: the EI range window can pin Θ)
             u = np.asarray(u_hac, float)
             self.u = u / np.linalg.norm(u)
         else:
@@ -150,6 +150,28 @@ class TerminalConditions:
         self.speed_offset = 0.0      # continuation parameter: EI speed target + offset (nondim)
         self.state_offset = None     # (6,) RTN offset of the EI state (J2-aware guidance)
         self.time_offset_s = 0.0     # its EI time less the Keplerian coast's (for the EI report)
+        self._pin = None             # EI range angle held at this value (rad), see range_pin
+
+    @property
+    def range_pin(self):
+        """Θ_EI held at this value (rad) by one more constraint 1_HAC·r − r_EI cos Θ_pin = 0,
+        or None. The EI range window's active bound (docs/usable_ei.md): k grows by one and
+        transversality loses one row, so the equation count is unchanged. Only for the sets
+        that leave Θ free (not set2/set4, which fix it already)."""
+        return self._pin
+
+    @range_pin.setter
+    def range_pin(self, value):
+        if value is not None:
+            if self.spec.name in ("set2", "set4"):
+                raise ValueError(f"{self.spec.name} fixes the EI range already")
+            if self.u is None:
+                raise ValueError("a range pin needs the targeted point")
+        if (value is None) != (self._pin is None):
+            self.idx = None             # the kept transversality rows depend on k
+        base = {"set1": 4, "set2": 4, "line": 2}.get(self.spec.name, 3)
+        self._pin = None if value is None else float(value)
+        self.k = base + (value is not None)
 
     # --- targeting functions, batched ---------------------------------------------------
     def _sat(self, th):
@@ -233,6 +255,9 @@ class TerminalConditions:
             Vo = V + self.speed_offset
             psis.append(0.5 * (_dot(v, v) - Vo * Vo))
             grads.append(np.concatenate([zero, v], -1))
+        if self._pin is not None:
+            psis.append(_dot(r, self.u) - self.r_ei * np.cos(self._pin))
+            grads.append(np.concatenate([np.broadcast_to(self.u, r.shape), zero], -1))
         return np.stack(psis, -1), np.stack(grads, -1)
 
     def offset_for(self, r, v) -> float:

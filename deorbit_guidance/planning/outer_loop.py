@@ -15,7 +15,8 @@ from ..site import plane_intersections
 from ..solution import Plan
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
-from .validity import acceptable
+from .ei_window import pinnable, pinned_plans
+from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
 AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
@@ -73,23 +74,31 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                     else:
                         plans = search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq)
                     total_iters += sum(p.iterations for p in plans)
+                    if pinnable(config):
+                        # the window's active bound: plans near it re-solved with Θ_EI held there
+                        pinned = pinned_plans(solver, [p for p in plans if acceptable(p, lim, lim.burn_time_max_s * 2.5)],
+                                              t_s, r, v, mu)
+                        total_iters += sum(p.iterations for p in pinned)
+                        plans = plans + pinned
                 searched[other] = (solver, plans)
             solver, plans = searched[other]
             best = None
             for plan in plans:
-                if acceptable(plan, lim, bmax) and (best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
+                if acceptable(plan, lim, bmax) and usable_for_search(plan, config) and (
+                        best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
                     best = plan
             if best is not None and not circular and seq[0] == "B":
                 ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
                 total_iters += ref.iterations
-                if acceptable(ref, lim, bmax) and ref.burn_time_s < best.burn_time_s:
+                if acceptable(ref, lim, bmax) and usable_for_search(ref, config) and ref.burn_time_s < best.burn_time_s:
                     best = ref
             if best is not None and seq[0] == "C" and len(seq) > 1:
                 # the grid took one coast step per point: finish the coast optimisation
                 rc, vc = coast_si(r, v, best.manual_coast_s, mu)
                 pol = solver.solve(best.t0_s, rc, vc, mass_kg, warm=best, coast_steps=15)
                 total_iters += pol.iterations
-                if acceptable(pol, lim, bmax) and pol.burn_time_s <= best.burn_time_s + 1e-9:
+                if acceptable(pol, lim, bmax) and usable_for_search(pol, config) and \
+                        pol.burn_time_s <= best.burn_time_s + 1e-9:
                     pol.manual_coast_s = best.manual_coast_s
                     best = pol
             if best is not None:
@@ -108,7 +117,8 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
         last = Plan(False, "no plan", seq, config.targets.name, t_s)
     last.converged = False
     last.reason = (last.reason + "; " if last.reason else "") + \
-        "no plan meets the crossrange tolerance and burn-time bounds"
+        ("no plan meets the crossrange tolerance, burn-time bounds and EI range window"
+         if pinnable(config) else "no plan meets the crossrange tolerance and burn-time bounds")
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
 
@@ -166,10 +176,14 @@ def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan
 
 def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
     """`--sequence auto`: plan every candidate sequence, drop the invalid ones (not
-    converged, below-EI pass, propellant), keep the least propellant. The returned plan
-    carries every candidate's numbers in `candidates`."""
+    converged, below-floor pass, propellant) and those that break an operational EI
+    constraint (ei_constraints: range window, minimum final coast, floor; crossrange),
+    keep the least propellant. The returned plan carries every candidate's numbers in
+    `candidates`, with `dropped` saying why a candidate was not chosen. When no candidate
+    meets every constraint the least-propellant converged one is returned, not usable,
+    with its reasons (and a note)."""
     t_start = time.perf_counter()
-    cands, best, plans = [], None, {}
+    cands, best, fallback, plans = [], None, None, {}
     for seq in AUTO_CANDIDATES:
         p = None
         if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
@@ -178,13 +192,27 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig) -> Plan:
         if p is None:
             p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq)
         plans[seq] = p
+        if not p.converged:
+            dropped = p.reason or "not converged"
+        elif not p.usable:
+            dropped = "; ".join(p.usability.reasons) if p.usability else "no usability verdict"
+        else:
+            dropped = ""
         cands.append({"sequence": seq, "converged": p.converged, "reason": p.reason,
-                      "flown_as": p.sequence, "note": p.note,
+                      "flown_as": p.sequence, "note": p.note, "usable": p.usable, "dropped": dropped,
                       "burn_time_s": p.burn_time_s, "propellant_kg": p.propellant_kg,
                       "delta_v_mps": p.delta_v_mps, "manual_coast_s": p.manual_coast_s,
+                      "ei_range_rad": p.ei.range_angle_rad if p.ei is not None else float("nan"),
                       "solve_time_ms": p.solve_time_ms})
-        if p.converged and (best is None or p.propellant_kg < best.propellant_kg):
+        if p.converged and (fallback is None or p.propellant_kg < fallback.propellant_kg):
+            fallback = p
+        if p.usable and (best is None or p.propellant_kg < best.propellant_kg):
             best = p
+    if best is None and fallback is not None:
+        best = fallback
+        best.note = ((best.note + "; ") if best.note else "") + \
+            "no candidate sequence meets every EI constraint: " + "; ".join(
+                f"{c['sequence']}: {c['dropped']}" for c in cands)
     if best is None:
         best = Plan(False, "no candidate sequence gives a valid plan", "auto", config.targets.name, t_s)
     best.candidates = cands

@@ -17,14 +17,15 @@ from ..config import GuidanceConfig
 from ..kepler import propagate
 from ..shooting import ShootingProblem
 from ..shooting import solve as lm_solve
-from ..solution import Arc, Plan, SolvedProblem, ei_conditions
+from ..solution import Arc, Plan, SolvedProblem, assess_usability, ei_conditions
 from ..targets import TerminalConditions
 from ..units import Scales
 from .coast_first import solve_coast_first
+from .continuation import continue_path
 from .cold_start import solve_cold
 from .j2_offsets import j2_offsets
 from .problem import Context, burn_start_tangent, engine_for
-from .validity import plan_validity
+from .validity import min_radius_before_ei, plan_validity
 from .warm_start import translate
 
 LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newton fails
@@ -41,14 +42,15 @@ class Solver:
 
     def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
               quick: bool = False, coast_steps: int | None = None, cheap: bool = False,
-              between_burns: bool = False) -> Plan:
+              between_burns: bool = False, range_pin_rad="warm") -> Plan:
         """Plan `sequence` (default: the solver's) from the state at t_s. `quick`: only
         Newton from the warm start (no fallback solvers, no cold start). `coast_steps`:
         Newton steps on a leading coast (default 15 cold, 1 warm: amortised at 1 Hz).
         `cheap`: a cold solve with a short continuation and no fallbacks (for searches).
         `between_burns`: the leading coast follows a burn, so it is a shooting arc ended
         by the switching condition S = 0 (Appendix C) rather than the outer coast search;
-        this keeps the next burn's timing free to absorb disturbances."""
+        this keeps the next burn's timing free to absorb disturbances. `range_pin_rad`: hold
+        the EI range angle there (None: free; default: as the warm start, else free)."""
         t_start = time.perf_counter()
         cfg = self.config
         seq = sequence or self.sequence
@@ -61,6 +63,9 @@ class Solver:
         direct = between_burns and seq[0] == "C" and len(seq) > 1
         start = translate(warm, t_s, seq, direct) if warm is not None else None
         warm_inner = None if warm is None else warm._inner
+        if range_pin_rad == "warm":
+            range_pin_rad = None if warm_inner is None else warm_inner.range_pin_rad
+        ctx.term.range_pin = range_pin_rad
         if cfg.gravity == "j2" and warm_inner is not None and warm_inner.j2_offset is not None:
             ctx.term.state_offset = warm._inner.j2_offset.copy()
             ctx.term.time_offset_s = warm._inner.j2_time_offset_s
@@ -108,6 +113,7 @@ class Solver:
             plan._inner.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
             plan._inner.j2_time_offset_s = ctx.term.time_offset_s
             plan._inner.coast_gradient = ctx.coast_gradient
+            plan._inner.range_pin_rad = ctx.term.range_pin
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
@@ -123,6 +129,7 @@ class Solver:
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
         if self.config.gravity == "j2" and inner.j2_offset is not None:
             term.state_offset = inner.j2_offset.copy()
+        term.range_pin = inner.range_pin_rad
         r, v, z = inner.r0, inner.v0, inner.z
         left = (t_s - inner.t0_s) / sc.time_s
         step, halvings = abs(left), 0
@@ -146,8 +153,46 @@ class Solver:
                     step *= 0.5
         new = Plan(True, "", prev.sequence, prev.targets, t_s, arcs=prev.arcs)
         new._inner = SolvedProblem(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset,
-                                   inner.j2_time_offset_s)
+                                   inner.j2_time_offset_s, range_pin_rad=inner.range_pin_rad)
         return new
+
+    def pin_range(self, plan: Plan, theta_rad: float, r_m, v_mps, max_steps: int = 60) -> Plan:
+        """The plan re-solved with its EI range angle held at theta_rad (the active bound of
+        the EI range window): pseudo-arclength continuation of its solved problem in the
+        pinned value from the plan's own Θ_EI (where the pinned system is solved by the
+        plan: λ_f ∈ range(G) for the smaller set too), then a re-solve from the plan's state
+        (r_m, v_mps at plan.t0_s) so a leading coast is optimised again with the pin."""
+        inner = plan._inner
+        if inner is None or not plan.converged or self.target_unit is None:
+            return Plan(False, "no converged plan to pin", plan.sequence, plan.targets, plan.t0_s)
+        sc, seq = inner.scales, inner.seq
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        if inner.j2_offset is not None:
+            term.state_offset = inner.j2_offset.copy()
+            term.time_offset_s = inner.j2_time_offset_s
+        theta0 = float(plan.ei.range_angle_rad)
+        term.range_pin = theta0
+        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
+
+        def set_pin(_prob, th):
+            term.range_pin = th
+
+        with np.errstate(all="ignore"):
+            try:
+                z = continue_path(lambda zz: ctx.problem(seq, zz), set_pin, inner.z, theta0, float(theta_rad),
+                                  max_steps=max_steps)
+            except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+                z = None
+        if z is None:
+            return Plan(False, f"EI range continuation to {theta_rad:.4f} rad failed", plan.sequence,
+                        plan.targets, plan.t0_s)
+        warm = Plan(True, "", plan.sequence, plan.targets, plan.t0_s, arcs=plan.arcs)
+        warm._inner = SolvedProblem(seq, z, inner.lead, inner.r0, inner.v0, inner.m0, sc, inner.n_seg, inner.t0_s,
+                                    inner.eng, inner.j2_offset, inner.j2_time_offset_s,
+                                    range_pin_rad=float(theta_rad))
+        out = self.solve(plan.t0_s, r_m, v_mps, plan.mass_kg, warm=warm, quick=True, coast_steps=15)
+        out.manual_coast_s = plan.manual_coast_s
+        return out
 
     def end_switching(self, plan: Plan) -> float:
         """S/q at EI of a plan ending in a burn: T|p_V|/(m q) - 1 (p_m = 0 there). At or
@@ -155,6 +200,7 @@ class Solver:
         inner = plan._inner
         sc = inner.scales
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        term.range_pin = inner.range_pin_rad
         prob = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term, inner.n_seg)
         f = prob.arcs(inner.z)[1][-1]
         return float(inner.eng.thrust * np.linalg.norm(np.real(f.pv)) / (np.real(f.m) * inner.eng.q) - 1.0)
@@ -166,6 +212,7 @@ class Solver:
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
         if inner.j2_offset is not None:
             term.state_offset = inner.j2_offset.copy()
+        term.range_pin = inner.range_pin_rad
         ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
         burns = np.array([c == "B" for c in inner.seq])
         with np.errstate(all="ignore"):
@@ -211,4 +258,10 @@ class Solver:
         reason = plan_validity(plan, prob, starts, ends, d, ctx.term, cfg, lead, ctx.r, ctx.v)
         plan.converged = reason == ""
         plan.reason = reason
+        final_coast_s = arcs[-1].duration_s if arcs[-1].kind == "coast" else 0.0
+        if ctx.term.state_offset is not None and final_coast_s > 0:
+            final_coast_s += ctx.term.time_offset_s
+        r_min = min_radius_before_ei(prob, starts, ends, d, lead, ctx.r, ctx.v)
+        plan.usability = assess_usability(plan.ei, final_coast_s, r_min * sc.length_m - cfg.profile.r_ref_m,
+                                          cfg.ei_constraints, cfg.limits.crossrange_tol_m)
 
