@@ -87,7 +87,9 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                 if acceptable(plan, lim, bmax) and usable_for_search(plan, config) and (
                         best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
                     best = plan
-            if best is not None and not circular and seq[0] == "B":
+            pinned_best = best is not None and best._inner is not None and best._inner.range_pin_rad is not None
+            if best is not None and (not circular or pinned_best) and seq[0] == "B":
+                # (a pinned EI breaks a circle's symmetry: the burn start matters again)
                 ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
                 total_iters += ref.iterations
                 if acceptable(ref, lim, bmax) and usable_for_search(ref, config) and ref.burn_time_s < best.burn_time_s:

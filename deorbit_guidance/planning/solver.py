@@ -161,7 +161,7 @@ class Solver:
         the EI range window): pseudo-arclength continuation of its solved problem in the
         pinned value from the plan's own Θ_EI (where the pinned system is solved by the
         plan: λ_f ∈ range(G) for the smaller set too), then a re-solve from the plan's state
-        (r_m, v_mps at plan.t0_s) so a leading coast is optimised again with the pin."""
+        (r_m, v_mps at plan.t0_s) with its leading coast kept."""
         inner = plan._inner
         if inner is None or not plan.converged or self.target_unit is None:
             return Plan(False, "no converged plan to pin", plan.sequence, plan.targets, plan.t0_s)
@@ -190,7 +190,7 @@ class Solver:
         warm._inner = SolvedProblem(seq, z, inner.lead, inner.r0, inner.v0, inner.m0, sc, inner.n_seg, inner.t0_s,
                                     inner.eng, inner.j2_offset, inner.j2_time_offset_s,
                                     range_pin_rad=float(theta_rad))
-        out = self.solve(plan.t0_s, r_m, v_mps, plan.mass_kg, warm=warm, quick=True, coast_steps=15)
+        out = self.solve(plan.t0_s, r_m, v_mps, plan.mass_kg, warm=warm, quick=True, coast_steps=0)
         out.manual_coast_s = plan.manual_coast_s
         return out
 
