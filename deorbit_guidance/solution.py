@@ -122,14 +122,14 @@ class Usability:
 
 
 def assess_usability(ei: EIConditions, final_coast_s: float, min_altitude_before_ei_m: float, constraints,
-                     crossrange_tol_m: float) -> Usability:
+                     crossrange_tol_m: float, range_tol_rad: float = 1e-6) -> Usability:
     """The Usability of an EI against the EIConstraints (constants.EIConstraints) and the
     crossrange tolerance. final_coast_s: from the last engine cutoff to EI (0 when a burn
     ends at EI); min_altitude_before_ei_m: lowest altitude before the final descent to EI."""
     c = constraints
     reasons = []
     th = float(ei.range_angle_rad)
-    if c.window_active and math.isfinite(th) and not c.in_window(th):
+    if c.window_active and math.isfinite(th) and not c.in_window(th, range_tol_rad):
         reasons.append(f"EI range {th:.3f} rad outside the window [{c.ei_range_min_rad:.3f}, "
                        f"{c.ei_range_max_rad:.3f}] rad")
     if c.min_final_coast_s > 0 and not final_coast_s >= c.min_final_coast_s:
