@@ -37,38 +37,45 @@ def at_start(solver, prev, tb_s, t_s, r, v, mu, lead_s=0.0):
     return q if q.converged else None
 
 
-def slide_to_bound(solver, plan, bound, t_s, r, v, mu, max_iter=8, tol_rad=SLIDE_AIM_RAD):
-    """Move the burn start along the orbit (continuation, Solver.march) until the free
-    plan's Θ_EI is within tol_rad of `bound`: on the shallow clamp of the targeting
-    functions Θ_EI moves with the burn start at about the mean motion while the burn barely
-    changes, which holding Θ at a fixed burn start does not allow (it changes the transfer
-    instead: circular-5, Set 3, +66 s of burn for 0.006 rad). Secant on Θ(t_burn), aimed
-    SLIDE_AIM_RAD outside the bound so the path does not cross the functions' kink there.
-    On a circle the free plan whose Θ_EI is the bound is the constrained optimum over the
-    burn start (its burn time is that of every free plan, a lower bound of the pinned ones)."""
-    side = 1.0 if plan.ei.range_angle_rad > bound else -1.0
-    bound = bound + side * SLIDE_AIM_RAD
+def slide_until(solver, plan, value, target, t_s, r, v, mu, tol, max_iter=8, max_step_s=900.0):
+    """Move the burn start along the orbit (continuation, Solver.march) until
+    value(plan) is within tol of target: secant on value(t_burn) from a 10-s probe. None
+    when the path fails or does not get there."""
     p = plan
     tb = p._inner.t0_s
-    th = p.ei.range_angle_rad
+    x = value(p)
     slope = None
     for _ in range(max_iter):
-        if abs(th - bound) < tol_rad:
+        if abs(x - target) < tol:
             return p
         if slope is None:
             probe = at_start(solver, p, tb + 10.0, t_s, r, v, mu)
             if probe is None:
                 return None
-            slope = (probe.ei.range_angle_rad - th) / 10.0
-        if abs(slope) < 1e-7:
+            slope = (value(probe) - x) / 10.0
+        if abs(slope) < 1e-12:
             return None
-        dt = float(max(-900.0, min(900.0, (bound - th) / slope)))
+        dt = float(max(-max_step_s, min(max_step_s, (target - x) / slope)))
         q = at_start(solver, p, tb + dt, t_s, r, v, mu)
         if q is None:
             return None
-        slope = (q.ei.range_angle_rad - th) / dt if abs(dt) > 1e-6 else slope
-        p, tb, th = q, tb + dt, q.ei.range_angle_rad
-    return p if abs(th - bound) < tol_rad else None
+        if abs(dt) > 1e-6:
+            slope = (value(q) - x) / dt
+        p, tb, x = q, tb + dt, value(q)
+    return p if abs(x - target) < tol else None
+
+
+def slide_to_bound(solver, plan, bound, t_s, r, v, mu):
+    """The free plan moved along the orbit until its Θ_EI is at `bound`: on the shallow
+    clamp of the targeting functions Θ_EI moves with the burn start at about the mean
+    motion while the burn barely changes, which holding Θ at a fixed burn start does not
+    allow (it changes the transfer instead: circular-5, Set 3, +66 s of burn for 0.006 rad).
+    Aimed SLIDE_AIM_RAD outside the bound so the path does not cross the functions' kink.
+    On a circle the free plan whose Θ_EI is the bound is the constrained optimum over the
+    burn start (its burn time is that of every free plan, a lower bound of the pinned ones)."""
+    side = 1.0 if plan.ei.range_angle_rad > bound else -1.0
+    return slide_until(solver, plan, lambda p: p.ei.range_angle_rad, bound + side * SLIDE_AIM_RAD,
+                       t_s, r, v, mu, SLIDE_AIM_RAD)
 
 
 def pinned_plans(solver, plans, t_s, r, v, mu):
@@ -112,3 +119,60 @@ def pinned_plans(solver, plans, t_s, r, v, mu):
                     q = o
         found.append(q)
     return found
+
+
+def boundary_plans(solver, plans, ok, t_s, r, v, mu, max_pairs=3, tol_s=2.0):
+    """The search's grid is coarse off a circle (P/8), and where the least-burn plans lie
+    just outside the crossrange tolerance (or the EI range window) the constrained optimum
+    is on that boundary, between a grid plan that `ok` accepts and a cheaper neighbour it
+    drops (elliptic-1, Set 3, thesis profile: 212 s at 1,010 km dropped, 439 s kept; the
+    boundary plan burns ~215 s). Bisect the burn start between such pairs, each point
+    continued (Solver.march) from the accepted side; returns the accepted plans found."""
+    conv = sorted((p for p in plans if p.converged and p._inner is not None), key=lambda p: p._inner.t0_s)
+    pairs = []
+    for a, b in zip(conv, conv[1:]):
+        for good, bad in ((a, b), (b, a)):
+            if ok(good) and not ok(bad) and bad.burn_time_s < good.burn_time_s - 1e-6:
+                pairs.append((good.burn_time_s - bad.burn_time_s, good, bad))
+    pairs.sort(key=lambda x: -x[0])
+    found = []
+    for _, good, bad in pairs[:max_pairs]:
+        tg, tb = good._inner.t0_s, bad._inner.t0_s
+        best = None
+        for _ in range(12):
+            if abs(tg - tb) < tol_s:
+                break
+            tm = 0.5 * (tg + tb)
+            q = at_start(solver, good, tm, t_s, r, v, mu)
+            if q is None:
+                break
+            if ok(q):
+                good, tg = q, tm
+                if best is None or q.burn_time_s < best.burn_time_s:
+                    best = q
+            else:
+                tb = tm
+        if best is not None:
+            found.append(best)
+    # plans dropped by the crossrange alone and cheaper than every accepted one, with no
+    # accepted neighbour to bisect towards (elliptic-15, Set 3, thesis profile: 725 s at
+    # 1,046 km, the rest of the window without a valid plan): slide to the tolerance
+    accepted = [p for p in conv if ok(p)] + found
+    floor_bt = min((p.burn_time_s for p in accepted), default=math.inf)
+    tol_km = solver.config.limits.crossrange_tol_m / 1e3
+    only_cr = [p for p in conv if not ok(p) and p.burn_time_s < floor_bt - 1e-6 and p.ei.crossrange_km > tol_km
+               and ok(_with_crossrange(p, 0.0))]
+    for p in sorted(only_cr, key=lambda p: p.burn_time_s)[:2]:
+        q = slide_until(solver, p, lambda x: x.ei.crossrange_km, tol_km - 1.0, t_s, r, v, mu, 0.9)
+        if q is not None and ok(q):
+            found.append(q)
+    return found
+
+
+def _with_crossrange(plan, cr_km):
+    """A shallow copy of the plan with another EI crossrange (to ask `ok` about the rest)."""
+    from copy import copy
+    from dataclasses import replace
+    q = copy(plan)
+    q.ei = replace(plan.ei, crossrange_km=cr_km)
+    return q

@@ -15,7 +15,7 @@ from ..site import plane_intersections
 from ..solution import Plan
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
-from .ei_window import pinnable, pinned_plans
+from .ei_window import boundary_plans, pinnable, pinned_plans
 from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
@@ -80,6 +80,13 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                                               t_s, r, v, mu)
                         total_iters += sum(p.iterations for p in pinned)
                         plans = plans + pinned
+                    if not circular:
+                        # a coarse grid: the optimum on the crossrange (or window) boundary
+                        wide = lim.burn_time_max_s * 2.5
+                        edge = boundary_plans(solver, plans, lambda p: acceptable(p, lim, wide) and
+                                              usable_for_search(p, config), t_s, r, v, mu)
+                        total_iters += sum(p.iterations for p in edge)
+                        plans = plans + edge
                 searched[other] = (solver, plans)
             solver, plans = searched[other]
             best = None

@@ -1,0 +1,160 @@
+"""Operational EI constraints (issue 14, docs/usable_ei.md): configuration, the range pin of
+the terminal conditions, the usability verdict, and the planner honouring them."""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from deorbit_guidance.cases import CASES
+from deorbit_guidance.config import ConfigError, GuidanceConfig
+from deorbit_guidance.constants import EI_CONSTRAINTS_OFF, PROFILES, EIConstraints
+from deorbit_guidance.planning import plan_auto, plan_deorbit
+from deorbit_guidance.solution import EIConditions, assess_usability
+from deorbit_guidance.targets import TargetSpec, TerminalConditions
+
+VU = 7905.37
+U_HAC = np.array([0.2, -0.9, 0.45]) / np.linalg.norm([0.2, -0.9, 0.45])
+
+
+# --- configuration ---------------------------------------------------------------------------
+def test_standard_profile_turns_the_constraints_on_and_thesis_off():
+    std = GuidanceConfig().ei_constraints
+    assert (std.ei_range_min_rad, std.ei_range_max_rad, std.min_final_coast_s, std.floor_altitude_m) == \
+        (1.1, 1.4, 600.0, 120e3)
+    assert std.window_active
+    th = GuidanceConfig(profile=PROFILES["thesis"]).ei_constraints
+    assert th == EI_CONSTRAINTS_OFF and not th.window_active and th.min_final_coast_s == 0.0
+
+
+def test_flat_parameters_round_trip_and_follow_a_named_profile():
+    cfg = GuidanceConfig.from_params({"ei_constraints.min_final_coast_s": 900.0,
+                                      "ei_constraints.ei_range_max_rad": 1.5})
+    assert cfg.ei_constraints.min_final_coast_s == 900.0 and cfg.ei_constraints.ei_range_max_rad == 1.5
+    assert GuidanceConfig.from_params(cfg.to_params()) == cfg
+    # choosing a named profile applies its preset unless the constraints are given too
+    assert GuidanceConfig.from_params({"profile.name": "thesis"}).ei_constraints == EI_CONSTRAINTS_OFF
+    both = GuidanceConfig.from_params({"profile.name": "thesis", "ei_constraints.min_final_coast_s": 300.0})
+    assert both.ei_constraints.min_final_coast_s == 300.0
+
+
+@pytest.mark.parametrize("bad", [{"ei_constraints.ei_range_min_rad": 1.5},          # min above max
+                                 {"ei_constraints.min_final_coast_s": -1.0},
+                                 {"ei_constraints.floor_altitude_m": 130e3},         # above EI
+                                 {"ei_constraints.ei_range_max_rad": float("nan")}])
+def test_bad_constraints_are_rejected(bad):
+    with pytest.raises(ConfigError, match="ei_constraints"):
+        GuidanceConfig.from_params(bad)
+
+
+# --- the range pin ------------------------------------------------------------------------------
+def _ei_state():
+    r_hat = np.array([0.6, 0.3, 0.2]) / np.linalg.norm([0.6, 0.3, 0.2])
+    h = np.cross(r_hat, U_HAC)
+    h /= np.linalg.norm(h)
+    t_hat = np.cross(h, r_hat)
+    g = math.radians(-1.1)
+    r_ei = (6378 + 120) / 6378
+    return r_ei * r_hat, 0.997 * (math.sin(g) * r_hat + math.cos(g) * (0.99 * t_hat + 0.141 * h))
+
+
+@pytest.mark.parametrize("name", ["set1", "set3", "set5", "line"])
+def test_range_pin_adds_one_constraint_with_exact_gradient_and_keeps_six_equations(name):
+    tc = TerminalConditions(TargetSpec(name), VU, U_HAC)
+    k0 = tc.k
+    tc.range_pin = 1.3
+    assert tc.k == k0 + 1
+    r, v = _ei_state()
+    psi, G = tc.psi_grad(r[None], v[None])
+    assert psi.shape[-1] == tc.k
+    assert abs(psi[0, -1] - (r @ U_HAC - tc.r_ei * math.cos(1.3))) < 1e-15
+    x = np.r_[r, v]
+    fd = np.zeros((6, tc.k))
+    for j in range(6):
+        e = np.zeros(6)
+        e[j] = 1e-7
+        fd[j] = (tc.psi_grad((x + e)[None, :3], (x + e)[None, 3:])[0][0]
+                 - tc.psi_grad((x - e)[None, :3], (x - e)[None, 3:])[0][0]) / 2e-7
+    assert np.max(np.abs(G[0] - fd)) < 1e-7
+    lam = G[0] @ np.random.default_rng(2).normal(size=tc.k)
+    res = tc.residual(r[None], v[None], lam[None, :3], lam[None, 3:])[0]
+    assert res.shape == (6,) and np.max(np.abs(res[tc.k:])) < 1e-12
+    tc.range_pin = None
+    assert tc.k == k0
+
+
+def test_range_pin_is_refused_where_the_set_fixes_the_range():
+    tc = TerminalConditions(TargetSpec("set4"), VU, U_HAC)
+    with pytest.raises(ValueError, match="fixes the EI range"):
+        tc.range_pin = 1.3
+
+
+# --- the verdict --------------------------------------------------------------------------------
+def _ei(theta, cr_km=100.0):
+    return EIConditions(1000.0, 120e3, 7880.0, -1.2, theta, cr_km)
+
+
+def test_usability_names_each_broken_constraint():
+    c = EIConstraints()
+    ok = assess_usability(_ei(1.3), 1500.0, 180e3, c, 1000e3)
+    assert ok.usable and ok.reasons == ()
+    cases = {"outside the window": (_ei(1.7), 1500.0, 180e3),
+             "last burn ends at EI": (_ei(1.3), 0.0, 180e3),
+             "final coast 300 s": (_ei(1.3), 300.0, 180e3),
+             "below the 120.0 km floor": (_ei(1.3), 1500.0, 95e3),
+             "crossrange 1200 km": (_ei(1.3, 1200.0), 1500.0, 180e3)}
+    for what, (ei, coast, hmin) in cases.items():
+        u = assess_usability(ei, coast, hmin, c, 1000e3)
+        assert not u.usable and len(u.reasons) == 1 and what in u.reasons[0], (what, u.reasons)
+    # the thesis's problem: no window, no minimum coast
+    assert assess_usability(_ei(2.5), 0.0, 180e3, EI_CONSTRAINTS_OFF, 1000e3).usable
+    # a zero minimum coast allows a burn to EI
+    assert assess_usability(_ei(1.3), 0.0, 180e3, replace(c, min_final_coast_s=0.0), 1000e3).usable
+
+
+# --- the planner ----------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_cbc_places_its_burn_so_the_ei_range_lies_on_the_window_bound():
+    """circular-5, Set 3: the free optimum reaches EI at Θ = 1.74 rad on the shallow clamp;
+    with the window the burn start moves so Θ_EI is held at 1.4 rad, at the same burn time."""
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="CBC")
+    r, v = CASES["circular-5"].state(cfg.profile.mu_m3ps2)
+    on = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    off = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, replace(cfg, ei_constraints=EI_CONSTRAINTS_OFF))
+    assert on.converged and off.converged
+    assert off.ei.range_angle_rad > 1.5
+    assert abs(on.ei.range_angle_rad - 1.4) < 1e-6
+    assert on.usable, on.usability.reasons
+    assert on.usability.final_coast_s >= 600.0
+    assert on.burn_time_s < off.burn_time_s + 1.0
+    gam, vel = cfg.targets.ideal(on.ei.range_angle_rad)
+    assert abs(on.ei.fpa_deg - gam) < 1e-3 and abs(on.ei.speed_mps - vel) < 0.1
+
+
+@pytest.mark.slow
+def test_a_burn_to_ei_is_not_usable_and_auto_drops_it_with_the_reason():
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="auto")
+    r, v = CASES["circular-5"].state(cfg.profile.mu_m3ps2)
+    plan = plan_auto(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert plan.usable and plan.sequence in ("CBC", "BC", "BCBC")
+    by_seq = {c["sequence"]: c for c in plan.candidates}
+    assert by_seq["BCB"]["converged"] and not by_seq["BCB"]["usable"]
+    assert "last burn ends at EI" in by_seq["BCB"]["dropped"]
+    assert by_seq["BCB"]["propellant_kg"] < plan.propellant_kg      # the cheaper one is not flyable
+    # with the limit at 0 the burn to EI is allowed again
+    free = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg,
+                        replace(cfg, ei_constraints=replace(cfg.ei_constraints, min_final_coast_s=0.0)), "BCB")
+    assert free.usable
+
+
+@pytest.mark.slow
+def test_thesis_search_finds_the_crossrange_boundary_opportunity():
+    """elliptic-1, Set 3, thesis profile, CBC: the cheaper grid plans lie just outside the
+    1000-km crossrange tolerance (1,010 km); the search used to keep a 438.7-s plan, the
+    boundary between them burns about half that (docs/usable_ei.md, the scan)."""
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="CBC", profile=PROFILES["thesis"])
+    r, v = CASES["elliptic-1"].state(cfg.profile.mu_m3ps2)
+    plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert plan.converged
+    assert plan.burn_time_s < 250.0
+    assert plan.ei.crossrange_km <= 1000.0 + 1e-6
