@@ -58,15 +58,40 @@ def achieved_ei(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
     return {k: float(ei[k]) for k in EI_KEYS}
 
 
+ACHIEVED_RANGE_TOL_RAD = 1e-3   # achieved Θ_EI judged against the window to 6.4 km (a plan on a bound)
+
+
+def achieved_usability(ei: dict, plant, config):
+    """Usability of the EI the plant reached (solution.assess_usability): the final coast
+    from the plant's last engine cutoff, the lowest altitude at its 1-s segment ends (the
+    plant stops at the first descending EI crossing, so a dip below EI ends the run there),
+    the window with ACHIEVED_RANGE_TOL_RAD."""
+    from .solution import EIConditions, assess_usability
+    t_ei = float(ei["time_s"])
+    cut = getattr(plant, "last_cutoff_s", None)
+    final_coast = float("nan") if cut is None else t_ei - cut
+    r_min = getattr(plant, "min_radius_m", float("nan"))
+    e = EIConditions(*(float(ei[k]) for k in EI_KEYS))
+    return assess_usability(e, final_coast if cut is not None else float("inf"), r_min - config.profile.r_ref_m,
+                            config.ei_constraints, config.limits.crossrange_tol_m, ACHIEVED_RANGE_TOL_RAD), \
+        final_coast
+
+
 def report(plant, config, target_point, command_timeouts, wall_time_s, case_name=""):
-    """The run report (EI keys + burn/propellant/time totals) of a finished or stopped plant."""
+    """The run report (EI keys + burn/propellant/time totals, and the usable-EI verdict:
+    `usable`, `usable_reasons`, `final_coast_s`, `min_altitude_before_ei_m`, the window) of a
+    finished or stopped plant."""
     st = plant.ei_state if plant.ei_state is not None else plant.state
     out = achieved_ei(st.r_m, st.v_mps, st.t_s, config, target_point)
+    u, final_coast = achieved_usability(out, plant, config)
     out.update(burn_time_s=float(plant.total_burn_time_s),
                propellant_kg=float(plant.propellant_used_kg),
                sim_time_s=float(st.t_s), wall_time_s=float(wall_time_s),
                command_timeouts=int(command_timeouts), reached=bool(plant.done),
-               mass_kg=float(st.mass_kg), case=case_name)
+               mass_kg=float(st.mass_kg), case=case_name,
+               usable=bool(u.usable and plant.done), usable_reasons=list(u.reasons),
+               final_coast_s=float(final_coast), min_altitude_before_ei_m=float(u.min_altitude_before_ei_m),
+               ei_range_min_rad=float(u.ei_range_min_rad), ei_range_max_rad=float(u.ei_range_max_rad))
     return out
 
 

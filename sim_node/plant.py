@@ -171,6 +171,8 @@ class Plant:
         self.done = False
         self.ei_state: PlantState | None = None
         self.total_burn_time_s = 0.0
+        self.last_cutoff_s = None              # end of the last burning segment (usable-EI check)
+        self.min_radius_m = math.sqrt(sum(c * c for c in self._y[:3]))   # lowest |r| at segment ends
         self.propellant_depleted = self._m <= self.dry_mass_kg and self.mass_flow_kgps > 0.0
         self.depletion_time_s: float | None = self._t if self.propellant_depleted else None
 
@@ -290,6 +292,10 @@ class Plant:
         self._y = y_end
         self._t += tau_end
         self._m = m0 - mdot * tau_end
+        if on and self.thrust_n > 0.0 and tau_end > 0.0:
+            self.last_cutoff_s = self._t
+        if not hit:     # (the EI crossing itself is not "before EI")
+            self.min_radius_m = min(self.min_radius_m, math.sqrt(y_end[0] ** 2 + y_end[1] ** 2 + y_end[2] ** 2))
         if hit:
             self.done = True
             self.ei_state = self.state

@@ -37,7 +37,10 @@ def test_closed_loop_set3_reaches_the_targeting_functions():
     assert abs(rep["speed_mps"] - vel) < 1.0
     assert abs(plant.total_burn_time_s - g.first_plan.burn_time_s) < 0.02 * g.first_plan.burn_time_s
     assert Phase.MANUAL_COAST in phases and Phase.BURN in phases and phases[-1] == Phase.FINAL_COAST
-    assert max(iters) <= 4          # warm re-solves: a few Newton steps
+    assert max(iters[:-2]) <= 4     # warm re-solves: a few Newton steps
+    # the last seconds of the last burn: with Θ_EI held at the window bound (k = 4) pitch and
+    # duration steer four conditions; Newton needs more steps there (at most the quick 8)
+    assert max(iters) <= 8
 
 
 def test_bad_state_gives_fault_and_guidance_keeps_working():

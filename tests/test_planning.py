@@ -97,8 +97,10 @@ def test_path_constraint_rejects_a_pass_below_ei():
 
 def test_coast_between_burns_keeps_the_ignition_time_free():
     """A disturbed state in the coast of BCB re-solves in a few Newton steps when the
-    coast is a shooting arc ended by S = 0 (the final burn's timing absorbs the error)."""
-    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BCB")
+    coast is a shooting arc ended by S = 0 (the final burn's timing absorbs the error).
+    (Without the EI constraints: a burn to EI is not usable in the standard profile.)"""
+    from deorbit_guidance.constants import EI_CONSTRAINTS_OFF
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BCB", ei_constraints=EI_CONSTRAINTS_OFF)
     r, v = CASES["circular-12"].state(cfg.profile.mu_m3ps2)
     plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
     assert plan.converged, plan.reason

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from ..kepler import coast_si
+from ..solution import Plan
 
 SLIDE_AIM_RAD = 5e-5       # slide the free plan to this far outside the bound (not across the kink)
 PIN_LEAD_S = 120.0         # coast-first plans: their state this long before the slid burn start
@@ -37,32 +38,67 @@ def at_start(solver, prev, tb_s, t_s, r, v, mu, lead_s=0.0):
     return q if q.converged else None
 
 
-def slide_until(solver, plan, value, target, t_s, r, v, mu, tol, max_iter=8, max_step_s=900.0):
+def slide_until(solver, plan, value, target, t_s, r, v, mu, tol, max_iter=8, max_step_s=900.0, moved=None):
     """Move the burn start along the orbit (continuation, Solver.march) until
     value(plan) is within tol of target: secant on value(t_burn) from a 10-s probe. None
-    when the path fails or does not get there."""
+    when the path fails or does not get there. `moved(p, dt)`: the plan p moved by dt
+    (default at_start from the state (t_s, r, v))."""
+    if moved is None:
+        def moved(p, dt):
+            return at_start(solver, p, p._inner.t0_s + dt, t_s, r, v, mu)
     p = plan
-    tb = p._inner.t0_s
     x = value(p)
     slope = None
     for _ in range(max_iter):
         if abs(x - target) < tol:
             return p
         if slope is None:
-            probe = at_start(solver, p, tb + 10.0, t_s, r, v, mu)
+            probe = moved(p, 10.0)
             if probe is None:
                 return None
             slope = (value(probe) - x) / 10.0
         if abs(slope) < 1e-12:
             return None
         dt = float(max(-max_step_s, min(max_step_s, (target - x) / slope)))
-        q = at_start(solver, p, tb + dt, t_s, r, v, mu)
-        if q is None:
+        for _h in range(4):           # shorter steps near a kink of the targeting functions
+            q = moved(p, dt)
+            if q is not None:
+                break
+            dt *= 0.5
+        else:
             return None
         if abs(dt) > 1e-6:
             slope = (value(q) - x) / dt
-        p, tb, x = q, tb + dt, value(q)
+        p, x = q, value(q)
     return p if abs(x - target) < tol else None
+
+
+def pin_j2(solver, free, pin, t_s, r, v, mu, coast_j2):
+    """A J2-aware plan with Θ_EI held at `pin` from the free J2-aware plan `free`: its
+    manual coast (flown with J2, coast_j2) is moved until its free Θ_EI is at the bound,
+    then Θ_EI is pinned there (as slide_to_bound, for J2-aware guidance)."""
+    def moved(p, dt):
+        m2 = p.manual_coast_s + dt
+        if m2 < 0:
+            return None
+        warm = solver.march(p, p._inner.t0_s + dt)
+        if warm is None:
+            return None
+        rc, vc = coast_j2(r, v, m2, mu)
+        q = solver.solve(t_s + m2, rc, vc, p.mass_kg, warm=warm, quick=True, coast_steps=0, range_pin_rad=None)
+        q.manual_coast_s = m2
+        return q if q.converged else None
+
+    side = 1.0 if free.ei.range_angle_rad > pin else -1.0
+    if bound_for(free.ei.range_angle_rad, solver.config.ei_constraints) != pin:
+        # J2 took the free plan inside the window or past the other bound (another branch)
+        return Plan(False, "J2-aware free plan not outside the pinned bound", free.sequence, free.targets, free.t0_s)
+    near = slide_until(solver, free, lambda p: p.ei.range_angle_rad, pin + side * SLIDE_AIM_RAD, t_s, r, v, mu,
+                       SLIDE_AIM_RAD, max_iter=14, max_step_s=100.0, moved=moved) or free
+    rc, vc = coast_j2(r, v, near.manual_coast_s, mu)
+    out = solver.pin_range(near, pin, rc, vc)
+    out.manual_coast_s = near.manual_coast_s
+    return out
 
 
 def slide_to_bound(solver, plan, bound, t_s, r, v, mu):

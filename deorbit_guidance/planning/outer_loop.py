@@ -15,7 +15,7 @@ from ..site import plane_intersections
 from ..solution import Plan
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
-from .ei_window import boundary_plans, pinnable, pinned_plans
+from .ei_window import boundary_plans, pin_j2, pinnable, pinned_plans, slide_until
 from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
@@ -148,9 +148,16 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
             kep.iterations = iters
             return kep
         rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
-        plan = Solver(config, kep.sequence, kep.target_unit).solve(t_s + kep.manual_coast_s, rc, vc, mass_kg,
-                                                                  warm=kep)
-        plan.manual_coast_s, plan.note = kep.manual_coast_s, kep.note
+        solver = Solver(config, kep.sequence, kep.target_unit)
+        plan = solver.solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
+        plan.manual_coast_s = kep.manual_coast_s
+        pin = kep._inner.range_pin_rad if kep._inner is not None else None
+        if pin is not None:
+            alt = j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin)
+            iters += alt.iterations
+            if alt.converged and (not plan.converged or alt.burn_time_s < plan.burn_time_s):
+                plan = alt
+        plan.note = kep.note
         iters += plan.iterations
         plan.iterations = iters
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
@@ -165,6 +172,40 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
     plan.reason = (f"J2 EI crossrange {plan.ei['crossrange_km']:.1f} km exceeds the tolerance "
                    f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
     return plan
+
+def j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin):
+    """A J2-aware plan with Θ_EI at the window bound `pin` from the pinned Keplerian plan
+    `kep`. J2 moves the EI, and holding Θ_EI at a fixed burn start is costly (see
+    ei_window.slide_to_bound), while a J2-aware free solve started at the bound may fall
+    onto the other branch of the targeting functions. So the free Keplerian plan is slid
+    to Θ_EI = pin + offset outside the window, made J2-aware there (free), slid back along
+    its manual coast until its Θ_EI is at the bound, and pinned (ei_window.pin_j2)."""
+    mu = config.profile.mu_m3ps2
+    ksolver = Solver(kcfg, kep.sequence, kep.target_unit)
+    solver = Solver(config, kep.sequence, kep.target_unit)
+    side = 1.0 if pin >= config.ei_constraints.ei_range_max_rad else -1.0
+    rk, vk = coast_si(r, v, kep.manual_coast_s, mu)
+    kfree = ksolver.solve(t_s + kep.manual_coast_s, rk, vk, mass_kg, warm=kep, quick=True, coast_steps=0,
+                          range_pin_rad=None)
+    last = Plan(False, "no J2-aware plan on the window bound", kep.sequence, config.targets.name, t_s)
+    if not kfree.converged:
+        return last
+    kfree.manual_coast_s = kep.manual_coast_s
+    for off in (0.05, 0.2):
+        k2 = slide_until(ksolver, kfree, lambda p: p.ei.range_angle_rad, pin + side * off, t_s, r, v, mu, 0.01)
+        if k2 is None:
+            continue
+        m_k = k2.t0_s - t_s
+        rc, vc = coast_j2(r, v, m_k, mu)
+        free = solver.solve(t_s + m_k, rc, vc, mass_kg, warm=k2, range_pin_rad=None)
+        if not free.converged:
+            continue
+        free.manual_coast_s = m_k
+        out = pin_j2(solver, free, pin, t_s, r, v, mu, coast_j2)
+        if out.converged:
+            return out
+        last = out
+    return last
 
 def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None):
     """When `seq` (…BC) has no solution with a positive final coast: its optimum lies on
