@@ -51,8 +51,14 @@ class Guidance:
         # arc of the shooting problem, ended by the switching condition.
         before_burn = seq[0] == "C" and len(seq) > 1
         between = before_burn and len(seq) < len(self.first_plan.sequence)
+        # Θ_EI held inside the window bound stays held before the first burn (a leading coast
+        # on the shallow clamp would drift along its neutral family, out of the window); from
+        # the first burn on the re-solves leave Θ_EI free: the pinned plan is nearly the free
+        # plan whose Θ_EI is the bound (planning/ei_window.py), and with Θ_EI held the J2
+        # offset iteration does not converge at a shallow EI (its EI point is too sensitive)
+        first_coast = before_burn and not between
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
-                                 between_burns=between)
+                                 between_burns=between, range_pin_rad="warm" if first_coast else None)
         if new.converged:
             self.plan = new
             self.plan_id += 1

@@ -9,8 +9,15 @@ from ..kepler import coast_si
 from ..solution import Plan
 
 SLIDE_AIM_RAD = 5e-5       # slide the free plan to this far outside the bound (not across the kink)
+PIN_MARGIN_RAD = 1e-3      # then hold Θ_EI this far inside (6.4 km): off the kink of the targeting
+                           # functions at the bound, where Newton chatters at |F| ~ 1e-5 (closed loop)
 PIN_LEAD_S = 120.0         # coast-first plans: their state this long before the slid burn start
 N_PINNED = 3               # plans pinned per target point: the nearest to the window and the cheapest
+
+
+def pin_value(bound: float, constraints) -> float:
+    """Where Θ_EI is held for a violated window bound: PIN_MARGIN_RAD inside it."""
+    return bound - PIN_MARGIN_RAD if bound >= constraints.ei_range_max_rad else bound + PIN_MARGIN_RAD
 
 
 def pinnable(config) -> bool:
@@ -90,10 +97,12 @@ def pin_j2(solver, free, pin, t_s, r, v, mu, coast_j2):
         return q if q.converged else None
 
     side = 1.0 if free.ei.range_angle_rad > pin else -1.0
-    if bound_for(free.ei.range_angle_rad, solver.config.ei_constraints) != pin:
+    c = solver.config.ei_constraints
+    bound = bound_for(free.ei.range_angle_rad, c)
+    if bound is None or abs(pin_value(bound, c) - pin) > 1e-9:
         # J2 took the free plan inside the window or past the other bound (another branch)
         return Plan(False, "J2-aware free plan not outside the pinned bound", free.sequence, free.targets, free.t0_s)
-    near = slide_until(solver, free, lambda p: p.ei.range_angle_rad, pin + side * SLIDE_AIM_RAD, t_s, r, v, mu,
+    near = slide_until(solver, free, lambda p: p.ei.range_angle_rad, bound + side * SLIDE_AIM_RAD, t_s, r, v, mu,
                        SLIDE_AIM_RAD, max_iter=14, max_step_s=100.0, moved=moved) or free
     rc, vc = coast_j2(r, v, near.manual_coast_s, mu)
     out = solver.pin_range(near, pin, rc, vc)
@@ -141,7 +150,7 @@ def pinned_plans(solver, plans, t_s, r, v, mu):
         if near is None:
             near = p
         rc, vc = coast_si(r, v, near.t0_s - t_s, mu)
-        q = solver.pin_range(near, bound, rc, vc)
+        q = solver.pin_range(near, pin_value(bound, c), rc, vc)
         if not (q.converged and c.in_window(q.ei.range_angle_rad, 1e-6)):
             continue
         if coast_first:     # from a state before the burn the leading coast is free again

@@ -183,7 +183,9 @@ def j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin):
     mu = config.profile.mu_m3ps2
     ksolver = Solver(kcfg, kep.sequence, kep.target_unit)
     solver = Solver(config, kep.sequence, kep.target_unit)
-    side = 1.0 if pin >= config.ei_constraints.ei_range_max_rad else -1.0
+    c = config.ei_constraints
+    bound = c.ei_range_max_rad if pin > 0.5 * (c.ei_range_min_rad + c.ei_range_max_rad) else c.ei_range_min_rad
+    side = 1.0 if bound == c.ei_range_max_rad else -1.0
     rk, vk = coast_si(r, v, kep.manual_coast_s, mu)
     kfree = ksolver.solve(t_s + kep.manual_coast_s, rk, vk, mass_kg, warm=kep, quick=True, coast_steps=0,
                           range_pin_rad=None)
@@ -192,7 +194,7 @@ def j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin):
         return last
     kfree.manual_coast_s = kep.manual_coast_s
     for off in (0.05, 0.2):
-        k2 = slide_until(ksolver, kfree, lambda p: p.ei.range_angle_rad, pin + side * off, t_s, r, v, mu, 0.01)
+        k2 = slide_until(ksolver, kfree, lambda p: p.ei.range_angle_rad, bound + side * off, t_s, r, v, mu, 0.01)
         if k2 is None:
             continue
         m_k = k2.t0_s - t_s
