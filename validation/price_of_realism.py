@@ -23,7 +23,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from deorbit_guidance.cases import CASES, expand_cases
+from deorbit_guidance.cases import CASES, parse_case_list
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import EI_CONSTRAINTS_OFF
 from deorbit_guidance.planning import plan_auto
@@ -116,7 +116,7 @@ def main(argv=None) -> int:
     ap.add_argument("--render", action="store_true", help="run nothing: write the table from the recorded rows")
     args = ap.parse_args(argv)
     try:
-        cases = expand_cases(args.cases)
+        cases = parse_case_list(args.cases)
         targets = [t.strip() for t in args.targets.split(",") if t.strip()]
         for t in targets:
             TargetSpec(t)
