@@ -1,7 +1,7 @@
 """Closed loop over DDS (`deorbit sim`: sim node + guidance node as separate processes)
 against the in-process loop (`closed_loop.fly`): the EI report must agree to 1e-6 relative.
 
-Runs in CI (no marks to skip it): circular-15 with set5, whose solves are quick. The
+Marked slow (out of the quick subset), run by CI's full suite: circular-15 with set5. The
 launcher puts the nodes in a domain of their own (--domain-id), waits for matching (the sim
 node does not publish its first state before the guidance matched) and for the
 transient-local EntryInterfaceReport; no fixed sleeps anywhere.
@@ -12,14 +12,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
-from fake_guidance import FakeGuidance  # noqa: E402
-from ros_harness import PY, REPO, domain_id, ros_env  # noqa: E402
+from deorbit_guidance.cases import get_case
+from deorbit_guidance.closed_loop import EI_KEYS, fly
+from deorbit_guidance.config import GuidanceConfig
+from fake_guidance import FakeGuidance
+from ros_harness import PY, REPO, domain_id, ros_env
 
-from deorbit_guidance.cases import get_case  # noqa: E402
-from deorbit_guidance.closed_loop import EI_KEYS, fly  # noqa: E402
-from deorbit_guidance.config import GuidanceConfig  # noqa: E402
+pytestmark = [pytest.mark.ros, pytest.mark.slow]    # nodes as processes over DDS
 
 COMPARE = EI_KEYS + ("burn_time_s", "propellant_kg", "sim_time_s")
 FAKE = str(REPO / "tests" / "helpers" / "fake_guidance.py")

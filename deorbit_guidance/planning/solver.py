@@ -67,8 +67,8 @@ class Solver:
             range_pin_rad = None if warm_inner is None else warm_inner.range_pin_rad
         ctx.term.range_pin = range_pin_rad
         if cfg.gravity == "j2" and warm_inner is not None and warm_inner.j2_offset is not None:
-            ctx.term.state_offset = warm._inner.j2_offset.copy()
-            ctx.term.time_offset_s = warm._inner.j2_time_offset_s
+            ctx.term.state_offset = warm_inner.j2_offset.copy()
+            ctx.term.time_offset_s = warm_inner.j2_time_offset_s
         try:
             with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
                 if quick and start is None:
@@ -83,8 +83,8 @@ class Solver:
                     # conditions (pitch and duration act alike, the costate grows without
                     # bound and Newton fails): a short one keeps the last plan, made while its
                     # ignition time was still free, instead of the costly fallbacks
-                    last_burn = start is not None and seq in ("B", "BC")
-                    short_last = last_burn and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S
+                    short_last = (start is not None and seq in ("B", "BC")
+                                  and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S)
                     z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1],
                                                           quick or short_last)
                     if z is None and short_last:
@@ -110,10 +110,11 @@ class Solver:
         plan.iterations = iters
         if z is not None:
             self._finish(plan, ctx, z, lead, seq, direct)
-            plan._inner.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
-            plan._inner.j2_time_offset_s = ctx.term.time_offset_s
-            plan._inner.coast_gradient = ctx.coast_gradient
-            plan._inner.range_pin_rad = ctx.term.range_pin
+            solved = plan.solved
+            solved.j2_offset = None if ctx.term.state_offset is None else ctx.term.state_offset.copy()
+            solved.j2_time_offset_s = ctx.term.time_offset_s
+            solved.coast_gradient = ctx.coast_gradient
+            solved.range_pin_rad = ctx.term.range_pin
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
@@ -197,7 +198,7 @@ class Solver:
     def end_switching(self, plan: Plan) -> float:
         """S/q at EI of a plan ending in a burn: T|p_V|/(m q) - 1 (p_m = 0 there). At or
         above 0 the engine should still be on at EI, so no final coast can be optimal."""
-        inner = plan._inner
+        inner = plan.solved
         sc = inner.scales
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
         term.range_pin = inner.range_pin_rad
@@ -207,7 +208,7 @@ class Solver:
 
     def burn_time_slope(self, plan: Plan) -> float:
         """d(total burn time)/d(burn start) of a burn-first plan (s per s)."""
-        inner = plan._inner
+        inner = plan.solved
         sc = inner.scales
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
         if inner.j2_offset is not None:
@@ -240,7 +241,7 @@ class Solver:
         if inner_seq is not seq:
             arcs.append(Arc("coast", 0.0, lead * sc.time_s))
             t = lead * sc.time_s
-        for di, c in zip(d, inner_seq):
+        for di, c in zip(d, inner_seq, strict=True):
             arcs.append(Arc("burn" if c == "B" else "coast", t, di * sc.time_s))
             t += di * sc.time_s
         plan.arcs = arcs
