@@ -8,8 +8,10 @@ the coast, so it can only be as good as the scan's best BC or better).
     python -m validation.burn_start_scan --case elliptic-1 --profile thesis [--sequence CBC]
         [--targets set3] [--step-s 30] [--json]
 
-Exit 0 when the planner's plan burns no longer than the scan's best + --tol-s, 1 when it does,
-2 on bad input.
+Exit 0 when the planner's plan burns no more than --tol-pct above the scan's best (the best
+accepted scan point, and the crossrange-boundary estimate: linear interpolation of the burn
+time to the tolerance between an accepted point and its neighbour dropped by the crossrange),
+1 when it does, 2 on bad input.
 """
 from __future__ import annotations
 
@@ -57,6 +59,23 @@ def scan(config: GuidanceConfig, r, v, mass_kg, step_s=30.0, other=False):
     return rows
 
 
+def boundary_estimate(rows, tol_km):
+    """(burn start, burn time) at the crossrange tolerance, interpolated between consecutive
+    scan points of which one is accepted and the other dropped by its crossrange; the least."""
+    best = None
+    for a, b in zip(rows, rows[1:]):
+        if not (math.isfinite(a[1]) and math.isfinite(b[1])) or a[4] == b[4]:
+            continue
+        good, bad = (a, b) if a[4] else (b, a)
+        if not (bad[2] > tol_km >= good[2]):
+            continue                      # dropped for another reason
+        w = (tol_km - good[2]) / (bad[2] - good[2])
+        est = (good[0] + w * (bad[0] - good[0]), good[1] + w * (bad[1] - good[1]))
+        if best is None or est[1] < best[1]:
+            best = est
+    return best
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m validation.burn_start_scan", description=__doc__.split("\n")[0])
     ap.add_argument("--case", required=True)
@@ -64,7 +83,8 @@ def main(argv=None) -> int:
     ap.add_argument("--targets", default="set3")
     ap.add_argument("--sequence", default="CBC")
     ap.add_argument("--step-s", type=float, default=30.0)
-    ap.add_argument("--tol-s", type=float, default=1.0)
+    ap.add_argument("--tol-pct", type=float, default=1.0,
+                    help="the planner may burn this much more than the scan's best (grid and boundary estimate)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     try:
@@ -81,24 +101,28 @@ def main(argv=None) -> int:
     rows = scan(cfg, r, v, m, args.step_s)
     ok = [x for x in rows if x[4]]
     best = min(ok, key=lambda x: x[1]) if ok else None
-    verdict = plan.converged and (best is None or plan.burn_time_s <= best[1] + args.tol_s)
+    edge = boundary_estimate(rows, cfg.limits.crossrange_tol_m / 1e3)
+    floor = min([x for x in (best[1] if best else None, edge[1] if edge else None) if x is not None], default=None)
+    verdict = plan.converged and (floor is None or plan.burn_time_s <= floor * (1 + args.tol_pct / 100.0))
     out = {"case": args.case, "profile": args.profile, "targets": args.targets, "sequence": args.sequence,
            "planner_burn_s": plan.burn_time_s if plan.converged else None,
            "planner_burn_start_s": plan.t0_s + (plan.arcs[1].start_s if plan.arcs and plan.arcs[0].kind == "coast"
                                                 else 0.0),
            "scan_best": None if best is None else {"burn_start_s": best[0], "burn_s": best[1],
                                                    "crossrange_km": best[2], "ei_range_rad": best[3]},
+           "boundary_estimate": None if edge is None else {"burn_start_s": edge[0], "burn_s": edge[1]},
            "points": len(rows), "accepted": len(ok), "ok": verdict,
            "rows": [{"burn_start_s": c, "burn_s": b, "crossrange_km": cr, "ei_range_rad": th, "accepted": a}
                     for c, b, cr, th, a in rows]}
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(out, default=lambda x: x.item() if hasattr(x, "item") else str(x)))
     else:
         print(f"{args.case} {args.targets} {args.sequence} profile {args.profile}: planner "
               f"{out['planner_burn_s']} s; scan of {len(rows)} BC burn starts every {args.step_s:g} s: "
               f"{len(ok)} accepted, best {None if best is None else round(best[1], 1)} s at "
               f"{None if best is None else round(best[0])} s (crossrange "
-              f"{None if best is None else round(best[2])} km) -> {'ok' if verdict else 'CHEAPER FOUND'}")
+              f"{None if best is None else round(best[2])} km), crossrange-boundary estimate "
+              f"{None if edge is None else round(edge[1], 1)} s -> {'ok' if verdict else 'CHEAPER FOUND'}")
     return 0 if verdict else 1
 
 
