@@ -46,3 +46,10 @@ guidance_node:
       burn_time_min_s: 1.0
       burn_time_max_s: 3000.0
       search_step_s: 5.0
+    # operational EI constraints (docs/usable_ei.md); the thesis profile's preset is
+    # 0.0 / 3.141592653589793 / 0.0 / 120000.0 (no window, a burn may end at EI)
+    ei_constraints:
+      ei_range_min_rad: 1.1
+      ei_range_max_rad: 1.4
+      min_final_coast_s: 600.0
+      floor_altitude_m: 120000.0
