@@ -7,6 +7,7 @@ import math
 
 from ..kepler import coast_si
 from ..solution import Plan
+from .validity import usable_for_search
 
 SLIDE_AIM_RAD = 5e-5       # slide the free plan to this far outside the bound (not across the kink)
 PIN_MARGIN_RAD = 1e-3      # then hold Θ_EI this far inside (6.4 km): off the kink of the targeting
@@ -160,7 +161,7 @@ def pinned_plans(solver, plans, t_s, r, v, mu):
                 rl, vl = coast_si(r, v, tb - lead - t_s, mu)
                 o = solver.solve(tb - lead, rl, vl, q.mass_kg, warm=q, quick=True, coast_steps=15)
                 o.manual_coast_s = tb - lead - t_s
-                if o.converged and c.in_window(o.ei.range_angle_rad, 1e-6) and o.burn_time_s < q.burn_time_s:
+                if o.converged and usable_for_search(o, solver.config) and o.burn_time_s < q.burn_time_s:
                     q = o
         found.append(q)
     return found
@@ -220,4 +221,33 @@ def _with_crossrange(plan, cr_km):
     from dataclasses import replace
     q = copy(plan)
     q.ei = replace(plan.ei, crossrange_km=cr_km)
+    return q
+
+
+def lengthen_final_coast(solver, plans, ok, t_s, r, v, mu, n=2):
+    """Plans whose only fault is a final coast shorter than ei_constraints.min_final_coast_s
+    (low orbits: circular-1, Set 3, the optimal cutoff is 455 s before EI): the burn start is
+    moved (Θ_EI held where it was held) until the final coast is 1 s above the minimum, the
+    constrained optimum when that bound is active. From the n cheapest such plans; returns
+    those that `ok` accepts."""
+    c = solver.config.ei_constraints
+    if c.min_final_coast_s <= 0 or solver.sequence.endswith("B"):
+        return []
+    short = [p for p in plans if p.converged and p.usability is not None and not ok(p)
+             and p.usability.final_coast_s < c.min_final_coast_s and ok(_with_coast(p, c.min_final_coast_s))]
+    found = []
+    for p in sorted(short, key=lambda p: p.burn_time_s)[:n]:
+        q = slide_until(solver, p, lambda x: x.usability.final_coast_s, c.min_final_coast_s + 1.0, t_s, r, v, mu,
+                        0.9, max_iter=12, max_step_s=120.0)
+        if q is not None and ok(q):
+            found.append(q)
+    return found
+
+
+def _with_coast(plan, coast_s):
+    """A shallow copy of the plan whose verdict has another final coast (to ask `ok`)."""
+    from copy import copy
+    from dataclasses import replace
+    q = copy(plan)
+    q.usability = replace(plan.usability, final_coast_s=coast_s)
     return q

@@ -15,7 +15,7 @@ from ..site import plane_intersections
 from ..solution import Plan
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
-from .ei_window import boundary_plans, pin_j2, pinnable, pinned_plans, slide_until
+from .ei_window import boundary_plans, lengthen_final_coast, pin_j2, pinnable, pinned_plans, slide_until
 from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
@@ -80,6 +80,11 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                                               t_s, r, v, mu)
                         total_iters += sum(p.iterations for p in pinned)
                         plans = plans + pinned
+                    wide = lim.burn_time_max_s * 2.5
+                    longer = lengthen_final_coast(solver, plans, lambda p: acceptable(p, lim, wide) and
+                                                  usable_for_search(p, config), t_s, r, v, mu)
+                    total_iters += sum(p.iterations for p in longer)
+                    plans = plans + longer
                     if not circular:
                         # a coarse grid: the optimum on the crossrange (or window) boundary
                         wide = lim.burn_time_max_s * 2.5
