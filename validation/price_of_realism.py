@@ -140,7 +140,14 @@ def main(argv=None) -> int:
                     for var in VARIANTS:
                         if (c, t, var) in have:
                             continue
-                        row = run_row(c, t, var)
+                        try:
+                            row = run_row(c, t, var)
+                        except Exception as exc:  # noqa: BLE001 - a row, not the sweep
+                            row = {"case": c, "targets": t, "variant": var, "converged": False, "usable": False,
+                                   "sequence": "-", "propellant_kg": math.nan, "burn_time_s": math.nan,
+                                   "ei_range_rad": math.nan, "final_coast_s": math.nan,
+                                   "min_altitude_before_ei_m": math.nan,
+                                   "reasons": [f"{type(exc).__name__}: {exc}"], "candidates": [], "wall_s": 0.0}
                         row["commit"] = commit
                         rows.append(row)
                         fh.write(json.dumps(row) + "\n")
