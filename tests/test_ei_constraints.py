@@ -158,3 +158,15 @@ def test_thesis_search_finds_the_crossrange_boundary_opportunity():
     assert plan.converged
     assert plan.burn_time_s < 250.0
     assert plan.ei.crossrange_km <= 1000.0 + 1e-6
+
+
+@pytest.mark.slow
+def test_low_orbit_plan_keeps_the_engine_off_600_s_before_ei():
+    """circular-1 (200 km), Set 3: the optimal cutoff of BC/CBC is 455 s before EI; with the
+    minimum final coast the plan meets it (a costlier plan, not a dropped sequence)."""
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="CBC")
+    r, v = CASES["circular-1"].state(cfg.profile.mu_m3ps2)
+    plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert plan.usable, plan.usability.reasons
+    assert plan.usability.final_coast_s >= 600.0
+    assert 1.1 <= plan.ei.range_angle_rad <= 1.4
