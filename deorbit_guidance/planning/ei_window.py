@@ -237,6 +237,17 @@ def lengthen_final_coast(solver, plans, ok, t_s, r, v, mu, n=2):
              and p.usability.final_coast_s < c.min_final_coast_s and ok(_with_coast(p, c.min_final_coast_s))]
     found = []
     for p in sorted(short, key=lambda p: p.burn_time_s)[:n]:
+        if p.solved.range_pin_rad is None and solver.target_unit is not None and \
+                solver.config.targets.name not in ("set2", "set4"):
+            # with Θ_EI free, moving the burn start of a symmetric problem (a circle, fixed EI
+            # conditions) moves the whole plan and keeps its coast: hold Θ_EI where it is first
+            rc, vc = coast_si(r, v, p.t0_s - t_s, mu)
+            held = solver.solve(p.t0_s, rc, vc, p.mass_kg, warm=p, quick=True, coast_steps=0,
+                                range_pin_rad=float(p.ei.range_angle_rad))
+            if not held.converged:
+                continue
+            held.manual_coast_s = p.manual_coast_s
+            p = held
         q = slide_until(solver, p, lambda x: x.usability.final_coast_s, c.min_final_coast_s + 1.0, t_s, r, v, mu,
                         0.9, max_iter=12, max_step_s=120.0)
         if q is not None and ok(q):

@@ -129,6 +129,18 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
             return deg
     if last is None:
         last = Plan(False, "no plan", seq, config.targets.name, t_s)
+    # the cheapest plan that met the crossrange tolerance and burn-time bounds but an EI
+    # constraint not: say which (e.g. a final coast the EI conditions fix below the minimum)
+    near = [p for _, plans in searched.values() for p in plans
+            if acceptable(p, lim, lim.burn_time_max_s * 2.5) and not usable_for_search(p, config)]
+    if near:
+        cheapest = min(near, key=lambda p: (len(p.usability.reasons), p.burn_time_s))
+        cheapest.converged = False
+        cheapest.reason = ("no plan meets every EI constraint; the least-burn plan that meets the crossrange "
+                           f"tolerance ({cheapest.burn_time_s:.1f} s) breaks: "
+                           + "; ".join(cheapest.usability.reasons))
+        cheapest.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        return cheapest
     last.converged = False
     last.reason = (last.reason + "; " if last.reason else "") + \
         ("no plan meets the crossrange tolerance, burn-time bounds and EI range window"
