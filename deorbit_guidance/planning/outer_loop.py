@@ -20,6 +20,7 @@ from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
 AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
+OTHER_POINT_RATIO = 1.1     # constrained / free burn above this: also search the other target point
 
 
 def choose_target(t_s, r_m, v_mps, config: GuidanceConfig, other: bool = False):
@@ -38,7 +39,11 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     burn-start times across the whole window in which the EI crossrange is within
     tolerance (each warm-started from its neighbour rotated along the orbit) and keep the
     least burn time. If none is acceptable try the other point, then wider burn-time
-    bounds. Returns the plan from the state at the end of the manual coast.
+    bounds; the other point is also tried when the EI constraints made the first point's
+    plan OTHER_POINT_RATIO costlier than its free optimum (the cheaper is kept). With the EI
+    constraints (docs/usable_ei.md) plans outside the range window are moved onto its bound,
+    short final coasts lengthened, and off a circle the crossrange boundary searched. Returns
+    the plan from the state at the end of the manual coast.
     """
     r, v = require_state(r_m, v_mps, mass_kg, config)
     t_start = time.perf_counter()
@@ -51,6 +56,7 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     last, total_iters = None, 0
     circular = eccentricity(r, v, mu) < 1e-4
     searched: dict[bool, tuple] = {}                   # per target point: (solver, plans); bmax only filters them
+    held = None                     # the first point's constrained plan while the other is tried
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
         for other in (False, True):
@@ -121,7 +127,17 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                 if best.sequence != seq and not best.note:
                     best.note = (f"{seq} has no solution with a positive final coast: its zero-coast bound "
                                  f"{best.sequence} (S/q at EI = {solver.end_switching(best):+.4f})")
+                free = min((p.burn_time_s for p in plans if acceptable(p, lim, bmax)), default=math.inf)
+                if not other and held is None and pinnable(config) and best.burn_time_s > OTHER_POINT_RATIO * free:
+                    # the EI constraints made this opportunity costly: the other target point's
+                    # geometry may put the window where this one's cheap burn is
+                    held = best
+                    continue
+                if held is not None and held.burn_time_s <= best.burn_time_s:
+                    best = held
                 return best
+        if held is not None:
+            return held
     if seq.endswith("BCBC"):
         deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq)
         if deg is not None:
