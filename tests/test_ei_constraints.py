@@ -170,3 +170,31 @@ def test_low_orbit_plan_keeps_the_engine_off_600_s_before_ei():
     assert plan.usable, plan.usability.reasons
     assert plan.usability.final_coast_s >= 600.0
     assert 1.1 <= plan.ei.range_angle_rad <= 1.4
+
+
+# --- the achieved EI ------------------------------------------------------------------------------
+def test_plant_tracks_the_last_cutoff_and_the_lowest_altitude():
+    from sim_node.plant import Plant
+    r, v = CASES["circular-5"].state(3.986004418e14)
+    plant = Plant(r, v, mass_kg=95254.38, mu_m3ps2=3.986004418e14)
+    assert plant.last_cutoff_s is None
+    d = -np.asarray(v) / np.linalg.norm(v)
+    plant.advance(1.0, True, d, 0.4)              # burn 0.4 s, then coast
+    plant.advance(1.0, False)
+    assert abs(plant.last_cutoff_s - 0.4) < 1e-12
+    assert plant.min_radius_m <= np.linalg.norm(r) + 1e-6
+
+
+def test_run_report_judges_the_achieved_ei():
+    from types import SimpleNamespace
+    from deorbit_guidance.closed_loop import achieved_usability
+    cfg = GuidanceConfig()
+    ei = {"time_s": 5000.0, "altitude_m": 120e3, "speed_mps": 7880.0, "fpa_deg": -1.2,
+          "range_angle_rad": 1.4005, "crossrange_km": 300.0}
+    ok, coast = achieved_usability(ei, SimpleNamespace(last_cutoff_s=4000.0, min_radius_m=6378e3 + 150e3), cfg)
+    assert ok.usable and coast == 1000.0          # 0.5 mrad past the bound: inside the 1 mrad tolerance
+    late, _ = achieved_usability(ei, SimpleNamespace(last_cutoff_s=4800.0, min_radius_m=6378e3 + 150e3), cfg)
+    assert not late.usable and "engine off less than 600 s" in late.reasons[0]
+    far, _ = achieved_usability(dict(ei, range_angle_rad=1.45), SimpleNamespace(last_cutoff_s=4000.0,
+                                                                                 min_radius_m=6528e3), cfg)
+    assert not far.usable and "window" in far.reasons[0]
