@@ -20,6 +20,7 @@ from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
 AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
+GRID_MARGIN_M = 500e3      # off a circle: the predicted crossrange window widened by this (its edges)
 OTHER_POINT_RATIO = 1.1     # constrained / free burn above this: also search the other target point
 
 
@@ -74,7 +75,8 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                 if first.converged:
                     # off a circle the search only seeds each revolution's local optimum:
                     # the leading coast (CBC) or the burn start (refined after) is optimised
-                    grid = window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8)
+                    grid = window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8,
+                                       margin_m=0.0 if circular else GRID_MARGIN_M)
                     if circular:
                         plans = search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
                     else:
