@@ -8,8 +8,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .constants import (PROFILE_EI_CONSTRAINTS, PROFILES, SITES, VEHICLES, EIConstraints, GuidanceLimits,
-                        Profile, Site, TargetingFunctions, Vehicle)
+from .constants import (
+    PROFILE_EI_CONSTRAINTS,
+    PROFILES,
+    SITES,
+    VEHICLES,
+    EIConstraints,
+    GuidanceLimits,
+    Profile,
+    Site,
+    TargetingFunctions,
+    Vehicle,
+)
 from .targets import TargetSpec
 
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
@@ -39,6 +49,7 @@ class GuidanceConfig:
             object.__setattr__(self, "ei_constraints",
                                PROFILE_EI_CONSTRAINTS.get(self.profile.name, PROFILE_EI_CONSTRAINTS["standard"]))
         ec = self.ei_constraints
+        assert ec is not None
         if not (all(math.isfinite(x) for x in (ec.ei_range_min_rad, ec.ei_range_max_rad, ec.min_final_coast_s,
                                                 ec.floor_altitude_m))
                 and 0.0 <= ec.ei_range_min_rad < ec.ei_range_max_rad <= math.pi
@@ -72,6 +83,7 @@ class GuidanceConfig:
     def to_params(self) -> dict:
         v, s, p, t, lim, tf = self.vehicle, self.site, self.profile, self.targets, self.limits, self.targets.functions
         ec = self.ei_constraints
+        assert ec is not None          # set by __post_init__
         return {
             "vehicle.name": v.name, "vehicle.thrust_n": v.thrust_n, "vehicle.mass_flow_kgps": v.mass_flow_kgps,
             "vehicle.mass_kg": v.mass_kg, "vehicle.isp_s": v.isp_s, "vehicle.dry_mass_kg": v.dry_mass_kg,

@@ -187,6 +187,7 @@ def test_plant_tracks_the_last_cutoff_and_the_lowest_altitude():
 
 def test_run_report_judges_the_achieved_ei():
     from types import SimpleNamespace
+
     from deorbit_guidance.closed_loop import achieved_usability
     cfg = GuidanceConfig()
     ei = {"time_s": 5000.0, "altitude_m": 120e3, "speed_mps": 7880.0, "fpa_deg": -1.2,

@@ -63,7 +63,7 @@ def boundary_estimate(rows, tol_km):
     """(burn start, burn time) at the crossrange tolerance, interpolated between consecutive
     scan points of which one is accepted and the other dropped by its crossrange; the least."""
     best = None
-    for a, b in zip(rows, rows[1:]):
+    for a, b in zip(rows, rows[1:], strict=False):
         if not (math.isfinite(a[1]) and math.isfinite(b[1])) or a[4] == b[4]:
             continue
         good, bad = (a, b) if a[4] else (b, a)

@@ -176,7 +176,7 @@ def boundary_plans(solver, plans, ok, t_s, r, v, mu, max_pairs=3, tol_s=2.0):
     continued (Solver.march) from the accepted side; returns the accepted plans found."""
     conv = sorted((p for p in plans if p.converged and p._inner is not None), key=lambda p: p._inner.t0_s)
     pairs = []
-    for a, b in zip(conv, conv[1:]):
+    for a, b in zip(conv, conv[1:], strict=False):
         for good, bad in ((a, b), (b, a)):
             if ok(good) and not ok(bad) and bad.burn_time_s < good.burn_time_s - 1e-6:
                 pairs.append((good.burn_time_s - bad.burn_time_s, good, bad))

@@ -13,9 +13,9 @@ from ..kepler import coast_si, eccentricity, orbital_period_s
 from ..perturbed import coast_j2
 from ..site import plane_intersections
 from ..solution import Plan
+from .ei_window import boundary_plans, lengthen_final_coast, pin_j2, pinnable, pinned_plans, slide_until
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
-from .ei_window import boundary_plans, lengthen_final_coast, pin_j2, pinnable, pinned_plans, slide_until
 from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
@@ -88,16 +88,13 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
                                               t_s, r, v, mu)
                         total_iters += sum(p.iterations for p in pinned)
                         plans = plans + pinned
-                    wide = lim.burn_time_max_s * 2.5
-                    longer = lengthen_final_coast(solver, plans, lambda p: acceptable(p, lim, wide) and
-                                                  usable_for_search(p, config), t_s, r, v, mu)
+                    ok = _search_filter(config, lim.burn_time_max_s * 2.5)
+                    longer = lengthen_final_coast(solver, plans, ok, t_s, r, v, mu)
                     total_iters += sum(p.iterations for p in longer)
                     plans = plans + longer
                     if not circular:
                         # a coarse grid: the optimum on the crossrange (or window) boundary
-                        wide = lim.burn_time_max_s * 2.5
-                        edge = boundary_plans(solver, plans, lambda p: acceptable(p, lim, wide) and
-                                              usable_for_search(p, config), t_s, r, v, mu)
+                        edge = boundary_plans(solver, plans, ok, t_s, r, v, mu)
                         total_iters += sum(p.iterations for p in edge)
                         plans = plans + edge
                 searched[other] = (solver, plans)
@@ -165,6 +162,12 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
          if pinnable(config) else "no plan meets the crossrange tolerance and burn-time bounds")
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+def _search_filter(config, bmax):
+    """Plans the search accepts: crossrange, burn-time bound and the EI constraints."""
+    def ok(p):
+        return acceptable(p, config.limits, bmax) and usable_for_search(p, config)
+    return ok
 
 def plan_j2(t_s, r, v, mass_kg, config, seq, t_start):
     """J2-aware outer loop: search with the Keplerian model, fly its manual coast with J2

@@ -21,8 +21,8 @@ from ..solution import Arc, Plan, SolvedProblem, assess_usability, ei_conditions
 from ..targets import TerminalConditions
 from ..units import Scales
 from .coast_first import solve_coast_first
-from .continuation import continue_path
 from .cold_start import solve_cold
+from .continuation import continue_path
 from .j2_offsets import j2_offsets
 from .problem import Context, burn_start_tangent, engine_for
 from .validity import min_radius_before_ei, plan_validity
@@ -164,7 +164,7 @@ class Solver:
         plan: λ_f ∈ range(G) for the smaller set too), then a re-solve from the plan's state
         (r_m, v_mps at plan.t0_s) with its leading coast kept."""
         inner = plan._inner
-        if inner is None or not plan.converged or self.target_unit is None:
+        if inner is None or not plan.converged or plan.ei is None or self.target_unit is None:
             return Plan(False, "no converged plan to pin", plan.sequence, plan.targets, plan.t0_s)
         sc, seq = inner.scales, inner.seq
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
