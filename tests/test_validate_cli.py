@@ -79,13 +79,14 @@ def test_bad_input_subprocess():
 
 
 # --- rows from numbers --------------------------------------------------------------------
-def _row(fpa_err, speed_err, cr_km, theta=1.45, reached=True, candidates=(), chosen=None):
+def _row(fpa_err, speed_err, cr_km, theta=1.45, reached=True, candidates=(), chosen=None, usable=True):
     spec = TargetSpec("set3")
     g, v = spec.ideal(theta)
     row = vj.blank_row("circular-1", "j2", SETTINGS, "reached" if reached else "not reached")
     row.update(reached=reached, ei_range_angle_rad=theta, ei_fpa_deg=g + fpa_err,
                ei_speed_mps=v + speed_err, ei_crossrange_km=cr_km, crossrange_tol_km=1000.0,
-               candidates=list(candidates))
+               candidates=list(candidates), usable=usable,
+               usable_reasons=[] if usable else ["the last burn ends at EI: engine off less than 600 s before EI"])
     vj.fill_errors(row, spec)
     row["auto_least_ok"], row["auto_excess_pct"] = vj.auto_check(row["candidates"], chosen)
     return row
@@ -101,6 +102,9 @@ def test_pass_flags_from_numbers():
     r = _row(0.0, 0.0, 1001.0)
     assert not r["crossrange_ok"] and not r["passed"] and vm._pass(r) == "**FAIL** CR"
     assert not _row(0.0, 0.0, 10.0, reached=False)["passed"]
+    # an EI that breaks an operational constraint (ei_constraints) fails whatever its misses
+    r = _row(0.0, 0.0, 10.0, usable=False)
+    assert not r["passed"] and vm._pass(r) == "**FAIL** unusable" and vm._usable(r).startswith("**no**")
 
 
 def test_auto_check():

@@ -75,6 +75,16 @@ def _plan_summary(plan, config, t_offset_s=0.0) -> dict:
          "burn_time_s": plan.burn_time_s, "propellant_kg": plan.propellant_kg,
          "delta_v_isp_mps": plan.delta_v_mps, "iterations": plan.iterations,
          "solve_time_s": plan.solve_time_ms / 1e3}
+    # the plan's EI against the operational constraints (ei_constraints, docs/usable_ei.md);
+    # plans made outside the planner (the Shuttle-style mode) are judged here the same way
+    u = plan.usability if plan.converged else None
+    if u is None and plan.converged and plan.ei is not None:
+        from deorbit_guidance.solution import assess_usability
+        last = plan.arcs[-1] if plan.arcs else None
+        coast = last.duration_s if last is not None and last.kind == "coast" else 0.0
+        u = assess_usability(plan.ei, coast, float("nan"), config.ei_constraints, config.limits.crossrange_tol_m)
+    d["usable"] = None if u is None else bool(u.usable)
+    d["usable_reasons"] = [] if u is None else list(u.reasons)
     burns = [a for a in plan.arcs if a.kind == "burn"]
     base = t_offset_s
     d["ignition_s"] = (base + burns[0].start_s) if burns else None

@@ -34,6 +34,8 @@ def summary(rows, names) -> dict:
                   "optimal": sum(1 for r in got if r["optimal"].get("valid")),
                   "both": len(both),
                   **{f"same_{k}": sum(1 for r in got if so_valid(r, k)) for k, _ in SAME}},
+        "usable": {k: sum(1 for r in got if isinstance(r.get(k), dict) and r[k].get("usable"))
+                   for k in ("shuttle", "optimal")},
         "saving_pct_max": max(savings) if savings else None,
         "saving_pct_min": min(savings) if savings else None,
         "saving_pct_max_case": max(both, key=lambda r: r["saving_pct"])["case"] if both else None,
@@ -110,6 +112,8 @@ def render_md(rows, names, settings, meta) -> str:
              if s["incomplete"] else "") + ").",
           f"- Valid: impulsive {v['impulsive']}, Shuttle-style mode {v['shuttle']}, optimal (`line` set, "
           f"{settings['sequence']}) {v['optimal']}, both Shuttle and optimal {v['both']}.",
+          f"- Usable EI (`ei_constraints` of the profile: EI range window, engine off before EI, floor; "
+          f"docs/usable_ei.md): Shuttle-style mode {s['usable']['shuttle']}, optimal {s['usable']['optimal']}.",
           f"- Saving (shuttle − optimal)/shuttle on the {v['both']} cases where both are valid: "
           f"max {fmt(s['saving_pct_max'], '.4f')} % ({s['saving_pct_max_case'] or '-'}), "
           f"min {fmt(s['saving_pct_min'], '.4f')} % ({s['saving_pct_min_case'] or '-'}).",

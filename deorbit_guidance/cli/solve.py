@@ -158,7 +158,19 @@ def _print_summary(o):
     if e:
         w(f"  EI at {e['time_s']:.1f} s: altitude {e['altitude_m'] / 1e3:.3f} km, speed {e['speed_mps']:.2f} m/s, "
           f"FPA {e['fpa_deg']:.4f} deg, range {e['range_angle_rad']:.4f} rad, crossrange {e['crossrange_km']:.1f} km\n")
+    u = o.get("usability")
+    if u:
+        window = ("off" if u["ei_range_min_rad"] <= 0 and u["ei_range_max_rad"] >= 3.14159
+                  else f"[{u['ei_range_min_rad']:g}, {u['ei_range_max_rad']:g}] rad")
+        w(f"  usable EI: {'yes' if u['usable'] else 'NO'} (range {u['ei_range_rad']:.4f} rad, window {window}; "
+          f"final coast {u['final_coast_s']:.0f} s, minimum {u['min_final_coast_s']:g} s; lowest altitude before EI "
+          f"{u['min_altitude_before_ei_m'] / 1e3:.1f} km, floor {u['floor_altitude_m'] / 1e3:g} km)\n")
+        for why in u["reasons"]:
+            w(f"    - {why}\n")
+    if o.get("note"):
+        w(f"  note: {o['note']}\n")
     w(f"  {o['iterations']} iterations, {o['solve_time_ms']:.1f} ms\n")
     for c in o.get("candidates", []):
         w(f"  candidate {c['sequence']:5s}: " + (f"burn {c['burn_time_s']:8.2f} s, propellant {c['propellant_kg']:8.1f} kg"
-          if c["converged"] else f"invalid ({c['reason']})") + "\n")
+          if c["converged"] else f"invalid ({c['reason']})")
+          + ("" if c.get("usable", True) or not c["converged"] else f", not usable: {c.get('dropped', '')}") + "\n")

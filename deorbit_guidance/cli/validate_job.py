@@ -94,14 +94,18 @@ def blank_row(case, gravity, settings, status, reason="", wall_time_s=0.0) -> di
            **{f"ei_{k}": None for k in EI_FIELDS},
            "ideal_fpa_deg": None, "ideal_speed_mps": None, "fpa_err_deg": None,
            "speed_err_mps": None, "crossrange_tol_km": None, "fpa_ok": False, "speed_ok": False,
-           "crossrange_ok": False, "passed": False, "sim_time_s": None,
+           "crossrange_ok": False, "usable": False, "usable_reasons": [], "final_coast_s": None,
+           "min_altitude_before_ei_m": None, "ei_range_min_rad": None, "ei_range_max_rad": None,
+           "planned_usable": None, "planned_usable_reasons": [], "passed": False, "sim_time_s": None,
            "wall_time_s": float(wall_time_s)}
     return row
 
 
 def auto_check(candidates, chosen_propellant_kg):
-    """(ok, excess %) of the chosen plan against the least valid candidate (None: no auto)."""
-    valid = [c["propellant_kg"] for c in candidates if c.get("converged")]
+    """(ok, excess %) of the chosen plan against the least usable candidate (the least
+    converged one when none is usable; None: no auto)."""
+    valid = [c["propellant_kg"] for c in candidates if c.get("converged") and c.get("usable", True)] or \
+        [c["propellant_kg"] for c in candidates if c.get("converged")]
     if not valid or chosen_propellant_kg is None:
         return None, None
     least = min(valid)
@@ -117,17 +121,23 @@ def make_row(case, gravity, settings, config, rep: dict, first_plan, wall_time_s
     row["reached"] = bool(rep.get("reached"))
     if first_plan is not None:
         row.update(sequence=first_plan.sequence,
-                   candidates=[{k: c.get(k) for k in ("sequence", "converged", "reason",
-                                                      "burn_time_s", "propellant_kg")}
+                   candidates=[{k: c.get(k) for k in ("sequence", "converged", "reason", "usable", "dropped",
+                                                      "burn_time_s", "propellant_kg", "ei_range_rad")}
                                for c in (first_plan.candidates or [])],
                    planned_burn_time_s=first_plan.burn_time_s,
                    planned_propellant_kg=first_plan.propellant_kg,
                    manual_coast_s=first_plan.manual_coast_s,
-                   first_solve_ms=first_plan.solve_time_ms)
+                   first_solve_ms=first_plan.solve_time_ms,
+                   planned_usable=first_plan.usable,
+                   planned_usable_reasons=list(first_plan.usability.reasons) if first_plan.usability else [])
         ok, excess = auto_check(row["candidates"], first_plan.propellant_kg)
         row.update(auto_least_ok=ok, auto_excess_pct=excess)
     row.update(burn_time_s=rep.get("burn_time_s"), propellant_kg=rep.get("propellant_kg"),
-               sim_time_s=rep.get("sim_time_s"))
+               sim_time_s=rep.get("sim_time_s"),
+               # the achieved EI judged by the operational constraints (closed_loop.report)
+               usable=bool(rep.get("usable")), usable_reasons=list(rep.get("usable_reasons") or []),
+               final_coast_s=rep.get("final_coast_s"), min_altitude_before_ei_m=rep.get("min_altitude_before_ei_m"),
+               ei_range_min_rad=rep.get("ei_range_min_rad"), ei_range_max_rad=rep.get("ei_range_max_rad"))
     for k in EI_FIELDS:
         row[f"ei_{k}"] = rep.get(k)
     row["crossrange_tol_km"] = config.limits.crossrange_tol_m / 1e3
@@ -151,7 +161,9 @@ def fill_errors(row, spec):
     row["speed_ok"] = row["speed_err_mps"] is not None and abs(row["speed_err_mps"]) <= SPEED_TOL_MPS
     tol = row.get("crossrange_tol_km")
     row["crossrange_ok"] = cr is not None and math.isfinite(cr) and tol is not None and cr <= tol
-    row["passed"] = bool(row["reached"] and row["fpa_ok"] and row["speed_ok"] and row["crossrange_ok"])
+    # the EI constraints (ei_constraints: window, final coast, floor) are part of the verdict
+    row["passed"] = bool(row["reached"] and row["fpa_ok"] and row["speed_ok"] and row["crossrange_ok"]
+                         and row.get("usable", False))
     return row
 
 

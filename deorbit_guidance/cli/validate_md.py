@@ -22,6 +22,14 @@ def summarize(rows, gravities) -> dict:
         out[g] = {"rows": len(rs), "reached": len(reached), "passed": sum(r["passed"] for r in rs),
                   "fpa_ok": sum(r["fpa_ok"] for r in rs), "speed_ok": sum(r["speed_ok"] for r in rs),
                   "crossrange_ok": sum(r["crossrange_ok"] for r in rs),
+                  "usable": sum(bool(r.get("usable")) for r in rs),
+                  "in_window": sum(bool(r.get("reached")) and not any("window" in x for x in r.get("usable_reasons") or [])
+                                   for r in rs),
+                  "coast_ok": sum(bool(r.get("reached")) and not any("before EI:" in x or "ends at EI" in x
+                                                                         for x in r.get("usable_reasons") or [])
+                                  for r in rs),
+                  "min_final_coast_s": min((r["final_coast_s"] for r in reached if r.get("final_coast_s") is not None),
+                                           default=None),
                   "max_abs_fpa_err_deg": mx("fpa_err_deg"), "max_abs_speed_err_mps": mx("speed_err_mps"),
                   "max_crossrange_km": mx("ei_crossrange_km"),
                   "auto_checked": len(autos), "auto_least_ok": sum(bool(r["auto_least_ok"]) for r in autos),
@@ -38,8 +46,8 @@ def fmt(x, spec, dash="—"):
 def _cands(row):
     if not row["candidates"]:
         return "—"
-    return " / ".join(f"{c['sequence']} {c['propellant_kg']:.1f}" if c["converged"] else f"{c['sequence']} ✗"
-                      for c in row["candidates"])
+    return " / ".join((f"{c['sequence']} {c['propellant_kg']:.1f}" + ("" if c.get("usable", True) else " (u)"))
+                      if c["converged"] else f"{c['sequence']} ✗" for c in row["candidates"])
 
 
 def _auto(row):
@@ -54,7 +62,27 @@ def _pass(row):
     if row["passed"]:
         return "pass"
     bad = [n for n, k in (("γ", "fpa_ok"), ("V", "speed_ok"), ("CR", "crossrange_ok")) if not row[k]]
+    if not row.get("usable", False):
+        bad.append("unusable")
     return "**FAIL** " + ",".join(bad)
+
+
+def _usable(row):
+    """The achieved EI against the operational constraints: yes, or the reasons."""
+    if row["status"] != "reached":
+        return "—"
+    if row.get("usable"):
+        return "yes"
+    return "**no**: " + "; ".join(row.get("usable_reasons") or ["no verdict"]).replace("|", "/")
+
+
+def _window(row):
+    th, lo, hi = row.get("ei_range_angle_rad"), row.get("ei_range_min_rad"), row.get("ei_range_max_rad")
+    if th is None or lo is None or hi is None:
+        return "—"
+    if lo <= 0 and hi >= 3.14159:
+        return "off"
+    return f"{lo:g}-{hi:g}"
 
 
 def _miss(row):
@@ -64,9 +92,9 @@ def _miss(row):
 
 
 TABLE_COLUMNS = ("case", "sequence", "candidates: propellant kg (planned)", "auto least",
-                 "burn s", "propellant kg", "EI alt km", "V m/s", "γ °", "Θ rad", "γ*(Θ) °",
-                 "V*(Θ) m/s", "Δγ °", "ΔV m/s", "crossrange km", "result", "wall s",
-                 "other guidance Δγ / ΔV", "note")
+                 "burn s", "propellant kg", "EI alt km", "V m/s", "γ °", "Θ rad", "window rad", "γ*(Θ) °",
+                 "V*(Θ) m/s", "Δγ °", "ΔV m/s", "crossrange km", "final coast s", "min alt before EI km",
+                 "usable", "result", "wall s", "other guidance Δγ / ΔV", "note")
 
 
 def _row_commits(rows) -> str:
@@ -95,9 +123,12 @@ def render_md(result) -> str:
          f"`{s['vehicle']}`, site `{s['site']}`. Θ is the achieved range angle at EI to the targeted "
          f"point; Δγ = γ_EI − γ*(Θ), ΔV = V_EI − V*(Θ) against the targeting functions. A row passes "
          f"with EI reached, |Δγ| ≤ {FPA_TOL_DEG}°, |ΔV| ≤ {SPEED_TOL_MPS:g} m/s and crossrange ≤ "
-         f"{fmt(tol_km, 'g')} km. \"auto least\": the chosen plan's propellant is within "
-         f"{AUTO_TOL * 100:g} % of the least valid candidate (✗ = candidate invalid). Burn time and "
-         f"propellant are as flown (plant); candidate propellant is as planned.", ""]
+         f"{fmt(tol_km, 'g')} km, and with an EI that is usable: Θ inside the EI range window (1 mrad "
+         f"tolerance), the engine off at least the minimum final coast before EI (from the plant's last "
+         f"cutoff), no pass below the floor before EI (`ei_constraints`, docs/usable_ei.md). \"auto "
+         f"least\": the chosen plan's propellant is within {AUTO_TOL * 100:g} % of the least usable "
+         f"candidate (✗ = candidate invalid, (u) = converged but not usable: see the reasons in the JSON). "
+         f"Burn time and propellant are as flown (plant); candidate propellant is as planned.", ""]
     if not result["complete"]:
         have = {job_key(r["case"], r["guidance_gravity"]) for r in rows}
         missing = [f"{c} {g}" for c in result["cases"] for g in gravities if job_key(c, g) not in have]
@@ -106,13 +137,15 @@ def render_md(result) -> str:
     L += ["## Summary", "",
           f"| guidance gravity | rows | reached | pass | \\|Δγ\\| ≤ {FPA_TOL_DEG}° | \\|ΔV\\| ≤ "
           f"{SPEED_TOL_MPS:g} m/s | crossrange ok | max \\|Δγ\\| ° | max \\|ΔV\\| m/s "
-          "| max crossrange km | auto least | wall s (sum) |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "| max crossrange km | Θ in window | final coast ok | usable | min final coast s | auto least "
+          "| wall s (sum) |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for g in gravities:
         m = summ[g]
         L.append(f"| {g} | {m['rows']} | {m['reached']} | {m['passed']} | {m['fpa_ok']} | "
                  f"{m['speed_ok']} | {m['crossrange_ok']} | {fmt(m['max_abs_fpa_err_deg'], '.4f')} | "
                  f"{fmt(m['max_abs_speed_err_mps'], '.2f')} | {fmt(m['max_crossrange_km'], '.0f')} | "
+                 f"{m['in_window']} | {m['coast_ok']} | {m['usable']} | {fmt(m['min_final_coast_s'], '.0f')} | "
                  f"{m['auto_least_ok']}/{m['auto_checked']} | {m['wall_time_s']:.0f} |")
     L.append("")
     for g in gravities:
@@ -151,9 +184,12 @@ def render_md(result) -> str:
             L.append("| " + " | ".join([
                 case, r["sequence"] or "—", _cands(r), _auto(r), fmt(r["burn_time_s"], ".1f"),
                 fmt(r["propellant_kg"], ".1f"), fmt(alt, ".3f"), fmt(r["ei_speed_mps"], ".2f"),
-                fmt(r["ei_fpa_deg"], ".4f"), fmt(r["ei_range_angle_rad"], ".4f"),
+                fmt(r["ei_fpa_deg"], ".4f"), fmt(r["ei_range_angle_rad"], ".4f"), _window(r),
                 fmt(r["ideal_fpa_deg"], ".4f"), fmt(r["ideal_speed_mps"], ".2f"),
-                fmt(r["fpa_err_deg"], "+.4f"), fmt(r["speed_err_mps"], "+.2f"), cr, _pass(r),
+                fmt(r["fpa_err_deg"], "+.4f"), fmt(r["speed_err_mps"], "+.2f"), cr,
+                fmt(r.get("final_coast_s"), ".0f"),
+                fmt(None if r.get("min_altitude_before_ei_m") is None else r["min_altitude_before_ei_m"] / 1e3, ".1f"),
+                _usable(r), _pass(r),
                 fmt(r["wall_time_s"], ".1f"), _miss(other) if others else "—", note]) + " |")
         L.append("")
     return "\n".join(L)

@@ -73,6 +73,11 @@ _RANGES = {
     "limits.burn_time_min_s": (1e-6, 1e5, "shortest admissible burn [s]"),
     "limits.burn_time_max_s": (1e-6, 1e5, "longest admissible burn [s]"),
     "limits.search_step_s": (1e-3, 1e5, "manual-coast search step [s]"),
+    # operational EI constraints (docs/usable_ei.md; the profile presets them)
+    "ei_constraints.ei_range_min_rad": (0.0, math.pi, "EI range window, lower bound [rad]"),
+    "ei_constraints.ei_range_max_rad": (0.0, math.pi, "EI range window, upper bound [rad]"),
+    "ei_constraints.min_final_coast_s": (0.0, 1e5, "engine off at least this long before EI [s]"),
+    "ei_constraints.floor_altitude_m": (0.0, 1e6, "no arc below this altitude before EI [m]"),
 }
 _CHOICES = {
     "guidance.sequence": SEQUENCE_CHOICES,

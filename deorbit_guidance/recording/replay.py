@@ -217,6 +217,12 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
             tp = target_point(base_config, first)
         recd = recorded_ei(rec, base_config, tp)
         res.closed_loop = ei_checks(recd, new, tol)
+        # the re-flown EI against the operational constraints (ei_constraints, docs/usable_ei.md):
+        # an EI the entry vehicle cannot fly is a failed replay whatever the bag recorded
+        if "usable" in new:
+            why = "; ".join(new.get("usable_reasons") or [])
+            res.closed_loop.append(Check("ei.usable", None, bool(new["usable"]), float(not new["usable"]), 0.0,
+                                         bool(new["usable"]), note=why))
         if recd["command_timeouts"]:
             res.notes.append(f"the recorded run had {recd['command_timeouts']} command "
                              f"timeout(s): the plant held commands, so the re-flown run may "

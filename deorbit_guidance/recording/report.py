@@ -97,6 +97,21 @@ def _burns(times, on) -> List[tuple]:
     return out
 
 
+def _usability(ei: dict, t, alt_km, burns, cfg):
+    """The recorded EI judged by the operational constraints (solution.assess_usability): the
+    final coast from the end of the last commanded burn (1-s resolution), the lowest recorded
+    altitude before EI, the window with the closed loop's 1 mrad tolerance."""
+    from deorbit_guidance.closed_loop import ACHIEVED_RANGE_TOL_RAD
+    from deorbit_guidance.solution import EI_KEYS, EIConditions, assess_usability
+    t_ei = float(ei["time_s"])
+    final_coast = t_ei - burns[-1][1] if burns else float("inf")
+    before = [a for tt, a in zip(t, alt_km, strict=True) if tt < t_ei]
+    h_min = (min(before) * 1e3) if before else float("nan")
+    e = EIConditions(*(float(ei[k]) for k in EI_KEYS))
+    return assess_usability(e, final_coast, h_min, cfg.ei_constraints, cfg.limits.crossrange_tol_m,
+                            ACHIEVED_RANGE_TOL_RAD)
+
+
 def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     """Writes the plots and summary.md; returns {name: path}. Raises ReportError."""
     import matplotlib
@@ -282,6 +297,15 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
         if tfv is not None:
             rows += [("γ*(Θ) at the achieved Θ", f"{math.degrees(tfv[0]):.5f}", "deg"),
                      ("V*(Θ) at the achieved Θ", f"{tfv[2]:.4f}", "m/s")]
+        # the operational EI constraints (ei_constraints, docs/usable_ei.md)
+        u = _usability(ei, t, alt_km, burns, cfg)
+        ec = cfg.ei_constraints
+        window = ("off" if not ec.window_active else f"{ec.ei_range_min_rad:g}-{ec.ei_range_max_rad:g}")
+        rows += [("EI range window", window, "rad"),
+                 ("final coast (last cutoff to EI)", f"{u.final_coast_s:.0f}", f"s (minimum {ec.min_final_coast_s:g})"),
+                 ("min altitude before EI", f"{u.min_altitude_before_ei_m / 1e3:.3f}",
+                  f"km (floor {ec.floor_altitude_m / 1e3:g})"),
+                 ("usable EI", "yes" if u.usable else "no: " + "; ".join(u.reasons).replace("|", "/"), "")]
         lines += ["| quantity | value | unit |", "|---|---:|---|"]
         lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
         lines.append("")
