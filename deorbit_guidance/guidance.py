@@ -17,6 +17,8 @@ from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
 from .solution import EIConditions, Plan, ei_conditions
 
+FREE_RESOLVE_RANGE_TOL_RAD = 1e-3   # a free re-solve of a held plan must keep Θ_EI in the window
+
 
 class Guidance:
     """One vehicle's guidance state across cycles."""
@@ -53,14 +55,29 @@ class Guidance:
         assert self._solver is not None and self.first_plan is not None     # set with the first plan
         before_burn = seq[0] == "C" and len(seq) > 1
         between = before_burn and len(seq) < len(self.first_plan.sequence)
-        # Θ_EI held inside the window bound stays held before the first burn (a leading coast
-        # on the shallow clamp would drift along its neutral family, out of the window); from
-        # the first burn on the re-solves leave Θ_EI free: the pinned plan is nearly the free
-        # plan whose Θ_EI is the bound (planning/ei_window.py), and with Θ_EI held the J2
-        # offset iteration does not converge at a shallow EI (its EI point is too sensitive)
-        first_coast = before_burn and not between
+        # Θ_EI held inside the window bound (planning/ei_window.py) stays held. Where the held
+        # system fails (at a shallow EI the J2 offset iteration does not converge with Θ_EI
+        # held: the EI point is too sensitive) a free re-solve is taken instead, after the
+        # first burn has started and only if its Θ_EI stays in the window (the held plan is
+        # nearly the free plan whose Θ_EI is the bound; a free leading coast on the shallow
+        # clamp would drift along its neutral family, and a free plan near the lower bound
+        # can fall onto another branch)
+        held = self.first_plan._inner is not None and self.first_plan.solved.range_pin_rad is not None
+        warm_pin = self.plan._inner is not None and self.plan.solved.range_pin_rad is not None
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
-                                 between_burns=between, range_pin_rad="warm" if first_coast else None)
+                                 between_burns=between)           # held as the warm plan is
+        first_coast = before_burn and not between
+        if not new.converged and warm_pin and not first_coast:
+            free = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
+                                      between_burns=between, range_pin_rad=None)
+            free.iterations += new.iterations
+            new = free
+        if held and new.converged and new.solved.range_pin_rad is None and not (
+                new.ei is not None and
+                self.config.ei_constraints.in_window(new.ei.range_angle_rad, FREE_RESOLVE_RANGE_TOL_RAD)):
+            new.converged = False
+            new.reason = (f"free re-solve left the EI range window (Θ_EI {new.ei.range_angle_rad:.4f} rad)"
+                          if new.ei is not None else "free re-solve without EI")
         if new.converged:
             self.plan = new
             self.plan_id += 1
