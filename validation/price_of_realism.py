@@ -72,13 +72,13 @@ def render(rows: list, targets: list, cases: list, commit: str, cmd: str) -> str
            "functions' domain, thesis 3.100-3.103), engine off at least 600 s before EI, no arc below the EI "
            "altitude before EI; crossrange ≤ 1000 km in both. Δ = with − without. \"usable\" = the plan meets "
            "every constraint (else the reasons are listed; the plan shown is then the least-propellant "
-           "converged candidate). See `docs/usable_ei.md`.", ""]
-    out += ["## Summary", "", "| set | cases | both converged | usable with | median Δ % | mean Δ % | max Δ % | "
+           "converged candidate, and it is left out of the summary's Δ). See `docs/usable_ei.md`.", ""]
+    out += ["## Summary", "", "| set | cases | both converged, usable with | usable with | median Δ % | mean Δ % | max Δ % | "
             "without: Θ_EI outside window | without: last burn ends at EI |", "|---|---|---|---|---|---|---|---|---|"]
     for t in targets:
         pairs = [(by.get((c, t, "without")), by.get((c, t, "with"))) for c in cases]
         done = [(a, b) for a, b in pairs if a and b]
-        both = [(a, b) for a, b in done if a["converged"] and b["converged"]]
+        both = [(a, b) for a, b in done if a["converged"] and b["converged"] and b["usable"]]
         d = sorted(100 * (b["propellant_kg"] - a["propellant_kg"]) / a["propellant_kg"] for a, b in both)
         med = d[len(d) // 2] if d else math.nan
         outside = sum(1 for a, _ in done if a["converged"] and not (1.1 - 1e-6 <= a["ei_range_rad"] <= 1.4 + 1e-6))
