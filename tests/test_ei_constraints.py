@@ -116,14 +116,15 @@ def test_usability_names_each_broken_constraint():
 @pytest.mark.slow
 def test_cbc_places_its_burn_so_the_ei_range_lies_on_the_window_bound():
     """circular-5, Set 3: the free optimum reaches EI at Θ = 1.74 rad on the shallow clamp;
-    with the window the burn start moves so Θ_EI is held at 1.4 rad, at the same burn time."""
+    with the window the burn start moves so Θ_EI is held 1 mrad inside 1.4 rad, at about the same burn."""
     cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="CBC")
     r, v = CASES["circular-5"].state(cfg.profile.mu_m3ps2)
     on = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
     off = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, replace(cfg, ei_constraints=EI_CONSTRAINTS_OFF))
     assert on.converged and off.converged
     assert off.ei.range_angle_rad > 1.5
-    assert abs(on.ei.range_angle_rad - 1.4) < 1e-6
+    from deorbit_guidance.planning.ei_window import PIN_MARGIN_RAD
+    assert abs(on.ei.range_angle_rad - (1.4 - PIN_MARGIN_RAD)) < 1e-6      # held 1 mrad inside the bound
     assert on.usable, on.usability.reasons
     assert on.usability.final_coast_s >= 600.0
     assert on.burn_time_s < off.burn_time_s + 1.0
