@@ -9,7 +9,18 @@ import math
 from dataclasses import dataclass, field
 
 from .budget import Budget
-from .constants import PROFILES, SITES, VEHICLES, GuidanceLimits, Profile, Site, TargetingFunctions, Vehicle
+from .constants import (
+    PROFILE_EI_CONSTRAINTS,
+    PROFILES,
+    SITES,
+    VEHICLES,
+    EIConstraints,
+    GuidanceLimits,
+    Profile,
+    Site,
+    TargetingFunctions,
+    Vehicle,
+)
 from .targets import TargetSpec
 
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
@@ -24,7 +35,7 @@ class ConfigError(ValueError):
 
 # `<group>.name` selects a preset (constants.VEHICLES / SITES / PROFILES) -> the key prefixes
 # that preset sets (a parameter group the profile presets too belongs under "profile")
-PRESET_GROUPS = {"vehicle": ("vehicle.",), "site": ("site.",), "profile": ("profile.",)}
+PRESET_GROUPS = {"vehicle": ("vehicle.",), "site": ("site.",), "profile": ("profile.", "ei_constraints.")}
 
 
 def _site(params: dict, p: dict) -> Site:
@@ -80,8 +91,21 @@ class GuidanceConfig:
     gravity: str = "kepler"
     mode: str = "optimal"
     method: str = "indirect"
+    # operational EI constraints; None = the profile's preset (on for standard, off for thesis)
+    ei_constraints: EIConstraints | None = None
 
     def __post_init__(self):
+        if self.ei_constraints is None:
+            object.__setattr__(self, "ei_constraints",
+                               PROFILE_EI_CONSTRAINTS.get(self.profile.name, PROFILE_EI_CONSTRAINTS["standard"]))
+        ec = self.ei_constraints
+        assert ec is not None
+        if not (all(math.isfinite(x) for x in (ec.ei_range_min_rad, ec.ei_range_max_rad, ec.min_final_coast_s,
+                                                ec.floor_altitude_m))
+                and 0.0 <= ec.ei_range_min_rad < ec.ei_range_max_rad <= math.pi
+                and ec.min_final_coast_s >= 0.0 and 0.0 <= ec.floor_altitude_m <= self.targets.ei_altitude_m):
+            raise ConfigError("ei_constraints: need 0 <= ei_range_min_rad < ei_range_max_rad <= pi, "
+                              "min_final_coast_s >= 0 and 0 <= floor_altitude_m <= targets.ei_altitude_m")
         if self.mode not in MODE_CHOICES:
             raise ConfigError(f"guidance mode must be one of {', '.join(MODE_CHOICES)}, got {self.mode!r}")
         if self.method not in METHOD_CHOICES:
@@ -123,6 +147,8 @@ class GuidanceConfig:
     # --- flat parameters (ROS / CLI / bag metadata) ----------------------------------------
     def to_params(self) -> dict:
         v, s, p, t, lim, tf = self.vehicle, self.site, self.profile, self.targets, self.limits, self.targets.functions
+        ec = self.ei_constraints
+        assert ec is not None          # set by __post_init__
         return {
             "vehicle.name": v.name, "vehicle.thrust_n": v.thrust_n, "vehicle.mass_flow_kgps": v.mass_flow_kgps,
             "vehicle.mass_kg": v.mass_kg, "vehicle.isp_s": v.isp_s, "vehicle.dry_mass_kg": v.dry_mass_kg,
@@ -149,6 +175,10 @@ class GuidanceConfig:
             "limits.first_plan_max_iterations": lim.first_plan_max_iterations,
             "limits.resolve_wall_s": lim.resolve_wall_s,
             "limits.resolve_max_iterations": lim.resolve_max_iterations,
+            "ei_constraints.ei_range_min_rad": ec.ei_range_min_rad,
+            "ei_constraints.ei_range_max_rad": ec.ei_range_max_rad,
+            "ei_constraints.min_final_coast_s": ec.min_final_coast_s,
+            "ei_constraints.floor_altitude_m": ec.floor_altitude_m,
         }
 
     @classmethod
@@ -197,8 +227,16 @@ class GuidanceConfig:
                                     first_plan_max_iterations=float(p["limits.first_plan_max_iterations"]),
                                     resolve_wall_s=float(p["limits.resolve_wall_s"]),
                                     resolve_max_iterations=float(p["limits.resolve_max_iterations"]))
+            if ("profile.name" in params and params["profile.name"] in PROFILES
+                    and not any(k.startswith("ei_constraints.") for k in params)):
+                ei_constraints = PROFILE_EI_CONSTRAINTS[params["profile.name"]]   # the profile's preset
+            else:
+                ei_constraints = EIConstraints(float(p["ei_constraints.ei_range_min_rad"]),
+                                               float(p["ei_constraints.ei_range_max_rad"]),
+                                               float(p["ei_constraints.min_final_coast_s"]),
+                                               float(p["ei_constraints.floor_altitude_m"]))
             return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]),
-                       str(p["guidance.mode"]), str(p["guidance.method"]))
+                       str(p["guidance.mode"]), str(p["guidance.method"]), ei_constraints)
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:

@@ -17,12 +17,15 @@ from ..kepler import coast_si, eccentricity, orbital_period_s
 from ..perturbed import coast_j2
 from ..site import closest_crossrange, plane_intersections
 from ..solution import Plan
+from .ei_window import boundary_plans, lengthen_final_coast, pin_j2, pinnable, pinned_plans, slide_until
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
-from .validity import acceptable
+from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
 AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
+GRID_MARGIN_M = 500e3      # off a circle: the predicted crossrange window widened by this (its edges)
+OTHER_POINT_RATIO = 1.1     # constrained / free burn above this: also search the other target point
 
 
 def choose_target(t_s, r_m, v_mps, config: GuidanceConfig, other: bool = False):
@@ -53,7 +56,11 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     burn-start times across the whole window in which the EI crossrange is within
     tolerance (each warm-started from its neighbour rotated along the orbit) and keep the
     least burn time. If none is acceptable try the other point, then wider burn-time
-    bounds. Returns the plan from the state at the end of the manual coast.
+    bounds; the other point is also tried when the EI constraints made the first point's
+    plan OTHER_POINT_RATIO costlier than its free optimum (the cheaper is kept). With the EI
+    constraints (docs/usable_ei.md) plans outside the range window are moved onto its bound,
+    short final coasts lengthened, and off a circle the crossrange boundary searched. Returns
+    the plan from the state at the end of the manual coast.
 
     Raises PlanError for a state check_state rejects and for a geometry that cannot reach
     the site (reachable_site); every other failure is a not-converged plan with its reason.
@@ -85,6 +92,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
     last, total_iters = None, 0
     circular = eccentricity(r, v, mu) < 1e-4
     searched: dict[bool, tuple] = {}                   # per target point: (solver, plans); bmax only filters them
+    held = None                     # the first point's constrained plan while the other is tried
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
         for other in (False, True):
@@ -103,29 +111,49 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
                 if first.converged:
                     # off a circle the search only seeds each revolution's local optimum:
                     # the leading coast (CBC) or the burn start (refined after) is optimised
-                    grid = window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8)
+                    grid = window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8,
+                                       margin_m=0.0 if circular else GRID_MARGIN_M)
                     if circular:
                         plans = search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
                     else:
                         plans = search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq)
                     total_iters += sum(p.iterations for p in plans)
+                    if pinnable(config):
+                        # the window's active bound: plans near it re-solved with Θ_EI held there
+                        pinned = pinned_plans(solver, [p for p in plans if acceptable(p, lim, lim.burn_time_max_s * 2.5)],
+                                              t_s, r, v, mu)
+                        total_iters += sum(p.iterations for p in pinned)
+                        plans = plans + pinned
+                    ok = _search_filter(config, lim.burn_time_max_s * 2.5)
+                    longer = lengthen_final_coast(solver, plans, ok, t_s, r, v, mu)
+                    total_iters += sum(p.iterations for p in longer)
+                    plans = plans + longer
+                    if not circular:
+                        # a coarse grid: the optimum on the crossrange (or window) boundary
+                        edge = boundary_plans(solver, plans, ok, t_s, r, v, mu)
+                        total_iters += sum(p.iterations for p in edge)
+                        plans = plans + edge
                 searched[other] = (solver, plans)
             solver, plans = searched[other]
             best = None
             for plan in plans:
-                if acceptable(plan, lim, bmax) and (best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
+                if acceptable(plan, lim, bmax) and usable_for_search(plan, config) and (
+                        best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
                     best = plan
-            if best is not None and not circular and seq[0] == "B":
+            pinned_best = best is not None and best._inner is not None and best._inner.range_pin_rad is not None
+            if best is not None and (not circular or pinned_best) and seq[0] == "B":
+                # (a pinned EI breaks a circle's symmetry: the burn start matters again)
                 ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
                 total_iters += ref.iterations
-                if acceptable(ref, lim, bmax) and ref.burn_time_s < best.burn_time_s:
+                if acceptable(ref, lim, bmax) and usable_for_search(ref, config) and ref.burn_time_s < best.burn_time_s:
                     best = ref
             if best is not None and seq[0] == "C" and len(seq) > 1:
                 # the grid took one coast step per point: finish the coast optimisation
                 rc, vc = coast_si(r, v, best.manual_coast_s, mu)
                 pol = solver.solve(best.t0_s, rc, vc, mass_kg, warm=best, coast_steps=15)
                 total_iters += pol.iterations
-                if acceptable(pol, lim, bmax) and pol.burn_time_s <= best.burn_time_s + 1e-9:
+                if acceptable(pol, lim, bmax) and usable_for_search(pol, config) and \
+                        pol.burn_time_s <= best.burn_time_s + 1e-9:
                     pol.manual_coast_s = best.manual_coast_s
                     best = pol
             if best is not None:
@@ -134,7 +162,17 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
                 if best.sequence != seq and not best.note:
                     best.note = (f"{seq} has no solution with a positive final coast: its zero-coast bound "
                                  f"{best.sequence} (S/q at EI = {solver.end_switching(best):+.4f})")
+                free = min((p.burn_time_s for p in plans if acceptable(p, lim, bmax)), default=math.inf)
+                if not other and held is None and pinnable(config) and best.burn_time_s > OTHER_POINT_RATIO * free:
+                    # the EI constraints made this opportunity costly: the other target point's
+                    # geometry may put the window where this one's cheap burn is
+                    held = best
+                    continue
+                if held is not None and held.burn_time_s <= best.burn_time_s:
+                    best = held
                 return best
+        if held is not None:
+            return held
     if seq.endswith("BCBC"):
         deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq, budget=budget)
         if deg is not None:
@@ -143,11 +181,31 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
     budget.check()       # a nested plan that ran out of budget: say so, not "no plan meets ..."
     if last is None:
         last = Plan(False, "no plan", seq, config.targets.name, t_s)
+    # the cheapest plan that met the crossrange tolerance and burn-time bounds but an EI
+    # constraint not: say which (e.g. a final coast the EI conditions fix below the minimum)
+    near = [p for _, plans in searched.values() for p in plans
+            if acceptable(p, lim, lim.burn_time_max_s * 2.5) and not usable_for_search(p, config)]
+    if near:
+        cheapest = min(near, key=lambda p: (len(p.usability.reasons), p.burn_time_s))
+        cheapest.converged = False
+        cheapest.reason = ("no plan meets every EI constraint; the least-burn plan that meets the crossrange "
+                           f"tolerance ({cheapest.burn_time_s:.1f} s) breaks: "
+                           + "; ".join(cheapest.usability.reasons))
+        cheapest.solve_time_ms = (time.perf_counter() - t_start) * 1e3
+        return cheapest
     last.converged = False
     last.reason = (last.reason + "; " if last.reason else "") + \
-        "no plan meets the crossrange tolerance and burn-time bounds"
+        ("no plan meets the crossrange tolerance, burn-time bounds and EI range window"
+         if pinnable(config) else "no plan meets the crossrange tolerance and burn-time bounds")
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+def _search_filter(config, bmax):
+    """Plans the search accepts: crossrange, burn-time bound and the EI constraints."""
+    def ok(p):
+        return acceptable(p, config.limits, bmax) and usable_for_search(p, config)
+    return ok
+
 
 def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     """J2-aware outer loop: search with the Keplerian model, fly its manual coast with J2
@@ -166,10 +224,17 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
             kep.iterations = iters
             return kep
         rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
-        plan = Solver(config, kep.sequence, kep.target_unit, budget=budget).solve(
-            t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
+        solver = Solver(config, kep.sequence, kep.target_unit, budget=budget)
+        plan = solver.solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
         budget.check()
-        plan.manual_coast_s, plan.note = kep.manual_coast_s, kep.note
+        plan.manual_coast_s = kep.manual_coast_s
+        pin = kep._inner.range_pin_rad if kep._inner is not None else None
+        if pin is not None:
+            alt = j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin)
+            iters += alt.iterations
+            if alt.converged and (not plan.converged or alt.burn_time_s < plan.burn_time_s):
+                plan = alt
+        plan.note = kep.note
         iters += plan.iterations
         plan.iterations = iters
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
@@ -184,6 +249,43 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     plan.reason = (f"J2 EI crossrange {plan.ei['crossrange_km']:.1f} km exceeds the tolerance "
                    f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
     return plan
+
+def j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin):
+    """A J2-aware plan with Θ_EI at the window bound `pin` from the pinned Keplerian plan
+    `kep`. J2 moves the EI, and holding Θ_EI at a fixed burn start is costly (see
+    ei_window.slide_to_bound), while a J2-aware free solve started at the bound may fall
+    onto the other branch of the targeting functions. So the free Keplerian plan is slid
+    to Θ_EI = pin + offset outside the window, made J2-aware there (free), slid back along
+    its manual coast until its Θ_EI is at the bound, and pinned (ei_window.pin_j2)."""
+    mu = config.profile.mu_m3ps2
+    ksolver = Solver(kcfg, kep.sequence, kep.target_unit)
+    solver = Solver(config, kep.sequence, kep.target_unit)
+    c = config.ei_constraints
+    bound = c.ei_range_max_rad if pin > 0.5 * (c.ei_range_min_rad + c.ei_range_max_rad) else c.ei_range_min_rad
+    side = 1.0 if bound == c.ei_range_max_rad else -1.0
+    rk, vk = coast_si(r, v, kep.manual_coast_s, mu)
+    kfree = ksolver.solve(t_s + kep.manual_coast_s, rk, vk, mass_kg, warm=kep, quick=True, coast_steps=0,
+                          range_pin_rad=None)
+    last = Plan(False, "no J2-aware plan on the window bound", kep.sequence, config.targets.name, t_s)
+    if not kfree.converged:
+        return last
+    kfree.manual_coast_s = kep.manual_coast_s
+    for off in (0.05, 0.2):
+        k2 = slide_until(ksolver, kfree, lambda p: p.ei.range_angle_rad, bound + side * off, t_s, r, v, mu, 0.01)
+        if k2 is None:
+            continue
+        m_k = k2.t0_s - t_s
+        rc, vc = coast_j2(r, v, m_k, mu)
+        free = solver.solve(t_s + m_k, rc, vc, mass_kg, warm=k2, range_pin_rad=None)
+        if not free.converged:
+            continue
+        free.manual_coast_s = m_k
+        out = pin_j2(solver, free, pin, t_s, r, v, mu, coast_j2)
+        if out.converged:
+            return out
+        last = out
+    return last
+
 
 def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None,
                            budget: Budget | None = None):
@@ -205,8 +307,12 @@ def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan
 
 def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget | None = None) -> Plan:
     """`--sequence auto`: plan every candidate sequence, drop the invalid ones (not
-    converged, below-EI pass, propellant), keep the least propellant. The returned plan
-    carries every candidate's numbers in `candidates`. The candidates share one budget
+    converged, below-floor pass, propellant) and those that break an operational EI
+    constraint (ei_constraints: range window, minimum final coast, floor; crossrange),
+    keep the least propellant. The returned plan carries every candidate's numbers in
+    `candidates`, with `dropped` saying why a candidate was not chosen. When no candidate
+    meets every constraint the least-propellant converged one is returned, not usable,
+    with its reasons (and a note). The candidates share one budget
     (default: config.first_plan_budget() per candidate)."""
     t_start = time.perf_counter()
     require_state(r_m, v_mps, mass_kg, config)
@@ -217,6 +323,7 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget |
                         "the first plan (auto)")
     cands: list[dict] = []
     best: Plan | None = None
+    fallback: Plan | None = None
     plans: dict[str, Plan] = {}
     for seq in AUTO_CANDIDATES:
         p = None
@@ -227,13 +334,27 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget |
         if p is None:
             p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq, budget=budget)
         plans[seq] = p
+        if not p.converged:
+            dropped = p.reason or "not converged"
+        elif not p.usable:
+            dropped = "; ".join(p.usability.reasons) if p.usability else "no usability verdict"
+        else:
+            dropped = ""
         cands.append({"sequence": seq, "converged": p.converged, "reason": p.reason,
-                      "flown_as": p.sequence, "note": p.note,
+                      "flown_as": p.sequence, "note": p.note, "usable": p.usable, "dropped": dropped,
                       "burn_time_s": p.burn_time_s, "propellant_kg": p.propellant_kg,
                       "delta_v_mps": p.delta_v_mps, "manual_coast_s": p.manual_coast_s,
+                      "ei_range_rad": p.ei.range_angle_rad if p.ei is not None else float("nan"),
                       "solve_time_ms": p.solve_time_ms})
-        if p.converged and (best is None or p.propellant_kg < best.propellant_kg):
+        if p.converged and (fallback is None or p.propellant_kg < fallback.propellant_kg):
+            fallback = p
+        if p.usable and (best is None or p.propellant_kg < best.propellant_kg):
             best = p
+    if best is None and fallback is not None:
+        best = fallback
+        best.note = ((best.note + "; ") if best.note else "") + \
+            "no candidate sequence meets every EI constraint: " + "; ".join(
+                f"{c['sequence']}: {c['dropped']}" for c in cands)
     if best is None:
         why = "no candidate sequence gives a valid plan"
         if budget.exceeded:
