@@ -78,9 +78,10 @@ class Guidance:
                                       budget=self.config.resolve_budget())
             free.iterations += new.iterations
             new = free
+        window = self.config.ei_constraints
+        assert window is not None                       # set by GuidanceConfig from the profile
         if held and new.converged and new.solved.range_pin_rad is None and not (
-                new.ei is not None and
-                self.config.ei_constraints.in_window(new.ei.range_angle_rad, FREE_RESOLVE_RANGE_TOL_RAD)):
+                new.ei is not None and window.in_window(new.ei.range_angle_rad, FREE_RESOLVE_RANGE_TOL_RAD)):
             new.converged = False
             new.reason = (f"free re-solve left the EI range window (Θ_EI {new.ei.range_angle_rad:.4f} rad)"
                           if new.ei is not None else "free re-solve without EI")
