@@ -71,23 +71,32 @@ def report(plant, config, target_point, command_timeouts, wall_time_s, case_name
 
 
 # --- the loop --------------------------------------------------------------------------------
-def make_plant(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler", t_s=0.0):
+def make_plant(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler", t_s=0.0,
+               engine_errors=None):
+    """The plant; with `engine_errors` (sim_node.engine_errors.EngineErrors) a DispersedPlant."""
+    kw = dict(t_s=t_s, mass_kg=mass_kg, vehicle=config.vehicle, gravity_model=plant_gravity,
+              mu_m3ps2=config.profile.mu_m3ps2)
+    if engine_errors is not None:
+        from sim_node.engine_errors import DispersedPlant
+        return DispersedPlant(r_m, v_mps, errors=engine_errors, **kw)
     from sim_node.plant import Plant
-    return Plant(r_m, v_mps, t_s=t_s, mass_kg=mass_kg, vehicle=config.vehicle,
-                 gravity_model=plant_gravity, mu_m3ps2=config.profile.mu_m3ps2)
+    return Plant(r_m, v_mps, **kw)
 
 
 def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler", step_s=1.0,
-        max_time_s=DEFAULT_MAX_TIME_S, progress=None, case_name="", guidance=None) -> dict:
+        max_time_s=DEFAULT_MAX_TIME_S, progress=None, case_name="", guidance=None,
+        navigation=None, engine_errors=None) -> dict:
     """Fly the closed loop in-process until EI (or max_time_s); returns the run report.
 
     progress(t_s, out) is called after each guidance update (out None on a failed update).
     `guidance` may be given (an object with update()/target_point); default make_guidance(config).
+    `navigation` (sim_node.navigation.Navigation): the guidance sees navigation.measure() of the
+    true state instead of the true state; `engine_errors`: the plant's engine is dispersed.
     """
     if guidance is None:
         from .guidance import make_guidance  # Guidance, or ShuttleGuidance for mode 'shuttle'
         guidance = make_guidance(config)
-    plant = make_plant(config, r_m, v_mps, mass_kg, plant_gravity)
+    plant = make_plant(config, r_m, v_mps, mass_kg, plant_gravity, engine_errors=engine_errors)
     holder = CommandHolder()
     wall0 = time.perf_counter()
     t_end = plant.t_s + max_time_s
@@ -96,6 +105,8 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     while not plant.done and plant.t_s < t_end:
         t = roundtrip_s(plant.t_s)
         r, v, m = plant.r_m, plant.v_mps, plant.mass_kg
+        if navigation is not None:
+            r, v, m = navigation.measure(t, r, v, m)
         reason = check_state(FRAME_ID, r, v, m)
         out = None
         if reason is None:

@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "deorbit_guidance.cli.impulsive",
     "deorbit_guidance.cli.validate",
     "deorbit_guidance.cli.compare",
+    "deorbit_guidance.cli.montecarlo",
 )
 
 
