@@ -103,6 +103,10 @@ class SimNode(Node):
         self.declare_parameter("min_state_subscribers", 1, ParameterDescriptor(
             description="subscribers of the state topic to wait for before the first state",
             integer_range=[IntegerRange(from_value=0, to_value=100, step=1)], **ro))
+        self.declare_parameter("dispersions.file", "", ParameterDescriptor(
+            description="Monte Carlo: dispersion YAML; '' = the nominal engine", **ro))
+        self.declare_parameter("dispersions.seed", "", ParameterDescriptor(
+            description="Monte Carlo: the run's seed (decimal string, 64 bits) for the draws", **ro))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         p = self.get_parameter
@@ -132,8 +136,8 @@ class SimNode(Node):
             raise ConfigError(f"initial_state needs 6 values (x,y,z,vx,vy,vz), got {len(x0)}")
         mass = p("mass_kg").value or None
         try:
-            self.plant = Plant(r0, v0, t_s=0.0, mass_kg=mass, vehicle=vehicle,
-                               gravity_model=gravity, mu_m3ps2=mu)
+            self.plant = self._make_plant(r0, v0, dict(t_s=0.0, mass_kg=mass, vehicle=vehicle,
+                                                       gravity_model=gravity, mu_m3ps2=mu))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self.step_s = p("step_s").value
@@ -158,6 +162,23 @@ class SimNode(Node):
         self.get_logger().info(
             f"case {self.case_name}, plant gravity {gravity}, mass {self.plant.mass_kg:.3f} kg, "
             f"pacing {self.pacing}, step {self.step_s} s")
+
+    def _make_plant(self, r0, v0, kw):
+        """Plant, or with dispersions.file a DispersedPlant with the engine errors of the run's
+        draws (the same as `deorbit montecarlo` flies in-process; mass_kg is the true mass)."""
+        path = self.get_parameter("dispersions.file").value
+        if not path:
+            return Plant(r0, v0, **kw)
+        from .dispersions import draw, load_spec
+        from .engine_errors import DispersedPlant, EngineErrors
+        seed = self.get_parameter("dispersions.seed").value
+        try:
+            seed = int(seed)
+        except ValueError:
+            raise ConfigError(f"dispersions.seed must be a decimal integer, got {seed!r}") from None
+        draws = draw(load_spec(path), seed)
+        self.get_logger().info(f"dispersed engine from {path}, seed {seed}")
+        return DispersedPlant(r0, v0, errors=EngineErrors.from_draws(draws), **kw)
 
     # --- parameters ------------------------------------------------------------------
     def _on_set_parameters(self, params):
