@@ -31,7 +31,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
         return
     n = max(1, int(workers or os.cpu_count() or 1))
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR,
+                           dashboard_address=":0", silence_logs=logging.ERROR,
                            worker_dashboard_address=None)
     client = Client(cluster)
     try:

@@ -78,6 +78,38 @@ def corridor_check(row: dict, corridor: dict) -> list:
     return out
 
 
+def row_from_report(run_id, seed, draws, rep: dict, config, spec) -> dict:
+    """The row of a finished loop from its report (fly()'s keys): EI, errors, corridor."""
+    row = blank_row(run_id, seed, draws, "reached" if rep["reached"] else "not reached",
+                    "" if rep["reached"] else "EI not reached within the simulated-time limit")
+    row["reached"] = bool(rep["reached"])
+    for k in EI_FIELDS:
+        row[f"ei_{k}"] = _f(rep.get(k))
+    row.update(burn_time_s=_f(rep["burn_time_s"]), propellant_kg=_f(rep["propellant_kg"]),
+               sim_time_s=_f(rep["sim_time_s"]))
+    th = row["ei_range_angle_rad"]
+    if th is not None:
+        g_ideal, v_ideal = config.targets.ideal(th)
+        row["ideal_fpa_deg"], row["ideal_speed_mps"] = _f(g_ideal), _f(v_ideal)
+        if row["ei_fpa_deg"] is not None:
+            row["fpa_err_deg"] = row["ei_fpa_deg"] - row["ideal_fpa_deg"]
+        if row["ei_speed_mps"] is not None:
+            row["speed_err_mps"] = row["ei_speed_mps"] - row["ideal_speed_mps"]
+    if row["ei_altitude_m"] is not None:
+        row["altitude_err_m"] = row["ei_altitude_m"] - config.targets.ei_altitude_m
+    bad = corridor_check(row, spec.corridor) if row["reached"] else ["not reached"]
+    row["corridor_violations"] = ",".join(bad)
+    row["success"] = row["reached"] and not bad
+    return row
+
+
+def initial_conditions(settings: dict, draws: dict, config=None):
+    """(config, r0 m, v0 m/s, true initial mass kg) of a run."""
+    config = config or config_of(settings)
+    r0, v0 = get_case(settings["case"]).state(config.profile.mu_m3ps2)
+    return config, r0, v0, config.vehicle.mass_kg + draws["vehicle.initial_mass_delta_kg"]
+
+
 class _RunTimeout(BaseException):
     """Wall-clock limit of one run (BaseException: the loop's except Exception must not eat it)."""
 
@@ -94,9 +126,7 @@ def fly_run(settings: dict, spec_text: str, run_id: int, seed: int, progress=Non
     try:
         spec: DispersionSpec = parse_spec(spec_text)
         draws = draw(spec, seed)
-        config = config_of(settings)
-        r0, v0 = get_case(settings["case"]).state(config.profile.mu_m3ps2)
-        mass = config.vehicle.mass_kg + draws["vehicle.initial_mass_delta_kg"]
+        config, r0, v0, mass = initial_conditions(settings, draws)
         errors = EngineErrors.from_draws(draws)
         nav = Navigation.from_draws(spec.nav_process, draws, seed)
         guidance = make_guidance(config)
@@ -121,26 +151,7 @@ def fly_run(settings: dict, spec_text: str, run_id: int, seed: int, progress=Non
         rep = fly(config, r0, v0, mass, settings["plant_gravity"],
                   max_time_s=float(settings["max_sim_time_s"]), case_name=settings["case"],
                   guidance=guidance, progress=on_update, navigation=nav, engine_errors=errors)
-        row = blank_row(run_id, seed, draws, "reached" if rep["reached"] else "not reached",
-                        "" if rep["reached"] else "EI not reached within the simulated-time limit")
-        row["reached"] = bool(rep["reached"])
-        for k in EI_FIELDS:
-            row[f"ei_{k}"] = _f(rep.get(k))
-        row.update(burn_time_s=_f(rep["burn_time_s"]), propellant_kg=_f(rep["propellant_kg"]),
-                   sim_time_s=_f(rep["sim_time_s"]))
-        th = row["ei_range_angle_rad"]
-        if th is not None:
-            g_ideal, v_ideal = config.targets.ideal(th)
-            row["ideal_fpa_deg"], row["ideal_speed_mps"] = _f(g_ideal), _f(v_ideal)
-            if row["ei_fpa_deg"] is not None:
-                row["fpa_err_deg"] = row["ei_fpa_deg"] - row["ideal_fpa_deg"]
-            if row["ei_speed_mps"] is not None:
-                row["speed_err_mps"] = row["ei_speed_mps"] - row["ideal_speed_mps"]
-        if row["ei_altitude_m"] is not None:
-            row["altitude_err_m"] = row["ei_altitude_m"] - config.targets.ei_altitude_m
-        bad = corridor_check(row, spec.corridor) if row["reached"] else ["not reached"]
-        row["corridor_violations"] = ",".join(bad)
-        row["success"] = row["reached"] and not bad
+        row = row_from_report(run_id, seed, draws, rep, config, spec)
     except _RunTimeout:
         row = blank_row(run_id, seed, draws, "timeout",
                         f"wall-clock limit {float(settings['timeout_s']):g} s at sim t {counts['t']:.0f} s")

@@ -101,6 +101,35 @@ def shared_commands(rec: Recording, tap: _Tap):
     return out
 
 
+def _start_of(rec: Recording, first: State):
+    """(r0, v0, mass) the closed loop starts from: the first recorded state, or for a
+    Monte Carlo run (run config 'dispersions') the plant's true initial state it records."""
+    d = rec.run_config.get("dispersions")
+    if isinstance(d, dict):
+        x = list(d["initial_state"])
+        return x[:3], x[3:], float(d["mass_kg"])
+    return list(first.r), list(first.v), first.mass_kg
+
+
+def _dispersions_of(rec: Recording) -> dict:
+    """fly()'s navigation / engine_errors of a recorded Monte Carlo run ({} for a nominal run):
+    the same draws from the recorded dispersion YAML and run seed."""
+    d = rec.run_config.get("dispersions")
+    if not isinstance(d, dict):
+        return {}
+    from sim_node.dispersions import DispersionError, draw, parse_spec
+    from sim_node.engine_errors import EngineErrors
+    from sim_node.navigation import Navigation
+    try:
+        spec = parse_spec(str(d["yaml"]), "recorded dispersions")
+        seed = int(d["seed"])
+    except (DispersionError, KeyError, ValueError) as exc:
+        raise ReplayError(f"{rec.bag_dir}: unusable recorded dispersions: {exc}") from None
+    draws = draw(spec, seed)
+    return {"navigation": Navigation.from_draws(spec.nav_process, draws, seed),
+            "engine_errors": EngineErrors.from_draws(draws)}
+
+
 def target_point(config, st: State):
     """The target point a fresh guidance picks at its first update from `st` (None: none)."""
     g = make_guidance(config)
@@ -206,8 +235,8 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
             else DEFAULT_MAX_TIME_S
         tap = _Tap(make_guidance(config))
         w0 = time.perf_counter()
-        new = fly(config, list(first.r), list(first.v), first.mass_kg, rec.plant_gravity,
-                  max_time_s=max_t, case_name=rec.case, guidance=tap)
+        new = fly(config, *_start_of(rec, first), rec.plant_gravity,
+                  max_time_s=max_t, case_name=rec.case, guidance=tap, **_dispersions_of(rec))
         res.wall_s["closed_loop"] = time.perf_counter() - w0
         res.replayed_report = new
         if config == base_config:
