@@ -48,7 +48,7 @@ def append_row(path: Path, row: dict):
 
 def read_rows(path: Path, log=None) -> dict:
     """run_id -> row of the rows recorded in a partial file (later lines win)."""
-    rows = {}
+    rows: dict = {}
     if not path.exists():
         return rows
     for i, line in enumerate(path.read_text().splitlines(), 1):

@@ -182,11 +182,11 @@ def plot(out: Path, spec, rows: list) -> list:
     (g0, g1), (v0, v1) = spec.corridor["fpa_err_deg"], spec.corridor["speed_err_mps"]
     ax.add_patch(matplotlib.patches.Rectangle((v0, g0), v1 - v0, g1 - g0, fill=False, ec="k",
                                               ls="--", label="corridor"))
-    for group, style, label in ((ok, dict(c="tab:blue", s=8), "in corridor"),
-                                (bad, dict(c="tab:red", s=14, marker="x"), "outside")):
+    for group, color, size, marker, label in ((ok, "tab:blue", 8, "o", "in corridor"),
+                                              (bad, "tab:red", 14, "x", "outside")):
         if group:
             ax.scatter([r["speed_err_mps"] for r in group], [r["fpa_err_deg"] for r in group],
-                       label=f"{label} ({len(group)})", **style)
+                       c=color, s=size, marker=marker, label=f"{label} ({len(group)})")
     ax.set_xlabel("EI speed error ΔV = V − V*(Θ) (m/s)")
     ax.set_ylabel("EI flight-path-angle error Δγ = γ − γ*(Θ) (deg)")
     ax.set_title(f"EI conditions, {len(reached)} runs")
