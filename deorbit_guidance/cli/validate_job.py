@@ -30,6 +30,7 @@ from .parser import Parser
 FPA_TOL_DEG = 0.02
 SPEED_TOL_MPS = 2.0
 AUTO_TOL = 1e-3                    # auto may pick a plan at most 0.1 % above the least
+ALARM_REPEAT_S = 0.25             # the timeout alarm repeats until its exception gets through
 HEARTBEAT_EVERY_S = 5.0            # worker -> parent: sim time and phase
 EI_FIELDS = ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km")
 SETTING_KEYS = ("targets", "sequence", "plant_gravity", "profile", "vehicle", "site",
@@ -176,6 +177,9 @@ def run_job(case, gravity, settings, timeout_s=None, heartbeat=None) -> dict:
             # remembered too: raised inside a library call (e.g. a scipy callback) the
             # exception can come back as another one, or as a failed guidance update
             where["timed_out"] = True
+            # and fired again shortly: an exception raised inside a C callback (e.g. numba's
+            # cache loader in a fresh worker) is printed and dropped, not propagated
+            signal.setitimer(signal.ITIMER_REAL, ALARM_REPEAT_S)
             raise _CaseTimeout()
         old = signal.signal(signal.SIGALRM, on_alarm)
         signal.setitimer(signal.ITIMER_REAL, float(timeout_s))
