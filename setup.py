@@ -17,7 +17,7 @@ setup(
         # ament index marker and manifest, so a ROS install (colcon / ros2 run) finds the package
         ("share/ament_index/resource_index/packages", ["resource/deorbit_guidance"]),
         ("share/deorbit_guidance", ["package.xml"]),
-        ("share/deorbit_guidance/config", ["config/guidance.yaml", "config/sim.yaml"]),
+        ("share/deorbit_guidance/config", ["config/guidance.yaml", "config/sim.yaml", "config/dispersions.yaml"]),
         ("share/deorbit_guidance/launch", ["launch/deorbit_sim.launch.py"]),
     ],
     entry_points={"console_scripts": ["deorbit = deorbit_guidance.cli:main",
