@@ -178,20 +178,34 @@ def plot(out: Path, spec, rows: list) -> list:
     ok = [r for r in reached if r.get("success")]
     bad = [r for r in reached if not r.get("success")]
     paths = []
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
     (g0, g1), (v0, v1) = spec.corridor["fpa_err_deg"], spec.corridor["speed_err_mps"]
-    ax.add_patch(matplotlib.patches.Rectangle((v0, g0), v1 - v0, g1 - g0, fill=False, ec="k",
-                                              ls="--", label="corridor"))
-    for group, color, size, marker, label in ((ok, "tab:blue", 8, "o", "in corridor"),
-                                              (bad, "tab:red", 14, "x", "outside")):
-        if group:
-            ax.scatter([r["speed_err_mps"] for r in group], [r["fpa_err_deg"] for r in group],
-                       c=color, s=size, marker=marker, label=f"{label} ({len(group)})")
-    ax.set_xlabel("EI speed error ΔV = V − V*(Θ) (m/s)")
-    ax.set_ylabel("EI flight-path-angle error Δγ = γ − γ*(Θ) (deg)")
-    ax.set_title(f"EI conditions, {len(reached)} runs")
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
+    for k, ax in enumerate(axes):
+        ax.add_patch(matplotlib.patches.Rectangle((v0, g0), v1 - v0, g1 - g0, fill=False, ec="k",
+                                                  ls="--", label="corridor"))
+        for group, color, size, marker, label in ((ok, "tab:blue", 8, "o", "in corridor"),
+                                                  (bad, "tab:red", 14, "x", "outside")):
+            if group:
+                ax.scatter([r["speed_err_mps"] for r in group], [r["fpa_err_deg"] for r in group],
+                           c=color, s=size, marker=marker, label=f"{label} ({len(group)})")
+        ax.set_xlabel("EI speed error ΔV = V − V*(Θ) (m/s)")
+        ax.set_ylabel("EI flight-path-angle error Δγ = γ − γ*(Θ) (deg)")
+        ax.grid(alpha=0.3)
+        if k == 0:
+            pad_v, pad_g = 0.1 * (v1 - v0), 0.1 * (g1 - g0)
+            ax.set_xlim(v0 - pad_v, v1 + pad_v)
+            ax.set_ylim(g0 - pad_g, g1 + pad_g)
+            ax.set_title(f"EI conditions over the corridor box, {len(reached)} runs")
+            ax.legend(loc="best", fontsize=8)
+        elif reached:
+            xs = np.array([r["speed_err_mps"] for r in reached])
+            ys = np.array([r["fpa_err_deg"] for r in reached])
+            px = max(0.1 * float(np.ptp(xs)), 1e-3)
+            py = max(0.1 * float(np.ptp(ys)), 1e-5)
+            ax.set_xlim(xs.min() - px, xs.max() + px)
+            ax.set_ylim(ys.min() - py, ys.max() + py)
+            ax.locator_params(axis="x", nbins=5)
+            ax.set_title("zoom on the runs (box edges only where in range)")
     fig.tight_layout()
     paths.append(out / PLOTS[0])
     fig.savefig(paths[-1], dpi=110)
@@ -206,12 +220,14 @@ def plot(out: Path, spec, rows: list) -> list:
             axx.hist(x, bins=max(5, min(50, int(math.sqrt(x.size)) * 2)), color="tab:blue")
         lim = {"fpa_err_deg": "fpa_err_deg", "speed_err_mps": "speed_err_mps",
                "ei_range_angle_rad": "range_angle_rad", "ei_crossrange_km": "crossrange_km"}[k]
+        span = float(x.max() - x.min()) if x.size else 0.0
         for edge in spec.corridor[lim]:
-            if x.size and (x.min() - abs(edge) * 10 - 1 < edge < x.max() + abs(edge) * 10 + 1):
+            if x.size and x.min() - 0.2 * span <= edge <= x.max() + 0.2 * span:
                 axx.axvline(edge, color="k", ls="--", lw=0.8)
-        axx.set_xlabel(label)
+        lo, hi = spec.corridor[lim]
+        axx.set_xlabel(f"{label}; corridor [{lo:g}, {hi:g}]")
         axx.set_ylabel("runs")
-    fig.suptitle("EI errors (dashed: corridor limits in range)")
+    fig.suptitle("EI errors of the runs that reached EI (dashed: a corridor limit, where in range)")
     fig.tight_layout()
     paths.append(out / PLOTS[1])
     fig.savefig(paths[-1], dpi=110)
