@@ -326,3 +326,13 @@ def test_external_scheduler_and_two_workers(tmp_path, two_worker_campaign):
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+
+
+def test_parquet_keeps_64_bit_seeds_and_mixed_columns(tmp_path):
+    from deorbit_guidance.montecarlo.results import read_parquet, write_parquet
+    rows = [{"run_id": 0, "seed": run_seed(1, 0), "propellant_kg": 0, "reason": "", "ok": True},
+            {"run_id": 1, "seed": 2**64 - 1, "propellant_kg": 2461.5, "reason": None, "ok": False}]
+    write_parquet(tmp_path / "r.parquet", rows)
+    back = read_parquet(tmp_path / "r.parquet")
+    assert [r["seed"] for r in back] == [run_seed(1, 0), 2**64 - 1]
+    assert [r["propellant_kg"] for r in back] == [0.0, 2461.5] and back[1]["ok"] is False

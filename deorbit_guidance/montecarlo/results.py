@@ -26,10 +26,24 @@ def write_parquet(path: Path, rows: list):
     """rows -> Parquet (atomic replace), columns in the rows' key order."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-    table = pa.Table.from_pylist(rows)
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    types = {k: pa.uint64() if k == "seed" else _arrow_type(pa, [r.get(k) for r in rows]) for k in keys}
+    table = pa.Table.from_pylist(rows, schema=pa.schema(list(types.items())))
     tmp = path.with_name(path.name + ".tmp")
     pq.write_table(table, tmp, compression="zstd")
     tmp.replace(path)
+
+
+def _arrow_type(pa, values):
+    """Column type from its values: bool, int64, float64 (ints among floats are cast), string."""
+    vals = [v for v in values if v is not None]
+    if vals and all(isinstance(v, bool) for v in vals):
+        return pa.bool_()
+    if vals and all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
+        return pa.int64()
+    if vals and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+        return pa.float64()
+    return pa.string() if vals else pa.float64()
 
 
 def read_parquet(path: Path) -> list:
