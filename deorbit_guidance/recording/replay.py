@@ -238,6 +238,10 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
         new = fly(config, *_start_of(rec, first), rec.plant_gravity,
                   max_time_s=max_t, case_name=rec.case, guidance=tap, **_dispersions_of(rec))
         res.wall_s["closed_loop"] = time.perf_counter() - w0
+        if isinstance(rec.run_config.get("dispersions"), dict):
+            res.notes.append("Monte Carlo run: the closed loop starts from the recorded true initial "
+                             "state with the recorded dispersions (navigation and engine errors of "
+                             f"run seed {rec.run_config['dispersions'].get('seed')})")
         res.replayed_report = new
         if config == base_config:
             tp = tap.target_point
