@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "deorbit_guidance.cli.validate",
     "deorbit_guidance.cli.compare",
     "deorbit_guidance.cli.bench",
+    "deorbit_guidance.cli.montecarlo",
 )
 
 
