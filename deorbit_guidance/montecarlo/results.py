@@ -228,12 +228,12 @@ def plot(out: Path, spec, rows: list) -> list:
     keys = (("fpa_err_deg", "Δγ (deg)"), ("speed_err_mps", "ΔV (m/s)"),
             ("ei_range_angle_rad", "Θ_EI (rad)"), ("ei_crossrange_km", "crossrange (km)"))
     fig, axes = plt.subplots(2, 2, figsize=(8, 6))
-    for axx, (k, label) in zip(axes.flat, keys, strict=True):
-        x = _vals(reached, k)
+    for axx, (col, label) in zip(axes.flat, keys, strict=True):
+        x = _vals(reached, col)
         if x.size:
             axx.hist(x, bins=max(5, min(50, int(math.sqrt(x.size)) * 2)), color="tab:blue")
         lim = {"fpa_err_deg": "fpa_err_deg", "speed_err_mps": "speed_err_mps",
-               "ei_range_angle_rad": "range_angle_rad", "ei_crossrange_km": "crossrange_km"}[k]
+               "ei_range_angle_rad": "range_angle_rad", "ei_crossrange_km": "crossrange_km"}[col]
         span = float(x.max() - x.min()) if x.size else 0.0
         for edge in spec.corridor[lim]:
             if x.size and x.min() - 0.2 * span <= edge <= x.max() + 0.2 * span:
