@@ -3,7 +3,8 @@
 # then the deorbit_msgs interfaces via scripts/build_msgs.sh), then run a job.
 #   scripts/dev.sh run       -> closed-loop run of the default case
 #   scripts/dev.sh test      -> the quick tests (-m "not slow", a few minutes)
-#   scripts/dev.sh test-all  -> the whole test suite (what CI runs)
+#   scripts/dev.sh test-all  -> the whole suite but the campaign-scale tests (what CI runs)
+#   scripts/dev.sh test-campaign -> the campaign-scale tests (Monte Carlo on dask, 10k fuzz, DDS faults)
 #   scripts/dev.sh lint      -> ruff over the repo, mypy on the core (pyproject.toml; what CI runs)
 # Extra arguments go to pytest (test, test-all) or are not allowed (lint).
 set -euo pipefail
@@ -32,12 +33,13 @@ case "${1:-test}" in
           exec "$venv/bin/deorbit" report "$out/bag" --out "$out/report"
         fi ;;
   test) shift; exec "$venv/bin/python" -m pytest -q -m "not slow" "$@" ;;
-  test-all) shift; exec "$venv/bin/python" -m pytest -q "$@" ;;
+  test-all) shift; exec "$venv/bin/python" -m pytest -q -m "not campaign" "$@" ;;
+  test-campaign) shift; exec "$venv/bin/python" -m pytest -q -m campaign "$@" ;;
   lint) shift
         [ $# -eq 0 ] || { echo "usage: scripts/dev.sh lint (no arguments)" >&2; exit 2; }
         rc=0
         "$venv/bin/ruff" check . || rc=1
         "$venv/bin/mypy" || rc=1
         exit $rc ;;
-  *) echo "usage: scripts/dev.sh run|test|test-all|lint [args]" >&2; exit 2 ;;
+  *) echo "usage: scripts/dev.sh run|test|test-all|test-campaign|lint [args]" >&2; exit 2 ;;
 esac

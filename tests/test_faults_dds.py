@@ -22,6 +22,7 @@ def _sim(tmp_path, domain, *extra):
 
 
 @pytest.mark.slow
+@pytest.mark.campaign
 @pytest.mark.ros
 def test_guidance_stopped_5_s_mid_burn_cuts_the_engine_and_fails_the_verdict(tmp_path):
     p, rep = _sim(tmp_path, 48, "--fault", f"stop@{BURN_MID_S}:5")
@@ -31,6 +32,7 @@ def test_guidance_stopped_5_s_mid_burn_cuts_the_engine_and_fails_the_verdict(tmp
 
 
 @pytest.mark.slow
+@pytest.mark.campaign
 @pytest.mark.ros
 def test_guidance_killed_mid_burn_ends_the_run_naming_it(tmp_path):
     p, rep = _sim(tmp_path, 49, "--fault", f"kill@{BURN_MID_S}")

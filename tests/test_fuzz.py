@@ -18,6 +18,7 @@ def test_fuzz_quick_profile():
 
 
 @pytest.mark.slow
+@pytest.mark.campaign
 def test_fuzz_full_run_over_ten_thousand_cases():
     res = fuzz.run(scale=1.0, seed=0)
     _check(res)

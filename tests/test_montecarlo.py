@@ -244,6 +244,7 @@ def two_worker_campaign(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.campaign
 def test_one_and_two_workers_give_identical_rows(two_worker_campaign, tmp_path):
     _, rows2 = two_worker_campaign
     run_campaign(tmp_path, SMALL, parse_spec(SPEC_TEXT), 11, 3, workers=1)
@@ -255,6 +256,7 @@ def test_one_and_two_workers_give_identical_rows(two_worker_campaign, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.campaign
 def test_rerun_reproduces_its_row(two_worker_campaign, capsys):
     out, rows = two_worker_campaign
     assert main(["montecarlo", "--rerun", "2", "--out", str(out)]) == 0
@@ -268,6 +270,7 @@ def _cli(*args):
 
 
 @pytest.mark.slow
+@pytest.mark.campaign
 def test_killed_driver_then_resume_loses_nothing(tmp_path, two_worker_campaign):
     out = tmp_path / "c"
     proc = subprocess.Popen(_cli("--runs", "3", "--seed", "11", "--workers", "1", "--out", str(out)),
@@ -295,6 +298,7 @@ def test_killed_driver_then_resume_loses_nothing(tmp_path, two_worker_campaign):
 
 
 @pytest.mark.slow
+@pytest.mark.campaign
 def test_external_scheduler_and_two_workers(tmp_path, two_worker_campaign):
     dask = str(Path(sys.executable).with_name("dask"))
     port = 20000 + os.getpid() % 20000

@@ -17,7 +17,7 @@ from deorbit_guidance.montecarlo.run import DEFAULT_SETTINGS, VOLATILE, fly_run,
 from sim_node.dispersions import default_spec_path, draw, parse_spec, run_seed
 from sim_node.navigation import Navigation
 
-pytestmark = [pytest.mark.slow, pytest.mark.ros]
+pytestmark = [pytest.mark.slow, pytest.mark.ros, pytest.mark.campaign]
 DOMAIN_ID = 71
 SETTINGS = dict(DEFAULT_SETTINGS, plant_gravity="kepler", guidance_gravity="kepler",
                 max_sim_time_s=60.0)
