@@ -53,8 +53,9 @@ GOLDEN_RUNS = (
               "the 340 km circular case, coast-burn-coast"),
     GoldenRun("circular-22-bcb",
               ("--case", "circular-22", "--sequence", "BCB", "--targets", "set3",
-               "--site", "28.615,23"),
-              "high circular orbit (410 km), two burns (burn-coast-burn)"),
+               "--site", "28.615,23", "--profile", "thesis"),
+              "high circular orbit (410 km), two burns (burn-coast-burn); thesis profile, since the "
+              "standard profile's 600 s final coast rules out a last burn that ends at EI"),
     GoldenRun("elliptic-1-cbc",
               ("--case", "elliptic-1", "--sequence", "CBC", "--targets", "set3",
                "--site", "28.615,23"),
