@@ -62,8 +62,9 @@ GOLDEN_RUNS = (
               "elliptic orbit (200 km perigee, e = 0.02), coast-burn-coast"),
     GoldenRun("circular-15-cbc-j2",
               ("--case", "circular-15", "--sequence", "CBC", "--targets", "set3",
-               "--site", SHORT_COAST_SITE, "--plant-gravity", "j2"),
-              "circular-15 with a J2 plant (guidance keeps its Kepler model)"),
+               "--site", SHORT_COAST_SITE, "--plant-gravity", "j2", "--guidance-gravity", "j2"),
+              "circular-15 with a J2 plant and J2-aware guidance (Keplerian guidance misses the targets "
+              "by 0.08 deg there, which the run's verdict now fails)"),
 )
 ELLIPTIC_CANDIDATES = ()   # elliptic-1-cbc is a named run; no other elliptic candidate yet
 
