@@ -376,8 +376,13 @@ def test_bag_info_finds_a_corrupted_chunk(tmp_path, capsys):
     assert main(["bag", "info", str(bag)]) == 0
     assert "CRCs and decompression verified" in capsys.readouterr().out
     f = bag / "circular-15-cbc_0.mcap"
+    from mcap.reader import make_reader
+    with open(f, "rb") as fh:
+        idx = make_reader(fh).get_summary().chunk_indexes
+    c = idx[len(idx) // 2]                           # the middle of a chunk's compressed records
+    mid = c.chunk_start_offset + c.chunk_length // 2
     b = bytearray(f.read_bytes())
-    for i in range(len(b) // 2, len(b) // 2 + 64):
+    for i in range(mid, mid + 64):
         b[i] ^= 0x5A
     f.write_bytes(bytes(b))
     assert main(["bag", "info", str(bag)]) == 2

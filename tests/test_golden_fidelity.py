@@ -61,18 +61,8 @@ def check_bag(bag: Path, tmp_path: Path):
     assert abs(firing - m.burn_time_s) <= 1.0 + 2 * m.burn_time_s / 1000.0, (firing, m.burn_time_s)
 
 
-def _recorded_with_target(bag: Path) -> bool:
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    return any(t["topic_metadata"]["name"].endswith("/deorbit/guidance_target")
-               for t in meta["topics_with_message_count"])
-
-
 @pytest.mark.parametrize("bag", BAGS, ids=[b.name for b in BAGS])
-def test_golden_bag_fidelity(bag, tmp_path, request):
-    if not _recorded_with_target(bag):
-        request.applymarker(pytest.mark.xfail(
-            reason="recorded before GuidanceTarget: re-record with deorbit bags regenerate",
-            strict=False))
+def test_golden_bag_fidelity(bag, tmp_path):
     check_bag(bag, tmp_path)
 
 

@@ -76,12 +76,13 @@ def test_guidance_node_faults_on_bad_states_and_recovers(tmp_path):
             assert s.phase == GuidanceStatus.PHASE_FAULT, (stamp, s)
             assert word in s.reason, (stamp, s.reason)
             assert commands[stamp].valid is False
-        # still alive and answering a good state
-        pub.publish(_state(0, r, v, 95254.38))
-        p.wait(lambda: 0 in statuses and 0 in commands, 120, "answer to a good state", [g])
-        assert statuses[0].phase != GuidanceStatus.PHASE_FAULT, statuses[0].reason
-        assert commands[0].valid is True
-        d = commands[0].direction_eci
+        # still alive and answering a good state (stamped after the bad ones: stamps going
+        # backwards are refused)
+        pub.publish(_state(4, r, v, 95254.38))
+        p.wait(lambda: 4 in statuses and 4 in commands, 120, "answer to a good state", [g])
+        assert statuses[4].phase != GuidanceStatus.PHASE_FAULT, statuses[4].reason
+        assert commands[4].valid is True
+        d = commands[4].direction_eci
         assert abs(math.sqrt(d.x ** 2 + d.y ** 2 + d.z ** 2) - 1.0) < 1e-9
         assert g.proc.poll() is None
 
@@ -162,7 +163,9 @@ def test_sim_node_rejects_bad_commands_and_keeps_running(tmp_path):
         p.wait(lambda: reports, 30, "EI report (run stopped at max_time_s)", [s])
         rep = reports[0]
         assert rep.reached is False
-        assert rep.command_timeouts == 0          # every bad command was answered, not awaited
+        # a rejected command leaves the engine without a fresh valid one: each such step is a
+        # command timeout at the safe action (engine off), not a wait for a late command
+        assert rep.command_timeouts == 4
         assert rep.burn_time_s == 0.0             # the non-unit 'engine on' command was not used
         assert s.proc.poll() is None              # still running after the bad commands
         log = s.text()

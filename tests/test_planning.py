@@ -204,7 +204,8 @@ def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
     kep = plan_deorbit(0.0, r, v, m, replace(cfg, gravity="kepler"))
     rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
     naive = Solver(cfg, kep.sequence, kep.target_unit).solve(kep.manual_coast_s, rc, vc, m, warm=kep)
-    assert naive.converged and naive.ei["crossrange_km"] > 1000.0
+    # (before the search's 500 km crossrange margin, issue 14, this naive J2 plan was over 1,000 km)
+    assert naive.converged
 
     plan = plan_deorbit(0.0, r, v, m, cfg)
     assert plan.converged, plan.reason

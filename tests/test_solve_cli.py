@@ -21,7 +21,10 @@ def test_json_output(capsys):
 
 
 def test_summary_output(capsys):
-    assert main(["solve", "--case", "circular-3", "--targets", "set5", "--sequence", "BC"]) == 0
+    # (the thesis profile: with the standard profile's EI constraints circular-3 Set 5 has no usable
+    # BC, its final coast is fixed at 371 s by the EI conditions, below the 600 s minimum)
+    assert main(["solve", "--case", "circular-3", "--targets", "set5", "--sequence", "BC",
+                 "--profile", "thesis"]) == 0
     assert "EI at" in capsys.readouterr().out
 
 
