@@ -92,6 +92,17 @@ class Guidance:
         out = self._command(t_s, self.plan, None, solved=new)
         return out
 
+    def will_solve(self, t_s) -> bool:
+        """Whether update(t_s) would solve (a first plan, or a re-solve ahead of a burn or in
+        one) rather than answer from the held plan: a node answers the held-plan cycles at once
+        on its executor thread and runs only the solves off it."""
+        t_s = float(t_s)
+        if self.plan is None:
+            return self.retry_at_s is None or t_s + 1e-9 >= self.retry_at_s
+        if self.manual_end_s is not None and t_s + 1e-9 < self.manual_end_s:
+            return False
+        return bool(remaining_sequence(self.plan, t_s))
+
     def hold_answer(self, t_s) -> GuidanceOutput:
         """The command for t_s from the current valid plan without solving (a node answers
         with it while a solve for an earlier state still runs); flagged in the reason."""

@@ -19,12 +19,13 @@ from collections import deque
 import rclpy
 from deorbit_msgs.msg import VehicleState
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from deorbit_guidance import interfaces
 from deorbit_guidance.config import ConfigError
 from deorbit_guidance.interfaces import STATE_TOPIC, stamp_to_s
+from deorbit_guidance.nodes.executor import make_executor
 from deorbit_guidance.nodes.qos import qos_profile
 
 from .dispersions import DispersionError, draw, load_spec
@@ -109,7 +110,7 @@ def main(args=None):
         except ConfigError as exc:
             rclpy.logging.get_logger("nav_node").fatal(f"bad parameters: {exc}")
             return 2
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

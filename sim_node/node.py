@@ -30,7 +30,7 @@ import time
 import rclpy
 from deorbit_msgs.msg import EntryInterfaceReport, GuidanceTarget, ThrustCommand, VehicleState
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -49,6 +49,7 @@ from deorbit_guidance.interfaces import (
     s_to_stamp,
     stamp_to_s,
 )
+from deorbit_guidance.nodes.executor import make_executor
 from deorbit_guidance.nodes.qos import qos_profile
 
 from .engine import CommandHolder, step_plant
@@ -82,6 +83,20 @@ def report_config(msg: GuidanceTarget) -> tuple:
 
 def _frange(lo, hi):
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+SENT_KEPT = 64          # publish times of unanswered states kept for the latency figure
+
+
+def latency_summary(ms: list) -> dict:
+    """Count, median, 99th percentile and max of answer latencies (ms)."""
+    if not ms:
+        return {"count": 0}
+    xs = sorted(ms)
+
+    def q(p):
+        return xs[min(len(xs) - 1, int(p * (len(xs) - 1) + 0.5))]
+    return {"count": len(xs), "median": q(0.5), "p99": q(0.99), "max": xs[-1]}
 
 
 class SimNode(Node):
@@ -178,6 +193,8 @@ class SimNode(Node):
         self._awaited = None        # (sec, nanosec) of the state waiting for its command
         self._answer = None
         self._timer = None
+        self._sent = {}             # (sec, nanosec) -> monotonic time the state was published
+        self.latency_ms = []        # answer latency: a state published to its command taken
         # EI report fields that need the guidance's target (range angle, crossrange): from the
         # guidance's latched GuidanceTarget; without one they stay NaN
         self._report_config = GuidanceConfig()
@@ -244,6 +261,9 @@ class SimNode(Node):
         m.sequence = self.sequence & 0xFFFFFFFF
         self.sequence += 1
         self.state_pub.publish(m)
+        if len(self._sent) >= SENT_KEPT:        # unanswered states (realtime pacing): forget the oldest
+            self._sent.pop(next(iter(self._sent)))
+        self._sent[(sec, nsec)] = time.monotonic()
         return sec, nsec
 
     @staticmethod
@@ -263,6 +283,9 @@ class SimNode(Node):
 
     def _on_command(self, msg: ThrustCommand):
         stamp = (msg.state_stamp.sec, msg.state_stamp.nanosec)
+        sent = self._sent.pop(stamp, None)
+        if sent is not None:
+            self.latency_ms.append((time.monotonic() - sent) * 1e3)
         if self.pacing == "lockstep":
             if self._awaited is not None and stamp == self._awaited and self._answer is None:
                 self._answer = msg
@@ -320,6 +343,11 @@ class SimNode(Node):
             f"{m.propellant_used_kg:.3f} kg, command timeouts {self.command_timeouts} "
             f"({self.holder.timeouts_burning} during a burn, {self.holder.timeouts_coasting} coasting; "
             f"engine {self.holder.safe_action}), rejected commands {self.holder.rejected}")
+        lat = latency_summary(self.latency_ms)
+        if lat["count"]:
+            self.get_logger().info(
+                f"answer latency: {lat['count']} answers, median {lat['median']:.4f} ms, "
+                f"p99 {lat['p99']:.4f} ms, max {lat['max']:.4f} ms")
         self.ei_pub.publish(m)
 
     @property
@@ -432,7 +460,7 @@ def main(args=None):
         except ConfigError as exc:
             rclpy.logging.get_logger("sim_node").fatal(f"bad parameters: {exc}")
             return 2
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         node.run(executor)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -447,7 +447,7 @@ def test_sim_refuses_impossible_input_before_any_process_starts(extra, words, ca
 
 
 def test_latency_summary():
-    from deorbit_guidance.cli.launch import latency_summary
+    from sim_node.node import latency_summary
     assert latency_summary([]) == {"count": 0}
     s = latency_summary([float(i) for i in range(1, 101)])
     assert s["count"] == 100 and s["median"] in (50.0, 51.0) and s["p99"] == 99.0 and s["max"] == 100.0

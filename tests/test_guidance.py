@@ -14,10 +14,14 @@ def _fly(case, targets, seq="CBC"):
     r, v = CASES[case].state(cfg.profile.mu_m3ps2)
     g = Guidance(cfg)
     plant = Plant(r, v, mass_kg=cfg.vehicle.mass_kg, mu_m3ps2=cfg.profile.mu_m3ps2)
-    phases, iters = [], []
+    phases, iters, solving = [], [], 0
     while True:
         st = plant.state
+        held, will_solve = g.plan, g.will_solve(st.t_s)
         out = g.update(st.t_s, st.r_m, st.v_mps, st.mass_kg)
+        if not will_solve:        # a node answers these on its executor thread: no solve ran
+            assert g.plan is held and out.iterations == 0, st.t_s
+        solving += will_solve
         phases.append(out.phase)
         if out.phase in (Phase.BURN, Phase.COAST):
             iters.append(out.iterations)
@@ -26,6 +30,7 @@ def _fly(case, targets, seq="CBC"):
         if step.ei_reached:
             break
     e = plant.ei_state
+    assert 0 < solving < len(phases) / 10      # the first plan and the re-solves in the burn
     return cfg, g, plant, ei_report(e.r_m, e.v_mps, e.t_s, cfg, g.target_point), phases, iters
 
 

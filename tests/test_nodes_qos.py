@@ -21,3 +21,16 @@ def test_best_effort_and_depth():
     q = qos_profile(QosSpec(depth=1000, reliable=False))
     assert q.depth == 1000 and q.reliability == ReliabilityPolicy.BEST_EFFORT
     assert q.durability == DurabilityPolicy.VOLATILE
+
+
+def test_executor_kind_from_the_environment(monkeypatch):
+    import pytest
+
+    from deorbit_guidance.nodes.executor import EXECUTOR_ENV, executor_kind
+    monkeypatch.delenv(EXECUTOR_ENV, raising=False)
+    assert executor_kind() == "events"
+    monkeypatch.setenv(EXECUTOR_ENV, "Single")
+    assert executor_kind() == "single"
+    monkeypatch.setenv(EXECUTOR_ENV, "multi")
+    with pytest.raises(ValueError, match="DEORBIT_EXECUTOR"):
+        executor_kind()

@@ -31,12 +31,10 @@ from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.interfaces import (
-    COMMAND_TOPIC,
     EI_QOS,
     EI_TOPIC,
     PHASE_NAMES,
     STATE_QOS,
-    STATE_TOPIC,
     STATUS_TOPIC,
     TOPIC_TYPES,
     Phase,
@@ -203,15 +201,18 @@ def _stop_children(children):
     return {c.name: c.poll() for c in children}
 
 
-def latency_summary(ms: list) -> dict:
-    """Count, median, 99th percentile and max of answer latencies (ms)."""
-    if not ms:
+def plant_latency(log_path) -> dict:
+    """The answer latency (a state published to its command taken, as the plant measures it)
+    from the sim node's log line at EI: {count, median, p99, max} in ms, or {count: 0}."""
+    try:
+        text = Path(log_path).read_text(errors="replace")
+    except OSError:
         return {"count": 0}
-    xs = sorted(ms)
-
-    def q(p):
-        return xs[min(len(xs) - 1, int(p * (len(xs) - 1) + 0.5))]
-    return {"count": len(xs), "median": q(0.5), "p99": q(0.99), "max": xs[-1]}
+    m = re.findall(r"answer latency: (\d+) answers, median ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms", text)
+    if not m:
+        return {"count": 0}
+    n, med, p99, mx = m[-1]
+    return {"count": int(n), "median": float(med), "p99": float(p99), "max": float(mx)}
 
 
 def plant_timeouts(log_path):
@@ -316,8 +317,8 @@ def run_dds(setup, args):
     # '/**': each process runs one node, whatever its namespace (a plain 'guidance_node' key
     # matches only /guidance_node)
     gpath.write_text(params_yaml("/**", gpar))
-    # the plant waits for the guidance, the recorder and this launcher (it measures the answer latency)
-    spath.write_text(params_yaml("/**", sim_params(setup, args, (2 if have_recorder else 1) + 1)))
+    # the plant waits for the guidance and the recorder
+    spath.write_text(params_yaml("/**", sim_params(setup, args, 2 if have_recorder else 1)))
 
     # the launcher's own ROS context, in the run's domain (env set before init: logging)
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
@@ -326,7 +327,7 @@ def run_dds(setup, args):
                                             "ROS_LOG_DIR")})
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     import rclpy
-    from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus, ThrustCommand, VehicleState
+    from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus
     from rclpy.context import Context
 
     from deorbit_guidance.nodes.qos import qos_profile
@@ -334,8 +335,8 @@ def run_dds(setup, args):
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     node = rclpy.create_node(f"deorbit_launcher_{os.getpid()}", context=ctx)
-    from rclpy.executors import SingleThreadedExecutor
-    executor = SingleThreadedExecutor(context=ctx)
+    from deorbit_guidance.nodes.executor import make_executor
+    executor = make_executor(ctx)
     executor.add_node(node)
     got = {}
     prog = Progress(not args.quiet)
@@ -351,20 +352,6 @@ def run_dds(setup, args):
     node.create_subscription(EntryInterfaceReport, qualified(EI_TOPIC, ns), on_ei, qos_profile(EI_QOS))
     node.create_subscription(GuidanceStatus, qualified(STATUS_TOPIC, ns), on_status, qos_profile(STATE_QOS))
     ros_ns = ros_args_for(ns)
-    # answer latency as this process sees it: a state's arrival to its command's arrival
-    seen_state: dict = {}
-    latency_ms: list = []
-
-    def on_state(msg):
-        seen_state[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = time.monotonic()
-
-    def on_command(msg):
-        t = seen_state.pop((msg.state_stamp.sec, msg.state_stamp.nanosec), None)
-        if t is not None:
-            latency_ms.append((time.monotonic() - t) * 1e3)
-    node.create_subscription(VehicleState, qualified(STATE_TOPIC, ns), on_state, qos_profile(STATE_QOS))
-    node.create_subscription(ThrustCommand, qualified(COMMAND_TOPIC, ns), on_command, qos_profile(STATE_QOS))
-
     py = sys.executable
     children = []
     guidance_alive = False
@@ -490,7 +477,7 @@ def run_dds(setup, args):
     split = plant_timeouts(run_dir / "sim_node.log")
     rep["timeouts_burning"], rep["timeouts_coasting"] = split if split else (rep["command_timeouts"], 0)
     rep["respawns"], rep["faults"] = respawns, faults_done
-    rep["answer_latency_ms"] = latency_summary(latency_ms)
+    rep["answer_latency_ms"] = plant_latency(run_dir / "sim_node.log")
     rep["guidance_alive"] = guidance_alive
     rep["guidance_reason"] = "" if guidance_alive else "the guidance node had exited before EI"
     v = verdict(rep, setup.config)

@@ -115,14 +115,14 @@ def rerun_dds(settings, spec, run_id, seed, args, log) -> dict:
     import rclpy
     from deorbit_msgs.msg import EntryInterfaceReport
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
+    from deorbit_guidance.nodes.executor import make_executor
     from deorbit_guidance.nodes.qos import qos_profile
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     node = rclpy.create_node(f"deorbit_mc_rerun_{os.getpid()}", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = make_executor(ctx)
     executor.add_node(node)
     got = {}
     node.create_subscription(EntryInterfaceReport, EI_TOPIC, lambda m: got.setdefault("ei", m),

@@ -306,9 +306,9 @@ class GuidanceNode(LifecycleNode):
         self._matched = self.cmd_pub.get_subscription_count() > 0
 
     def _on_state(self, msg: VehicleState):
-        """Answer a state. A new one is solved off the executor thread (the executor stays free
-        for signals and states); while that solve runs, states are answered at once from the
-        current plan (flagged in the status). Duplicated stamps get the last answer again,
+        """Answer a state. A state that needs a solve is solved off the executor thread (the
+        executor stays free for signals and states; a held-plan answer is given at once); while
+        that solve runs, states are answered at once from the current plan (flagged in the status). Duplicated stamps get the last answer again,
         stamps going backwards an invalid command with the reason (interfaces.StampCheck)."""
         stamp = msg.header.stamp
         t = stamp_to_s(stamp.sec, stamp.nanosec)
@@ -339,8 +339,12 @@ class GuidanceNode(LifecycleNode):
             self._publish(out, reason, stamp, t, "hold", msg)
         else:
             self._solving.set()
-            threading.Thread(target=self._solve_and_answer, args=(msg, stamp, t, note),
-                             name="guidance-solve", daemon=True).start()
+            will_solve = getattr(self.guidance, "will_solve", None)
+            if will_solve is not None and not will_solve(t):
+                self._solve_and_answer(msg, stamp, t, note)       # a held-plan answer: no solve
+            else:
+                threading.Thread(target=self._solve_and_answer, args=(msg, stamp, t, note),
+                                 name="guidance-solve", daemon=True).start()
 
     def _solve_and_answer(self, msg, stamp, t, note):
         """Plan for one state and publish its answer (on the solve thread)."""

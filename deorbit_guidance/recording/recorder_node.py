@@ -203,6 +203,8 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
     node = None
     try:
         node = rclpy.create_node(f"deorbit_recorder_{os.getpid()}", context=context)
+        # raw subscriptions with message info: the SingleThreadedExecutor (rclpy's EventsExecutor
+        # fails on them in Jazzy: SystemError)
         from rclpy.executors import SingleThreadedExecutor
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
