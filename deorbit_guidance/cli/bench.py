@@ -185,10 +185,11 @@ def _loop_wall(log_text):
     return None if t0 is None or t1 is None else t1 - t0
 
 
-def bench_dds(case):
-    """`deorbit sim` over DDS (lockstep): whole-run and loop-only speed."""
+def bench_dds(case, executor="events"):
+    """`deorbit sim` over DDS (lockstep): whole-run and loop-only speed, the nodes spinning
+    `executor` (nodes/executor.py; 'single' is the reference: rclpy's SingleThreadedExecutor)."""
     with tempfile.TemporaryDirectory(prefix="deorbit-bench-") as tmp:
-        env = dict(os.environ, ROS_LOG_DIR=str(Path(tmp) / "ros_log"))
+        env = dict(os.environ, ROS_LOG_DIR=str(Path(tmp) / "ros_log"), DEORBIT_EXECUTOR=executor)
         cmd = [sys.executable, "-m", "deorbit_guidance.cli", "sim", "--json", "--quiet", "--case", case,
                "--targets", "set3", "--sequence", "CBC", "--run-dir", str(Path(tmp) / "run"),
                "--domain-id", str(1 + (os.getpid() + 17) % 100)]
@@ -200,8 +201,10 @@ def bench_dds(case):
         d = json.loads(res.stdout)
         log = Path(tmp) / "run" / "sim_node.log"
         loop = _loop_wall(log.read_text()) if log.exists() else None
-    return {"sim_time_s": d["sim_time_s"], "wall_s": wall, "x_realtime": d["sim_time_s"] / wall,
-            "loop_wall_s": loop, "loop_x_realtime": None if not loop else d["sim_time_s"] / loop}
+    return {"executor": executor, "sim_time_s": d["sim_time_s"], "wall_s": wall,
+            "x_realtime": d["sim_time_s"] / wall, "loop_wall_s": loop,
+            "loop_x_realtime": None if not loop else d["sim_time_s"] / loop,
+            "answer_latency_ms": d.get("answer_latency_ms")}
 
 
 def _machine():
@@ -253,14 +256,19 @@ def _lines(fig):
     for name, d in fig["loop"].items():
         goal = "  goal <= 5 s: " + ("met" if d["wall_s"] <= 5.0 else "not met") if name == "j2_auto" else ""
         L.append(f"  {name:34s} {d['wall_s']:8.2f} s wall, {d['x_realtime']:8.0f} x real time{goal}")
-    d = fig.get("dds")
-    if d and "error" not in d:
-        lx = d["loop_x_realtime"]
-        L.append(f"closed loop over DDS (lockstep): {d['wall_s']:.2f} s wall, {d['x_realtime']:.0f} x real time "
-                 f"(whole run); loop alone {lx if lx is None else round(lx)} x, goal >= 2000 x: "
-                 f"{'met' if lx and lx >= 2000 else 'not met'}")
-    elif d:
-        L.append(f"closed loop over DDS: {d['error']}")
+    for key, label in (("dds", "closed loop over DDS (lockstep)"),
+                       ("dds_reference", "  reference: the same with rclpy's SingleThreadedExecutor")):
+        d = fig.get(key)
+        if d and "error" not in d:
+            lx = d["loop_x_realtime"]
+            lat = d.get("answer_latency_ms") or {}
+            goal = (f", goal >= 2000 x: {'met' if lx and lx >= 2000 else 'not met'}" if key == "dds" else "")
+            L.append(f"{label}: {d['wall_s']:.2f} s wall, {d['x_realtime']:.0f} x real time (whole run); "
+                     f"loop alone {lx if lx is None else round(lx)} x{goal}"
+                     + (f"; answer latency median {lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms"
+                        if lat.get("count") else ""))
+        elif d:
+            L.append(f"{label}: {d['error']}")
     return L
 
 
@@ -277,6 +285,7 @@ def run(args):
            "loop": bench_loop(args.case, auto=not args.quick)}
     if not (args.quick or args.skip_dds):
         fig["dds"] = bench_dds(args.case)
+        fig["dds_reference"] = bench_dds(args.case, "single")
     lines = _lines(fig)
     print(json.dumps(fig, indent=1, default=float) if args.json else "\n".join(lines))
     if args.out:

@@ -58,6 +58,7 @@ from deorbit_guidance.interfaces import (
     command_from_output,
     stamp_to_s,
 )
+from deorbit_guidance.nodes.executor import make_executor
 from deorbit_guidance.nodes.messages import blank_status, target_message
 from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, descriptor
 from deorbit_guidance.nodes.qos import qos_profile
@@ -358,6 +359,9 @@ class GuidanceNode(LifecycleNode):
                 if out is not None:
                     out.reason = f"{out.reason}; {note}" if out.reason else note
                 reason = f"{reason}; {note}" if reason else note
+            # done before the answer goes out: a lockstep plant's next state can arrive (on the
+            # executor thread) as soon as it is published, and must not see this solve running
+            self._solving.clear()
             self._publish(out, reason, stamp, t, "new", msg)
         finally:
             self._solving.clear()
@@ -512,7 +516,12 @@ def main(args=None, guidance_factory=None):
             msg = " ".join(str(exc).split())
             rclpy.logging.get_logger("guidance_node").fatal(f"bad parameters: {msg}")
             return 2
-        rclpy.spin(node)
+        # spin_once in a loop, not spin(): rclpy's EventsExecutor.spin() keeps the solve thread
+        # from running (Jazzy), spin_once does not
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
