@@ -27,6 +27,7 @@ SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
 GRAVITY_CHOICES = ("kepler", "j2")
 MODE_CHOICES = ("optimal", "shuttle")     # optimal guidance | Shuttle-style targeting (Tempelman 1973)
 METHOD_CHOICES = ("indirect", "convex")   # optimal solver: multiple shooting | SOCP (deorbit_guidance/convex)
+COLD_FALLBACK_CHOICES = ("none", "convex")  # the indirect cold start's fallback (docs/convex.md, fallback)
 
 
 class ConfigError(ValueError):
@@ -93,6 +94,8 @@ class GuidanceConfig:
     method: str = "indirect"
     # operational EI constraints; None = the profile's preset (on for standard, off for thesis)
     ei_constraints: EIConstraints | None = None
+    # a failed (or over-long) indirect cold start of BC is started from the convex plan
+    cold_fallback: str = "none"
 
     def __post_init__(self):
         if self.ei_constraints is None:
@@ -110,6 +113,9 @@ class GuidanceConfig:
             raise ConfigError(f"guidance mode must be one of {', '.join(MODE_CHOICES)}, got {self.mode!r}")
         if self.method not in METHOD_CHOICES:
             raise ConfigError(f"guidance method must be one of {', '.join(METHOD_CHOICES)}, got {self.method!r}")
+        if self.cold_fallback not in COLD_FALLBACK_CHOICES:
+            raise ConfigError(f"guidance cold_fallback must be one of {', '.join(COLD_FALLBACK_CHOICES)}, "
+                              f"got {self.cold_fallback!r}")
         if self.sequence not in SEQUENCE_CHOICES:
             raise ConfigError(f"sequence must be one of {', '.join(SEQUENCE_CHOICES)}, got {self.sequence!r}")
         if self.gravity not in GRAVITY_CHOICES:
@@ -167,7 +173,7 @@ class GuidanceConfig:
             "targets.relation_offset_mps": t.relation_offset_mps,
             "targets.line_c1_mps": t.line_c1_mps, "targets.line_c2": t.line_c2,
             "guidance.sequence": self.sequence, "guidance.gravity": self.gravity,
-            "guidance.mode": self.mode, "guidance.method": self.method,
+            "guidance.mode": self.mode, "guidance.method": self.method, "guidance.cold_fallback": self.cold_fallback,
             "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
             "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
             "limits.max_apoapsis_altitude_m": lim.max_apoapsis_altitude_m,
@@ -236,7 +242,8 @@ class GuidanceConfig:
                                                float(p["ei_constraints.min_final_coast_s"]),
                                                float(p["ei_constraints.floor_altitude_m"]))
             return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]),
-                       str(p["guidance.mode"]), str(p["guidance.method"]), ei_constraints)
+                       str(p["guidance.mode"]), str(p["guidance.method"]), ei_constraints,
+                       cold_fallback=str(p["guidance.cold_fallback"]))
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:

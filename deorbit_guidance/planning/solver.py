@@ -15,6 +15,7 @@ import numpy as np
 
 from ..budget import Budget, BudgetExceeded
 from ..config import GuidanceConfig
+from ..errors import PlanError
 from ..interfaces import FRAME_ID, check_state
 from ..kepler import propagate
 from ..shooting import ShootingProblem
@@ -31,6 +32,14 @@ from .validity import min_radius_before_ei, plan_validity
 from .warm_start import translate
 
 LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newton fails
+COLD_FALLBACK_AFTER_S = 20.0  # with guidance.cold_fallback: a costly cold start stopped after this
+COLD_FALLBACKS: dict = {}      # name -> fn(config, target_unit, ctx, seq, budget) -> (z0 | None, note)
+
+
+def register_cold_fallback(name: str, fn) -> None:
+    """Make `guidance.cold_fallback: name` available (deorbit_guidance.convex registers
+    'convex' on import; the planner cannot import a higher layer)."""
+    COLD_FALLBACKS[name] = fn
 
 
 class Solver:
@@ -43,6 +52,12 @@ class Solver:
         self.sequence = sequence
         self.scan_coast = scan_coast        # cold CBC: look over one orbit of leading coast
         self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
+        self.cold_fallback = None
+        if config.cold_fallback != "none":
+            if config.cold_fallback not in COLD_FALLBACKS:
+                raise PlanError(f"cold fallback {config.cold_fallback!r} is not loaded: "
+                                f"import deorbit_guidance.{config.cold_fallback} first")
+            self.cold_fallback = COLD_FALLBACKS[config.cold_fallback]
 
     def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
               quick: bool = False, coast_steps: int | None = None, cheap: bool = False,
@@ -260,8 +275,41 @@ class Solver:
             iters += res.iterations
             if res.converged or quick:
                 return (res.z if res.converged else None), res.reason, iters
-        z, it, reason = solve_cold(ctx, seq)
-        return z, reason, iters + it
+        if self.cold_fallback is None or ctx.cheap or seq != "BC":
+            z, it, reason = solve_cold(ctx, seq)
+            return z, reason, iters + it
+        z, it, reason = self._cold_limited(ctx, seq)
+        iters += it
+        if z is not None:
+            return z, reason, iters
+        # the cold start failed or ran past its share: start from the other method's plan
+        z0, note = self.cold_fallback(self.config, self.target_unit, ctx, seq, ctx.budget)
+        if z0 is None:
+            return None, f"{reason}; {note}", iters
+        res = lm_solve(ctx.problem(seq, z0), z0)
+        iters += res.iterations
+        if not res.converged:
+            return None, f"{reason}; from the {self.config.cold_fallback} plan: shooting did not converge", iters
+        return res.z, "", iters
+
+    def _cold_limited(self, ctx, seq):
+        """solve_cold under a sub-budget of COLD_FALLBACK_AFTER_S (within the request's);
+        running past it is a failure the fallback answers, the request's own is raised."""
+        parent = ctx.budget
+        wall = COLD_FALLBACK_AFTER_S if parent is None else min(COLD_FALLBACK_AFTER_S, parent.remaining_s())
+        left = math.inf if parent is None else max(parent.max_iterations - parent.iterations, 1.0)
+        ctx.budget = Budget(max(wall, 1e-3), left, "the indirect cold start")
+        try:
+            return solve_cold(ctx, seq)
+        except BudgetExceeded as exc:
+            ctx.term.speed_offset, ctx.term.kink_blend_rad = 0.0, 0.0     # left set by the stopped solve
+            if parent is not None:
+                parent.check()
+            return None, 0, str(exc)
+        finally:
+            if parent is not None:
+                parent.iterations += ctx.budget.iterations
+            ctx.budget = parent
 
     def _finish(self, plan, ctx, z, lead, seq, direct=False):
         cfg, sc = self.config, ctx.sc
