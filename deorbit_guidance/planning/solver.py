@@ -32,7 +32,8 @@ from .validity import min_radius_before_ei, plan_validity
 from .warm_start import translate
 
 LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newton fails
-COLD_FALLBACK_AFTER_S = 20.0  # with guidance.cold_fallback: a costly cold start stopped after this
+COLD_FALLBACK_SHARE = 0.5     # with guidance.cold_fallback: a costly cold start stopped after this
+                              # share of the request's remaining budget (the rest is the fallback's)
 COLD_FALLBACKS: dict = {}      # name -> fn(config, target_unit, ctx, seq, budget) -> (z0 | None, note)
 
 
@@ -293,22 +294,22 @@ class Solver:
         return res.z, "", iters
 
     def _cold_limited(self, ctx, seq):
-        """solve_cold under a sub-budget of COLD_FALLBACK_AFTER_S (within the request's);
-        running past it is a failure the fallback answers, the request's own is raised."""
+        """solve_cold under a sub-budget, COLD_FALLBACK_SHARE of the request's; running past
+        it is a failure the fallback answers, the request's own is raised."""
         parent = ctx.budget
-        wall = COLD_FALLBACK_AFTER_S if parent is None else min(COLD_FALLBACK_AFTER_S, parent.remaining_s())
-        left = math.inf if parent is None else max(parent.max_iterations - parent.iterations, 1.0)
+        if parent is None:
+            return solve_cold(ctx, seq)
+        wall = COLD_FALLBACK_SHARE * parent.remaining_s()
+        left = max(parent.max_iterations - parent.iterations, 1.0)
         ctx.budget = Budget(max(wall, 1e-3), left, "the indirect cold start")
         try:
             return solve_cold(ctx, seq)
         except BudgetExceeded as exc:
             ctx.term.speed_offset, ctx.term.kink_blend_rad = 0.0, 0.0     # left set by the stopped solve
-            if parent is not None:
-                parent.check()
+            parent.check()
             return None, 0, str(exc)
         finally:
-            if parent is not None:
-                parent.iterations += ctx.budget.iterations
+            parent.iterations += ctx.budget.iterations
             ctx.budget = parent
 
     def _finish(self, plan, ctx, z, lead, seq, direct=False):
