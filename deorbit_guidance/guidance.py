@@ -26,6 +26,8 @@ class Guidance:
     """One vehicle's guidance state across cycles."""
 
     def __init__(self, config: GuidanceConfig):
+        if config.cold_fallback == "convex":
+            from . import convex  # noqa: F401  (registers the planner's cold-start fallback)
         self.config = config
         self.plan: Plan | None = None
         self.first_plan: Plan | None = None          # the outer-loop plan (for reports)

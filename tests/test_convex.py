@@ -160,3 +160,46 @@ def test_closed_loop_circular15_reaches_ei():
     fpa, speed = cfg.targets.ideal(rep["range_angle_rad"])
     assert abs(rep["fpa_deg"] - fpa) < 0.02
     assert abs(rep["speed_mps"] - speed) < 2.0
+
+
+def _ignition_state(set_name):
+    """circular-15's state at the first plan's first burn start, its targeted point."""
+    from deorbit_guidance.kepler import coast_si, orbital_period_s
+    from deorbit_guidance.planning import choose_target
+    cfg = GuidanceConfig(targets=TargetSpec(name=set_name))
+    mu = cfg.profile.mu_m3ps2
+    r, v = get_case("circular-15").state(mu)
+    pt = choose_target(0.0, r, v, cfg)
+    period = orbital_period_s(r, v, mu)
+    c0 = max((math.floor(pt.site_time_s / period) - 1) * period, 0.0)
+    rc, vc = coast_si(r, v, c0, mu)
+    return cfg, pt.unit, c0, rc, vc
+
+
+@pytest.mark.parametrize("set_name", ["set3", "set5"])
+def test_cold_fallback_starts_the_indirect_solve_from_the_convex_plan(monkeypatch, set_name):
+    """With the indirect cold start made to fail, guidance.cold_fallback: convex still solves BC,
+    to the same optimum (the shooting vector is fitted to the convex burn, fallback.py)."""
+    import deorbit_guidance.planning.solver as psolver
+    cfg, unit, c0, rc, vc = _ignition_state(set_name)
+    m0 = cfg.vehicle.mass_kg
+    ref = psolver.Solver(cfg, "BC", unit).solve(c0, rc, vc, m0)
+    assert ref.converged
+    monkeypatch.setattr(psolver, "solve_cold", lambda ctx, seq: (None, 0, "made to fail"))
+    off = psolver.Solver(cfg, "BC", unit).solve(c0, rc, vc, m0)
+    assert not off.converged and "made to fail" in off.reason
+    on = psolver.Solver(replace(cfg, cold_fallback="convex"), "BC", unit).solve(c0, rc, vc, m0)
+    assert on.converged, on.reason
+    assert abs(on.burn_time_s - ref.burn_time_s) < 1e-6 * ref.burn_time_s
+
+
+def test_cold_fallback_option(monkeypatch):
+    import deorbit_guidance.planning.solver as psolver
+    assert GuidanceConfig().cold_fallback == "none"        # off by default (docs/convex.md, fallback)
+    cfg = GuidanceConfig.from_params({"guidance.cold_fallback": "convex"})
+    assert cfg.cold_fallback == "convex" and GuidanceConfig.from_params(cfg.to_params()) == cfg
+    with pytest.raises(ConfigError, match="cold_fallback"):
+        GuidanceConfig(cold_fallback="direct")
+    monkeypatch.delitem(psolver.COLD_FALLBACKS, "convex")
+    with pytest.raises(PlanError, match="not loaded"):
+        psolver.Solver(cfg, "BC", None)

@@ -10,6 +10,7 @@ import numpy as np
 
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import (
+    COLD_FALLBACK_CHOICES,
     METHOD_CHOICES,
     MODE_CHOICES,
     SEQUENCE_CHOICES,
@@ -108,6 +109,8 @@ def register(sub):
                    help="optimal guidance (default) or the Shuttle-style targeting (Tempelman 1973)")
     p.add_argument("--method", default="indirect", choices=METHOD_CHOICES,
                    help="the optimal guidance's solver: indirect shooting (default) or convex (SOCP, Pinson 2016)")
+    p.add_argument("--cold-fallback", default="none", choices=COLD_FALLBACK_CHOICES,
+                   help="indirect method: start a failed cold start from the convex plan (docs/convex.md)")
     p.set_defaults(func=run)
 
 
@@ -117,6 +120,9 @@ def run(args):
     if getattr(args, "mode", "optimal") == "shuttle":
         return _run_shuttle(args, replace(config, mode="shuttle"), r, v, mass, name)
     try:
+        if getattr(args, "cold_fallback", "none") != "none":
+            import deorbit_guidance.convex  # noqa: F401  (registers the fallback with the planner)
+            config = replace(config, cold_fallback=args.cold_fallback)
         if getattr(args, "method", "indirect") == "convex":
             plan = _convex_plan(replace(config, method="convex"), r, v, mass)
         else:
