@@ -64,6 +64,17 @@ class ConvexGuidance:
                 self._adopt(solved)
         return self._command(t_s, solved)
 
+    def hold_answer(self, t_s) -> GuidanceOutput:
+        """The command for t_s from the current plan without solving (the guidance node
+        answers with it while the update for an earlier state still runs), as
+        guidance.Guidance.hold_answer; flagged in the reason."""
+        if self.plan is None:
+            return GuidanceOutput(phase=Phase.FAULT, plan_id=self.plan_id, direction_eci=self._last_dir.copy(),
+                                  reason="no valid plan yet: the first plan is being solved")
+        out = self._command(float(t_s), None)
+        out.reason = f"answered from the current plan {self.plan_id} while a solve runs"
+        return out
+
     # ------------------------------------------------------------------------------------
     def _first(self, t_s, r, v, mass_kg):
         from ..planning import choose_target  # the thesis's target-point rule (read-only)
