@@ -12,6 +12,9 @@ warm:    the re-solve one guidance cycle (1 s) later from the state the plan fli
          started from the plan (what ConvexGuidance does every second of the burn)
 closed loop: ConvexGuidance + sim_node.plant.Plant via closed_loop.fly; the EI miss and the
          guidance cycle times (first update = target point + ignition search)
+dds:     `deorbit sim --method convex` over real DDS (sim and guidance nodes as processes, the
+         recorder with --bag): the EI miss and the solve times the guidance node reported in its
+         GuidanceStatus (cold: the first plan; warm: the re-solves in the burn), from the bag
 """
 from __future__ import annotations
 
@@ -42,6 +45,8 @@ def main(argv=None):
     ap.add_argument("--targets", default="set3")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--closed-loop", action="store_true")
+    ap.add_argument("--dds", action="store_true", help="also `deorbit sim --method convex` over DDS")
+    ap.add_argument("--domain-id", type=int, default=53, help="ROS_DOMAIN_ID of the --dds run")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     cfg = GuidanceConfig(targets=TargetSpec(name=a.targets))
@@ -98,11 +103,51 @@ def main(argv=None):
                               "fpa_miss_deg": rep["fpa_deg"] - fpa, "speed_miss_mps": rep["speed_mps"] - speed,
                               "propellant_kg": rep["propellant_kg"], "first_update_ms": ct[0],
                               "cycles_solved": len(ct) - 1, "cycle": stats(ct[1:]) if len(ct) > 1 else None}
+    if a.dds:
+        out["dds"] = dds_run(a.case, a.targets, a.domain_id)
     print(json.dumps(out, indent=1, default=float))
     if a.json:
         with open(a.json, "w") as f:
             json.dump(out, f, indent=1, default=float)
     return 0
+
+
+def dds_run(case, targets, domain_id, timeout_s=1500.0):
+    """`deorbit sim --method convex` over DDS with a bag; the report and the solve times."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from deorbit_guidance.interfaces import PHASE_NAMES, STATUS_TOPIC, Phase
+    from deorbit_guidance.recording.reader import read_bag
+    with tempfile.TemporaryDirectory(prefix="bench_convex_dds_") as tmp:
+        env = dict(os.environ, ROS_LOG_DIR=str(Path(tmp) / "ros"))
+        t = time.perf_counter()
+        p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", "--method", "convex", "--case", case,
+                            "--targets", targets, "--domain-id", str(domain_id), "--json", "--quiet",
+                            "--bag", str(Path(tmp) / "bag"), "--run-dir", str(Path(tmp) / "run"),
+                            "--timeout-s", str(timeout_s)], capture_output=True, text=True, env=env,
+                           timeout=timeout_s + 120)
+        wall = time.perf_counter() - t
+        if not p.stdout.strip().startswith("{"):
+            return {"ok": False, "returncode": p.returncode, "stderr": p.stderr[-2000:]}
+        rep = json.loads(p.stdout)
+        solves = []                     # (phase, solve_time_ms) of the answers that solved
+        for m in read_bag(Path(tmp) / "bag"):
+            if m.topic.endswith(STATUS_TOPIC) and m.message.solve_time_ms > 0:
+                solves.append((int(m.message.phase), float(m.message.solve_time_ms)))
+    burn = [ms for ph, ms in solves[1:] if ph == int(Phase.BURN)]
+    return {"ok": rep["ok"], "reached": rep["reached"], "wall_s": wall, "returncode": p.returncode,
+            "fpa_err_deg": rep["verdict"]["fpa_err_deg"], "speed_err_mps": rep["verdict"]["speed_err_mps"],
+            "propellant_kg": rep["propellant_kg"], "crossrange_km": rep["crossrange_km"],
+            "command_timeouts": rep["command_timeouts"], "timeouts_burning": rep["timeouts_burning"],
+            "cold_first_plan_ms": solves[0][1] if solves else None,
+            "cold_phase": PHASE_NAMES.get(solves[0][0], "") if solves else None,
+            "warm_burn": stats(burn) if burn else None,
+            "solved_before_ignition": len([1 for ph, _ in solves[1:] if ph != int(Phase.BURN)]),
+            "answer_latency_ms": rep.get("answer_latency_ms")}
 
 
 if __name__ == "__main__":
