@@ -110,19 +110,49 @@ def test_compiled_problem_is_dpp_and_reused():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known defect (docs/convex.md): with J2 the successive convexification "
-                   "drifts from the Keplerian optimum to a plan ~40 % costlier")
-def test_j2_plan_stays_near_the_keplerian_one():
+def test_j2_plan_is_j2_exact_and_near_keplerian_below_the_limit():
+    """Set 3: the J2 plan is within a few per cent of the Keplerian one and meets EI when flown
+    by DOP853 in J2 gravity (validation/convex_j2.py)."""
+    from validation.convex_j2 import fly_j2
+    cfg, ind, rc, vc = _setup("set3", gravity="j2")
+    lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
+    m0 = cfg.vehicle.mass_kg
+    cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, "CBC", coast_s=lead, budget_s=120)
+    kep = solve_convex(ind.t0_s, rc, vc, m0, replace(cfg, gravity="kepler"), ind.target_unit, "CBC", coast_s=lead,
+                       budget_s=60)
+    assert cvx.converged and kep.converged, (cvx.reason, kep.reason)
+    assert abs(cvx.propellant_kg / kep.propellant_kg - 1) < 0.05     # J2 is a perturbation here
+    sc = Scales(cfg.profile.mu_m3ps2, m0, cfg.profile.r_ref_m)
+    j2 = J2 * (R_EQ_J2_M / sc.length_m) ** 2
+    r_ig, v_ig = coast(rc / sc.length_m, vc / sc.velocity_mps, lead / sc.time_s, j2, sc)
+    fpa, speed = cfg.targets.ideal(cvx.ei["range_angle_rad"])
+    g, V = fly_j2(cfg, lambda t: cvx.direction_at(cvx.ignition_s + t), cvx.burn_time_s,
+                  r_ig * sc.length_m, v_ig * sc.velocity_mps, m0)
+    assert abs(g - fpa) < 2e-3 and abs(V - speed) < 0.05
+
+
+@pytest.mark.slow
+def test_j2_set5_needs_the_longer_burn_at_the_transfer_apogee_limit():
+    """Set 5 on circular-15 sits at the transfer-apogee limit (the target conic's apogee 339.7 km,
+    the orbit 340 km): at the J2-aware plan's ignition time the Keplerian burn flown in J2
+    gravity misses EI, and the convex J2 plan, ~40 % longer, meets it (docs/convex.md, J2)."""
+    from validation.convex_j2 import fly_j2
     cfg, ind, rc, vc = _setup("set5", gravity="j2")
     lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
-    cvx = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit, "CBC", coast_s=lead,
-                       budget_s=120)
-    kep = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, replace(cfg, gravity="kepler"), ind.target_unit,
-                       "CBC", coast_s=lead, budget_s=60)
-    assert cvx.converged, cvx.reason
-    assert abs(cvx.ei["fpa_deg"] - cfg.targets.fpa_deg) < 1e-4
-    assert abs(cvx.ei["speed_mps"] - cfg.targets.speed_mps) < 1e-2
-    assert abs(cvx.propellant_kg / kep.propellant_kg - 1) < 0.05     # J2 is a perturbation
+    m0 = cfg.vehicle.mass_kg
+    cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, "CBC", coast_s=lead, budget_s=120)
+    kep = solve_convex(ind.t0_s, rc, vc, m0, replace(cfg, gravity="kepler"), ind.target_unit, "CBC", coast_s=lead,
+                       budget_s=60)
+    assert cvx.converged and kep.converged, (cvx.reason, kep.reason)
+    sc = Scales(cfg.profile.mu_m3ps2, m0, cfg.profile.r_ref_m)
+    j2 = J2 * (R_EQ_J2_M / sc.length_m) ** 2
+    r_ig, v_ig = coast(rc / sc.length_m, vc / sc.velocity_mps, lead / sc.time_s, j2, sc)
+    r_ig, v_ig = r_ig * sc.length_m, v_ig * sc.velocity_mps
+    g, V = fly_j2(cfg, lambda t: cvx.direction_at(cvx.ignition_s + t), cvx.burn_time_s, r_ig, v_ig, m0)
+    assert abs(g - cfg.targets.fpa_deg) < 2e-3 and abs(V - cfg.targets.speed_mps) < 0.05
+    gk, Vk = fly_j2(cfg, lambda t: kep.direction_at(kep.ignition_s + t), kep.burn_time_s, r_ig, v_ig, m0)
+    assert abs(gk - cfg.targets.fpa_deg) > 0.02 or abs(Vk - cfg.targets.speed_mps) > 1.0
+    assert cvx.propellant_kg > 1.2 * kep.propellant_kg
 
 
 def test_bad_input_is_rejected():
@@ -203,3 +233,26 @@ def test_cold_fallback_option(monkeypatch):
     monkeypatch.delitem(psolver.COLD_FALLBACKS, "convex")
     with pytest.raises(PlanError, match="not loaded"):
         psolver.Solver(cfg, "BC", None)
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+@pytest.mark.ros
+def test_dds_sim_with_the_convex_method_reaches_ei(tmp_path):
+    """`deorbit sim --method convex --case circular-15` over real DDS (sim and guidance nodes as
+    processes) reaches EI within 0.02 deg / 2 m/s with no command timeout in the burn (~6 min:
+    the convex plan takes the later opportunity, 76,718 s of coast in 1-s lockstep)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "ros"))
+    p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", "--method", "convex", "--case",
+                        "circular-15", "--domain-id", "54", "--json", "--quiet", "--run-dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=1500, cwd=root, env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    rep = json.loads(p.stdout)
+    assert rep["reached"] and rep["ok"] and rep["timeouts_burning"] == 0
+    assert abs(rep["verdict"]["fpa_err_deg"]) < 0.02 and abs(rep["verdict"]["speed_err_mps"]) < 2.0
