@@ -20,7 +20,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "$want" > "$stamp"
 fi
 # compile the numba arc kernels once (cached next to the source), so no node or test pays it
-"$venv/bin/python" -c "import deorbit_guidance.arc_kernels as k; k.compile_all()"
+"$venv/bin/python" -c "import deorbit_guidance.arc_kernels as k, deorbit_guidance.perturbed as p; k.compile_all(); p.compile_all()"
 # ROS 2 interfaces (msg_defs/ -> deorbit_msgs installed into .venv); skips itself when up to date.
 DEORBIT_VENV="$venv" bash "$root/scripts/build_msgs.sh"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$root/.ros_log}"
