@@ -5,7 +5,9 @@ call runs the outer loop (target point, manual coast); after that each call re-s
 part of the sequence still ahead, warm-started from the previous plan. After the last
 burn the vehicle coasts to EI without further solves (thesis Sec. 7: the last command is
 given at the end of the burn). A solve that fails keeps flying the last valid plan and
-says so; with no valid plan the command is flagged invalid (engine off).
+says so; with no valid plan the command is flagged invalid (engine off). A guidance given
+a KeptPlan (`resume`, restart.py) resumes it at its first update instead of planning from
+scratch.
 """
 from __future__ import annotations
 
@@ -15,10 +17,12 @@ from .config import GuidanceConfig
 from .errors import PlanError
 from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
+from .restart import KeptPlan, resume_plan
 from .solution import EIConditions, Plan, ei_conditions
 
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
 MAX_RETRY_S = 4096.0          # doubling up to this (most of an orbit): not the cold outer loop every cycle
+MAX_RESUME_FAILURES = 3       # a kept plan that cannot be resumed this often: plan from scratch
 FREE_RESOLVE_RANGE_TOL_RAD = 1e-3   # a free re-solve of a held plan must keep Θ_EI in the window
 
 
@@ -37,6 +41,29 @@ class Guidance:
         self.first_failures = 0                      # failed first plans so far
         self.retry_at_s = None                       # no first plan before this time
         self._first_reason = ""
+        self.sequence_flown: str | None = None       # the outer loop's (or the kept plan's) sequence
+        self._kept: KeptPlan | None = None           # to resume at the first update (restart)
+        self.resume_failures = 0
+        self.resumed_from: int | None = None         # plan id of the kept plan resumed
+        self._held: bool | None = None               # resumed: the kept first plan's _held_range()
+
+    def resume(self, kept: KeptPlan | None):
+        """Resume `kept` (a restarted guidance) at the next update instead of a first plan."""
+        self._kept = kept
+
+    def kept(self) -> KeptPlan | None:
+        """What a restarted guidance needs to resume the current plan (None before a plan)."""
+        if self.plan is None or not self.plan.converged or self.target_point is None:
+            return None
+        return KeptPlan.of(self.plan, self.target_point, self.sequence_flown or self.plan.sequence,
+                           self.plan_id, self.config, self.manual_end_s, self._held_range())
+
+    def _held_range(self) -> bool:
+        """The outer loop's plan holds Θ_EI on a window bound (its re-solves keep it held)."""
+        if self._held is not None:
+            return self._held
+        fp = self.first_plan
+        return fp is not None and fp._inner is not None and fp.solved.range_pin_rad is not None
 
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
@@ -46,6 +73,8 @@ class Guidance:
                                   direction_eci=self._last_dir.copy())
         t_s = float(t_s)
         if self.plan is None:
+            if self._kept is not None:
+                return self._resume(t_s, r, v, mass_kg)
             return self._first(t_s, r, v, mass_kg)
         if self.manual_end_s is not None and t_s + 1e-9 < self.manual_end_s:
             return self._command(t_s, self.plan, Phase.MANUAL_COAST, solved=None)
@@ -59,7 +88,7 @@ class Guidance:
         # arc of the shooting problem, ended by the switching condition.
         assert self._solver is not None and self.first_plan is not None     # set with the first plan
         before_burn = seq[0] == "C" and len(seq) > 1
-        between = before_burn and len(seq) < len(self.first_plan.sequence)
+        between = before_burn and len(seq) < len(self.sequence_flown or self.first_plan.sequence)
         # Θ_EI held inside the window bound (planning/ei_window.py) stays held. Where the held
         # system fails (at a shallow EI the J2 offset iteration does not converge with Θ_EI
         # held: the EI point is too sensitive) a free re-solve is taken instead, after the
@@ -67,7 +96,7 @@ class Guidance:
         # nearly the free plan whose Θ_EI is the bound; a free leading coast on the shallow
         # clamp would drift along its neutral family, and a free plan near the lower bound
         # can fall onto another branch)
-        held = self.first_plan._inner is not None and self.first_plan.solved.range_pin_rad is not None
+        held = self._held_range()
         warm_pin = self.plan._inner is not None and self.plan.solved.range_pin_rad is not None
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
                                  between_burns=between, budget=self.config.resolve_budget())   # held as the warm plan is
@@ -127,12 +156,58 @@ class Guidance:
                                   direction_eci=self._last_dir.copy())
         self.retry_at_s = None
         self.plan = self.first_plan = plan
+        self.sequence_flown = plan.sequence
         self.plan_id = 1
         self.target_point = plan.target_unit
         self.manual_end_s = t_s + plan.manual_coast_s
         self._solver = Solver(self.config, plan.sequence, plan.target_unit)
         phase = Phase.MANUAL_COAST if plan.manual_coast_s > 0 else None
         return self._command(t_s, plan, phase, solved=plan)
+
+    def _resume(self, t_s, r, v, mass_kg):
+        """The first update of a restarted guidance. With the kept plan's solved problem: that
+        plan becomes the current one and this update re-solves from it as the dead guidance's
+        next update would have (a failed re-solve flies the kept plan). Without it: the rest
+        of the kept plan solved cold toward the kept target point (restart.resume_plan). After
+        the last burn: coast to EI, nothing to solve."""
+        kept = self._kept
+        assert kept is not None
+        self.target_point = np.asarray(kept.target_unit, float)
+        self.sequence_flown = kept.sequence
+        warm = kept.plan(self.config)
+        if warm is not None:
+            self._kept = None
+            self.resumed_from = kept.plan_id
+            self.plan = self.first_plan = warm
+            self.plan_id = kept.plan_id
+            self.manual_end_s = kept.manual_end_s
+            self._held = kept.held_range
+            self._solver = Solver(self.config, kept.sequence, self.target_point)
+            out = self.update(t_s, r, v, mass_kg)
+            note = f"resumed plan {kept.plan_id} ({kept.remaining(t_s) or 'final coast'} ahead)"
+            out.reason = f"{note}; {out.reason}" if out.reason else note
+            return out
+        plan, solver = resume_plan(self.config, kept, t_s, r, v, mass_kg)
+        if plan is None:                      # the last burn is over: coast to EI, nothing to solve
+            return GuidanceOutput(engine_on=False, direction_eci=self._last_dir.copy(), valid=True,
+                                  phase=Phase.FINAL_COAST, converged=True, plan_id=kept.plan_id,
+                                  reason=f"restarted after the last burn of plan {kept.plan_id}: coasting to EI")
+        if not plan.converged:
+            self.resume_failures += 1
+            if self.resume_failures >= MAX_RESUME_FAILURES:
+                self._kept = None             # the next update plans from scratch
+            return GuidanceOutput(phase=Phase.FAULT, iterations=plan.iterations, solve_time_ms=plan.solve_time_ms,
+                                  plan_id=kept.plan_id, direction_eci=self._last_dir.copy(),
+                                  reason=f"resuming plan {kept.plan_id} failed ({plan.reason})")
+        self._kept = None
+        self.resumed_from = kept.plan_id
+        self.plan = self.first_plan = plan
+        self.plan_id = kept.plan_id + 1
+        self.manual_end_s = None
+        self._solver = solver
+        out = self._command(t_s, plan, None, solved=plan)
+        out.reason = f"resumed plan {kept.plan_id} ({kept.remaining(t_s)} ahead)"
+        return out
 
     def _command(self, t_s, plan: Plan, phase, solved: Plan | None) -> GuidanceOutput:
         """Command for [t_s, t_s + HOLD_S) from `plan` (made at plan.t0_s <= t_s)."""
