@@ -172,6 +172,14 @@ class Guidance:
         the last burn: coast to EI, nothing to solve."""
         kept = self._kept
         assert kept is not None
+        stale = (f"its plan was made at t = {kept.t0_s:.3f} s, after this state" if t_s + 1e-6 < kept.t0_s else
+                 f"mass {mass_kg:.3f} kg is above the plan's {kept.mass_kg:.3f} kg"
+                 if kept.mass_kg > 0 and mass_kg > kept.mass_kg + 1e-6 else "")
+        if stale:                             # not this flight's plan: plan from scratch
+            self._kept = None
+            out = self._first(t_s, r, v, mass_kg)
+            out.reason = f"kept plan {kept.plan_id} not resumed ({stale}); {out.reason}".rstrip("; ")
+            return out
         self.target_point = np.asarray(kept.target_unit, float)
         self.sequence_flown = kept.sequence
         warm = kept.plan(self.config)

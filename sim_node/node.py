@@ -8,6 +8,9 @@ subscribes deorbit/thrust_command. At EI it publishes deorbit/entry_interface_re
 pacing:
   lockstep (default)  after publishing the state at t, wait for the ThrustCommand with
                       state_stamp == t (or command_timeout_s of wall time), then advance step_s.
+                      A peer that appears meanwhile (a respawned guidance, a restarted
+                      recorder) gets the awaited state again: states are volatile, so a node
+                      that joins late would otherwise not see it and the wait would time out.
   realtime            advance step_s every step_s / speed_factor seconds of wall time with the
                       latest valid command.
 Invalid commands (valid=False, NaN, non-unit direction, wrong frame) are rejected with a
@@ -57,6 +60,7 @@ from .plant import Plant
 
 CLOCK_TOPIC = "/clock"                  # the ROS time source (absolute: not namespaced)
 PACINGS = ("lockstep", "realtime")      # also the choices of `deorbit sim --pacing`
+REPUBLISH_DELAYS_S = (0.05, 0.5)        # lockstep: the awaited state again this long after a new peer
 
 STATE_QOS = qos_profile(interfaces.STATE_QOS)
 EI_QOS = qos_profile(interfaces.EI_QOS)
@@ -172,6 +176,8 @@ class SimNode(Node):
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self.stale_commands = 0
+        self.republished = 0              # lockstep: awaited states sent again to a new peer
+        self._last_state = None
         self.sequence = 0
         self._firing = False        # engine firing at the end of the last step
         self.finished = False
@@ -244,7 +250,17 @@ class SimNode(Node):
         m.sequence = self.sequence & 0xFFFFFFFF
         self.sequence += 1
         self.state_pub.publish(m)
+        self._last_state = (clk, m)
         return sec, nsec
+
+    def _peers(self):
+        return self.state_pub.get_subscription_count(), self.cmd_sub.get_publisher_count()
+
+    def _republish_state(self):
+        """The awaited state (and its /clock) again, unchanged: stamp and sequence number."""
+        clk, m = self._last_state
+        self.clock_pub.publish(clk)
+        self.state_pub.publish(m)
 
     @staticmethod
     def _to_command(msg: ThrustCommand) -> Command:
@@ -365,11 +381,23 @@ class SimNode(Node):
             self._awaited = self._publish_state()
             timeout = self.get_parameter("command_timeout_s").value
             deadline = time.monotonic() + timeout
+            peers, again = self._peers(), []
             while self._answer is None and rclpy.ok(context=self.context):
-                remaining = deadline - time.monotonic()
+                now = time.monotonic()
+                remaining = deadline - now
                 if remaining <= 0.0:
                     break
-                executor.spin_once(timeout_sec=min(remaining, 0.5))
+                seen = self._peers()
+                if seen != peers:
+                    if seen[0] > peers[0] or seen[1] > peers[1]:
+                        # a new peer: the state now and once more when discovery has settled
+                        again = [now + REPUBLISH_DELAYS_S[0], now + REPUBLISH_DELAYS_S[1]]
+                    peers = seen
+                if again and now >= again[0]:
+                    again.pop(0)
+                    self.republished += 1
+                    self._republish_state()
+                executor.spin_once(timeout_sec=min(remaining, 0.05 if again else 0.2))
             if self._answer is None:
                 if not rclpy.ok(context=self.context):
                     return

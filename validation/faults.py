@@ -201,6 +201,152 @@ def dds_table(b0, b1, domain_ids=(45, 46, 47, 48, 49)):
     return rows
 
 
+# --- signals: the guidance node stops within 1 s whatever it is doing --------------------------------
+SIGNAL_LIMIT_S = 1.0
+
+
+def signal_latency(domain_id=44, trials=2, log_dir=None) -> list:
+    """Time from SIGINT / SIGTERM to the exit of a guidance node process (idle; mid first plan:
+    1 s after its first state, the first plan takes several seconds; mid re-solve: while
+    states stream at 20 Hz into an active plan). Rows: (situation, signal, [exit s], [codes])."""
+    import os
+    import signal as sig
+    import tempfile
+    import threading
+
+    import numpy as np
+    import rclpy
+    from deorbit_msgs.msg import ThrustCommand, VehicleState
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from deorbit_guidance.cli.launch import env_for, guidance_params, params_yaml
+    from deorbit_guidance.interfaces import COMMAND_TOPIC, FRAME_ID, STATE_QOS, STATE_TOPIC, s_to_stamp
+    from deorbit_guidance.kepler import coast_si
+    from deorbit_guidance.nodes.qos import qos_profile
+
+    run_dir = Path(log_dir or tempfile.mkdtemp(prefix="deorbit-signals-"))
+    env = env_for(domain_id, run_dir / "ros_log")
+    gpath = run_dir / "guidance.yaml"
+    gpath.write_text(params_yaml("/**", dict(guidance_params(CFG))))
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
+    os.environ.update({k: env[k] for k in saved})
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node(f"signal_probe_{os.getpid()}", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    pub = node.create_publisher(VehicleState, STATE_TOPIC, qos_profile(STATE_QOS))
+    cmds = []
+    node.create_subscription(ThrustCommand, COMMAND_TOPIC, lambda m: cmds.append(m), qos_profile(STATE_QOS))
+    r0, v0 = get_case(CASE).state(CFG.profile.mu_m3ps2)
+    mass = CFG.vehicle.mass_kg
+
+    def state(t_s, seq):
+        r, v = coast_si(r0, v0, t_s, CFG.profile.mu_m3ps2)
+        m = VehicleState()
+        m.header.stamp.sec, m.header.stamp.nanosec = s_to_stamp(t_s)
+        m.header.frame_id = FRAME_ID
+        m.position_m.x, m.position_m.y, m.position_m.z = (float(c) for c in r)
+        m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z = (float(c) for c in v)
+        m.mass_kg, m.sequence = float(mass), seq
+        return m
+
+    def spin_for(s):
+        end = time.monotonic() + s
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+
+    def start():
+        log = open(run_dir / "guidance_node.log", "a")
+        proc = subprocess.Popen([sys.executable, "-m", "deorbit_guidance.nodes.guidance_node", "--ros-args",
+                                 "--params-file", str(gpath)], env=env, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True, cwd=ROOT)
+        deadline = time.monotonic() + 60.0
+        while pub.get_subscription_count() == 0 or node.count_publishers(COMMAND_TOPIC) == 0:
+            spin_for(0.05)
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"guidance node did not start (see {run_dir})")
+        spin_for(0.5)
+        return proc, log
+
+    def stop(proc, signum):
+        t0 = time.monotonic()
+        proc.send_signal(signum)
+        try:
+            rc = proc.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rc = proc.wait()
+            return math.inf, rc
+        return time.monotonic() - t0, rc
+
+    def idle():
+        return None
+
+    def first_plan():
+        cmds.clear()
+        pub.publish(state(0.0, 0))
+        spin_for(1.0)
+        return "answered before the signal" if cmds else None
+
+    def resolving():
+        cmds.clear()
+        pub.publish(state(0.0, 0))
+        deadline = time.monotonic() + 60.0
+        while not cmds and time.monotonic() < deadline:
+            spin_for(0.05)
+        if not cmds:
+            return "no first plan"
+        stop_flag = threading.Event()
+        k = [1]
+
+        def stream():
+            while not stop_flag.is_set():
+                pub.publish(state(float(k[0]), k[0]))
+                k[0] += 1
+                stop_flag.wait(0.05)
+        th = threading.Thread(target=stream, daemon=True)
+        th.start()
+        spin_for(1.0 + 0.37 * np.random.default_rng(len(cmds)).random())
+        stop_flag.set()
+        th.join()
+        return None
+
+    rows = []
+    try:
+        for what, prepare in (("idle (active, no state yet)", idle), ("mid first plan", first_plan),
+                              ("mid re-solve (states at 20 Hz)", resolving)):
+            for signum in (sig.SIGINT, sig.SIGTERM):
+                times, codes, notes = [], [], []
+                for _ in range(trials):
+                    proc, log = start()
+                    try:
+                        note = prepare()
+                        dt, rc = stop(proc, signum)
+                    finally:
+                        if proc.poll() is None:
+                            proc.kill()
+                            proc.wait()
+                        log.close()
+                    times.append(dt)
+                    codes.append(rc)
+                    if note:
+                        notes.append(note)
+                rows.append({"situation": what, "signal": sig.Signals(signum).name, "exit_s": times,
+                             "codes": codes, "notes": notes, "ok": max(times) < SIGNAL_LIMIT_S and not notes})
+    finally:
+        node.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return rows
+
+
 # --- the document --------------------------------------------------------------------------------
 def _f(x, fmt):
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)

@@ -48,8 +48,10 @@ RECORDER_NODE_MODULE = "deorbit_guidance.recording.recorder_node"
 RECORDER_MODULE = "deorbit_guidance.cli.record"      # its command line
 SIM_MODULE = "sim_node.node"
 GUIDANCE_MODULE = "deorbit_guidance.nodes.guidance_node"
+RELAY_MODULE = "sim_node.fault_relay"                # --state-fault: states through a faulty link
 PACINGS = ("lockstep", "realtime")                   # the sim node's `pacing` parameter
 GRACE_S = 5.0
+CHECKPOINT_NAME = "guidance_checkpoint.json"         # in the run directory (guidance checkpoint_path)
 RECORDER_GRACE_S = 15.0
 PROGRESS_EVERY_S = 2.0
 
@@ -313,6 +315,11 @@ def run_dds(setup, args):
     gpar = dict(guidance_params(setup.config), use_sim_time=True)
     if managed:
         gpar["autostart"] = False
+        # the guidance keeps its plan here, so a respawned node resumes it (restart.py); one
+        # left by an earlier run in this directory is not this flight's
+        checkpoint = run_dir / CHECKPOINT_NAME
+        checkpoint.unlink(missing_ok=True)
+        gpar["checkpoint_path"] = str(checkpoint)
     # '/**': each process runs one node, whatever its namespace (a plain 'guidance_node' key
     # matches only /guidance_node)
     gpath.write_text(params_yaml("/**", gpar))
@@ -376,20 +383,34 @@ def run_dds(setup, args):
                     for sig in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
     try:
+        rec = None
+        bags = [str(args.bag)] if want_bag else []
         if have_recorder:
             meta = run_dir / "run_config.json"
             meta.write_text(json.dumps(run_metadata(setup, args, domain_id), indent=1))
             topics = (["--clock"] if ns == "/" else
                       ["--topics", *(qualified(t, ns) for t in TOPIC_TYPES), qualified("clock", ns)])
-            rec = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", str(args.bag),
-                                      *topics,
-                                      "--stop-on-ei", "--metadata-json", str(meta)],
-                         env, run_dir / "recorder.log", RECORDER_GRACE_S)
-            rec.self_stopping = True
+
+            def recorder(bag, log_name):
+                r = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", bag, *topics,
+                                        "--stop-on-ei", "--metadata-json", str(meta)],
+                           env, run_dir / log_name, RECORDER_GRACE_S)
+                r.self_stopping = True
+                return r
+            rec = recorder(str(args.bag), "recorder.log")
             children.append(rec)
         gcmd = (shlex.split(args.guidance_node_cmd) if args.guidance_node_cmd
                 else [py, "-m", GUIDANCE_MODULE])
-        guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath), *ros_ns],
+        state_faults = getattr(args, "state_faults", [])
+        if state_faults:
+            # the guidance hears the states through the faulty link, not from the plant
+            from sim_node.fault_relay import RELAYED_STATE_TOPIC
+            ros_g = [*ros_ns, "-r", f"{STATE_TOPIC}:={RELAYED_STATE_TOPIC}"]
+            children.append(_Child("state_fault_relay", [py, "-m", RELAY_MODULE, *state_faults, "--ros-args",
+                                                         *ros_ns], env, run_dir / "state_fault_relay.log", GRACE_S))
+        else:
+            ros_g = list(ros_ns)
+        guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath), *ros_g],
                           env, run_dir / "guidance_node.log", GRACE_S)
         children.append(guidance)
         children.append(_Child("sim_node", [py, "-m", SIM_MODULE, "--ros-args", "--params-file",
@@ -410,6 +431,9 @@ def run_dds(setup, args):
                 faults_done.append({"action": action, "sim_t_s": sim_t, "wall_s": dur_s})
                 if action == "kill":
                     guidance.proc.send_signal(signal.SIGKILL)
+                elif action == "killrec":
+                    if rec is not None:
+                        rec.proc.send_signal(signal.SIGKILL)
                 else:
                     guidance.proc.send_signal(signal.SIGSTOP)
                     stopped = (guidance, time.monotonic() + dur_s)
@@ -417,17 +441,29 @@ def run_dds(setup, args):
                 stopped[0].proc.send_signal(signal.SIGCONT)
                 stopped = None
             if (getattr(args, "respawn", False) and guidance.poll() is not None and "ei" not in got
-                    and len(respawns) < args.max_respawns):
-                respawns.append({"exit": guidance.poll(), "sim_t_s": sim_t})
+                    and sum(r["node"] == "guidance_node" for r in respawns) < args.max_respawns):
+                respawns.append({"node": "guidance_node", "exit": guidance.poll(), "sim_t_s": sim_t})
+                n_g = sum(r["node"] == "guidance_node" for r in respawns)
                 print(f"[deorbit sim] guidance_node exited ({guidance.poll()}) at sim t {sim_t:.0f} s: "
-                      f"respawn {len(respawns)}", file=sys.stderr)
+                      f"respawn {n_g}", file=sys.stderr)
                 guidance.log.close()
                 children.remove(guidance)
                 # a respawned node configures and activates itself (no lifecycle driver now)
-                guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath), *ros_ns,
+                guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath), *ros_g,
                                                            "-p", "autostart:=true"],
-                                  env, run_dir / f"guidance_node.{len(respawns)}.log", GRACE_S)
+                                  env, run_dir / f"guidance_node.{n_g}.log", GRACE_S)
                 children.append(guidance)
+            if (getattr(args, "respawn", False) and rec is not None and rec.poll() is not None
+                    and "ei" not in got and len(bags) <= args.max_respawns):
+                # as rosbag2 would: a new bag (a sibling directory), the old one left as it is
+                respawns.append({"node": "recorder", "exit": rec.poll(), "sim_t_s": sim_t})
+                print(f"[deorbit sim] recorder exited ({rec.poll()}) at sim t {sim_t:.0f} s: new bag "
+                      f"{args.bag}.{len(bags)}", file=sys.stderr)
+                rec.log.close()
+                children.remove(rec)
+                rec = recorder(f"{args.bag}.{len(bags)}", f"recorder.{len(bags)}.log")
+                bags.append(f"{args.bag}.{len(bags)}")
+                children.append(rec)
             for c in children:
                 rc = c.poll()
                 if rc is not None and "ei" not in got:
@@ -480,7 +516,7 @@ def run_dds(setup, args):
         rep = achieved_ei(pos, vel, m.time_s, setup.config, tp)
     rep.update(burn_time_s=m.burn_time_s, propellant_kg=m.propellant_used_kg, sim_time_s=m.time_s,
                wall_time_s=wall, command_timeouts=int(m.command_timeouts), reached=bool(m.reached),
-               mass_kg=m.mass_kg, case=m.case_name, bag=str(args.bag) if want_bag else None,
+               mass_kg=m.mass_kg, case=m.case_name, bag=str(args.bag) if want_bag else None, bags=bags,
                domain_id=domain_id, run_dir=str(run_dir))
     bad = {n: rc for n, rc in codes.items() if rc not in (0, -signal.SIGINT)}
     if bad:

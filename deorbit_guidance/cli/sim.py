@@ -88,8 +88,11 @@ def register(subparsers):
     p.add_argument("--respawn", action="store_true",
                    help="restart the guidance node when it exits before EI (as ROS 2 launch's respawn=True)")
     p.add_argument("--max-respawns", type=int, default=3, help="with --respawn: at most this many restarts")
-    # fault injection for the fault table (validation/faults.py): kill@SIM_S or stop@SIM_S:WALL_S
+    # fault injection for the fault table (validation/faults.py): kill@SIM_S, stop@SIM_S:WALL_S
+    # (the guidance node), killrec@SIM_S (the recorder); --state-fault: the states reach the
+    # guidance through sim_node.fault_relay, e.g. drop=0.1,seed=15 / delay=0.2 / dup,reorder
     p.add_argument("--fault", action="append", default=[], help=argparse.SUPPRESS)
+    p.add_argument("--state-fault", default="", help=argparse.SUPPRESS)
     # test hook: a replacement guidance node command line (e.g. a scripted fake)
     p.add_argument("--guidance-node-cmd", help=argparse.SUPPRESS)
     p.set_defaults(func=run)
@@ -154,6 +157,7 @@ def build_setup(args) -> Setup:
         if not (math.isfinite(val) and val > lo):
             raise UsageError(f"{name} must be a finite number > {lo:g}, got {val}")
     args.faults = [parse_fault(f) for f in args.fault]
+    args.state_faults = parse_state_fault(args.state_fault)
     if args.max_respawns < 0:
         raise UsageError(f"--max-respawns must be >= 0, got {args.max_respawns}")
     ns = getattr(args, "namespace", "/") or "/"
@@ -173,10 +177,34 @@ def parse_fault(text: str):
         at_s, dur_s = float(at), float(dur or 0.0)
     except ValueError:
         raise UsageError(f"--fault {text!r}: use kill@SIM_S or stop@SIM_S:WALL_S") from None
-    if action not in ("kill", "stop") or not (math.isfinite(at_s) and at_s >= 0 and math.isfinite(dur_s)
+    if action not in ("kill", "stop", "killrec") or not (math.isfinite(at_s) and at_s >= 0 and math.isfinite(dur_s)
                                               and dur_s >= 0):
         raise UsageError(f"--fault {text!r}: use kill@SIM_S or stop@SIM_S:WALL_S")
     return action, at_s, dur_s
+
+
+STATE_FAULT_HELP = "use drop=P,delay=S,dup,reorder,seed=N (any of them)"
+
+
+def parse_state_fault(text: str) -> list:
+    """'drop=0.1,seed=15' / 'delay=0.2' / 'dup,reorder' -> the fault relay's arguments."""
+    out: list = []
+    for item in filter(None, (x.strip() for x in str(text or "").split(","))):
+        key, eq, val = item.partition("=")
+        try:
+            if key in ("dup", "reorder") and not eq:
+                out.append("--duplicate" if key == "dup" else "--reorder")
+            elif key == "drop" and 0.0 <= float(val) < 1.0:
+                out += ["--drop", repr(float(val))]
+            elif key == "delay" and 0.0 <= float(val) <= 10.0:
+                out += ["--delay-s", repr(float(val))]
+            elif key == "seed" and eq:
+                out += ["--seed", str(int(val))]
+            else:
+                raise ValueError(item)
+        except ValueError:
+            raise UsageError(f"--state-fault {text!r}: {STATE_FAULT_HELP}") from None
+    return out
 
 
 def run(args):

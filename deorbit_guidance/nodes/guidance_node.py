@@ -14,6 +14,12 @@ lockstep plant does not wait for a timeout); otherwise Guidance.update runs and 
 GuidanceTarget once the target is fixed, and the enabled standard-message views
 (nodes.adapters). Deactivated, the node answers with engine-off commands.
 
+Restart: with `checkpoint_path` set, every new plan is kept there (deorbit_guidance.restart,
+written atomically), and a node configured with a checkpoint present resumes that plan
+(Guidance.resume) instead of planning from scratch: a node killed mid-burn and respawned
+finishes the burn it was flying. (A latched topic would not do: TRANSIENT_LOCAL samples are
+served by their publisher and die with it.)
+
     python -m deorbit_guidance.nodes.guidance_node --ros-args --params-file config/guidance.yaml
 
 Length: one node class whose lifecycle callbacks, threaded answering and parameter handling
@@ -111,6 +117,11 @@ class GuidanceNode(LifecycleNode):
         self.answered_from_plan = 0        # states answered from the current plan meanwhile
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._declare_adapters()
+        self.declare_parameter("checkpoint_path", "", ParameterDescriptor(
+            description="file that keeps the current plan for a restarted node to resume ('' = none)",
+            read_only=True))
+        self._checkpoint = str(self.get_parameter("checkpoint_path").value)
+        self._saved_plan_id = None
         self.declare_parameter("autostart", True, ParameterDescriptor(
             description="configure and activate at start (false: wait for lifecycle transitions)",
             read_only=True))
@@ -124,6 +135,7 @@ class GuidanceNode(LifecycleNode):
         state) and the topics."""
         self._apply_pending()
         self.guidance = self._factory(self.config)
+        self._resume_from_checkpoint()
         self._published_target = None
         self._last_state_s = None
         self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
@@ -172,6 +184,37 @@ class GuidanceNode(LifecycleNode):
                                    f"{' '.join(str(exc).split())[:120]}")
             resp.success = False
             return resp
+
+    def _resume_from_checkpoint(self):
+        """A kept plan in checkpoint_path (a restart): the guidance resumes it."""
+        if not self._checkpoint or not hasattr(self.guidance, "resume"):
+            return
+        from deorbit_guidance.restart import CheckpointError, load_checkpoint
+        try:
+            kept = load_checkpoint(self._checkpoint, self.config)
+        except CheckpointError as exc:
+            self.get_logger().warn(f"not resuming: {exc}; planning from scratch")
+            return
+        if kept is not None:
+            self.guidance.resume(kept)
+            self._saved_plan_id = kept.plan_id
+            self.get_logger().info(f"resuming plan {kept.plan_id} ({kept.sequence}) from {self._checkpoint}")
+
+    def _save_checkpoint(self):
+        """Keep the current plan in checkpoint_path when it changed (on the solve thread)."""
+        kept_of = getattr(self.guidance, "kept", None)
+        if not self._checkpoint or kept_of is None:
+            return
+        kept = kept_of()
+        if kept is None or kept.plan_id == self._saved_plan_id:
+            return
+        from deorbit_guidance.restart import save_checkpoint
+        try:
+            save_checkpoint(self._checkpoint, kept)
+            self._saved_plan_id = kept.plan_id
+        except OSError as exc:
+            self.get_logger().warn(f"checkpoint {self._checkpoint} not written: {exc}",
+                                   throttle_duration_sec=30.0)
 
     def _destroy_topics(self):
         for name in ("state_sub", "odom_sub"):
@@ -355,6 +398,7 @@ class GuidanceNode(LifecycleNode):
                     out.reason = f"{out.reason}; {note}" if out.reason else note
                 reason = f"{reason}; {note}" if reason else note
             self._publish(out, reason, stamp, t, "new", msg)
+            self._save_checkpoint()
         finally:
             self._solving.clear()
 
@@ -444,7 +488,8 @@ class GuidanceNode(LifecycleNode):
     def flown_sequence(self) -> str:
         """The sequence the guidance flies (the outer loop's choice for 'auto'), else the
         configured one."""
-        seq = getattr(getattr(self.guidance, "first_plan", None), "sequence", None)
+        seq = getattr(self.guidance, "sequence_flown", None) or getattr(
+            getattr(self.guidance, "first_plan", None), "sequence", None)
         return seq if isinstance(seq, str) and seq else self.config.sequence
 
     def _publish_target(self, stamp):
