@@ -46,6 +46,7 @@ class Guidance:
         self.resume_failures = 0
         self.resumed_from: int | None = None         # plan id of the kept plan resumed
         self._held: bool | None = None               # resumed: the kept first plan's _held_range()
+        self.updated_s: float | None = None          # stamp of the last state updated on
 
     def resume(self, kept: KeptPlan | None):
         """Resume `kept` (a restarted guidance) at the next update instead of a first plan."""
@@ -56,7 +57,7 @@ class Guidance:
         if self.plan is None or not self.plan.converged or self.target_point is None:
             return None
         return KeptPlan.of(self.plan, self.target_point, self.sequence_flown or self.plan.sequence,
-                           self.plan_id, self.config, self.manual_end_s, self._held_range())
+                           self.plan_id, self.config, self.manual_end_s, self._held_range(), self.updated_s)
 
     def _held_range(self) -> bool:
         """The outer loop's plan holds Θ_EI on a window bound (its re-solves keep it held)."""
@@ -72,6 +73,7 @@ class Guidance:
             return GuidanceOutput(phase=Phase.FAULT, reason=str(exc), plan_id=self.plan_id,
                                   direction_eci=self._last_dir.copy())
         t_s = float(t_s)
+        self.updated_s = t_s
         if self.plan is None:
             if self._kept is not None:
                 return self._resume(t_s, r, v, mass_kg)
@@ -172,7 +174,8 @@ class Guidance:
         the last burn: coast to EI, nothing to solve."""
         kept = self._kept
         assert kept is not None
-        stale = (f"its plan was made at t = {kept.t0_s:.3f} s, after this state" if t_s + 1e-6 < kept.t0_s else
+        made = kept.made_s
+        stale = (f"it was kept at t = {made:.3f} s, after this state" if made is not None and t_s + 1e-6 < made else
                  f"mass {mass_kg:.3f} kg is above the plan's {kept.mass_kg:.3f} kg"
                  if kept.mass_kg > 0 and mass_kg > kept.mass_kg + 1e-6 else "")
         if stale:                             # not this flight's plan: plan from scratch

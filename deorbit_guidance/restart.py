@@ -67,10 +67,11 @@ class KeptPlan:
     solved: dict | None = None         # its SolvedProblem (nondimensional), JSON-able
     manual_end_s: float | None = None  # end of the first plan's manual coast
     held_range: bool = False           # the first plan held Θ_EI on a window bound
+    made_s: float | None = None        # stamp of the state last answered with this plan
 
     @classmethod
     def of(cls, plan: Plan, target_unit, sequence: str, plan_id: int, config: GuidanceConfig,
-           manual_end_s=None, held_range=False) -> KeptPlan:
+           manual_end_s=None, held_range=False, made_s=None) -> KeptPlan:
         inner = plan._inner
         pin = None if inner is None or inner.range_pin_rad is None else float(inner.range_pin_rad)
         arcs = tuple((a.kind, float(plan.t0_s + a.start_s), float(a.duration_s)) for a in plan.arcs)
@@ -85,7 +86,8 @@ class KeptPlan:
         ei = None if plan.ei is None else tuple(float(plan.ei[k]) for k in EI_KEYS)
         return cls(tuple(float(c) for c in target_unit), sequence, arcs, int(plan_id), float(plan.t0_s), pin,
                    fingerprint(config), plan.sequence, float(plan.mass_kg), ei, solved,
-                   None if manual_end_s is None else float(manual_end_s), bool(held_range))
+                   None if manual_end_s is None else float(manual_end_s), bool(held_range),
+                   None if made_s is None else float(made_s))
 
     def plan(self, config: GuidanceConfig) -> Plan | None:
         """The kept plan as a converged Plan with its solved problem (the warm start of the
@@ -122,7 +124,7 @@ class KeptPlan:
                 "arcs": [list(a) for a in self.arcs], "plan_id": self.plan_id, "t0_s": self.t0_s,
                 "range_pin_rad": self.range_pin_rad, "config": self.config, "plan_sequence": self.plan_sequence,
                 "mass_kg": self.mass_kg, "ei": None if self.ei is None else list(self.ei), "solved": self.solved,
-                "manual_end_s": self.manual_end_s, "held_range": self.held_range}
+                "manual_end_s": self.manual_end_s, "held_range": self.held_range, "made_s": self.made_s}
 
     @classmethod
     def from_dict(cls, d) -> KeptPlan:
@@ -133,13 +135,14 @@ class KeptPlan:
             tu = tuple(float(c) for c in d["target_unit"])
             arcs = tuple((str(k), float(s), float(du)) for k, s, du in d["arcs"])
             pin = d.get("range_pin_rad")
-            ei, solved, man = d.get("ei"), d.get("solved"), d.get("manual_end_s")
+            ei, solved, man, made = d.get("ei"), d.get("solved"), d.get("manual_end_s"), d.get("made_s")
             if solved is not None:
                 solved = _checked_solved(solved)
             kept = cls(tu, str(d["sequence"]), arcs, int(d["plan_id"]), float(d["t0_s"]),
                        None if pin is None else float(pin), d.get("config"), str(d.get("plan_sequence", "")),
                        float(d.get("mass_kg", 0.0)), None if ei is None else tuple(float(x) for x in ei),
-                       solved, None if man is None else float(man), bool(d.get("held_range", False)))
+                       solved, None if man is None else float(man), bool(d.get("held_range", False)),
+                       None if made is None else float(made))
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             if isinstance(exc, CheckpointError):
                 raise
@@ -157,16 +160,17 @@ class KeptPlan:
 
 def _checked_solved(d) -> dict:
     """A solved-problem dict with the expected keys and finite numbers (else ValueError)."""
-    out = {"seq": str(d["seq"]), "z": [float(x) for x in d["z"]], "lead": float(d["lead"]),
-           "r0": [float(x) for x in d["r0"]], "v0": [float(x) for x in d["v0"]], "m0": float(d["m0"]),
-           "n_seg": [int(n) for n in d["n_seg"]], "t0_s": float(d["t0_s"]),
-           "j2_offset": None if d.get("j2_offset") is None else [float(x) for x in d["j2_offset"]],
-           "j2_time_offset_s": float(d.get("j2_time_offset_s", 0.0)),
-           "coast_gradient": None if d.get("coast_gradient") is None else float(d["coast_gradient"])}
-    nums = out["z"] + out["r0"] + out["v0"] + [out["m0"], out["lead"], out["t0_s"]]
-    if len(out["r0"]) != 3 or len(out["v0"]) != 3 or not all(map(math.isfinite, nums)):
+    z, r0, v0 = ([float(x) for x in d[k]] for k in ("z", "r0", "v0"))
+    m0, lead, t0 = float(d["m0"]), float(d["lead"]), float(d["t0_s"])
+    n = len(str(d["seq"]))
+    if (len(r0) != 3 or len(v0) != 3 or n == 0 or len(z) != 6 + 12 * (n - 1) + n        # solution.pack_z
+            or not all(map(math.isfinite, [*z, *r0, *v0, m0, lead, t0]))):
         raise ValueError("solved problem with a non-finite or misshapen vector")
-    return out
+    return {"seq": str(d["seq"]), "z": z, "lead": lead, "r0": r0, "v0": v0, "m0": m0,
+            "n_seg": [int(n) for n in d["n_seg"]], "t0_s": t0,
+            "j2_offset": None if d.get("j2_offset") is None else [float(x) for x in d["j2_offset"]],
+            "j2_time_offset_s": float(d.get("j2_time_offset_s", 0.0)),
+            "coast_gradient": None if d.get("coast_gradient") is None else float(d["coast_gradient"])}
 
 
 def save_checkpoint(path, kept: KeptPlan) -> None:

@@ -1,5 +1,7 @@
-"""Faults over DDS (issue 15): `deorbit sim` with the guidance node stopped or killed mid-burn.
-Slow (each run is a full DDS flight of circular-15 to the golden bags' site, ~30-60 s)."""
+"""Faults over DDS (issue 15): `deorbit sim` with the guidance node stopped, killed or killed and
+respawned, states dropped, duplicated and reordered by the fault relay, the recorder killed and
+restarted; the guidance node's answer to SIGINT / SIGTERM. Campaign-scale (each run is a full
+DDS flight, ~30-60 s; the dropped states ~3 min): `scripts/dev.sh test-campaign`."""
 import json
 import os
 import subprocess
@@ -12,11 +14,15 @@ ROOT = Path(__file__).resolve().parents[1]
 BURN_MID_S = 2080          # circular-15 to 28.615 N 120 W burns from 2024 s to 2168 s
 
 
-def _sim(tmp_path, domain, *extra):
+CASE = ["--case", "circular-15", "--site", "28.615,-120"]
+BCB = ["--case", "circular-22", "--sequence", "BCB", "--site", "28.615,23", "--profile", "thesis"]
+
+
+def _sim(tmp_path, domain, *extra, case=CASE, wait_s="2"):
     env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "ros"))
-    p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", "--case", "circular-15",
-                        "--site", "28.615,-120", "--domain-id", str(domain), "--json", "--quiet",
-                        "--command-timeout-s", "2", "--max-sim-time-s", "8000", "--run-dir", str(tmp_path),
+    p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", *case,
+                        "--domain-id", str(domain), "--json", "--quiet",
+                        "--command-timeout-s", wait_s, "--max-sim-time-s", "8000", "--run-dir", str(tmp_path),
                         *extra], capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
     return p, (json.loads(p.stdout) if p.stdout.strip().startswith("{") else None)
 
@@ -38,3 +44,72 @@ def test_guidance_killed_mid_burn_ends_the_run_naming_it(tmp_path):
     p, rep = _sim(tmp_path, 49, "--fault", f"kill@{BURN_MID_S}")
     assert p.returncode == 1 and rep is None
     assert "guidance_node exited" in p.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+@pytest.mark.ros
+def test_guidance_killed_mid_burn_and_respawned_resumes_its_plan_to_ei(tmp_path):
+    p, rep = _sim(tmp_path, 47, "--fault", f"kill@{BURN_MID_S}", "--respawn", wait_s="30")
+    assert p.returncode == 0 and rep["ok"], rep and rep["verdict"]
+    assert rep["timeouts_burning"] == 0 and len(rep["respawns"]) == 1
+    assert abs(rep["verdict"]["fpa_err_deg"]) < 0.02 and abs(rep["verdict"]["speed_err_mps"]) < 2.0
+    assert "resuming plan" in (tmp_path / "guidance_node.1.log").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+@pytest.mark.ros
+def test_guidance_killed_between_two_burns_and_respawned_reaches_ei(tmp_path):
+    p, rep = _sim(tmp_path, 46, "--fault", "kill@1400", "--respawn", case=BCB, wait_s="30")
+    assert p.returncode == 0 and rep["ok"], rep and rep["verdict"]
+    assert len(rep["respawns"]) == 1 and rep["timeouts_burning"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+@pytest.mark.ros
+def test_duplicated_and_out_of_order_states_end_ok(tmp_path):
+    p, rep = _sim(tmp_path, 45, "--state-fault", "dup,reorder")
+    assert p.returncode == 0 and rep["ok"], rep and rep["verdict"]
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+@pytest.mark.ros
+def test_dropped_states_end_at_ei_or_fail_naming_the_timeouts(tmp_path):
+    p, rep = _sim(tmp_path, 43, "--state-fault", "drop=0.1,seed=15", wait_s="0.3")
+    assert rep is not None and rep["reached"]
+    assert rep["timeouts_coasting"] + rep["timeouts_burning"] > 100        # ~10 % of ~4,000 states
+    if p.returncode:
+        assert p.returncode == 1 and any("during a burn" in r for r in rep["verdict"]["reasons"])
+    else:
+        assert rep["ok"]
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+@pytest.mark.ros
+def test_recorder_killed_and_restarted_keeps_the_first_bag_readable(tmp_path):
+    from deorbit_guidance.recording.info import bag_info
+    from deorbit_guidance.recording.repair import repair, scan_counts
+    bag = tmp_path / "bag"
+    p, rep = _sim(tmp_path, 42, "--fault", f"killrec@{BURN_MID_S}", "--respawn", "--bag", str(bag))
+    assert p.returncode == 0 and rep["ok"] and rep["bags"] == [str(bag), f"{bag}.1"]
+    recorded = scan_counts(bag)["/deorbit/vehicle_state"]
+    assert recorded > 1000                                  # the states up to the kill (less < 0.6 s)
+    repair(bag)
+    assert bag_info(bag)["topics"]["/deorbit/vehicle_state"]["count"] == recorded
+    second = bag_info(f"{bag}.1")
+    assert second["topics"]["/deorbit/entry_interface_report"]["count"] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.campaign
+@pytest.mark.ros
+def test_guidance_node_answers_signals_within_1_s(tmp_path):
+    from validation.faults import SIGNAL_LIMIT_S, signal_latency
+    rows = signal_latency(domain_id=44, trials=1, log_dir=tmp_path)
+    assert len(rows) == 6
+    for r in rows:
+        assert max(r["exit_s"]) < SIGNAL_LIMIT_S and r["codes"] == [0] and not r["notes"], r

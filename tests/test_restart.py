@@ -100,6 +100,16 @@ def test_resumed_guidance_answers_as_the_original_would(first):
     assert np.array_equal(g2.target_point, g.target_point)
 
 
+def test_a_kept_plan_of_another_flight_is_not_resumed(first):
+    """Kept after this state, or with less mass than the vehicle has: planned from scratch."""
+    g, r, v = first
+    for change in ({"made_s": 100.0}, {"mass_kg": CFG.vehicle.mass_kg - 50.0}):
+        g2 = Guidance(CFG)
+        g2.resume(dataclasses.replace(g.kept(), **change))
+        out = g2.update(1.0, *coast_si(r, v, 1.0, CFG.profile.mu_m3ps2), CFG.vehicle.mass_kg)
+        assert out.valid and "not resumed" in out.reason and g2.resumed_from is None
+
+
 def test_resume_after_the_last_burn_coasts(first):
     g, r, v = first
     kept = g.kept()

@@ -12,8 +12,13 @@ Three parts, every figure measured by this command:
    tolerance or with the engine off and a verdict that names the fault (exit 1).
 3. The fuzzing tally (validation/fuzz.py), read from --fuzz or run at --fuzz-scale.
 
-4. Faults over DDS (`deorbit sim` as a subprocess, its hidden --fault hook): the guidance node
-   SIGSTOPped 5 s mid-burn, SIGKILLed mid-burn, SIGKILLed mid-coast and mid-burn with --respawn.
+4. Faults over DDS (`deorbit sim` as a subprocess, its hidden --fault and --state-fault hooks):
+   the guidance node SIGSTOPped 5 s mid-burn, SIGKILLed mid-burn, SIGKILLed and respawned
+   mid-coast, mid-burn and (two-burn BCB) mid-burn and between burns; 10 % of states dropped,
+   duplicated and out-of-order states, states 200 ms late with realtime pacing (the fault
+   relay sim_node.fault_relay); the recorder killed and restarted (both bags read back).
+5. Signals: the guidance node's exit time after SIGINT / SIGTERM, idle, mid first plan and
+   while re-solving (limit 1 s).
 """
 from __future__ import annotations
 
@@ -152,52 +157,111 @@ def low_propellant_flight():
 
 
 # --- over DDS (deorbit sim: sim node, guidance node, launcher as separate processes) ---------------
+CASE_ARGS = ["--case", CASE, "--sequence", "CBC", "--targets", "set3", "--site", f"{CFG.site.lat_deg},{CFG.site.lon_deg}"]
+# the golden bag circular-22-bcb: two burns (145-347 s and 2487-2575 s, the second ends at EI)
+BCB_ARGS = ["--case", "circular-22", "--sequence", "BCB", "--targets", "set3", "--site", "28.615,23",
+            "--profile", "thesis"]
+WAIT_S = "30"        # a plant that waits this long for an answer rides out a respawn (~5 s)
+REALTIME_SPEED = "3"  # realtime pacing: one step every 1/3 s of wall time (the late states need 0.2 s)
+
+
 def dds_scenarios(b0, b1):
+    """(name, fault, deorbit sim arguments, command timeout s, bag check) of each DDS row."""
     mid_burn, mid_coast = b0 + 0.4 * (b1 - b0), b0 - 600.0
+    kill, resp = f"kill@{mid_burn:.0f}", ["--respawn"]
     return [
-        ("nominal", "none", []),
+        ("nominal", "none", CASE_ARGS, "2", False),
         ("guidance SIGSTOP 5 s mid-burn", f"SIGSTOP at t = {mid_burn:.0f} s, SIGCONT 5 s later",
-         ["--fault", f"stop@{mid_burn:.0f}:5"]),
-        ("guidance SIGKILL mid-burn", f"SIGKILL at t = {mid_burn:.0f} s, no respawn", ["--fault", f"kill@{mid_burn:.0f}"]),
-        ("guidance SIGKILL mid-coast + respawn", f"SIGKILL at t = {mid_coast:.0f} s, --respawn",
-         ["--fault", f"kill@{mid_coast:.0f}", "--respawn"]),
+         [*CASE_ARGS, "--fault", f"stop@{mid_burn:.0f}:5"], "2", False),
+        ("guidance SIGKILL mid-burn", f"SIGKILL at t = {mid_burn:.0f} s, no respawn", [*CASE_ARGS, "--fault", kill],
+         "2", False),
+        ("guidance SIGKILL mid-coast + respawn", f"SIGKILL at t = {mid_coast:.0f} s (manual coast), --respawn",
+         [*CASE_ARGS, "--fault", f"kill@{mid_coast:.0f}", *resp], WAIT_S, False),
         ("guidance SIGKILL mid-burn + respawn", f"SIGKILL at t = {mid_burn:.0f} s, --respawn",
-         ["--fault", f"kill@{mid_burn:.0f}", "--respawn"]),
+         [*CASE_ARGS, "--fault", kill, *resp], WAIT_S, False),
+        ("guidance SIGKILL mid-burn + respawn, plant waits 2 s", f"SIGKILL at t = {mid_burn:.0f} s, --respawn",
+         [*CASE_ARGS, "--fault", kill, *resp], "2", False),
+        ("BCB: guidance SIGKILL mid first burn + respawn", "circular-22 BCB (thesis profile), SIGKILL at t = 250 s",
+         [*BCB_ARGS, "--fault", "kill@250", *resp], WAIT_S, False),
+        ("BCB: guidance SIGKILL between burns + respawn", "circular-22 BCB, SIGKILL at t = 1400 s",
+         [*BCB_ARGS, "--fault", "kill@1400", *resp], WAIT_S, False),
+        ("BCB: guidance SIGKILL mid last burn + respawn", "circular-22 BCB, SIGKILL at t = 2530 s",
+         [*BCB_ARGS, "--fault", "kill@2530", *resp], WAIT_S, False),
+        ("10 % of states dropped", "fault relay: each state lost with p = 0.1 (seed 15); plant waits 0.3 s",
+         [*CASE_ARGS, "--state-fault", "drop=0.1,seed=15"], "0.3", False),
+        ("duplicated and out-of-order states", "fault relay: each state twice, then the one before it again",
+         [*CASE_ARGS, "--state-fault", "dup,reorder"], "2", False),
+        ("states 200 ms late, realtime pacing", f"fault relay: every state 0.2 s late; circular-22 BCB, realtime "
+         f"at {REALTIME_SPEED}x (a step every {1 / float(REALTIME_SPEED):.3f} s)",
+         [*BCB_ARGS, "--state-fault", "delay=0.2", "--pacing", "realtime", "--speed-factor", REALTIME_SPEED],
+         "2", False),
+        ("recorder SIGKILL mid-burn + respawn", f"SIGKILL of the recorder at t = {mid_burn:.0f} s, --respawn "
+         "(new bag BAG.1)", [*CASE_ARGS, "--fault", f"killrec@{mid_burn:.0f}", *resp], "2", True),
     ]
 
 
-def dds_table(b0, b1, domain_ids=(45, 46, 47, 48, 49)):
+def bag_check(rep, run_dir) -> str:
+    """What the killed recorder's bag and its successor hold: the first bag is repaired
+    (`deorbit bag repair`) and read, the successor read."""
+    from deorbit_guidance.recording.errors import BagError
+    from deorbit_guidance.recording.info import bag_info
+    from deorbit_guidance.recording.repair import repair, scan_counts
+    bags = rep.get("bags") or []
+    if len(bags) < 2:
+        return f"{len(bags)} bag(s): the recorder was not restarted"
+    state = "/deorbit/vehicle_state"
+    try:
+        before = scan_counts(bags[0]).get(state, 0)
+        fix = repair(bags[0])
+        first = bag_info(bags[0])
+        second = bag_info(bags[1])
+    except (BagError, OSError, ValueError) as exc:
+        return f"bag not readable: {exc}"
+    n1 = first["topics"].get(state, {}).get("count", 0)
+    n2 = second["topics"].get(state, {}).get("count", 0)
+    total = int(rep["sim_time_s"]) + 1
+    return (f"bag 1: {before} states in complete chunks at the kill, {n1} after `deorbit bag repair` "
+            f"({fix.messages} messages, {first['chunks_verified']} chunks verified); bag 2: {n2} states to EI; "
+            f"{total - n1 - n2} of {total} states in neither (the restart gap)")
+
+
+def dds_table(b0, b1, domain_ids=(41, 42, 43, 45, 46, 47, 48, 49)):
     import os
     import tempfile
     rows = []
-    site = f"{CFG.site.lat_deg},{CFG.site.lon_deg}"
-    for (name, what, extra), dom in zip(dds_scenarios(b0, b1), domain_ids * 2, strict=False):
+    for i, (name, what, extra, wait_s, bag) in enumerate(dds_scenarios(b0, b1)):
+        dom = domain_ids[i % len(domain_ids)]
         run_dir = tempfile.mkdtemp(prefix="deorbit-fault-")
         env = dict(os.environ, ROS_LOG_DIR=str(Path(run_dir) / "ros"))
-        args = [sys.executable, "-m", "deorbit_guidance.cli", "sim", "--case", CASE, "--sequence", "CBC",
-                "--targets", "set3", "--site", site, "--domain-id", str(dom), "--json", "--quiet",
-                "--command-timeout-s", "2", "--max-sim-time-s", str(MAX_TIME_S), "--run-dir", run_dir, *extra]
+        args = [sys.executable, "-m", "deorbit_guidance.cli", "sim", *extra, "--domain-id", str(dom), "--json",
+                "--quiet", "--command-timeout-s", wait_s, "--max-sim-time-s", str(MAX_TIME_S), "--run-dir", run_dir,
+                "--timeout-s", "1800"]
+        if bag:
+            args += ["--bag", str(Path(run_dir) / "bag")]
+        cmd = "deorbit sim " + " ".join([*extra, "--command-timeout-s", wait_s] + (["--bag", "BAG"] if bag else []))
         t0 = time.perf_counter()
-        p = subprocess.run(args, capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
+        p = subprocess.run(args, capture_output=True, text=True, timeout=2000, cwd=ROOT, env=env)
         wall = time.perf_counter() - t0
         try:
             rep = json.loads(p.stdout)
         except ValueError:
             rep = None
         err = [ln for ln in p.stderr.splitlines() if ln.startswith("deorbit sim: failed")]
+        base = {"scenario": name, "fault": what, "command": cmd, "exit": p.returncode, "wall_s": wall}
         if rep is None:
-            rows.append({"scenario": name, "fault": what, "reached": False, "exit": p.returncode, "ok": False,
+            rows.append({**base, "reached": False, "ok": False,
                          "reasons": [(err[0] if err else (p.stderr.strip().splitlines() or ["?"])[-1])
-                                     .replace("deorbit sim: failed: ", "")], "wall_s": wall,
+                                     .replace("deorbit sim: failed: ", "").rstrip(":")],
                          "fpa_err_deg": None, "speed_err_mps": None, "burn_time_s": None,
-                         "timeouts_burning": None, "timeouts_coasting": None, "respawns": None})
+                         "timeouts_burning": None, "timeouts_coasting": None, "respawns": None, "note": ""})
             continue
         v = rep["verdict"]
-        rows.append({"scenario": name, "fault": what, "reached": rep["reached"], "exit": p.returncode,
-                     "ok": rep["ok"], "reasons": v["reasons"], "wall_s": wall, "fpa_err_deg": v["fpa_err_deg"],
-                     "speed_err_mps": v["speed_err_mps"], "burn_time_s": rep["burn_time_s"],
-                     "timeouts_burning": rep.get("timeouts_burning"), "timeouts_coasting": rep.get("timeouts_coasting"),
-                     "respawns": len(rep.get("respawns") or [])})
+        rows.append({**base, "reached": rep["reached"], "ok": rep["ok"], "reasons": v["reasons"],
+                     "fpa_err_deg": v["fpa_err_deg"], "speed_err_mps": v["speed_err_mps"],
+                     "burn_time_s": rep["burn_time_s"], "timeouts_burning": rep.get("timeouts_burning"),
+                     "timeouts_coasting": rep.get("timeouts_coasting"),
+                     "respawns": len(rep.get("respawns") or []),
+                     "note": bag_check(rep, run_dir) if bag else ""})
     return rows
 
 
@@ -352,7 +416,7 @@ def _f(x, fmt):
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
 
 
-def render(repro, rows, burn, lowprop, fuzz, dds=None) -> str:
+def render(repro, rows, burn, lowprop, fuzz, dds=None, signals=None) -> str:
     L = ["# Faults: what happens when things go wrong", "",
          "Generated by `.venv/bin/python -m validation.faults --out docs/faults.md` (see its docstring); every",
          "figure below comes from that run.", "",
@@ -382,21 +446,41 @@ def render(repro, rows, burn, lowprop, fuzz, dds=None) -> str:
                  f"{r['exit']} | {reasons} |")
     if dds:
         L += ["", "## Faults over DDS (`deorbit sim`: sim node, guidance node, launcher as processes)", "",
-              "Same case, lockstep pacing, the plant waits at most 2 s (`--command-timeout-s 2`) for each answer; "
-              "the fault is applied by the launcher's hidden `--fault` hook when the guidance status reaches the "
-              "given simulated time. Exit 0 only when the verdict is ok; a run that ends without an EI report is "
-              "a failure naming the dead process.", "",
-              "| scenario | fault | EI | dγ deg | dV m/s | burn s | timeouts burn / coast | respawns | exit | verdict |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "circular-15 as above unless the row says otherwise, lockstep pacing unless it says realtime; the "
+              "plant waits at most the row's command timeout for each answer (`--command-timeout-s`) and then "
+              "steps with the engine off. Guidance and recorder faults are applied by the launcher's hidden "
+              "`--fault` hook when the guidance status reaches the given simulated time; state faults by the "
+              "relay node `sim_node.fault_relay` between the plant and the guidance (hidden `--state-fault`). "
+              "With `--respawn` a guidance node that dies is started again and resumes the plan it kept in its "
+              "checkpoint (`deorbit_guidance.restart`); a recorder that dies is started again on a new bag. "
+              "Exit 0 only when the verdict is ok; a run that ends without an EI report is a failure naming the "
+              "dead process. Each row's command adds `--domain-id N --max-sim-time-s 8000 --run-dir DIR`.", "",
+              "| scenario | command | EI | dγ deg | dV m/s | burn s | timeouts burn / coast | respawns | exit | "
+              "verdict | wall s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in dds:
             reasons = "ok" if r["ok"] else "; ".join(r["reasons"])
+            if r.get("note"):
+                reasons = f"{reasons}. {r['note']}"
             tb, tc = r["timeouts_burning"], r["timeouts_coasting"]
-            L.append(f"| {r['scenario']} | {r['fault']} | {'yes' if r['reached'] else 'no'} | "
+            L.append(f"| {r['scenario']}: {r['fault']} | `{r['command']}` | {'yes' if r['reached'] else 'no'} | "
                      f"{_f(r['fpa_err_deg'], '+.4f')} | {_f(r['speed_err_mps'], '+.2f')} | "
                      f"{_f(r['burn_time_s'], '.2f')} | {'-' if tb is None else tb} / {'-' if tc is None else tc} | "
-                     f"{'-' if r['respawns'] is None else r['respawns']} | {r['exit']} | {reasons} |")
-    L += ["", "Not run yet: 10 % dropped and 200 ms late states with realtime pacing, duplicated / out-of-order "
-              "states over DDS, the recorder killed and restarted (their in-process equivalents are above)."]
+                     f"{'-' if r['respawns'] is None else r['respawns']} | {r['exit']} | "
+                     f"{reasons.replace('|', '/')} | {r['wall_s']:.0f} |")
+    if signals:
+        L += ["", "## Signals: the guidance node stops within 1 s", "",
+              "`validation.faults.signal_latency`: a guidance node process (`python -m "
+              "deorbit_guidance.nodes.guidance_node`, circular-15 parameters) is sent SIGINT or SIGTERM and the "
+              "time to its exit is measured, idle, 1 s into its first plan (which takes several seconds), and "
+              "while states stream in at 20 Hz (re-solves). The node shuts ROS down and leaves without the "
+              "interpreter's module teardown (about 0.6 s with numba and the ROS wheels loaded). "
+              f"Limit {SIGNAL_LIMIT_S:g} s.", "",
+              "| situation | signal | trials | exit s (max) | exit codes | within 1 s |", "|---|---|---|---|---|---|"]
+        for r in signals:
+            L.append(f"| {r['situation']} | {r['signal']} | {len(r['exit_s'])} | {max(r['exit_s']):.3f} | "
+                     f"{', '.join(map(str, sorted(set(r['codes']))))} | {'yes' if r['ok'] else 'NO'}"
+                     f"{' (' + '; '.join(r['notes']) + ')' if r['notes'] else ''} |")
     if fuzz:
         L += ["", "## Fuzzing (hypothesis, validation/fuzz.py)", "",
               f"{fuzz['total']} generated cases, {fuzz['crashes']} crashes, {fuzz['violations']} property "
@@ -415,11 +499,13 @@ def main(argv=None):
     ap.add_argument("--fuzz", help="fuzz tally JSON (validation.fuzz --out) to include")
     ap.add_argument("--fuzz-scale", type=float, default=0.0, help="run the fuzzing at this scale instead")
     ap.add_argument("--json", help="also write the raw results here")
-    ap.add_argument("--no-dds", action="store_true", help="skip the DDS scenarios")
+    ap.add_argument("--no-dds", action="store_true", help="skip the DDS scenarios and the signal timings")
+    ap.add_argument("--signal-trials", type=int, default=3, help="signal timings: trials per situation and signal")
     args = ap.parse_args(argv)
     repro = [(w, a, run_cli(a)) for w, a in REPRODUCTIONS + (SLOW_REPRODUCTIONS if args.with_slow else [])]
     rows, burn = fault_table()
     dds = None if args.no_dds else dds_table(*burn)
+    signals = None if args.no_dds else signal_latency(trials=args.signal_trials)
     lowprop = low_propellant_flight()
     fuzz = None
     if args.fuzz:
@@ -427,14 +513,15 @@ def main(argv=None):
     elif args.fuzz_scale > 0:
         from validation.fuzz import run
         fuzz = run(args.fuzz_scale)
-    text = render(repro, rows, burn, lowprop, fuzz, dds)
+    text = render(repro, rows, burn, lowprop, fuzz, dds, signals)
     if args.out:
         Path(args.out).write_text(text, encoding="utf-8")
     else:
         sys.stdout.write(text)
     if args.json:
         Path(args.json).write_text(json.dumps({"reproductions": [{"what": w, "args": a, **r} for w, a, r in repro],
-                                               "faults": rows, "dds": dds, "low_propellant": lowprop, "fuzz": fuzz},
+                                               "faults": rows, "dds": dds, "signals": signals, "low_propellant": lowprop,
+                                               "fuzz": fuzz},
                                               indent=1, default=str), encoding="utf-8")
     return 0
 

@@ -563,5 +563,22 @@ def main(args=None, guidance_factory=None):
     return 0
 
 
+def exit_now(rc: int):
+    """Leave the process at once after a clean ROS shutdown: collect the rclpy handles (the
+    DDS participant leaves the graph), flush the streams, then skip the interpreter's module
+    teardown, which takes about 0.6 s with numba and the ROS wheels loaded and would make the
+    node miss its 1 s answer to SIGINT / SIGTERM (docs/faults.md). A solve still running on its
+    daemon thread is abandoned with the process."""
+    import gc
+    import os
+    gc.collect()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())
