@@ -14,7 +14,7 @@ from deorbit_guidance.closed_loop import fly
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import Site
 from deorbit_guidance.guidance import Guidance
-from deorbit_guidance.interfaces import Phase
+from deorbit_guidance.interfaces import GuidanceOutput, Phase
 from deorbit_guidance.kepler import coast_si
 from deorbit_guidance.restart import CheckpointError, KeptPlan, load_checkpoint, save_checkpoint
 from deorbit_guidance.targets import TargetSpec
@@ -100,9 +100,11 @@ def test_resumed_guidance_answers_as_the_original_would(first):
     assert np.array_equal(g2.target_point, g.target_point)
 
 
-def test_a_kept_plan_of_another_flight_is_not_resumed(first):
-    """Kept after this state, or with less mass than the vehicle has: planned from scratch."""
+def test_a_kept_plan_of_another_flight_is_not_resumed(first, monkeypatch):
+    """Kept after this state, or with less mass than the vehicle has: planned from scratch
+    (the first plan is stubbed: only the refusal is under test)."""
     g, r, v = first
+    monkeypatch.setattr(Guidance, "_first", lambda self, *a: GuidanceOutput(valid=True, reason="first plan"))
     for change in ({"made_s": 100.0}, {"mass_kg": CFG.vehicle.mass_kg - 50.0}):
         g2 = Guidance(CFG)
         g2.resume(dataclasses.replace(g.kept(), **change))

@@ -123,6 +123,28 @@ def row(name, what, rep, wall_s):
             "exit": 0 if rep["ok"] else 1, "reasons": v["reasons"], "wall_s": wall_s}
 
 
+class Restarted:
+    """The guidance replaced at t >= at_s by a fresh one that resumes the plan the old one kept
+    (its checkpoint, through JSON as the node writes it): a restart without the process."""
+
+    def __init__(self, config, at_s):
+        from deorbit_guidance.guidance import Guidance
+        self.config, self.at_s, self.g, self.restarted = config, at_s, Guidance(config), False
+
+    @property
+    def target_point(self):
+        return self.g.target_point
+
+    def update(self, t, r, v, m):
+        if not self.restarted and t >= self.at_s:
+            from deorbit_guidance.guidance import Guidance
+            from deorbit_guidance.restart import KeptPlan
+            kept = self.g.kept()
+            self.g, self.restarted = Guidance(self.config), True
+            self.g.resume(None if kept is None else KeptPlan.from_dict(json.loads(json.dumps(kept.to_dict()))))
+        return self.g.update(t, r, v, m)
+
+
 def fault_table():
     t0 = time.perf_counter()
     rep, (b0, b1) = nominal()
@@ -132,6 +154,11 @@ def fault_table():
         t0 = time.perf_counter()
         rep = fly(CFG, r, v, answer=answer, max_time_s=MAX_TIME_S, case_name=CASE)
         rows.append(row(name, what, rep, time.perf_counter() - t0))
+    for name, at in (("guidance restarted mid-coast", b0 - 10.0), ("guidance restarted mid-burn", b0 + 0.4 * (b1 - b0))):
+        t0 = time.perf_counter()
+        rep = fly(CFG, r, v, guidance=Restarted(CFG, at), max_time_s=MAX_TIME_S, case_name=CASE)
+        rows.append(row(name, f"a fresh guidance from t = {at:.0f} s, resuming the kept plan", rep,
+                        time.perf_counter() - t0))
     return rows, (b0, b1)
 
 
