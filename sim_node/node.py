@@ -397,6 +397,8 @@ class SimNode(Node):
                     again.pop(0)
                     self.republished += 1
                     self._republish_state()
+                    self.get_logger().info(f"state t={self.plant.t_s:.3f} s sent again for a new peer "
+                                           f"({seen[0]} state subscriber(s), {seen[1]} command publisher(s))")
                 executor.spin_once(timeout_sec=min(remaining, 0.05 if again else 0.2))
             if self._answer is None:
                 if not rclpy.ok(context=self.context):

@@ -36,12 +36,13 @@ LAYERS: dict[str, int] = {
     # 5 other methods
     "deorbit_guidance.shuttle": 5, "deorbit_guidance.baselines": 5, "deorbit_guidance.convex": 5,
     # 6 cycle & plant
-    "deorbit_guidance.guidance": 6, "sim_node.plant": 6, "sim_node.engine": 6,
+    "deorbit_guidance.guidance": 6, "deorbit_guidance.restart": 6, "sim_node.plant": 6, "sim_node.engine": 6,
     "sim_node.engine_errors": 6, "sim_node.dispersions": 6, "sim_node.navigation": 6,
     # 7 loop
     "deorbit_guidance.closed_loop": 7, "deorbit_guidance.open_loop": 7, "deorbit_guidance.montecarlo": 7,
     # 8 adapters
     "deorbit_guidance.nodes": 8, "deorbit_guidance.recording": 8, "sim_node.node": 8, "sim_node.nav_node": 8,
+    "sim_node.fault_relay": 8,
     # 9 CLI
     "deorbit_guidance.cli": 9,
 }

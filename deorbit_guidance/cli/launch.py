@@ -10,6 +10,9 @@ own node subscribes to the (transient-local) EntryInterfaceReport and the Guidan
 (progress on stderr); at the end the children are stopped (SIGINT, then SIGTERM / kill after a
 grace period). A Setup (cli.sim.Setup) is the run's input: config, case name, r0, v0, mass_kg,
 plant_gravity.
+
+Length: run_dds is one supervision loop (children, lifecycle, faults, respawns of the guidance
+and the recorder, the report) whose steps share its local state.
 """
 from __future__ import annotations
 
