@@ -215,3 +215,23 @@ def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
     assert abs(got["fpa_deg"] - plan.ei["fpa_deg"]) < 2e-3
     assert abs(got["speed_mps"] - plan.ei["speed_mps"]) < 0.2
     assert abs(got["crossrange_km"] - plan.ei["crossrange_km"]) < 1.0
+
+
+@pytest.mark.parametrize("seq", ["BC", "CBC"])
+def test_j2_moves_a_free_plan_out_of_the_window_it_is_held_at_the_bound(seq):
+    """circular-3, Set 3, standard profile, J2-aware: the Keplerian plan is free inside the
+    window (Θ_EI 1.397 rad), J2 moves its EI out (CBC: 1.412 rad; BC: the J2 solve does not
+    converge). Issue 14: the outer loop holds Θ_EI at the bound (1.399 rad) instead of
+    keeping the out-of-window plan (which made `--sequence auto` fly BCB)."""
+    from dataclasses import replace
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence=seq, gravity="j2")
+    mu, m = cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg
+    r, v = CASES["circular-3"].state(mu)
+    kep = plan_deorbit(0.0, r, v, m, replace(cfg, gravity="kepler"))
+    assert kep.converged and cfg.ei_constraints.in_window(kep.ei.range_angle_rad)
+    assert kep.solved.range_pin_rad is None
+    plan = plan_deorbit(0.0, r, v, m, cfg)
+    assert plan.converged, plan.reason
+    assert plan.usable, plan.usability.reasons
+    assert abs(plan.ei.range_angle_rad - (cfg.ei_constraints.ei_range_max_rad - 1e-3)) < 1e-6
+    assert plan.burn_time_s < 1.05 * kep.burn_time_s

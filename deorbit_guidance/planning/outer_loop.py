@@ -17,12 +17,14 @@ from ..kepler import coast_si, eccentricity, orbital_period_s
 from ..perturbed import coast_j2
 from ..site import closest_crossrange, plane_intersections
 from ..solution import Plan
-from .ei_window import boundary_plans, lengthen_final_coast, pin_j2, pinnable, pinned_plans, slide_until
+from .ei_window import (boundary_plans, bound_for, lengthen_final_coast, pin_j2, pin_value, pinnable, pinned_plans,
+                        slide_until)
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
 from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
+J2_WINDOW_NEAR_RAD = 0.05   # a failed J2 solve of a free plan this near a window bound: try it held there
 AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
 GRID_MARGIN_M = 500e3      # off a circle: the predicted crossrange window widened by this (its edges)
 OTHER_POINT_RATIO = 1.1     # constrained / free burn above this: also search the other target point
@@ -229,10 +231,12 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
         budget.check()
         plan.manual_coast_s = kep.manual_coast_s
         pin = kep._inner.range_pin_rad if kep._inner is not None else None
+        if pin is None:
+            pin = j2_window_pin(config, kep, plan)
         if pin is not None:
             alt = j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin)
             iters += alt.iterations
-            if alt.converged and (not plan.converged or alt.burn_time_s < plan.burn_time_s):
+            if alt.converged and (not plan.converged or _j2_rank(alt, config) < _j2_rank(plan, config)):
                 plan = alt
         plan.note = kep.note
         iters += plan.iterations
@@ -249,6 +253,31 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     plan.reason = (f"J2 EI crossrange {plan.ei['crossrange_km']:.1f} km exceeds the tolerance "
                    f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
     return plan
+
+def _j2_rank(plan, config):
+    """Order of the J2-aware alternatives: Θ_EI in the window (1e-6 rad) first, then burn time."""
+    inside = plan.ei is not None and config.ei_constraints.in_window(plan.ei.range_angle_rad, 1e-6)
+    return (not inside, plan.burn_time_s)
+
+
+def j2_window_pin(config, kep, plan):
+    """Where to hold Θ_EI when the Keplerian plan is free inside the window but J2 moves the
+    EI out of it, or the J2-aware solve of the plan does not converge while its Keplerian
+    Θ_EI is within J2_WINDOW_NEAR_RAD of a bound (circular-3, Set 3, standard: Kepler 1.397 rad,
+    J2 1.412 rad; its BC's J2 solve fails): the violated (or nearest) bound's pin value, or None."""
+    if not pinnable(config) or kep.ei is None:
+        return None
+    c = config.ei_constraints
+    if plan.converged:
+        bound = bound_for(plan.ei.range_angle_rad, c)
+    else:
+        th = kep.ei.range_angle_rad
+        gaps = ((c.ei_range_max_rad - th, c.ei_range_max_rad), (th - c.ei_range_min_rad, c.ei_range_min_rad))
+        gap, bound = min(gaps)
+        if not (math.isfinite(th) and gap < J2_WINDOW_NEAR_RAD):
+            bound = None
+    return None if bound is None else pin_value(bound, c)
+
 
 def j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin):
     """A J2-aware plan with Θ_EI at the window bound `pin` from the pinned Keplerian plan
