@@ -17,8 +17,16 @@ from ..kepler import coast_si, eccentricity, orbital_period_s
 from ..perturbed import coast_j2
 from ..site import closest_crossrange, plane_intersections
 from ..solution import Plan
-from .ei_window import (boundary_plans, bound_for, lengthen_final_coast, pin_j2, pin_value, pinnable, pinned_plans,
-                        slide_until)
+from .ei_window import (
+    bound_for,
+    boundary_plans,
+    lengthen_final_coast,
+    pin_j2,
+    pin_value,
+    pinnable,
+    pinned_plans,
+    slide_until,
+)
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
 from .validity import acceptable, usable_for_search
