@@ -161,6 +161,21 @@ def test_thesis_search_finds_the_crossrange_boundary_opportunity():
     assert plan.ei.crossrange_km <= 1000.0 + 1e-6
 
 
+@pytest.mark.slow                  # ~15 s
+def test_thesis_search_finds_a_branch_between_grid_points():
+    """elliptic-15, Set 3, thesis profile, CBC: the cheapest opportunity of the first target
+    point's window (753 s, crossrange 896 km, Θ_EI 0.47 rad) lives on a branch of solutions
+    for burn starts 24,150-24,540 s only, between two grid points (P/8 apart) where neither
+    the continuation nor a cold solve converges; the search used to go on to 824.4 s. The
+    scan (validation.burn_start_scan, 90 s) finds 754.0 s there."""
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="CBC", profile=PROFILES["thesis"])
+    r, v = CASES["elliptic-15"].state(cfg.profile.mu_m3ps2)
+    plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert plan.converged, plan.reason
+    assert plan.burn_time_s <= 754.0 * 1.01
+    assert plan.ei.crossrange_km <= 1000.0 + 1e-6
+
+
 @pytest.mark.slow
 def test_low_orbit_plan_keeps_the_engine_off_600_s_before_ei():
     """circular-1 (200 km), Set 3: the optimal cutoff of BC/CBC is 455 s before EI; with the

@@ -78,31 +78,60 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
             prev = plan
     return plans
 
-def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq):
+def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=None):
     """Plans across the grid on a non-circular orbit: continuation in the burn-start time
     outwards from the first plan in both directions (Solver.march), the leading coast of
     CBC optimised at each point, so that points a plan coasts past are the same plan and
     skipped. Where the continuation fails (a fold of the solution branch) one cheap cold
-    solve is tried; points where neither works are left out."""
+    solve is tried; where neither works the gap from the previous grid point is filled with
+    points fill_s apart (default grid spacing / 4), each continued or solved cold likewise:
+    a branch of solutions can live between two grid points (elliptic-15, Set 3, thesis
+    profile: converged plans only for burn starts 24,150-24,540 s, the cheapest in the
+    window, 753 s, between the grid points 23,978 and 24,710 s). Points where nothing
+    converges are left out."""
     coast_first = seq[0] == "C" and len(seq) > 1
     c_first = first.t0_s - t_s
     i0 = int(np.searchsorted(grid, c_first))
+    if fill_s is None:
+        fill_s = (grid[-1] - grid[0]) / max(len(grid) - 1, 1) / 4.0 if len(grid) > 1 else 0.0
     plans = [first]
+
+    def at(prev, c):
+        rc, vc = coast_si(r, v, c, mu)
+        warm = solver.march(prev, t_s + c)
+        plan = None
+        if warm is not None:
+            plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True, coast_steps=15)
+        if plan is None or not plan.converged:
+            plan = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
+        plan.manual_coast_s = c
+        return plan
+
     for order in (range(i0, len(grid)), range(i0 - 1, -1, -1)):
         prev = first
+        c_prev = c_first
         for i in order:
             _check(solver)
             c = grid[i]
             if coast_first and prev._inner.t0_s > t_s + c + 1e-6 and c > prev.t0_s - t_s:
+                c_prev = c
                 continue                # the last plan coasts past this burn start: same plan
-            rc, vc = coast_si(r, v, c, mu)
-            warm = solver.march(prev, t_s + c)
-            plan = None
-            if warm is not None:
-                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True, coast_steps=15)
-            if plan is None or not plan.converged:
-                plan = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
-            plan.manual_coast_s = c
+            plan = at(prev, c)
+            if not plan.converged and fill_s > 0:
+                n = int(abs(c - c_prev) // fill_s)
+                filled = False
+                for k in range(1, n + 1):
+                    _check(solver)
+                    cf = c_prev + (c - c_prev) * k / (n + 1)
+                    if coast_first and prev._inner.t0_s > t_s + cf + 1e-6 and cf > prev.t0_s - t_s:
+                        continue
+                    q = at(prev, cf)
+                    if q.converged:
+                        plans.append(q)
+                        prev, filled = q, True
+                if filled:
+                    plan = at(prev, c)
+            c_prev = c
             if plan.converged:
                 plans.append(plan)
                 prev = plan
