@@ -139,7 +139,9 @@ def render(results, cases, cmd, commit, tol_pct) -> str:
            "crossrange (linear, an estimate). A case is **ok** when the planner burns at most "
            f"{tol_pct:g} % above the lesser of the two (CBC optimises its leading coast, so it can only be as "
            "good as the scan's BC or better; a planner burn well below the scan's is an opportunity outside the "
-           "scanned orbit or on the other target point).", "",
+           "scanned orbit or on the other target point). \"no scan point accepted\": every converged scan "
+           "point breaks the crossrange tolerance (or an EI constraint), or the continuation along the scanned "
+           "orbit found none; the planner's plan then has nothing to be compared with.", "",
            f"**{len(done)} of {len(cases)} cases** run, **{len(done) - len(bad)} ok**"
            + (f", **not ok: {', '.join(r['case'] for r in bad)}**" if bad else "")
            + f"; CPU {cpu:.0f} s in total (planner and scan).", ""]
@@ -153,7 +155,10 @@ def render(results, cases, cmd, commit, tol_pct) -> str:
         b, e = r["scan_best"] or {}, r["boundary_estimate"] or {}
         floor = min([x for x in (b.get("burn_s"), e.get("burn_s")) if x is not None], default=None)
         ratio = r["planner_burn_s"] / floor if (r["planner_burn_s"] and floor) else None
-        res = "ok" if r["ok"] else ("**CHEAPER FOUND**" if r["planner_burn_s"] else f"**no plan**: {r['planner_reason']}")
+        if not r["ok"]:
+            res = "**CHEAPER FOUND**" if r["planner_burn_s"] else f"**no plan**: {r['planner_reason']}"
+        else:
+            res = "ok" if floor is not None else "ok (no scan point accepted)"
         out.append(f"| {r['case']} | {_f(r['planner_burn_s'])} | {_f(r['planner_burn_start_s'], '{:.0f}')} | "
                    f"{_f(r['planner_crossrange_km'], '{:.0f}')} | {_f(r['planner_ei_range_rad'], '{:.3f}')} | "
                    f"{r['step_s']:g} | {r['points']} ({r['converged']}, {r['accepted']}) | {_f(b.get('burn_s'))} | "
