@@ -1,6 +1,6 @@
 """A scan over the burn start (issue 14, docs/usable_ei.md): does the outer loop find the best
 opportunity in its window? BC is solved at burn starts every --step-s seconds across one orbit
-from the planner's manual coast, each continued from its neighbour (Solver.march) with a cheap
+from the planner's manual coast (and across the orbit centred on the planner's burn start), each continued from its neighbour (Solver.march) with a cheap
 cold solve where that fails; the plans that meet the crossrange tolerance and the EI
 constraints are compared with the planner's own plan for the sequence asked (CBC optimises
 the coast, so it can only be as good as the scan's best BC or better).
@@ -28,6 +28,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from deorbit_guidance.cases import get_case, parse_case_list
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import PROFILES
@@ -36,19 +38,30 @@ from deorbit_guidance.planning import Solver, choose_target, plan_deorbit
 from deorbit_guidance.planning.validity import acceptable, usable_for_search
 from deorbit_guidance.targets import TargetSpec
 
+BMAX_WIDEN = 2.5      # the outer loop's widest burn-time bound (outer_loop._plan_kepler): scan points
+                      # up to it count, so a planner burn above the nominal bound is compared too
 
-def scan(config: GuidanceConfig, r, v, mass_kg, step_s=30.0, other=False):
+
+def scan(config: GuidanceConfig, r, v, mass_kg, step_s=30.0, other=False, around_s=None):
     """[(burn start s, burn time s or nan, crossrange km, Θ_EI rad, accepted)] over one orbit
-    from the manual coast of the target point (the thesis rule, or the other point)."""
+    from the manual coast of the target point (the thesis rule, or the other point), and over
+    the orbit centred on `around_s` (the planner's burn start: its crossrange window may lie on
+    a later orbit); both on one grid of step_s."""
     mu = config.profile.mu_m3ps2
     P = orbital_period_s(r, v, mu)
     pt = choose_target(0.0, r, v, config, other)
     c0 = max((math.floor(pt.site_time_s / P) - 1) * P, 0.0)
+    starts = [c0 + i * step_s for i in range(int(P // step_s) + 1)]
+    if around_s is not None and math.isfinite(around_s):
+        k0 = math.ceil((around_s - 0.5 * P - c0) / step_s)
+        k1 = math.floor((around_s + 0.5 * P - c0) / step_s)
+        starts = sorted(set(starts) | {c0 + k * step_s for k in range(k0, k1 + 1) if c0 + k * step_s >= 0.0})
     solver = Solver(config, "BC", pt.unit)
-    n = int(P // step_s) + 1
+    bmax = config.limits.burn_time_max_s * BMAX_WIDEN
     rows, prev = [], None
-    for i in range(n):
-        c = c0 + i * step_s
+    for c in starts:
+        if prev is not None and c - prev.t0_s > 1.5 * step_s:
+            prev = None                    # across a gap between the two spans: start afresh
         rc, vc = coast_si(r, v, c, mu)
         plan = None
         if prev is not None:
@@ -59,7 +72,7 @@ def scan(config: GuidanceConfig, r, v, mass_kg, step_s=30.0, other=False):
             plan = solver.solve(c, rc, vc, mass_kg, cheap=True)
         if plan.converged:
             prev = plan
-            ok = acceptable(plan, config.limits, config.limits.burn_time_max_s) and usable_for_search(plan, config)
+            ok = acceptable(plan, config.limits, bmax) and usable_for_search(plan, config)
             rows.append((c, plan.burn_time_s, plan.ei.crossrange_km, plan.ei.range_angle_rad, ok))
         else:
             prev = None
@@ -93,7 +106,13 @@ def run_case(case_name, profile, targets, sequence, step_s, tol_pct):
     t0 = time.process_time()
     plan = plan_deorbit(0.0, r, v, m, cfg)
     t1 = time.process_time()
-    rows = scan(cfg, r, v, m, step_s)
+    tb = None
+    other = False
+    if plan.converged:
+        tb = plan.t0_s + (plan.arcs[1].start_s if plan.arcs and plan.arcs[0].kind == "coast" else 0.0)
+        first = choose_target(0.0, r, v, cfg).unit
+        other = bool(np.dot(np.asarray(plan.target_unit, float), np.asarray(first, float)) < 1.0 - 1e-9)
+    rows = scan(cfg, r, v, m, step_s, other=other, around_s=tb)
     t2 = time.process_time()
     ok = [x for x in rows if x[4]]
     best = min(ok, key=lambda x: x[1]) if ok else None
@@ -106,6 +125,7 @@ def run_case(case_name, profile, targets, sequence, step_s, tol_pct):
             "planner_burn_start_s": (plan.t0_s + (plan.arcs[1].start_s if plan.arcs and plan.arcs[0].kind == "coast"
                                                   else 0.0)) if plan.converged else None,
             "planner_crossrange_km": plan.ei.crossrange_km if plan.converged else None,
+            "planner_other_point": other,
             "planner_ei_range_rad": plan.ei.range_angle_rad if plan.converged else None,
             "scan_from_s": rows[0][0] if rows else None, "scan_to_s": rows[-1][0] if rows else None,
             "scan_best": None if best is None else {"burn_start_s": best[0], "burn_s": best[1],
@@ -132,9 +152,12 @@ def render(results, cases, cmd, commit, tol_pct) -> str:
            "Does the outer loop (`deorbit_guidance/planning/outer_loop.py`) find the best opportunity in its window? "
            "For each catalogue case the planner's plan (the sequence below, Keplerian guidance model) is compared "
            "with BC solved at burn starts every `step` seconds across one orbit from the planner's manual coast "
-           "(the thesis rule's target point), each continued from its neighbour with a cheap cold solve where "
+           "(the thesis rule's target point, or the other point when the planner's plan is there), and "
+           "across the orbit centred on the planner's burn start (\"scan span\": first and last start), "
+           "each continued from its neighbour with a cheap cold solve where "
            "that fails (`validation/burn_start_scan.py`). **scan best**: the least burn among the scan points "
-           "that meet the crossrange tolerance and the profile's EI constraints; **boundary**: the burn "
+           "that meet the crossrange tolerance, the profile's EI constraints and the outer loop's widest burn-time "
+           "bound (2.5 × the nominal); **boundary**: the burn "
            "interpolated to the crossrange tolerance between an accepted point and its neighbour dropped by the "
            "crossrange (linear, an estimate). A case is **ok** when the planner burns at most "
            f"{tol_pct:g} % above the lesser of the two (CBC optimises its leading coast, so it can only be as "
@@ -147,10 +170,10 @@ def render(results, cases, cmd, commit, tol_pct) -> str:
            + f"; CPU {cpu:.0f} s in total (planner and scan).", ""]
     if len(done) < len(cases):
         out += [f"Not run yet: {', '.join(c for c in cases if c not in by)} (rerun the command with `--resume`).", ""]
-    out += ["| case | planner burn s | burn start s | crossrange km | Θ_EI rad | scan: step s | points (converged, "
+    out += ["| case | planner burn s | burn start s | crossrange km | Θ_EI rad | scan: span s | step s | points (converged, "
             "accepted) | scan best burn s | at burn start s | crossrange km | Θ_EI rad | boundary burn s | "
             "planner / scan best | result | CPU s |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in done:
         b, e = r["scan_best"] or {}, r["boundary_estimate"] or {}
         floor = min([x for x in (b.get("burn_s"), e.get("burn_s")) if x is not None], default=None)
@@ -161,7 +184,7 @@ def render(results, cases, cmd, commit, tol_pct) -> str:
             res = "ok" if floor is not None else "ok (no scan point accepted)"
         out.append(f"| {r['case']} | {_f(r['planner_burn_s'])} | {_f(r['planner_burn_start_s'], '{:.0f}')} | "
                    f"{_f(r['planner_crossrange_km'], '{:.0f}')} | {_f(r['planner_ei_range_rad'], '{:.3f}')} | "
-                   f"{r['step_s']:g} | {r['points']} ({r['converged']}, {r['accepted']}) | {_f(b.get('burn_s'))} | "
+                   f"{_f(r['scan_from_s'], '{:.0f}')}-{_f(r['scan_to_s'], '{:.0f}')} | {r['step_s']:g} | {r['points']} ({r['converged']}, {r['accepted']}) | {_f(b.get('burn_s'))} | "
                    f"{_f(b.get('burn_start_s'), '{:.0f}')} | {_f(b.get('crossrange_km'), '{:.0f}')} | "
                    f"{_f(b.get('ei_range_rad'), '{:.3f}')} | {_f(e.get('burn_s'))} | {_f(ratio, '{:.3f}')} | {res} | "
                    f"{r['planner_cpu_s'] + r['scan_cpu_s']:.0f} |")
