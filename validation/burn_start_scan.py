@@ -217,7 +217,7 @@ def _catalogue(args, cases) -> int:
             os.fsync(fh.fileno())
             b = row["scan_best"]
             print(f"{c}: planner {_f(row['planner_burn_s'])} s, scan best {_f(b['burn_s'] if b else None)} s "
-                  f"-> {'ok' if row['ok'] else 'CHEAPER FOUND'} ({row['planner_cpu_s'] + row['scan_cpu_s']:.0f} "
+                  f"-> {_verdict(row)} ({row['planner_cpu_s'] + row['scan_cpu_s']:.0f} "
                   "CPU s)", flush=True)
     cmd = ("python -m validation.burn_start_scan --cases " + args.cases + f" --profile {args.profile} --targets "
            f"{args.targets} --sequence {args.sequence} --step-s {args.step_s:g}")
@@ -226,6 +226,10 @@ def _catalogue(args, cases) -> int:
     Path(args.out_md).write_text(render(results, cases, cmd, commit, args.tol_pct))
     print(f"wrote {args.out_md} and {args.out_json}")
     return 0 if all(x["ok"] for x in results) else 1
+
+
+def _verdict(row) -> str:
+    return "ok" if row["ok"] else ("CHEAPER FOUND" if row["planner_burn_s"] else "NO PLAN")
 
 
 def _jsonable(x):
@@ -272,7 +276,7 @@ def main(argv=None) -> int:
               f"{out['accepted']} accepted, best {None if best is None else round(best['burn_s'], 1)} s at "
               f"{None if best is None else round(best['burn_start_s'])} s (crossrange "
               f"{None if best is None else round(best['crossrange_km'])} km), crossrange-boundary estimate "
-              f"{None if edge is None else round(edge['burn_s'], 1)} s -> {'ok' if out['ok'] else 'CHEAPER FOUND'}")
+              f"{None if edge is None else round(edge['burn_s'], 1)} s -> {_verdict(out)}")
     return 0 if out["ok"] else 1
 
 
