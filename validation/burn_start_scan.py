@@ -168,6 +168,18 @@ def render(results, cases, cmd, commit, tol_pct) -> str:
            f"**{len(done)} of {len(cases)} cases** run, **{len(done) - len(bad)} ok**"
            + (f", **not ok: {', '.join(r['case'] for r in bad)}**" if bad else "")
            + f"; CPU {cpu:.0f} s in total (planner and scan).", ""]
+    commits = {}
+    for r in done:
+        commits[r.get("commit", "?")] = commits.get(r.get("commit", "?"), 0) + 1
+    out += ["Rows by the commit they ran at: " + ", ".join(f"{c} ({n})" for c, n in commits.items()) + ".", ""]
+    unmatched = [r for r in done if r["planner_burn_s"] is None or (r["scan_best"] is None
+                                                                      and r["boundary_estimate"] is None)]
+    if unmatched:
+        out += ["Not matched (nothing to compare): " + "; ".join(
+            f"{r['case']}: " + (f"the planner has no plan ({r['planner_reason']})" if r["planner_burn_s"] is None
+                                else "the planner burns {:.1f} s".format(r["planner_burn_s"]))
+            + f", the scan {r['converged']} of {r['points']} BC points converged, {r['accepted']} accepted"
+            for r in unmatched) + ".", ""]
     if len(done) < len(cases):
         out += [f"Not run yet: {', '.join(c for c in cases if c not in by)} (rerun the command with `--resume`).", ""]
     out += ["| case | planner burn s | burn start s | crossrange km | Θ_EI rad | scan: span s | step s | points (converged, "
