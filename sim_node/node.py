@@ -22,6 +22,9 @@ the in-process loop (sim_node.engine.CommandHolder), so both give the same traje
 QoS and frame are the contract's (deorbit_guidance.interfaces, QoS built by nodes.qos).
 
     python -m sim_node.node --ros-args --params-file config/sim.yaml
+
+Length: one node class whose parameters, two pacings, re-send to late peers, EI report and
+answer-latency figure share the plant and the command holder.
 """
 from __future__ import annotations
 
