@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from numba import njit
 
 from .constants import J2, R_EQ_J2_M

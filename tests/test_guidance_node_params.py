@@ -77,9 +77,10 @@ def test_wrong_engine_and_long_steps_are_reported(make_node):
         return m
     def answer(msg):
         """The status answering msg (the node solves off the executor thread)."""
+        before = len(statuses)
         n._on_state(msg)
         deadline = time.monotonic() + 30.0
-        while n._solving.is_set() and time.monotonic() < deadline:
+        while len(statuses) == before and time.monotonic() < deadline:
             time.sleep(0.005)
         return statuses[-1]
     assert "thrust" not in answer(state(0, False, 0.0)).reason

@@ -302,18 +302,14 @@ def signal_latency(domain_id=44, trials=2, log_dir=None) -> list:
     """Time from SIGINT / SIGTERM to the exit of a guidance node process (idle; mid first plan:
     1 s after its first state, the first plan takes several seconds; mid re-solve: while
     states stream at 20 Hz into an active plan). Rows: (situation, signal, [exit s], [codes])."""
-    import os
     import signal as sig
     import tempfile
     import threading
 
     import numpy as np
-    import rclpy
     from deorbit_msgs.msg import ThrustCommand, VehicleState
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
-    from deorbit_guidance.cli.launch import env_for, guidance_params, params_yaml
+    from deorbit_guidance.cli.launch import LauncherNode, env_for, guidance_params, params_yaml
     from deorbit_guidance.interfaces import COMMAND_TOPIC, FRAME_ID, STATE_QOS, STATE_TOPIC, s_to_stamp
     from deorbit_guidance.kepler import coast_si
     from deorbit_guidance.nodes.qos import qos_profile
@@ -322,13 +318,8 @@ def signal_latency(domain_id=44, trials=2, log_dir=None) -> list:
     env = env_for(domain_id, run_dir / "ros_log")
     gpath = run_dir / "guidance.yaml"
     gpath.write_text(params_yaml("/**", dict(guidance_params(CFG))))
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
-    os.environ.update({k: env[k] for k in saved})
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = rclpy.create_node(f"signal_probe_{os.getpid()}", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
+    ros = LauncherNode(env, domain_id, "signal_probe")
+    node, ex = ros.node, ros.executor
     pub = node.create_publisher(VehicleState, STATE_TOPIC, qos_profile(STATE_QOS))
     cmds = []
     node.create_subscription(ThrustCommand, COMMAND_TOPIC, lambda m: cmds.append(m), qos_profile(STATE_QOS))
@@ -429,14 +420,7 @@ def signal_latency(domain_id=44, trials=2, log_dir=None) -> list:
                 rows.append({"situation": what, "signal": sig.Signals(signum).name, "exit_s": times,
                              "codes": codes, "notes": notes, "ok": max(times) < SIGNAL_LIMIT_S and not notes})
     finally:
-        node.destroy_node()
-        ex.shutdown()
-        rclpy.try_shutdown(context=ctx)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        ros.close()
     return rows
 
 

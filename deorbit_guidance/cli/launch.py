@@ -38,6 +38,7 @@ from deorbit_guidance.interfaces import (
     EI_TOPIC,
     PHASE_NAMES,
     STATE_QOS,
+    STATE_TOPIC,
     STATUS_TOPIC,
     TOPIC_TYPES,
     Phase,
@@ -243,6 +244,40 @@ def env_for(domain_id, log_dir):
     return env
 
 
+class LauncherNode:
+    """A launcher process's own ROS context, node and executor in a run's domain (`env` from
+    env_for: domain, discovery range and log directory, set before init for the logging);
+    close() shuts them down and gives the process its environment back. One set-up for
+    `deorbit sim`, `deorbit montecarlo --rerun` and the fault probes."""
+
+    KEYS = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
+
+    def __init__(self, env: dict, domain_id: int, name: str):
+        import rclpy
+        from rclpy.context import Context
+
+        from deorbit_guidance.nodes.executor import make_executor
+        self._saved = {k: os.environ.get(k) for k in self.KEYS + ("ROS_LOCALHOST_ONLY",)}
+        os.environ.update({k: env[k] for k in self.KEYS})
+        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(f"{name}_{os.getpid()}", context=self.context)
+        self.executor = make_executor(self.context)
+        self.executor.add_node(self.node)
+
+    def close(self):
+        import rclpy
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+        for k, v in self._saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def namespace_of(args) -> str:
     """The run's ROS namespace ('/' = none) from --namespace."""
     ns = (getattr(args, "namespace", None) or "/").strip()
@@ -330,24 +365,12 @@ def run_dds(setup, args):
     # the plant waits for the guidance and the recorder
     spath.write_text(params_yaml("/**", sim_params(setup, args, 2 if have_recorder else 1)))
 
-    # the launcher's own ROS context, in the run's domain (env set before init: logging)
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                            "ROS_LOG_DIR", "ROS_LOCALHOST_ONLY")}
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                            "ROS_LOG_DIR")})
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    import rclpy
+    ros = LauncherNode(env, domain_id, "deorbit_launcher")
+    node, executor = ros.node, ros.executor
     from deorbit_msgs.msg import EntryInterfaceReport, GuidanceStatus
-    from rclpy.context import Context
 
     from deorbit_guidance.nodes.qos import qos_profile
 
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = rclpy.create_node(f"deorbit_launcher_{os.getpid()}", context=ctx)
-    from deorbit_guidance.nodes.executor import make_executor
-    executor = make_executor(ctx)
-    executor.add_node(node)
     got = {}
     prog = Progress(not args.quiet)
 
@@ -478,14 +501,7 @@ def run_dds(setup, args):
         if stopped is not None and stopped[0].poll() is None:
             stopped[0].proc.send_signal(signal.SIGCONT)
         codes = _stop_children(children)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=ctx)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        ros.close()
     wall = time.monotonic() - wall0
     if failure:
         print(f"deorbit sim: failed: {failure}", file=sys.stderr)

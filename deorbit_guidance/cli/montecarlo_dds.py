@@ -37,6 +37,7 @@ from .launch import (
     GRACE_S,
     RECORDER_GRACE_S,
     RECORDER_MODULE,
+    LauncherNode,
     _Child,
     _stop_children,
     env_for,
@@ -107,23 +108,12 @@ def rerun_dds(settings, spec, run_id, seed, args, log) -> dict:
                         "initial_state": [float(c) for c in (*r0, *v0)], "mass_kg": float(mass)}},
         indent=1))
 
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                            "ROS_LOG_DIR", "ROS_LOCALHOST_ONLY")}
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                            "ROS_LOG_DIR")})
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    import rclpy
+    ros = LauncherNode(env, domain_id, "deorbit_mc_rerun")
+    node, executor = ros.node, ros.executor
     from deorbit_msgs.msg import EntryInterfaceReport
-    from rclpy.context import Context
 
-    from deorbit_guidance.nodes.executor import make_executor
     from deorbit_guidance.nodes.qos import qos_profile
 
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = rclpy.create_node(f"deorbit_mc_rerun_{os.getpid()}", context=ctx)
-    executor = make_executor(ctx)
-    executor.add_node(node)
     got = {}
     node.create_subscription(EntryInterfaceReport, EI_TOPIC, lambda m: got.setdefault("ei", m),
                              qos_profile(EI_QOS))
@@ -170,14 +160,7 @@ def rerun_dds(settings, spec, run_id, seed, args, log) -> dict:
         for sig, h in old.items():
             signal.signal(sig, h)
         _stop_children(children)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=ctx)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        ros.close()
     if failure:
         raise RuntimeError(f"rerun over DDS failed: {failure} (logs in {run_dir})")
     m = got["ei"]
