@@ -112,7 +112,8 @@ def main(args=None):
             return 2
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok():                   # not spin(): the EventsExecutor's ignores signals (Jazzy)
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
