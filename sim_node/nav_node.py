@@ -25,7 +25,7 @@ from rclpy.node import Node
 from deorbit_guidance import interfaces
 from deorbit_guidance.config import ConfigError
 from deorbit_guidance.interfaces import STATE_TOPIC, stamp_to_s
-from deorbit_guidance.nodes.executor import make_executor
+from deorbit_guidance.nodes.executor import spin_until_shutdown
 from deorbit_guidance.nodes.qos import qos_profile
 
 from .dispersions import DispersionError, draw, load_spec
@@ -110,10 +110,7 @@ def main(args=None):
         except ConfigError as exc:
             rclpy.logging.get_logger("nav_node").fatal(f"bad parameters: {exc}")
             return 2
-        executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok():                   # not spin(): the EventsExecutor's ignores signals (Jazzy)
-            executor.spin_once(timeout_sec=0.1)
+        spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -33,3 +33,14 @@ def make_executor(context=None):
         else:
             return EventsExecutor(context=context)
     return SingleThreadedExecutor(context=context)
+
+
+def spin_until_shutdown(node):
+    """Spin `node` on a new executor until its context shuts down (a signal, or shutdown()).
+    spin_once in a loop, not spin(): the EventsExecutor's spin() (Jazzy) ignores signals and
+    keeps other Python threads (the guidance node's solve) from running."""
+    import rclpy
+    executor = make_executor(node.context)
+    executor.add_node(node)
+    while rclpy.ok(context=node.context):
+        executor.spin_once(timeout_sec=0.1)

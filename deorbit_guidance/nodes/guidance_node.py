@@ -64,7 +64,7 @@ from deorbit_guidance.interfaces import (
     command_from_output,
     stamp_to_s,
 )
-from deorbit_guidance.nodes.executor import make_executor
+from deorbit_guidance.nodes.executor import spin_until_shutdown
 from deorbit_guidance.nodes.messages import blank_status, target_message
 from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, descriptor
 from deorbit_guidance.nodes.qos import qos_profile
@@ -561,12 +561,7 @@ def main(args=None, guidance_factory=None):
             msg = " ".join(str(exc).split())
             rclpy.logging.get_logger("guidance_node").fatal(f"bad parameters: {msg}")
             return 2
-        # spin_once in a loop, not spin(): rclpy's EventsExecutor.spin() keeps the solve thread
-        # from running (Jazzy), spin_once does not
-        executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
