@@ -17,6 +17,7 @@ from .config import GuidanceConfig
 from .errors import PlanError
 from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
+from .planning.ei_window import bound_for, pin_value, pinnable
 from .restart import KeptPlan, resume_plan
 from .solution import EIConditions, Plan, ei_conditions
 
@@ -24,6 +25,7 @@ FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simul
 MAX_RETRY_S = 4096.0          # doubling up to this (most of an orbit): not the cold outer loop every cycle
 MAX_RESUME_FAILURES = 3       # a kept plan that cannot be resumed this often: plan from scratch
 FREE_RESOLVE_RANGE_TOL_RAD = 1e-3   # a free re-solve of a held plan must keep Θ_EI in the window
+NEAR_BOUND_RAD = 5e-3               # a failed free re-solve of a plan this near a window bound: held there
 
 
 class Guidance:
@@ -113,6 +115,10 @@ class Guidance:
             new = free
         window = self.config.ei_constraints
         assert window is not None                       # set by GuidanceConfig from the profile
+        bound = None if held or warm_pin or not pinnable(self.config) else self._window_bound(new)
+        if bound is not None:
+            new = self._hold_in_window(t_s, r, v, mass_kg, seq, before_burn, between, new, bound)
+            held = self._held_range()
         if held and new.converged and new.solved.range_pin_rad is None and not (
                 new.ei is not None and window.in_window(new.ei.range_angle_rad, FREE_RESOLVE_RANGE_TOL_RAD)):
             new.converged = False
@@ -124,6 +130,40 @@ class Guidance:
             return self._command(t_s, new, None, solved=new)
         out = self._command(t_s, self.plan, None, solved=new)
         return out
+
+    def _window_bound(self, free: Plan) -> float | None:
+        """The EI range window bound a free re-solve is to be held at: the one its Θ_EI leaves
+        the window across (circular-24, Set 3, J2-J4 plant: the first plan's Θ_EI 1.1002 rad, the
+        re-solve at ignition 0.073 rad, on the shallow clamp of the targeting functions), or, when
+        it failed, the one the current plan lies within NEAR_BOUND_RAD of (circular-20: the free
+        plan drifts to 1.1000 rad, the kink of the targeting functions, where Newton fails)."""
+        window = self.config.ei_constraints
+        if free.converged:
+            th = free.ei.range_angle_rad if free.ei is not None else float("nan")
+            return None if window.in_window(th, FREE_RESOLVE_RANGE_TOL_RAD) else bound_for(th, window)
+        th = self.plan.ei.range_angle_rad if self.plan is not None and self.plan.ei is not None else float("nan")
+        for b in (window.ei_range_min_rad, window.ei_range_max_rad):
+            if abs(th - b) < NEAR_BOUND_RAD:
+                return b
+        return None
+
+    def _hold_in_window(self, t_s, r, v, mass_kg, seq, before_burn, between, free: Plan, bound: float) -> Plan:
+        """The re-solve with Θ_EI held at `bound` (ei_window.pin_value), which from then on
+        stays held; if that fails the last plan is kept."""
+        window = self.config.ei_constraints
+        assert self._solver is not None
+        pinned = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
+                                    between_burns=between, range_pin_rad=pin_value(bound, window),
+                                    budget=self.config.resolve_budget())
+        pinned.iterations += free.iterations
+        if pinned.converged:
+            self._held = True
+            why = (f"left the EI range window (Θ_EI {free.ei.range_angle_rad:.4f} rad)" if free.converged
+                   else f"failed near its bound ({free.reason})")
+            pinned.reason = f"Θ_EI held at {pin_value(bound, window):.4f} rad from now on: the free re-solve {why}"
+            return pinned
+        pinned.reason = f"{free.reason or 'free re-solve left the EI range window'}; held at its bound: {pinned.reason}"
+        return pinned
 
     def will_solve(self, t_s) -> bool:
         """Whether update(t_s) would solve (a first plan, or a re-solve ahead of a burn or in

@@ -1,5 +1,6 @@
 """Closed-loop guidance with the ROS-free plant: EI on the targeting functions."""
 import numpy as np
+import pytest
 
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.config import GuidanceConfig
@@ -79,3 +80,26 @@ def test_engine_stays_off_during_the_manual_coast_of_a_burn_first_plan():
             assert out.phase == Phase.MANUAL_COAST and st.t_s < start
         plant.advance(1.0, out.engine_on, out.direction_eci, out.switch_after_s)
     assert abs(ignition - start) < 1e-6
+
+
+@pytest.mark.slow
+def test_a_free_resolve_that_leaves_the_ei_window_is_held_at_its_bound():
+    """circular-24, Set 3, J2-aware CBC on a J2-J4 plant (docs/validation_closed_loop.md): the
+    first plan is free with Θ_EI just inside the window (1.1002 rad); unheld, the re-solve at
+    ignition fell onto the shallow clamp (0.073 rad) and the flight reached EI at 0.022 rad."""
+    from deorbit_guidance.closed_loop import fly
+    cfg = GuidanceConfig.from_params({"targets.set": "set3", "guidance.sequence": "CBC", "guidance.gravity": "j2",
+                                      "profile.name": "standard"})
+    r, v = CASES["circular-24"].state(cfg.profile.mu_m3ps2)
+    g = Guidance(cfg)
+    held = []
+
+    def progress(t, out):
+        if out is not None and out.reason.startswith("Θ_EI held at"):
+            held.append(t)
+
+    rep = fly(cfg, r, v, cfg.vehicle.mass_kg, "j2j3j4", guidance=g, progress=progress, case_name="circular-24")
+    assert g.first_plan.solved.range_pin_rad is None and cfg.ei_constraints.in_window(g.first_plan.ei.range_angle_rad)
+    assert len(held) == 1 and g.plan.solved.range_pin_rad is not None
+    assert rep["reached"] and rep["usable"], rep.get("usable_reasons")
+    assert abs(rep["range_angle_rad"] - 1.101) < 1e-3
