@@ -292,46 +292,74 @@ def ros_args_for(ns: str) -> list:
     return ["-r", f"__ns:={ns}", "-r", f"/clock:={qualified('clock', ns)}"]
 
 
+LIFECYCLE_RETRY_S = 5.0      # a lifecycle call unanswered this long is asked again (see drive_lifecycle)
+
+
 def drive_lifecycle(node, executor, target: str, deadline: float, children) -> str | None:
     """Configure, then activate the managed guidance node `target` (its change_state service);
-    the reason of a failure, or None."""
+    the reason of a failure, or None. A service response can be lost while the reply path of a
+    new client is not matched yet (rmw_fastrtps: "failed to send response (timeout): client will
+    not receive response", seen on a loaded machine; the launcher then waited out its whole run
+    timeout), so an unanswered call is abandoned after LIFECYCLE_RETRY_S and the node's state asked
+    again (get_state is idempotent; a transition is only requested from the state it starts at)."""
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
     client = node.create_client(ChangeState, f"{target}/change_state")
     getter = node.create_client(GetState, f"{target}/get_state")
+
+    def call(cli, request):
+        """The response, None when unanswered within LIFECYCLE_RETRY_S ('deadline' past the run's)."""
+        fut = cli.call_async(request)
+        give_up = min(time.monotonic() + LIFECYCLE_RETRY_S, deadline)
+        while not fut.done() and time.monotonic() < give_up:
+            executor.spin_once(timeout_sec=0.1)
+        if fut.done():
+            return fut.result()
+        cli.remove_pending_request(fut)
+        return "deadline" if time.monotonic() >= deadline else None
+
+    steps = {State.PRIMARY_STATE_UNCONFIGURED: (Transition.TRANSITION_CONFIGURE, "configure"),
+             State.PRIMARY_STATE_INACTIVE: (Transition.TRANSITION_ACTIVATE, "activate")}
+    def dead():
+        for c in children:
+            if c.poll() is not None:
+                return f"{c.name} exited with code {c.poll()} before the lifecycle:\n{c.tail()}"
+        return None
+
     try:
         while not (client.service_is_ready() and getter.service_is_ready()):
             executor.spin_once(timeout_sec=0.1)
-            for c in children:
-                if c.poll() is not None:
-                    return f"{c.name} exited with code {c.poll()} before the lifecycle:\n{c.tail()}"
+            if dead():
+                return dead()
             if time.monotonic() > deadline:
                 return f"timeout: no lifecycle service {target}/change_state"
-        fut = getter.call_async(GetState.Request())
-        while not fut.done():
-            executor.spin_once(timeout_sec=0.1)
-            if time.monotonic() > deadline:
-                return "timeout: guidance node did not say its lifecycle state"
-        state = fut.result().current_state.id
-        steps = {State.PRIMARY_STATE_UNCONFIGURED: ((Transition.TRANSITION_CONFIGURE, "configure"),
-                                                   (Transition.TRANSITION_ACTIVATE, "activate")),
-                 State.PRIMARY_STATE_INACTIVE: ((Transition.TRANSITION_ACTIVATE, "activate"),),
-                 State.PRIMARY_STATE_ACTIVE: ()}.get(state)
-        if steps is None:
-            return f"guidance node in lifecycle state {fut.result().current_state.label!r}"
-        for tid, label in steps:
-            fut = client.call_async(ChangeState.Request(transition=Transition(id=tid)))
-            while not fut.done():
-                executor.spin_once(timeout_sec=0.1)
-                if time.monotonic() > deadline:
-                    return f"timeout: guidance node did not {label}"
-            if not fut.result().success:
-                return f"guidance node refused to {label}"
+        last = "say its lifecycle state"
+        while True:
+            if dead():
+                return dead()
+            res = call(getter, GetState.Request())
+            if res == "deadline":
+                return f"timeout: guidance node did not {last}"
+            if res is None:
+                continue
+            state = res.current_state
+            if state.id == State.PRIMARY_STATE_ACTIVE:
+                return None
+            if state.id not in steps:
+                if state.id in (State.TRANSITION_STATE_CONFIGURING, State.TRANSITION_STATE_ACTIVATING):
+                    executor.spin_once(timeout_sec=0.1)
+                    continue                  # a transition under way: ask again
+                return f"guidance node in lifecycle state {state.label!r}"
+            tid, last = steps[state.id]
+            res = call(client, ChangeState.Request(transition=Transition(id=tid)))
+            if res == "deadline":
+                return f"timeout: guidance node did not {last}"
+            if res is not None and not res.success:
+                return f"guidance node refused to {last}"
     finally:
         node.destroy_client(client)
         node.destroy_client(getter)
-    return None
 
 
 def run_dds(setup, args):

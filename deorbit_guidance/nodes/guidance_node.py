@@ -123,6 +123,7 @@ class GuidanceNode(LifecycleNode):
             read_only=True))
         self._checkpoint = str(self.get_parameter("checkpoint_path").value)
         self._saved_plan_id = None
+        self._checkpoint_lock = threading.Lock()   # two solve threads can reach the save at once
         self.declare_parameter("autostart", True, ParameterDescriptor(
             description="configure and activate at start (false: wait for lifecycle transitions)",
             read_only=True))
@@ -206,16 +207,17 @@ class GuidanceNode(LifecycleNode):
         kept_of = getattr(self.guidance, "kept", None)
         if not self._checkpoint or kept_of is None:
             return
-        kept = kept_of()
-        if kept is None or kept.plan_id == self._saved_plan_id:
-            return
         from deorbit_guidance.restart import save_checkpoint
-        try:
-            save_checkpoint(self._checkpoint, kept)
-            self._saved_plan_id = kept.plan_id
-        except OSError as exc:
-            self.get_logger().warn(f"checkpoint {self._checkpoint} not written: {exc}",
-                                   throttle_duration_sec=30.0)
+        with self._checkpoint_lock:
+            kept = kept_of()
+            if kept is None or kept.plan_id == self._saved_plan_id:
+                return
+            try:
+                save_checkpoint(self._checkpoint, kept)
+                self._saved_plan_id = kept.plan_id
+            except OSError as exc:
+                self.get_logger().warn(f"checkpoint {self._checkpoint} not written: {exc}",
+                                       throttle_duration_sec=30.0)
 
     def _destroy_topics(self):
         for name in ("state_sub", "odom_sub"):
