@@ -138,6 +138,7 @@ class Guidance:
         it failed, the one the current plan lies within NEAR_BOUND_RAD of (circular-20: the free
         plan drifts to 1.1000 rad, the kink of the targeting functions, where Newton fails)."""
         window = self.config.ei_constraints
+        assert window is not None                       # set by GuidanceConfig from the profile
         if free.converged:
             th = free.ei.range_angle_rad if free.ei is not None else float("nan")
             return None if window.in_window(th, FREE_RESOLVE_RANGE_TOL_RAD) else bound_for(th, window)
@@ -151,15 +152,15 @@ class Guidance:
         """The re-solve with Θ_EI held at `bound` (ei_window.pin_value), which from then on
         stays held; if that fails the last plan is kept."""
         window = self.config.ei_constraints
-        assert self._solver is not None
+        assert self._solver is not None and window is not None
         pinned = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
                                     between_burns=between, range_pin_rad=pin_value(bound, window),
                                     budget=self.config.resolve_budget())
         pinned.iterations += free.iterations
         if pinned.converged:
             self._held = True
-            why = (f"left the EI range window (Θ_EI {free.ei.range_angle_rad:.4f} rad)" if free.converged
-                   else f"failed near its bound ({free.reason})")
+            why = (f"left the EI range window (Θ_EI {free.ei.range_angle_rad:.4f} rad)"
+                   if free.converged and free.ei is not None else f"failed near its bound ({free.reason})")
             pinned.reason = f"Θ_EI held at {pin_value(bound, window):.4f} rad from now on: the free re-solve {why}"
             return pinned
         pinned.reason = f"{free.reason or 'free re-solve left the EI range window'}; held at its bound: {pinned.reason}"
