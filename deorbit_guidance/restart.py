@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -176,11 +175,9 @@ def _checked_solved(d) -> dict:
 
 def save_checkpoint(path, kept: KeptPlan) -> None:
     """Write `kept` to `path` atomically (a temporary file renamed over it): a process killed
-    while writing leaves the previous checkpoint. The temporary name is per thread: the guidance
-    node saves from its executor and its solve threads, and a shared name let one rename take the
-    other's file ("No such file or directory" on the second rename)."""
+    while writing leaves the previous checkpoint."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(kept.to_dict()), encoding="utf-8")
     os.replace(tmp, path)
 

@@ -321,6 +321,7 @@ def drive_lifecycle(node, executor, target: str, deadline: float, children) -> s
 
     steps = {State.PRIMARY_STATE_UNCONFIGURED: (Transition.TRANSITION_CONFIGURE, "configure"),
              State.PRIMARY_STATE_INACTIVE: (Transition.TRANSITION_ACTIVATE, "activate")}
+
     def dead():
         for c in children:
             if c.poll() is not None:
@@ -330,14 +331,14 @@ def drive_lifecycle(node, executor, target: str, deadline: float, children) -> s
     try:
         while not (client.service_is_ready() and getter.service_is_ready()):
             executor.spin_once(timeout_sec=0.1)
-            if dead():
-                return dead()
+            if (why := dead()) is not None:
+                return why
             if time.monotonic() > deadline:
                 return f"timeout: no lifecycle service {target}/change_state"
         last = "say its lifecycle state"
         while True:
-            if dead():
-                return dead()
+            if (why := dead()) is not None:
+                return why
             res = call(getter, GetState.Request())
             if res == "deadline":
                 return f"timeout: guidance node did not {last}"
