@@ -2,13 +2,15 @@
 with and without the operational EI constraints (ei_constraints: EI range window, minimum
 final coast, floor), for Set 3 and Set 5, over the catalogue cases (deorbit_guidance.cases).
 
-    python -m validation.price_of_realism [--cases all] [--targets set3,set5] [--resume]
+    python -m validation.price_of_realism [--cases all] [--targets set3,set5] [--resume] [--jobs 1]
         [--out-md docs/price_of_realism.md] [--out-json docs/price_of_realism.json]
 
 Planning only (Keplerian guidance model, standard profile, vehicle shuttle-oms, site ksc):
 "without" is the thesis's problem (constants.EI_CONSTRAINTS_OFF), "with" the standard
 profile's defaults. Each row is appended to OUT_JSON.partial.jsonl as soon as it is known,
 so `--resume` runs only what is missing; `--render` writes the table from the recorded rows.
+`--jobs N` plans N rows at once in worker processes: use no more jobs than idle cores, since
+a plan's budget is wall-clock and a starved row can come out wrong (budget exceeded).
 Exit 0, or 2 on bad input (one line).
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ import os
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
 
@@ -56,6 +59,18 @@ def run_row(case: str, targets: str, variant: str) -> dict:
             "candidates": [{k: c[k] for k in ("sequence", "converged", "usable", "propellant_kg", "ei_range_rad",
                                                "dropped")} for c in p.candidates],
             "wall_s": time.perf_counter() - t0}
+
+
+def run_row_safe(key: tuple) -> dict:
+    """run_row, with a failure as a row of its own rather than the end of the sweep."""
+    c, t, var = key
+    try:
+        return run_row(c, t, var)
+    except Exception as exc:  # noqa: BLE001 - a row, not the sweep
+        return {"case": c, "targets": t, "variant": var, "converged": False, "usable": False,
+                "sequence": "-", "propellant_kg": math.nan, "burn_time_s": math.nan,
+                "ei_range_rad": math.nan, "final_coast_s": math.nan, "min_altitude_before_ei_m": math.nan,
+                "reasons": [f"{type(exc).__name__}: {exc}"], "candidates": [], "wall_s": 0.0}
 
 
 def _fmt(x, f="{:.0f}"):
@@ -114,12 +129,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out-json", default="docs/price_of_realism.json")
     ap.add_argument("--resume", action="store_true", help="reuse the rows in OUT_JSON.partial.jsonl")
     ap.add_argument("--render", action="store_true", help="run nothing: write the table from the recorded rows")
+    ap.add_argument("--jobs", type=int, default=1, help="rows planned at once (default 1; at most the idle cores)")
     args = ap.parse_args(argv)
     try:
         cases = parse_case_list(args.cases)
         targets = [t.strip() for t in args.targets.split(",") if t.strip()]
         for t in targets:
             TargetSpec(t)
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
     except (KeyError, ValueError) as exc:
         print(f"price_of_realism: {exc}", file=sys.stderr)
         return 2
@@ -134,27 +152,18 @@ def main(argv=None) -> int:
     cmd = "python -m validation.price_of_realism " + " ".join(argv if argv is not None else sys.argv[1:])
     if not args.render:
         partial.parent.mkdir(parents=True, exist_ok=True)
-        with partial.open("a") as fh:
-            for c in cases:
-                for t in targets:
-                    for var in VARIANTS:
-                        if (c, t, var) in have:
-                            continue
-                        try:
-                            row = run_row(c, t, var)
-                        except Exception as exc:  # noqa: BLE001 - a row, not the sweep
-                            row = {"case": c, "targets": t, "variant": var, "converged": False, "usable": False,
-                                   "sequence": "-", "propellant_kg": math.nan, "burn_time_s": math.nan,
-                                   "ei_range_rad": math.nan, "final_coast_s": math.nan,
-                                   "min_altitude_before_ei_m": math.nan,
-                                   "reasons": [f"{type(exc).__name__}: {exc}"], "candidates": [], "wall_s": 0.0}
-                        row["commit"] = commit
-                        rows.append(row)
-                        fh.write(json.dumps(row) + "\n")
-                        fh.flush()
-                        os.fsync(fh.fileno())
-                        print(f"{c} {t} {var}: {row['sequence']} {row['propellant_kg']:.0f} kg "
-                              f"Θ {row['ei_range_rad']:.3f} usable {row['usable']} ({row['wall_s']:.0f} s)", flush=True)
+        todo = [(c, t, var) for c in cases for t in targets for var in VARIANTS if (c, t, var) not in have]
+        with partial.open("a") as fh, ProcessPoolExecutor(max_workers=args.jobs) as ex:
+            for fut in as_completed([ex.submit(run_row_safe, key) for key in todo]):
+                row = fut.result()
+                row["commit"] = commit
+                rows.append(row)
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+                print(f"{row['case']} {row['targets']} {row['variant']}: {row['sequence']} "
+                      f"{row['propellant_kg']:.0f} kg Θ {row['ei_range_rad']:.3f} usable {row['usable']} "
+                      f"({row['wall_s']:.0f} s)", flush=True)
     Path(args.out_json).write_text(json.dumps({"rows": rows}, indent=1, default=float))
     Path(args.out_md).write_text(render(rows, targets, cases, commit, cmd.strip()))
     print(f"wrote {args.out_md} and {args.out_json}")
