@@ -42,11 +42,14 @@ BMAX_WIDEN = 2.5      # the outer loop's widest burn-time bound (outer_loop._pla
                       # up to it count, so a planner burn above the nominal bound is compared too
 
 
-def scan(config: GuidanceConfig, r, v, mass_kg, step_s=30.0, other=False, around_s=None):
+def scan(config: GuidanceConfig, r, v, mass_kg, step_s=30.0, other=False, around_s=None, seed=None):
     """[(burn start s, burn time s or nan, crossrange km, Θ_EI rad, accepted)] over one orbit
     from the manual coast of the target point (the thesis rule, or the other point), and over
     the orbit centred on `around_s` (the planner's burn start: its crossrange window may lie on
-    a later orbit); both on one grid of step_s."""
+    a later orbit); both on one grid of step_s. Each point is continued from its converged
+    neighbour, forwards then backwards, with a cheap cold solve where that fails. `seed`: the
+    planner's converged plan, whose first burn starts at `around_s`; BC re-solved there from it
+    starts a continuation of its own both ways (long burns, where no cold solve converges)."""
     mu = config.profile.mu_m3ps2
     P = orbital_period_s(r, v, mu)
     pt = choose_target(0.0, r, v, config, other)
@@ -57,26 +60,46 @@ def scan(config: GuidanceConfig, r, v, mass_kg, step_s=30.0, other=False, around
         k1 = math.floor((around_s + 0.5 * P - c0) / step_s)
         starts = sorted(set(starts) | {c0 + k * step_s for k in range(k0, k1 + 1) if c0 + k * step_s >= 0.0})
     solver = Solver(config, "BC", pt.unit)
+    plans: list = [None] * len(starts)
+
+    def continued(i, prev):
+        """The BC plan at starts[i] marched from prev, or None."""
+        if prev is None or abs(starts[i] - prev.t0_s) > 1.5 * step_s:
+            return None                    # across a gap between the two spans: no neighbour
+        warm = solver.march(prev, starts[i])
+        if warm is None:
+            return None
+        plan = solver.solve(starts[i], *coast_si(r, v, starts[i], mu), mass_kg, warm=warm, quick=True)
+        return plan if plan.converged else None
+
+    def sweep(order, prev):
+        for i in order:
+            if plans[i] is None:
+                plans[i] = continued(i, prev)
+            prev = plans[i]
+
+    prev = None
+    for i, c in enumerate(starts):     # forwards, a cheap cold solve where the continuation fails
+        plan = continued(i, prev)
+        if plan is None:
+            cold = solver.solve(c, *coast_si(r, v, c, mu), mass_kg, cheap=True)
+            plan = cold if cold.converged else None
+        plans[i] = prev = plan
+    sweep(range(len(starts) - 1, -1, -1), None)      # backwards into what the cold solves missed
+    if seed is not None and seed.converged and around_s is not None:
+        at = solver.solve(around_s, *coast_si(r, v, around_s, mu), mass_kg, warm=seed, quick=True)
+        if at.converged:
+            k = int(np.searchsorted(starts, around_s))
+            sweep(range(k, len(starts)), at)
+            sweep(range(k - 1, -1, -1), at)
     bmax = config.limits.burn_time_max_s * BMAX_WIDEN
-    rows, prev = [], None
-    for c in starts:
-        if prev is not None and c - prev.t0_s > 1.5 * step_s:
-            prev = None                    # across a gap between the two spans: start afresh
-        rc, vc = coast_si(r, v, c, mu)
-        plan = None
-        if prev is not None:
-            warm = solver.march(prev, c)
-            if warm is not None:
-                plan = solver.solve(c, rc, vc, mass_kg, warm=warm, quick=True)
-        if plan is None or not plan.converged:
-            plan = solver.solve(c, rc, vc, mass_kg, cheap=True)
-        if plan.converged:
-            prev = plan
+    rows = []
+    for c, plan in zip(starts, plans, strict=True):
+        if plan is None:
+            rows.append((c, math.nan, math.nan, math.nan, False))
+        else:
             ok = acceptable(plan, config.limits, bmax) and usable_for_search(plan, config)
             rows.append((c, plan.burn_time_s, plan.ei.crossrange_km, plan.ei.range_angle_rad, ok))
-        else:
-            prev = None
-            rows.append((c, math.nan, math.nan, math.nan, False))
     return rows
 
 
@@ -112,7 +135,7 @@ def run_case(case_name, profile, targets, sequence, step_s, tol_pct):
         tb = plan.t0_s + (plan.arcs[1].start_s if plan.arcs and plan.arcs[0].kind == "coast" else 0.0)
         first = choose_target(0.0, r, v, cfg).unit
         other = bool(np.dot(np.asarray(plan.target_unit, float), np.asarray(first, float)) < 1.0 - 1e-9)
-    rows = scan(cfg, r, v, m, step_s, other=other, around_s=tb)
+    rows = scan(cfg, r, v, m, step_s, other=other, around_s=tb, seed=plan if plan.converged else None)
     t2 = time.process_time()
     ok = [x for x in rows if x[4]]
     best = min(ok, key=lambda x: x[1]) if ok else None
