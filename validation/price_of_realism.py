@@ -88,6 +88,10 @@ def render(rows: list, targets: list, cases: list, commit: str, cmd: str) -> str
            "altitude before EI; crossrange ≤ 1000 km in both. Δ = with − without. \"usable\" = the plan meets "
            "every constraint (else the reasons are listed; the plan shown is then the least-propellant "
            "converged candidate, and it is left out of the summary's Δ). See `docs/usable_ei.md`.", ""]
+    commits: dict = {}
+    for r in rows:
+        commits[r.get("commit", "?")] = commits.get(r.get("commit", "?"), 0) + 1
+    out += ["Rows by the commit they were planned at: " + ", ".join(f"{c} ({n})" for c, n in commits.items()) + ".", ""]
     out += ["## Summary", "", "| set | cases | both converged, usable with | usable with | median Δ % | mean Δ % | max Δ % | "
             "without: Θ_EI outside window | without: last burn ends at EI |", "|---|---|---|---|---|---|---|---|---|"]
     for t in targets:
@@ -101,6 +105,16 @@ def render(rows: list, targets: list, cases: list, commit: str, cmd: str) -> str
         out.append(f"| {t} | {len(done)}/{len(cases)} | {len(both)} | {sum(1 for _, b in done if b['usable'])} | "
                    f"{_fmt(med, '{:+.1f}')} | {_fmt(sum(d) / len(d) if d else math.nan, '{:+.1f}')} | "
                    f"{_fmt(d[-1] if d else math.nan, '{:+.1f}')} | {outside} | {burn_ei} |")
+    notes = []
+    for t in targets:
+        for c in cases:
+            a, b = by.get((c, t, "without")), by.get((c, t, "with"))
+            if a and b and a["converged"] and b["converged"] and b["propellant_kg"] < a["propellant_kg"] - 1.0:
+                notes.append(f"{c} {t} (without {a['sequence']} {a['propellant_kg']:.0f} kg, with {b['sequence']} "
+                             f"{b['propellant_kg']:.0f} kg{'' if b['usable'] else ', not usable'})")
+    out += ["", "Rows where the constrained plan is the cheaper: the unconstrained search missed it (a plan that meets "
+            "the constraints also solves the problem without them), so the \"without\" column is a local optimum "
+            "there: " + ("; ".join(notes) if notes else "none") + "."]
     for t in targets:
         out += ["", f"## {t}", "", "| case | without: seq | kg | Θ_EI rad | final coast s | with: seq | kg | Θ_EI rad | "
                 "final coast s | min alt before EI km | Δ kg | Δ % | usable with | why not |",
