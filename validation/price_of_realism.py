@@ -115,6 +115,20 @@ def render(rows: list, targets: list, cases: list, commit: str, cmd: str) -> str
     out += ["", "Rows where the constrained plan is the cheaper: the unconstrained search missed it (a plan that meets "
             "the constraints also solves the problem without them), so the \"without\" column is a local optimum "
             "there: " + ("; ".join(notes) if notes else "none") + "."]
+    degenerate = []
+    for t in targets:
+        for c in cases:
+            b = by.get((c, t, "with"))
+            cand = {x["sequence"]: x for x in (b or {}).get("candidates", [])}
+            x = cand.get("BCBC")
+            if b and x and x["converged"] and "last burn ends at EI" in x["dropped"] and b["sequence"] != "BCBC":
+                degenerate.append(f"{c} {t}")
+    out += ["", f"Rows whose BCBC candidate degenerates to BCB (its optimum has no final coast, so the minimum "
+            f"final coast drops it) while another sequence is chosen: {len(degenerate)} "
+            f"({', '.join(degenerate) if degenerate else 'none'}). The constrained BCBC there has its final "
+            "coast at the minimum (the last cutoff held instead of its switching condition), which the planner "
+            "does not solve yet; it may be cheaper than the plan chosen, so their Δ is an upper bound of the "
+            "price of the minimum final coast."]
     for t in targets:
         out += ["", f"## {t}", "", "| case | without: seq | kg | Θ_EI rad | final coast s | with: seq | kg | Θ_EI rad | "
                 "final coast s | min alt before EI km | Δ kg | Δ % | usable with | why not |",
