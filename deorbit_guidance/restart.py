@@ -82,7 +82,8 @@ class KeptPlan:
                       "m0": float(inner.m0), "n_seg": [int(n) for n in inner.n_seg], "t0_s": float(inner.t0_s),
                       "j2_offset": None if inner.j2_offset is None else [float(x) for x in inner.j2_offset],
                       "j2_time_offset_s": float(inner.j2_time_offset_s),
-                      "coast_gradient": None if inner.coast_gradient is None else float(inner.coast_gradient)}
+                      "coast_gradient": None if inner.coast_gradient is None else float(inner.coast_gradient),
+                      "final_coast_pin": None if inner.final_coast_pin is None else float(inner.final_coast_pin)}
         ei = None if plan.ei is None else tuple(float(plan.ei[k]) for k in EI_KEYS)
         return cls(tuple(float(c) for c in target_unit), sequence, arcs, int(plan_id), float(plan.t0_s), pin,
                    fingerprint(config), plan.sequence, float(plan.mass_kg), ei, solved,
@@ -100,13 +101,20 @@ class KeptPlan:
         inner = SolvedProblem(d["seq"], arr(d["z"], float), d["lead"], arr(d["r0"], float), arr(d["v0"], float),
                               d["m0"], sc, list(d["n_seg"]), d["t0_s"], engine_for(config, sc),
                               None if d["j2_offset"] is None else arr(d["j2_offset"], float), d["j2_time_offset_s"],
-                              d["coast_gradient"], self.range_pin_rad)
+                              d["coast_gradient"], self.range_pin_rad, d.get("final_coast_pin"))
         p = Plan(True, "", self.plan_sequence or self.sequence, config.targets.name, self.t0_s,
                  target_unit=arr(self.target_unit, float), mass_kg=self.mass_kg, ei=EIConditions(*self.ei))
         from .solution import Arc
         p.arcs = [Arc(k, s - self.t0_s, du) for k, s, du in self.arcs]
         p._inner = inner
         return p
+
+    def final_coast_s(self, config: GuidanceConfig) -> float | None:
+        """The final coast the plan holds (s), or None."""
+        c = None if self.solved is None else self.solved.get("final_coast_pin")
+        if c is None:
+            return None
+        return c * Scales(config.profile.mu_m3ps2, config.vehicle.mass_kg, config.profile.r_ref_m).time_s
 
     def remaining(self, t_s: float) -> str:
         """The part of the sequence still ahead at t_s ('' once the last burn is over), as
@@ -170,7 +178,8 @@ def _checked_solved(d) -> dict:
             "n_seg": [int(n) for n in d["n_seg"]], "t0_s": t0,
             "j2_offset": None if d.get("j2_offset") is None else [float(x) for x in d["j2_offset"]],
             "j2_time_offset_s": float(d.get("j2_time_offset_s", 0.0)),
-            "coast_gradient": None if d.get("coast_gradient") is None else float(d["coast_gradient"])}
+            "coast_gradient": None if d.get("coast_gradient") is None else float(d["coast_gradient"]),
+            "final_coast_pin": None if d.get("final_coast_pin") is None else float(d["final_coast_pin"])}
 
 
 def save_checkpoint(path, kept: KeptPlan) -> None:
@@ -220,5 +229,5 @@ def resume_plan(config: GuidanceConfig, kept: KeptPlan, t_s, r_m, v_mps, mass_kg
     between = seq[0] == "C" and len(seq) > 1 and kept.burn_started(t_s)
     plan = solver.solve(t_s, r_m, v_mps, mass_kg, sequence=seq, between_burns=between,
                         budget=budget if budget is not None else config.first_plan_budget(),
-                        range_pin_rad=kept.range_pin_rad)
+                        range_pin_rad=kept.range_pin_rad, final_coast_s=kept.final_coast_s(config))
     return plan, solver

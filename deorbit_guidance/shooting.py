@@ -126,13 +126,24 @@ class ShootingProblem:
         h = np.sum(f.pr * f.v, -1) - np.sum(f.pv * f.r, -1) / rn ** 3
         if self.seq[-1] == "B":       # burn ends at EI: H includes the thrust term, p_m(τf) = 0
             h = h + eng.thrust * _norm(f.pv) / f.m - eng.q
-        out.append(h[..., None])
         # switching conditions at the start of arcs 1..N-1: S/q = T|p_V|/(m q) - (1 + p_m)
+        sw = []
         for i in range(1, self.N):
             pm = -sum(js[a] for a in range(i, self.N) if self.seq[a] == "B")
             s = starts[i]
-            out.append((eng.thrust * _norm(s.pv) / (s.m * eng.q) - (1.0 + pm))[..., None])
-        return np.concatenate(out, -1)
+            sw.append((eng.thrust * _norm(s.pv) / (s.m * eng.q) - (1.0 + pm))[..., None])
+        hold = getattr(self.terminal, "final_coast_pin", None)
+        if hold is not None and self.seq[-1] == "C" and self.N >= 2:
+            # final coast held (the minimum final coast, active): the last cutoff and EI move
+            # together, so only dJ/dt_cut + dJ/dt_f = 0 remains: H just before the cutoff,
+            # H(τf) + S(t_cut), is zero instead of H(τf) and S(t_cut) each (H jumps by S at
+            # the cutoff); the freed row holds the coast. At a held coast of 0 this is BCB's
+            # H(τf) = 0 with the burn's thrust term, so BCBC continues from BCB.
+            _, _, d = self.unpack(z)
+            h = h + eng.q * sw[-1][..., 0]
+            sw[-1] = (d[..., -1] - hold)[..., None]
+        out.append(h[..., None])
+        return np.concatenate(out + sw, -1)
 
     def jacobian(self, z):
         """Residual and its exact Jacobian by one batched complex-step evaluation."""

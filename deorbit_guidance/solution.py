@@ -171,6 +171,7 @@ class SolvedProblem:
     j2_time_offset_s: float = 0.0           # and the J2 EI time less the Keplerian one
     coast_gradient: float | None = None     # dBT/dc of a leading coast at this solution
     range_pin_rad: float | None = None      # EI range held at this bound (the window's active bound)
+    final_coast_pin: float | None = None    # final coast held at this (nondim; the minimum final coast)
 
     @property
     def eng_q(self):

@@ -176,6 +176,7 @@ class TerminalConditions:
         self.state_offset: np.ndarray | None = None     # (6,) RTN offset of the EI state (J2-aware guidance)
         self.time_offset_s = 0.0     # its EI time less the Keplerian coast's (for the EI report)
         self._pin = None             # EI range angle held at this value (rad), see range_pin
+        self.final_coast_pin: float | None = None   # final coast held at this (nondim), shooting.residual
 
     @property
     def range_pin(self):

@@ -20,7 +20,7 @@ from ..interfaces import FRAME_ID, check_state
 from ..kepler import propagate
 from ..shooting import ShootingProblem
 from ..shooting import solve as lm_solve
-from ..solution import Arc, Plan, SolvedProblem, assess_usability, ei_conditions
+from ..solution import Arc, Plan, SolvedProblem, assess_usability, ei_conditions, pack_z, unpack_z
 from ..targets import TerminalConditions
 from ..units import Scales
 from .coast_first import solve_coast_first
@@ -62,7 +62,8 @@ class Solver:
 
     def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
               quick: bool = False, coast_steps: int | None = None, cheap: bool = False,
-              between_burns: bool = False, budget: Budget | None = None, range_pin_rad="warm") -> Plan:
+              between_burns: bool = False, budget: Budget | None = None, range_pin_rad="warm",
+              final_coast_s="warm") -> Plan:
         """Plan `sequence` (default: the solver's) from the state at t_s. `quick`: only
         Newton from the warm start (no fallback solvers, no cold start). `coast_steps`:
         Newton steps on a leading coast (default 15 cold, 1 warm: amortised at 1 Hz).
@@ -75,7 +76,9 @@ class Solver:
         not converged with reason "budget exceeded: ...". A state check_state rejects is
         returned as a not-converged plan at once, before any solve.
         `range_pin_rad`: hold the EI range angle there (None: free; default: as the warm
-        start, else free)."""
+        start, else free). `final_coast_s`: hold the final coast at this duration, the last
+        cutoff then set by it instead of its switching condition (the minimum final coast
+        when active, ei_window.hold_final_coast; None: free; default: as the warm start)."""
         t_start = time.perf_counter()
         cfg = self.config
         seq = sequence or self.sequence
@@ -91,7 +94,7 @@ class Solver:
         try:
             budget.check()
             return self._solve(t_start, t_s, r_m, v_mps, mass_kg, warm, seq, quick, coast_steps, cheap,
-                               between_burns, budget, range_pin_rad)
+                               between_burns, budget, range_pin_rad, final_coast_s)
         except BudgetExceeded as exc:
             plan = Plan(False, str(exc), seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
             plan.iterations = budget.iterations
@@ -99,7 +102,7 @@ class Solver:
             return plan
 
     def _solve(self, t_start, t_s, r_m, v_mps, mass_kg, warm, seq, quick, coast_steps, cheap, between_burns,
-               budget, range_pin_rad) -> Plan:
+               budget, range_pin_rad, final_coast_s="warm") -> Plan:
         cfg = self.config
         sc = Scales(cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg, cfg.profile.r_ref_m)
         ctx = Context(np.asarray(r_m, float) / sc.length_m, np.asarray(v_mps, float) / sc.velocity_mps,
@@ -114,6 +117,10 @@ class Solver:
         if range_pin_rad == "warm":
             range_pin_rad = None if warm_inner is None else warm_inner.range_pin_rad
         ctx.term.range_pin = range_pin_rad
+        if final_coast_s == "warm":
+            ctx.term.final_coast_pin = None if warm_inner is None else warm_inner.final_coast_pin
+        else:
+            ctx.term.final_coast_pin = None if final_coast_s is None else float(final_coast_s) / sc.time_s
         if cfg.gravity == "j2" and warm_inner is not None and warm_inner.j2_offset is not None:
             ctx.term.state_offset = warm_inner.j2_offset.copy()
             ctx.term.time_offset_s = warm_inner.j2_time_offset_s
@@ -167,6 +174,7 @@ class Solver:
             solved.j2_time_offset_s = ctx.term.time_offset_s
             solved.coast_gradient = ctx.coast_gradient
             solved.range_pin_rad = ctx.term.range_pin
+            solved.final_coast_pin = ctx.term.final_coast_pin
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
 
@@ -183,6 +191,7 @@ class Solver:
         if self.config.gravity == "j2" and inner.j2_offset is not None:
             term.state_offset = inner.j2_offset.copy()
         term.range_pin = inner.range_pin_rad
+        term.final_coast_pin = inner.final_coast_pin
         r, v, z = inner.r0, inner.v0, inner.z
         left = (t_s - inner.t0_s) / sc.time_s
         step, halvings = abs(left), 0
@@ -207,7 +216,8 @@ class Solver:
                     step *= 0.5
         new = Plan(True, "", prev.sequence, prev.targets, t_s, arcs=prev.arcs)
         new._inner = SolvedProblem(seq, z, 0.0, r, v, inner.m0, sc, inner.n_seg, t_s, inner.eng, inner.j2_offset,
-                                   inner.j2_time_offset_s, range_pin_rad=inner.range_pin_rad)
+                                   inner.j2_time_offset_s, range_pin_rad=inner.range_pin_rad,
+                                   final_coast_pin=inner.final_coast_pin)
         return new
 
     def pin_range(self, plan: Plan, theta_rad: float, r_m, v_mps, max_steps: int = 60) -> Plan:
@@ -226,6 +236,7 @@ class Solver:
             term.time_offset_s = inner.j2_time_offset_s
         theta0 = float(plan.ei.range_angle_rad)
         term.range_pin = theta0
+        term.final_coast_pin = inner.final_coast_pin
         ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
 
         def set_pin(_prob, th):
@@ -243,8 +254,55 @@ class Solver:
         warm = Plan(True, "", plan.sequence, plan.targets, plan.t0_s, arcs=plan.arcs)
         warm._inner = SolvedProblem(seq, z, inner.lead, inner.r0, inner.v0, inner.m0, sc, inner.n_seg, inner.t0_s,
                                     inner.eng, inner.j2_offset, inner.j2_time_offset_s,
-                                    range_pin_rad=float(theta_rad))
+                                    range_pin_rad=float(theta_rad), final_coast_pin=inner.final_coast_pin)
         out = self.solve(plan.t0_s, r_m, v_mps, plan.mass_kg, warm=warm, quick=True, coast_steps=0)
+        out.manual_coast_s = plan.manual_coast_s
+        return out
+
+    def hold_final_coast(self, plan: Plan, coast_s: float, max_steps: int = 60) -> Plan:
+        """The burn-first plan with its final coast held at coast_s: continuation in the held
+        coast from the plan's own (…C: its final coast, where its solution solves the held
+        system; …B: a final coast of 0 appended, where the held system is the plan's own,
+        shooting.residual), then a re-solve from the plan's state. The minimum final coast's
+        constrained optimum at the plan's burn start. Plan not converged on failure."""
+        inner = plan._inner
+        seq = plan.sequence if plan.sequence.endswith("C") else plan.sequence + "C"
+        if inner is None or not plan.converged or inner.lead > 0 or inner.seq[0] != "B":
+            return Plan(False, "no converged burn-first plan", seq, plan.targets, plan.t0_s)
+        sc = inner.scales
+        term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
+        if inner.j2_offset is not None:
+            term.state_offset = inner.j2_offset.copy()
+            term.time_offset_s = inner.j2_time_offset_s
+        term.range_pin = inner.range_pin_rad
+        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
+        p0, nodes, d = unpack_z(inner.z, len(inner.seq))
+        if inner.seq.endswith("C"):
+            z0, c0, n_seg = inner.z, float(d[-1]), list(inner.n_seg)
+        else:
+            end = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term,
+                                  inner.n_seg).arcs(inner.z)[1][-1]
+            node = (np.real(np.r_[end.r, end.v]), np.real(np.r_[end.pr, end.pv]))
+            z0, c0, n_seg = pack_z(p0, list(nodes) + [node], np.r_[d, 0.0]), 0.0, list(inner.n_seg) + [1]
+        term.final_coast_pin = c0
+
+        def set_hold(_prob, c):
+            term.final_coast_pin = c
+
+        with np.errstate(all="ignore"):
+            try:
+                z = continue_path(lambda zz: ctx.problem(seq, zz), set_hold, z0, c0, coast_s / sc.time_s,
+                                  max_steps=max_steps)
+            except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+                z = None
+        if z is None:
+            return Plan(False, f"final-coast continuation to {coast_s:.0f} s failed", seq, plan.targets, plan.t0_s)
+        warm = Plan(True, "", seq, plan.targets, plan.t0_s, arcs=plan.arcs)
+        warm._inner = SolvedProblem(seq, z, 0.0, inner.r0, inner.v0, inner.m0, sc, n_seg, inner.t0_s,
+                                    inner.eng, inner.j2_offset, inner.j2_time_offset_s,
+                                    range_pin_rad=inner.range_pin_rad, final_coast_pin=coast_s / sc.time_s)
+        rs, vs = inner.r0 * sc.length_m, inner.v0 * sc.velocity_mps
+        out = self.solve(plan.t0_s, rs, vs, plan.mass_kg, warm=warm, sequence=seq, quick=True)
         out.manual_coast_s = plan.manual_coast_s
         return out
 
@@ -255,6 +313,7 @@ class Solver:
         sc = inner.scales
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
         term.range_pin = inner.range_pin_rad
+        term.final_coast_pin = inner.final_coast_pin
         prob = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term, inner.n_seg)
         f = prob.arcs(inner.z)[1][-1]
         return float(inner.eng.thrust * np.linalg.norm(np.real(f.pv)) / (np.real(f.m) * inner.eng.q) - 1.0)
@@ -267,6 +326,7 @@ class Solver:
         if inner.j2_offset is not None:
             term.state_offset = inner.j2_offset.copy()
         term.range_pin = inner.range_pin_rad
+        term.final_coast_pin = inner.final_coast_pin
         ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
         burns = np.array([c == "B" for c in inner.seq])
         with np.errstate(all="ignore"):

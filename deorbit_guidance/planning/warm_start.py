@@ -85,5 +85,5 @@ def shifted(plan: Plan, dt_s: float):
     # (dBT/dc is invariant under the rotation on a circle, so the coast gradient carries over)
     new._inner = SolvedProblem(inner.seq, z, inner.lead, R @ inner.r0, R @ inner.v0, inner.m0, inner.scales,
                                inner.n_seg, inner.t0_s + dt_s, inner.eng, coast_gradient=inner.coast_gradient,
-                               range_pin_rad=inner.range_pin_rad)
+                               range_pin_rad=inner.range_pin_rad, final_coast_pin=inner.final_coast_pin)
     return new
