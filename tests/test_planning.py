@@ -217,13 +217,14 @@ def test_j2_plan_meets_the_crossrange_tolerance_under_j2():
     assert abs(got["crossrange_km"] - plan.ei["crossrange_km"]) < 1.0
 
 
-def test_j2_moves_a_free_plan_out_of_the_window_it_is_held_at_the_bound():
-    """circular-3, Set 3, standard profile, J2-aware BC: the Keplerian plan is free inside
-    the window (Θ_EI 1.397 rad) and its J2 solve does not converge there. Issue 14: the outer
-    loop holds Θ_EI at the bound (1.399 rad) instead of keeping the out-of-window plan (which
-    made `--sequence auto` fly BCB)."""
+@pytest.mark.parametrize("seq", ["BC", "CBC"])
+def test_j2_moves_a_free_plan_out_of_the_window_it_is_held_at_the_bound(seq):
+    """circular-3, Set 3, standard profile, J2-aware: the Keplerian plan is free inside the
+    window (Θ_EI 1.397 rad), J2 moves its EI out (CBC: 1.412 rad; BC: the J2 solve does not
+    converge). Issue 14: the outer loop holds Θ_EI at the bound (1.399 rad) instead of
+    keeping the out-of-window plan (which made `--sequence auto` fly BCB)."""
     from dataclasses import replace
-    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC", gravity="j2")
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence=seq, gravity="j2")
     mu, m = cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg
     r, v = CASES["circular-3"].state(mu)
     kep = plan_deorbit(0.0, r, v, m, replace(cfg, gravity="kepler"))
@@ -234,26 +235,3 @@ def test_j2_moves_a_free_plan_out_of_the_window_it_is_held_at_the_bound():
     assert plan.usable, plan.usability.reasons
     assert abs(plan.ei.range_angle_rad - (cfg.ei_constraints.ei_range_max_rad - 1e-3)) < 1e-6
     assert plan.burn_time_s < 1.05 * kep.burn_time_s
-
-
-def test_a_coast_first_j2_plan_reports_the_ei_a_j2_flight_reaches():
-    """circular-3, Set 3, CBC, J2-aware: the first plan is solved warm from the Keplerian
-    one and carries its J2 offset from the start (solver.Solver._solve). Before, a
-    coast-first plan warm from a Keplerian one got no offset until ignition: it reported
-    Θ_EI 1.399 rad (held) while a J2 flight of it reached 1.471 rad and -0.876° for -0.808°,
-    and the whole J2 correction then arrived in the first re-solve of the burn
-    (docs/montecarlo/README.md). Now its EI is what the J2 flight reaches, inside the window."""
-    from deorbit_guidance.perturbed import coast_j2
-    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="CBC", gravity="j2")
-    mu, m = cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg
-    r, v = CASES["circular-3"].state(mu)
-    plan = plan_deorbit(0.0, r, v, m, cfg)
-    assert plan.converged, plan.reason
-    assert plan.solved.j2_offset is not None
-    assert plan.usable, plan.usability.reasons
-    rc, vc = coast_j2(r, v, plan.manual_coast_s, mu)
-    got = fly_open_loop(plan, rc, vc, m, cfg, gravity="j2")
-    assert abs(got["fpa_deg"] - plan.ei["fpa_deg"]) < 2e-3
-    assert abs(got["speed_mps"] - plan.ei["speed_mps"]) < 0.2
-    assert abs(got["range_angle_rad"] - plan.ei["range_angle_rad"]) < 2e-3
-    assert cfg.ei_constraints.in_window(got["range_angle_rad"], 1e-3)
