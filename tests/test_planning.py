@@ -235,3 +235,94 @@ def test_j2_moves_a_free_plan_out_of_the_window_it_is_held_at_the_bound(seq):
     assert plan.usable, plan.usability.reasons
     assert abs(plan.ei.range_angle_rad - (cfg.ei_constraints.ei_range_max_rad - 1e-3)) < 1e-6
     assert plan.burn_time_s < 1.05 * kep.burn_time_s
+
+
+@pytest.fixture(scope="module")
+def circular_22_bcb():
+    """circular-22, Set 3, standard profile: BCB's optimum (Θ_EI held at 1.399 rad) ends its
+    last burn at EI, and BCBC's optimum has no final coast (S/q at EI >= 0)."""
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BCB")
+    r, v = CASES["circular-22"].state(cfg.profile.mu_m3ps2)
+    bcb = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg, "BCB")
+    assert bcb.converged, bcb.reason
+    return cfg, r, v, bcb
+
+
+@pytest.mark.slow                  # ~8 s (the BCB search)
+def test_a_final_coast_held_at_the_minimum_continues_bcbc_from_bcb(circular_22_bcb):
+    """Solver.hold_final_coast: BCBC with its final coast held (shooting.residual: H just before
+    the last cutoff is zero instead of H(τf) and S at the cutoff each). At a held coast of 0 the
+    system is BCB's; held at 601 s the plan meets the targets (a numerical flight of it agrees)
+    and costs more than BCB, less than holding nothing would allow (CBC: 909 s)."""
+    cfg, r, v, bcb = circular_22_bcb
+    solver = Solver(cfg, "BCBC", bcb.target_unit)
+    held = solver.hold_final_coast(bcb, 601.0)
+    assert held.converged, held.reason
+    assert held.sequence == "BCBC" and abs(held.arcs[-1].duration_s - 601.0) < 1e-6
+    assert held.usable, held.usability.reasons
+    assert bcb.burn_time_s < held.burn_time_s < 1.2 * bcb.burn_time_s
+    rc, vc = coast_si(r, v, held.t0_s, cfg.profile.mu_m3ps2)
+    got = fly_open_loop(held, rc, vc, cfg.vehicle.mass_kg, cfg)
+    assert abs(got["fpa_deg"] - held.ei["fpa_deg"]) < 1e-4
+    assert abs(got["speed_mps"] - held.ei["speed_mps"]) < 0.01
+    assert abs(got["range_angle_rad"] - held.ei["range_angle_rad"]) < 1e-5
+    short = solver.hold_final_coast(bcb, 1.0)      # continuous in the held coast from BCB
+    assert short.converged and abs(short.burn_time_s - bcb.burn_time_s) < 0.5
+
+
+@pytest.mark.slow                  # ~25 s
+def test_the_held_final_coast_is_near_optimal_against_a_direct_optimisation(circular_22_bcb):
+    """An independent check of the held conditions: SLSQP minimising the burn time over the
+    same shooting variables subject only to feasibility (state continuity, the target
+    conditions, the held coast; the costates free steering parameters per arc) does not beat
+    the held plan by more than 0.05 s (measured: 0.0098 s of 328.70 s at 601 s; at 100 s,
+    0.0002 s). Unconstrained plans are not beaten at all (BCB below), so the small gap is the
+    held conditions' (the difference grows with the held coast; not explained yet)."""
+    from scipy.optimize import minimize
+
+    from deorbit_guidance.shooting import ShootingProblem
+    from deorbit_guidance.targets import TerminalConditions
+
+    cfg, r, v, bcb = circular_22_bcb
+    held = Solver(cfg, "BCBC", bcb.target_unit).hold_final_coast(bcb, 601.0)
+    for plan, tol_s in ((bcb, 1e-3), (held, 0.05)):
+        best_s = _direct_burn_time(plan, cfg, minimize, ShootingProblem, TerminalConditions)
+        assert best_s > plan.burn_time_s - tol_s, (plan.sequence, best_s, plan.burn_time_s)
+
+
+def _direct_burn_time(plan, cfg, minimize, ShootingProblem, TerminalConditions):
+    """The least burn time SLSQP finds from the plan's solution over its shooting variables,
+    subject to state continuity, the target conditions and a held final coast only."""
+    inn = plan.solved
+    sc, seq, N = inn.scales, inn.seq, len(inn.seq)
+    term = TerminalConditions(cfg.targets, sc.velocity_mps, plan.target_unit, sc.length_m)
+    term.range_pin = inn.range_pin_rad
+    term.final_coast_pin = inn.final_coast_pin
+    prob = ShootingProblem(inn.r0, inn.v0, inn.m0, inn.eng, seq, term, inn.n_seg)
+    rows = [12 * a + i for a in range(N - 1) for i in range(6)] + [12 * (N - 1) + i for i in range(term.k)]
+    if inn.final_coast_pin is not None:
+        rows.append(prob.residual(inn.z).size - 1)
+    w = np.zeros(inn.z.size)
+    w[[-N + i for i, c in enumerate(seq) if c == "B"]] = sc.time_s
+    res = minimize(lambda z: w @ z, inn.z.copy(), jac=lambda z: w, method="SLSQP",
+                   constraints=[{"type": "eq", "fun": lambda z: prob.residual(z)[rows],
+                                 "jac": lambda z: prob.jacobian(z)[1][rows]}],
+                   bounds=[(None, None)] * (inn.z.size - N) + [(0, None)] * N,
+                   options={"maxiter": 300, "ftol": 1e-12})
+    assert np.max(np.abs(prob.residual(res.x)[rows])) < 1e-9
+    return float(w @ res.x)
+
+
+@pytest.mark.slow                  # ~45 s
+def test_auto_flies_a_bcbc_held_at_the_minimum_final_coast_where_bcb_burns_to_ei():
+    """circular-22, Set 3, standard profile, `--sequence auto`: BCB ends at EI, and before the
+    held final coast auto flew CBC (909 s, 15,735 kg). Now BCBC slid along the orbit to a
+    final coast of 600 s is chosen, at BCB's propellant (docs/price_of_realism.md)."""
+    from deorbit_guidance.planning import plan_auto
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="auto")
+    r, v = CASES["circular-22"].state(cfg.profile.mu_m3ps2)
+    p = plan_auto(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert p.converged and p.usable and p.sequence == "BCBC", (p.sequence, p.reason, p.candidates)
+    bcb = next(c for c in p.candidates if c["sequence"] == "BCB")
+    assert p.usability.final_coast_s >= 600.0
+    assert p.propellant_kg < 1.01 * bcb["propellant_kg"]
