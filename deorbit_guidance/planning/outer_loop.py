@@ -263,6 +263,7 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
                    f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
     return plan
 
+
 def _j2_held_coast(solver, plan, t_s, r, v, mass_kg, config, passes=4):
     """A J2-aware plan whose final coast (J2-corrected: J2 moves the EI time) falls short of
     the minimum, though its Keplerian plan's met it: the final coast held longer by the

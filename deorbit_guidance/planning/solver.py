@@ -78,7 +78,7 @@ class Solver:
         `range_pin_rad`: hold the EI range angle there (None: free; default: as the warm
         start, else free). `final_coast_s`: hold the final coast at this duration, the last
         cutoff then set by it instead of its switching condition (the minimum final coast
-        when active, ei_window.hold_final_coast; None: free; default: as the warm start)."""
+        when active, Solver.hold_final_coast; None: free; default: as the warm start)."""
         t_start = time.perf_counter()
         cfg = self.config
         seq = sequence or self.sequence
