@@ -285,14 +285,18 @@ class Solver:
         def set_hold(_prob, c):
             term.final_coast_pin = c
 
+        reached: dict = {}
+
         with np.errstate(all="ignore"):
             try:
                 z = continue_path(lambda zz: ctx.problem(seq, zz), set_hold, z0, c0, coast_s / sc.time_s,
-                                  max_steps=max_steps)
+                                  max_steps=max_steps, last=reached)
             except (FloatingPointError, np.linalg.LinAlgError, ValueError):
                 z = None
         if z is None:
-            return Plan(False, f"final-coast continuation to {coast_s:.0f} s failed", seq, plan.targets, plan.t0_s)
+            at = f" (stopped at {reached['p'] * sc.time_s:.0f} s)" if "p" in reached else ""
+            return Plan(False, f"final-coast continuation to {coast_s:.0f} s failed{at}", seq, plan.targets,
+                        plan.t0_s)
         warm = Plan(True, "", seq, plan.targets, plan.t0_s, arcs=plan.arcs)
         warm._inner = SolvedProblem(seq, z, 0.0, inner.r0, inner.v0, inner.m0, sc, n_seg, inner.t0_s,
                                     inner.eng, inner.j2_offset, inner.j2_time_offset_s,
