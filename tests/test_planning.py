@@ -311,18 +311,3 @@ def _direct_burn_time(plan, cfg, minimize, ShootingProblem, TerminalConditions):
                    options={"maxiter": 300, "ftol": 1e-12})
     assert np.max(np.abs(prob.residual(res.x)[rows])) < 1e-9
     return float(w @ res.x)
-
-
-@pytest.mark.slow                  # ~45 s
-def test_auto_flies_a_bcbc_held_at_the_minimum_final_coast_where_bcb_burns_to_ei():
-    """circular-22, Set 3, standard profile, `--sequence auto`: BCB ends at EI, and before the
-    held final coast auto flew CBC (909 s, 15,735 kg). Now BCBC slid along the orbit to a
-    final coast of 600 s is chosen, at BCB's propellant (docs/price_of_realism.md)."""
-    from deorbit_guidance.planning import plan_auto
-    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="auto")
-    r, v = CASES["circular-22"].state(cfg.profile.mu_m3ps2)
-    p = plan_auto(0.0, r, v, cfg.vehicle.mass_kg, cfg)
-    assert p.converged and p.usable and p.sequence == "BCBC", (p.sequence, p.reason, p.candidates)
-    bcb = next(c for c in p.candidates if c["sequence"] == "BCB")
-    assert p.usability.final_coast_s >= 600.0
-    assert p.propellant_kg < 1.01 * bcb["propellant_kg"]

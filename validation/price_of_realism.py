@@ -125,12 +125,11 @@ def render(rows: list, targets: list, cases: list, commit: str, cmd: str) -> str
                 degenerate.append(f"{c} {t}")
     out += ["", f"Rows whose BCBC candidate degenerates to BCB (its optimum has no final coast, so the minimum "
             f"final coast drops it) while another sequence is chosen: {len(degenerate)} "
-            f"({', '.join(degenerate) if degenerate else 'none'}). The planner then holds BCBC's final coast at "
-            "the minimum (`Solver.hold_final_coast`, the last cutoff set by the coast instead of its switching "
-            "condition), and on these rows that continuation does not reach the minimum at the burn start it "
-            "starts from (the held plan's first burn vanishes, it becomes CBC, or the path stalls: "
-            "docs/usable_ei.md): a held BCBC elsewhere along the orbit may be cheaper than the plan chosen, so "
-            "their Δ is an upper bound of the price of the minimum final coast."]
+            f"({', '.join(degenerate) if degenerate else 'none'}). The constrained BCBC there has its final "
+            "coast at the minimum (the last cutoff held instead of its switching condition): "
+            "`Solver.hold_final_coast` solves it, but `--sequence auto` does not use it yet (held plans failed "
+            "in closed loop, docs/usable_ei.md); it may be cheaper than the plan chosen, so their Δ is an upper "
+            "bound of the price of the minimum final coast."]
     for t in targets:
         out += ["", f"## {t}", "", "| case | without: seq | kg | Θ_EI rad | final coast s | with: seq | kg | Θ_EI rad | "
                 "final coast s | min alt before EI km | Δ kg | Δ % | usable with | why not |",

@@ -237,7 +237,6 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
         solver = Solver(config, kep.sequence, kep.target_unit, budget=budget)
         plan = solver.solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
         budget.check()
-        plan = _j2_held_coast(solver, plan, t_s + kep.manual_coast_s, rc, vc, mass_kg, config)
         plan.manual_coast_s = kep.manual_coast_s
         pin = kep._inner.range_pin_rad if kep._inner is not None else None
         if pin is None:
@@ -262,34 +261,6 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     plan.reason = (f"J2 EI crossrange {plan.ei['crossrange_km']:.1f} km exceeds the tolerance "
                    f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
     return plan
-
-
-def _j2_held_coast(solver, plan, t_s, r, v, mass_kg, config, passes=4):
-    """A J2-aware plan whose final coast (J2-corrected: J2 moves the EI time) falls short of
-    the minimum, though its Keplerian plan's met it: the final coast held longer by the
-    shortfall, repeated while the J2 offset moves with it. Burn-first plans and held ones
-    only; the plan as it was when that fails."""
-    c = config.ei_constraints
-    out = plan
-    for _ in range(passes):
-        inner = out._inner
-        if not out.converged or inner is None or out.usability is None or c is None \
-                or not 0.0 < out.usability.final_coast_s < c.min_final_coast_s or out.sequence[-1] != "C" \
-                or (inner.final_coast_pin is None and (inner.lead > 0 or out.sequence[0] != "B")):
-            return out if out.converged else plan
-        model_s = (out.arcs[-1].duration_s if inner.final_coast_pin is None
-                   else inner.final_coast_pin * inner.scales.time_s)
-        held_s = model_s + (c.min_final_coast_s + 1.0 - out.usability.final_coast_s)
-        if inner.final_coast_pin is None:
-            again = solver.hold_final_coast(out, held_s)
-        else:
-            again = solver.solve(t_s, r, v, mass_kg, warm=out, final_coast_s=held_s, quick=True)
-        if not again.converged:
-            return plan
-        again.manual_coast_s, again.note = plan.manual_coast_s, plan.note
-        out = again
-    return out
-
 
 def _j2_rank(plan, config):
     """Order of the J2-aware alternatives: Θ_EI in the window (1e-6 rad) first, then burn time."""
@@ -364,21 +335,11 @@ def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan
         shorter = plan_deorbit(t_s, r, v, mass_kg, config, short, budget=budget)
     if not shorter.converged:
         return None
-    solver = Solver(config, seq, shorter.target_unit, budget=budget)
-    s_f = solver.end_switching(shorter)
+    s_f = Solver(config, short, shorter.target_unit).end_switching(shorter)
     if s_f < 0:
         return None
-    why = (f"{seq}: no solution with a positive final coast (the {short} plan's S/q at EI = {s_f:+.3g} >= 0: "
-           "the engine should still be on)")
-    hold = config.ei_constraints.min_final_coast_s if config.ei_constraints is not None else 0.0
-    if hold > 0:
-        # the minimum final coast is active: its constrained optimum holds the coast there
-        held = solver.hold_final_coast(shorter, hold + 1.0)
-        if held.converged:
-            held.note = f"{why}; final coast held at the minimum, {hold + 1.0:.0f} s"
-            return held
-        why += f"; holding the final coast at the minimum failed ({held.reason})"
-    shorter.note = f"{why}; its optimum is the bound of a zero final coast, the {short} plan"
+    shorter.note = (f"{seq}: no solution with a positive final coast; its optimum is the bound of a zero "
+                    f"final coast, the {short} plan (S/q at EI = {s_f:+.3g} >= 0: the engine should still be on)")
     return shorter
 
 def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget | None = None) -> Plan:
@@ -403,10 +364,8 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget |
     plans: dict[str, Plan] = {}
     for seq in AUTO_CANDIDATES:
         p = None
-        if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged and \
-                not (config.ei_constraints is not None and config.ei_constraints.min_final_coast_s > 0):
+        if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
             # skip the costly BCBC search when the BCB optimum already rules out a final coast
-            # (not with a minimum final coast: the search then slides BCBC until it has one)
             p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]),
                                        budget=budget)
         if p is None:
