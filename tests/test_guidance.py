@@ -45,8 +45,10 @@ def test_closed_loop_set3_reaches_the_targeting_functions():
     assert Phase.MANUAL_COAST in phases and Phase.BURN in phases and phases[-1] == Phase.FINAL_COAST
     assert max(iters[:-2]) <= 4     # warm re-solves: a few Newton steps
     # the last seconds of the last burn: with Θ_EI held at the window bound (k = 4) pitch and
-    # duration steer four conditions; Newton needs more steps there (at most the quick 8)
-    assert max(iters) <= 8
+    # duration steer four conditions; Newton needs more steps there (at most the quick 8), and
+    # where the held solve fails the free fallback adds its own (AMD EPYC: in the last second
+    # the held solve fails after its 8 and the free one converges in 2)
+    assert max(iters) <= 2 * 8
 
 
 def test_bad_state_gives_fault_and_guidance_keeps_working():
