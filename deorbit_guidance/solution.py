@@ -201,6 +201,7 @@ class Plan:
     note: str = ""                    # e.g. a requested sequence that degenerated
     shuttle: dict | None = None       # the Shuttle-style mode: its targeting result
     usability: Usability | None = None   # the operational EI constraints (None: not converged)
+    runners_up: list = field(default_factory=list, repr=False)   # the search's next-best plans (plan_j2)
 
     @property
     def usable(self) -> bool:

@@ -188,6 +188,49 @@ def test_low_orbit_plan_keeps_the_engine_off_600_s_before_ei():
     assert 1.1 <= plan.ei.range_angle_rad <= 1.4
 
 
+def _plan_at(ignition_s, burn_s):
+    from deorbit_guidance.solution import Arc, Plan
+    p = Plan(True, "", "CBC", "set3", ignition_s - 100.0, burn_time_s=burn_s)
+    p.arcs = [Arc("coast", 0.0, 100.0), Arc("burn", 100.0, burn_s), Arc("coast", 100.0 + burn_s, 900.0)]
+    return p
+
+
+def test_runners_up_are_the_next_cheapest_at_other_burn_starts():
+    from deorbit_guidance.planning.outer_loop import N_RUNNERS_UP, runners_up
+    best = _plan_at(1000.0, 100.0)
+    plans = [best, _plan_at(1050.0, 100.5),          # the same opportunity (ignition 50 s away)
+             _plan_at(2000.0, 103.0), _plan_at(2060.0, 102.0), _plan_at(3000.0, 101.0),
+             _plan_at(4000.0, 150.0),                # above RUNNER_UP_RATIO
+             _plan_at(5000.0, 104.0), _plan_at(6000.0, 105.0)]
+    plans[4].reason = "dropped"                      # `ok` refuses it
+    got = runners_up(best, plans, lambda p: p.reason == "")
+    assert [(p.t0_s + 100.0, p.burn_time_s) for p in got] == [(2060.0, 102.0), (5000.0, 104.0), (6000.0, 105.0)]
+    assert len(got) == N_RUNNERS_UP
+
+
+def test_j2_plan_falls_back_to_a_runner_up_when_the_best_fails(monkeypatch):
+    """circular-17, BC, Set 3: the J2 offset can take the best Keplerian plan's EI onto the
+    clamp below the window, where its J2 solve fails (it did on the 2-core AMD machine,
+    which flew a CBC that missed). Forced here: the next burn start's J2 plan is flown."""
+    import deorbit_guidance.planning.outer_loop as ol
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC", gravity="j2")
+    r, v = CASES["circular-17"].state(cfg.profile.mu_m3ps2)
+    real, tried = ol.j2_aware, []
+
+    def failing_best(t_s, r, v, mass_kg, config, kcfg, kep, budget):
+        tried.append(kep.manual_coast_s)
+        plan = real(t_s, r, v, mass_kg, config, kcfg, kep, budget)
+        if len(tried) == 1:
+            plan.converged, plan.reason = False, "J2 offset iteration did not converge"
+        return plan
+
+    monkeypatch.setattr(ol, "j2_aware", failing_best)
+    plan = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
+    assert len(tried) >= 2 and plan.manual_coast_s == tried[-1] != tried[0]
+    assert plan.converged and plan.usable, plan.reason or plan.usability.reasons
+    assert 1.1 <= plan.ei.range_angle_rad <= 1.4
+
+
 # --- the achieved EI ------------------------------------------------------------------------------
 def test_plant_tracks_the_last_cutoff_and_the_lowest_altitude():
     from sim_node.plant import Plant

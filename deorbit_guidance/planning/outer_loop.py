@@ -36,6 +36,9 @@ J2_WINDOW_NEAR_RAD = 0.05   # a failed J2 solve of a free plan this near a windo
 AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
 GRID_MARGIN_M = 500e3      # off a circle: the predicted crossrange window widened by this (its edges)
 OTHER_POINT_RATIO = 1.1     # constrained / free burn above this: also search the other target point
+N_RUNNERS_UP = 3            # the search's next-best plans kept for a J2-aware plan whose J2 solve fails
+RUNNER_UP_SEPARATION_S = 120.0   # their ignitions this far from each other's and from the best's
+RUNNER_UP_RATIO = 1.2       # and their burns at most this times the best's
 
 
 def choose_target(t_s, r_m, v_mps, config: GuidanceConfig, other: bool = False):
@@ -168,6 +171,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
                     best = pol
             if best is not None:
                 best.iterations = total_iters
+                best.runners_up = runners_up(best, plans, _search_filter(config, bmax))
                 best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
                 if best.sequence != seq and not best.note:
                     best.note = (f"{seq} has no solution with a positive final coast: its zero-coast bound "
@@ -210,6 +214,26 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
 
+def _ignition_s(plan):
+    return plan.t0_s + next((a.start_s for a in plan.arcs if a.kind == "burn"), 0.0)
+
+
+def runners_up(best, plans, ok):
+    """The search's next-best plans that `ok` accepts, at other burn starts (ignitions
+    RUNNER_UP_SEPARATION_S apart, burns within RUNNER_UP_RATIO of the best's), cheapest
+    first, at most N_RUNNERS_UP: what plan_j2 makes J2-aware when the best's J2 solve fails."""
+    out = []
+    taken = [_ignition_s(best)]
+    for p in sorted((p for p in plans if p.converged and p.arcs and ok(p)), key=lambda p: p.burn_time_s):
+        if len(out) == N_RUNNERS_UP or p.burn_time_s > RUNNER_UP_RATIO * best.burn_time_s:
+            break
+        ti = _ignition_s(p)
+        if all(abs(ti - t) > RUNNER_UP_SEPARATION_S for t in taken):
+            out.append(p)
+            taken.append(ti)
+    return out
+
+
 def _search_filter(config, bmax):
     """Plans the search accepts: crossrange, burn-time bound and the EI constraints."""
     def ok(p):
@@ -222,8 +246,8 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     and make the chosen plan J2-aware from there. The Keplerian search does not see the
     nodal regression over the manual coast, so when the J2 plan's EI crossrange exceeds the
     tolerance the search is repeated with the tolerance tightened by J2's change of the
-    crossrange (and a margin), at most three times."""
-    mu = config.profile.mu_m3ps2
+    crossrange (and a margin), at most three times. When the best plan's J2 solve fails,
+    the search's runners-up (other burn starts) are made J2-aware in turn."""
     tol = config.limits.crossrange_tol_m
     kcfg = replace(config, gravity="kepler")
     iters = 0
@@ -233,26 +257,23 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
         if not kep.converged:
             kep.iterations = iters
             return kep
-        rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
-        solver = Solver(config, kep.sequence, kep.target_unit, budget=budget)
-        plan = solver.solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
-        budget.check()
-        plan.manual_coast_s = kep.manual_coast_s
-        pin = kep._inner.range_pin_rad if kep._inner is not None else None
-        if pin is None:
-            pin = j2_window_pin(config, kep, plan)
-        if pin is not None:
-            alt = j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin)
-            iters += alt.iterations
-            if alt.converged and (not plan.converged or _j2_rank(alt, config) < _j2_rank(plan, config)):
-                plan = alt
-        plan.note = kep.note
+        plan, src = j2_aware(t_s, r, v, mass_kg, config, kcfg, kep, budget), kep
         iters += plan.iterations
+        for runner in ([] if plan.converged else kep.runners_up):
+            # the best's J2 solve failed (circular-17, BC: the J2 offset moves its EI out of
+            # the window, onto the clamp of the targeting functions): the next-best burn starts
+            budget.check()
+            alt = j2_aware(t_s, r, v, mass_kg, config, kcfg, runner, budget)
+            iters += alt.iterations
+            if alt.usable:
+                plan, src = alt, runner
+                break
+        plan.note = kep.note
         plan.iterations = iters
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         if not plan.converged or plan.ei["crossrange_km"] * 1e3 <= tol:
             return plan
-        shift = (plan.ei["crossrange_km"] - kep.ei["crossrange_km"]) * 1e3     # J2's change of the crossrange
+        shift = (plan.ei["crossrange_km"] - src.ei["crossrange_km"]) * 1e3     # J2's change of the crossrange
         tighter = min(kcfg.limits.crossrange_tol_m, tol - shift) - J2_CROSSRANGE_MARGIN_M
         if tighter <= 0:
             break
@@ -261,6 +282,28 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     plan.reason = (f"J2 EI crossrange {plan.ei['crossrange_km']:.1f} km exceeds the tolerance "
                    f"{tol / 1e3:.0f} km after re-searching with a tightened tolerance")
     return plan
+
+def j2_aware(t_s, r, v, mass_kg, config, kcfg, kep, budget):
+    """The Keplerian plan `kep` made J2-aware: its manual coast flown with J2 and the plan
+    solved warm from it; held on the window bound when J2 moves its EI out of the window
+    or the free J2 solve fails near a bound (j2_window_pin, j2_pinned)."""
+    mu = config.profile.mu_m3ps2
+    rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
+    solver = Solver(config, kep.sequence, kep.target_unit, budget=budget)
+    plan = solver.solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
+    budget.check()
+    plan.manual_coast_s = kep.manual_coast_s
+    pin = kep._inner.range_pin_rad if kep._inner is not None else None
+    if pin is None:
+        pin = j2_window_pin(config, kep, plan)
+    if pin is not None:
+        alt = j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin)
+        plan.iterations += alt.iterations
+        if alt.converged and (not plan.converged or _j2_rank(alt, config) < _j2_rank(plan, config)):
+            alt.iterations = plan.iterations
+            plan = alt
+    return plan
+
 
 def _j2_rank(plan, config):
     """Order of the J2-aware alternatives: Θ_EI in the window (1e-6 rad) first, then burn time."""
