@@ -1,40 +1,54 @@
-"""Compute budgets: every solve runs against a wall-clock deadline and an iteration cap.
+"""Compute budgets: every solve runs against an iteration cap and a wall-clock watchdog.
 
 A `Budget` is made once per top-level request (the first plan, one re-solve) and passed
 down; the Newton, Powell and Levenberg-Marquardt loops, the continuation and the outer
 searches `charge()` it per Jacobian or per step, and it raises `BudgetExceeded` once either
-limit is passed. The entry points (Solver.solve, plan_deorbit, plan_auto) catch it and
-return a not-converged plan whose reason starts with "budget exceeded", so no input can
-make a solve run past its budget (no project imports: layer 0).
+limit is passed. The iteration cap is the budget that decides: the same request stops at
+the same point on any machine under any load. The wall-clock limit is only a watchdog: its
+expiry raises `WatchdogExpired`, a fault the entry points report as such (Plan.watchdog),
+never a quietly different plan. The entry points (Solver.solve, plan_deorbit, plan_auto)
+catch both and return a not-converged plan whose reason starts with "budget exceeded" or
+"watchdog", so no input can make a solve run past its budget (no project imports: layer 0).
 """
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 # (the defaults per request live in GuidanceLimits: first_plan_*, resolve_*)
 
 
 class BudgetExceeded(Exception):
-    """A solve ran out of its wall-clock time or iteration budget (message says which)."""
+    """A solve ran out of its iteration budget, or its watchdog fired (message says which)."""
+
+
+class WatchdogExpired(BudgetExceeded):
+    """A solve ran past its wall-clock limit: a fault (the machine, not the problem), so the
+    request fails as a whole instead of returning what the search had found by then."""
 
 
 @dataclass
 class Budget:
-    """Deadline (monotonic clock) and iteration cap of one request; sticky once exceeded."""
+    """Iteration cap and watchdog deadline (`clock`, monotonic) of one request; sticky once
+    exceeded."""
     wall_s: float = math.inf
     max_iterations: float = math.inf
     label: str = "solve"
     iterations: int = 0
-    started: float = field(default_factory=time.monotonic)
+    clock: Callable[[], float] = field(default=time.monotonic, repr=False)
+    started: float = math.nan
     exceeded: str = ""
+    watchdog_fired: bool = False
 
     def __post_init__(self):
         for name in ("wall_s", "max_iterations"):
             val = float(getattr(self, name))
             if not (val > 0.0) or math.isnan(val):
                 raise ValueError(f"budget {name} must be > 0, got {val!r}")
+        if math.isnan(self.started):
+            self.started = self.clock()
 
     @property
     def deadline(self) -> float:
@@ -42,22 +56,27 @@ class Budget:
 
     @property
     def elapsed_s(self) -> float:
-        return time.monotonic() - self.started
+        return self.clock() - self.started
 
     def remaining_s(self) -> float:
-        return self.deadline - time.monotonic()
+        """Time left before the watchdog fires."""
+        return self.deadline - self.clock()
+
+    def remaining_iterations(self) -> float:
+        return self.max_iterations - self.iterations
 
     def check(self) -> None:
-        """Raise BudgetExceeded if the deadline or the iteration cap has been passed."""
+        """Raise BudgetExceeded past the iteration cap, WatchdogExpired past the deadline."""
         if not self.exceeded:
             if self.iterations > self.max_iterations:
                 self.exceeded = (f"budget exceeded: {self.label} used more than "
                                  f"{self.max_iterations:.0f} iterations")
-            elif time.monotonic() > self.deadline:
-                self.exceeded = (f"budget exceeded: {self.label} ran past its "
-                                 f"{self.wall_s:g} s wall-clock budget")
+            elif self.clock() > self.deadline:
+                self.watchdog_fired = True
+                self.exceeded = (f"watchdog: {self.label} ran past its {self.wall_s:g} s wall-clock limit "
+                                 f"after {self.iterations} iterations (a fault of the computer, not the plan)")
         if self.exceeded:
-            raise BudgetExceeded(self.exceeded)
+            raise (WatchdogExpired if self.watchdog_fired else BudgetExceeded)(self.exceeded)
 
     def charge(self, n: int = 1) -> None:
         """Count n iterations (Jacobians, corrector steps) and check both limits."""

@@ -202,6 +202,7 @@ class Plan:
     shuttle: dict | None = None       # the Shuttle-style mode: its targeting result
     usability: Usability | None = None   # the operational EI constraints (None: not converged)
     runners_up: list = field(default_factory=list, repr=False)   # the search's next-best plans (plan_j2)
+    watchdog: bool = False            # failed because the wall-clock watchdog fired (a fault, budget.py)
 
     @property
     def usable(self) -> bool:
@@ -226,6 +227,7 @@ class Plan:
             "burn_time_s": self.burn_time_s, "propellant_kg": self.propellant_kg,
             "delta_v_mps": self.delta_v_mps, "ei": None if self.ei is None else dict(self.ei),
             "iterations": self.iterations, "solve_time_ms": self.solve_time_ms,
+            **({"watchdog": True} if self.watchdog else {}),
             **({"candidates": self.candidates} if self.candidates else {}),
             **({"note": self.note} if self.note else {}),
             **({"usable": self.usable, "usability": self.usability.as_dict()} if self.usability else {}),

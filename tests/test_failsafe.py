@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deorbit_guidance.budget import Budget, BudgetExceeded
+from deorbit_guidance.budget import Budget, BudgetExceeded, WatchdogExpired
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.closed_loop import Tolerances, fly, verdict
 from deorbit_guidance.config import ConfigError, GuidanceConfig
@@ -250,8 +250,9 @@ def test_budget_is_sticky_and_names_the_limit():
         b.check()
     late = Budget(wall_s=1e-6)
     time.sleep(1e-3)
-    with pytest.raises(BudgetExceeded, match="wall-clock"):
+    with pytest.raises(WatchdogExpired, match="wall-clock"):
         late.charge(0)
+    assert late.watchdog_fired
     with pytest.raises(ValueError):
         Budget(wall_s=0.0)
 
@@ -261,9 +262,34 @@ def test_plan_deorbit_stops_at_its_budget(kind):
     budget = Budget(max_iterations=20) if kind == "iterations" else Budget(wall_s=0.2)
     t0 = time.perf_counter()
     plan = plan_deorbit(0.0, R15, V15, CFG.vehicle.mass_kg, CFG, budget=budget)
-    assert not plan.converged and plan.reason.startswith("budget exceeded")
+    assert not plan.converged and plan.reason.startswith("budget exceeded" if kind == "iterations" else "watchdog")
     assert ("iterations" if kind == "iterations" else "wall-clock") in plan.reason
+    assert plan.watchdog == (kind == "wall")
     assert time.perf_counter() - t0 < 5.0
+
+
+class _StepClock:
+    """A watchdog clock that reads 0 for its first `n` reads, then far past any deadline."""
+
+    def __init__(self, n):
+        self.n, self.reads = n, 0
+
+    def __call__(self):
+        self.reads += 1
+        return 0.0 if self.reads <= self.n else 1e12
+
+
+def test_watchdog_fails_auto_instead_of_returning_a_partial_choice():
+    """The watchdog firing after CBC (the first candidate) has its plan, before BC: the old
+    budget returned CBC as auto's choice, a plan that depended on the machine's speed."""
+    counting = _StepClock(10 ** 12)
+    cbc = plan_deorbit(0.0, R15, V15, CFG.vehicle.mass_kg, CFG, sequence="CBC",
+                       budget=Budget(wall_s=100.0, clock=counting))
+    assert cbc.converged and cbc.usable
+    plan = plan_auto(0.0, R15, V15, CFG.vehicle.mass_kg, CFG,
+                     budget=Budget(wall_s=100.0, clock=_StepClock(counting.reads + 5)))
+    assert not plan.converged and plan.watchdog and plan.reason.startswith("watchdog")
+    assert [c["sequence"] for c in plan.candidates][0] == "CBC" and plan.candidates[0]["converged"]
 
 
 def test_solver_solve_stops_at_its_budget():

@@ -88,13 +88,25 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
         budget = config.first_plan_budget()
     try:
         if config.gravity == "j2":
-            return plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget)
-        return _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget)
+            plan = plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget)
+        else:
+            plan = _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget)
     except BudgetExceeded as exc:
         plan = Plan(False, str(exc), seq, config.targets.name, t_s, mass_kg=mass_kg)
+    return watchdog_fault(plan, budget, t_start)
+
+
+def watchdog_fault(plan: Plan, budget: Budget, t_start: float) -> Plan:
+    """`plan`, or when the request's watchdog fired anywhere in it (even inside a solve the
+    search then passed over) a failed plan saying so: what the search had found by then
+    depends on the machine's load, so it is never returned (budget.py)."""
+    if budget.watchdog_fired:
+        plan = Plan(False, budget.exceeded, plan.sequence, plan.targets, plan.t0_s, mass_kg=plan.mass_kg,
+                    candidates=plan.candidates, watchdog=True)
+    if plan.reason.startswith("budget exceeded") or plan.watchdog:
         plan.iterations = budget.iterations
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
-        return plan
+    return plan
 
 
 def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
@@ -442,4 +454,4 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget |
         best = Plan(False, why, "auto", config.targets.name, t_s)
     best.candidates = cands
     best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
-    return best
+    return watchdog_fault(best, budget, t_start)

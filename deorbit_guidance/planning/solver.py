@@ -32,8 +32,9 @@ from .validity import min_radius_before_ei, plan_validity
 from .warm_start import translate
 
 LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newton fails
-COLD_FALLBACK_SHARE = 0.5     # with guidance.cold_fallback: a costly cold start stopped after this
-                              # share of the request's remaining budget (the rest is the fallback's)
+COLD_START_ITERATIONS = 400   # with guidance.cold_fallback: a costly cold start stopped after this
+COLD_FALLBACK_SHARE = 0.5     # many iterations, or this share of the request's remaining ones
+                              # (the rest is the fallback's): counts, so the choice is the same anywhere
 COLD_FALLBACKS: dict = {}      # name -> fn(config, target_unit, ctx, seq, budget) -> (z0 | None, note)
 
 
@@ -96,7 +97,8 @@ class Solver:
             return self._solve(t_start, t_s, r_m, v_mps, mass_kg, warm, seq, quick, coast_steps, cheap,
                                between_burns, budget, range_pin_rad, final_coast_s)
         except BudgetExceeded as exc:
-            plan = Plan(False, str(exc), seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg)
+            plan = Plan(False, str(exc), seq, cfg.targets.name, t_s, target_unit=self.target_unit, mass_kg=mass_kg,
+                        watchdog=budget.watchdog_fired)
             plan.iterations = budget.iterations
             plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
             return plan
@@ -358,19 +360,19 @@ class Solver:
         return res.z, "", iters
 
     def _cold_limited(self, ctx, seq):
-        """solve_cold under a sub-budget, COLD_FALLBACK_SHARE of the request's; running past
-        it is a failure the fallback answers, the request's own is raised."""
+        """solve_cold under a sub-budget of COLD_START_ITERATIONS (at most COLD_FALLBACK_SHARE
+        of the request's remaining iterations; the watchdog stays the request's): running past
+        it is a failure the fallback answers, the request's own limits are raised."""
         parent = ctx.budget
         if parent is None:
             return solve_cold(ctx, seq)
-        wall = COLD_FALLBACK_SHARE * parent.remaining_s()
-        left = max(parent.max_iterations - parent.iterations, 1.0)
-        ctx.budget = Budget(max(wall, 1e-3), left, "the indirect cold start")
+        left = max(min(COLD_START_ITERATIONS, COLD_FALLBACK_SHARE * parent.remaining_iterations()), 1.0)
+        ctx.budget = Budget(max(parent.remaining_s(), 1e-3), left, "the indirect cold start", clock=parent.clock)
         try:
             return solve_cold(ctx, seq)
         except BudgetExceeded as exc:
             ctx.term.speed_offset, ctx.term.kink_blend_rad = 0.0, 0.0     # left set by the stopped solve
-            parent.check()
+            parent.check()            # the sub-budget's watchdog is the request's: raised as its fault
             return None, 0, str(exc)
         finally:
             parent.iterations += ctx.budget.iterations
