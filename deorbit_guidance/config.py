@@ -34,6 +34,45 @@ class ConfigError(ValueError):
     """A configuration value is out of range or unknown (message says which)."""
 
 
+# guidance.opportunity (planning/opportunities.py, docs/opportunities.md); None = the profile's
+PROFILE_OPPORTUNITY = {"standard": "cheapest", "thesis": "thesis"}
+OPPORTUNITY_CHOICES = "thesis, cheapest, earliest, index:N (N >= 0), not_before:T (T s of sim time)"
+
+
+@dataclass(frozen=True)
+class OpportunityPolicy:
+    """How the deorbit opportunity is chosen: `thesis` (the thesis's rule, no opportunity
+    model: the first crossrange window after the target point's manual coast, least burn
+    across it), `cheapest`, `earliest`, `index:N`, `not_before:T`."""
+    kind: str
+    value: float = 0.0
+
+    @property
+    def text(self) -> str:
+        if self.kind == "index":
+            return f"index:{int(self.value)}"
+        if self.kind == "not_before":
+            return f"not_before:{self.value:g}"
+        return self.kind
+
+
+def parse_opportunity(text) -> OpportunityPolicy:
+    """`guidance.opportunity` as an OpportunityPolicy; ConfigError naming the choices otherwise."""
+    kind, _, arg = str(text).strip().partition(":")
+    if kind in ("thesis", "cheapest", "earliest") and not arg:
+        return OpportunityPolicy(kind)
+    if kind == "index" and arg.isdigit():
+        return OpportunityPolicy("index", float(int(arg)))
+    if kind == "not_before":
+        try:
+            t = float(arg)
+        except ValueError:
+            t = math.nan
+        if math.isfinite(t):
+            return OpportunityPolicy("not_before", t)
+    raise ConfigError(f"guidance.opportunity must be one of {OPPORTUNITY_CHOICES}; got {text!r}")
+
+
 # `<group>.name` selects a preset (constants.VEHICLES / SITES / PROFILES) -> the key prefixes
 # that preset sets (a parameter group the profile presets too belongs under "profile")
 PRESET_GROUPS = {"vehicle": ("vehicle.",), "site": ("site.",), "profile": ("profile.", "ei_constraints.")}
@@ -54,6 +93,13 @@ def _site(params: dict, p: dict) -> Site:
         raise ConfigError("a custom site needs both site.lat_deg and site.lon_deg")
     name = str(params.get("site.name", "custom" if given else p["site.name"]))
     return Site(name, _float(p["site.lat_deg"], "site.lat_deg"), _float(p["site.lon_deg"], "site.lon_deg"))
+
+
+def _opportunity(params: dict, p: dict) -> str:
+    """guidance.opportunity: as given, else the preset of a profile chosen by name, else base's."""
+    if "guidance.opportunity" not in params and params.get("profile.name") in PROFILE_OPPORTUNITY:
+        return PROFILE_OPPORTUNITY[params["profile.name"]]
+    return str(p["guidance.opportunity"])
 
 
 def _float(value, name: str) -> float:
@@ -96,11 +142,16 @@ class GuidanceConfig:
     ei_constraints: EIConstraints | None = None
     # a failed (or over-long) indirect cold start of BC is started from the convex plan
     cold_fallback: str = "none"
+    # how the deorbit opportunity is chosen (parse_opportunity); None = the profile's preset
+    opportunity: str | None = None
 
     def __post_init__(self):
         if self.ei_constraints is None:
             object.__setattr__(self, "ei_constraints",
                                PROFILE_EI_CONSTRAINTS.get(self.profile.name, PROFILE_EI_CONSTRAINTS["standard"]))
+        if self.opportunity is None:
+            object.__setattr__(self, "opportunity", PROFILE_OPPORTUNITY.get(self.profile.name, "cheapest"))
+        object.__setattr__(self, "opportunity", parse_opportunity(self.opportunity).text)
         ec = self.ei_constraints
         assert ec is not None
         if not (all(math.isfinite(x) for x in (ec.ei_range_min_rad, ec.ei_range_max_rad, ec.min_final_coast_s,
@@ -142,6 +193,10 @@ class GuidanceConfig:
         if not (self.profile.mu_m3ps2 > 0):
             raise ConfigError("profile.mu_m3ps2 must be positive")
 
+    @property
+    def opportunity_policy(self) -> OpportunityPolicy:
+        return parse_opportunity(self.opportunity)
+
     def first_plan_budget(self):
         """A fresh compute budget for the first plan (outer loop), from the limits."""
         return Budget(self.limits.first_plan_wall_s, self.limits.first_plan_max_iterations, "the first plan")
@@ -174,6 +229,7 @@ class GuidanceConfig:
             "targets.line_c1_mps": t.line_c1_mps, "targets.line_c2": t.line_c2,
             "guidance.sequence": self.sequence, "guidance.gravity": self.gravity,
             "guidance.mode": self.mode, "guidance.method": self.method, "guidance.cold_fallback": self.cold_fallback,
+            "guidance.opportunity": self.opportunity,
             "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
             "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
             "limits.max_apoapsis_altitude_m": lim.max_apoapsis_altitude_m,
@@ -243,7 +299,8 @@ class GuidanceConfig:
                                                float(p["ei_constraints.floor_altitude_m"]))
             return cls(vehicle, site, profile, targets, str(p["guidance.sequence"]), limits, str(p["guidance.gravity"]),
                        str(p["guidance.mode"]), str(p["guidance.method"]), ei_constraints,
-                       cold_fallback=str(p["guidance.cold_fallback"]))
+                       cold_fallback=str(p["guidance.cold_fallback"]),
+                       opportunity=_opportunity(params, p))
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -97,6 +98,12 @@ def ei_conditions(r_m, v_mps, time_s, t_abs_s, config, target_unit) -> EIConditi
                         float(math.degrees(math.asin(r @ v / (rn * vn)))), float(theta), float(cr))
 
 
+def target_is_ahead(r_ei, v_ei, target_unit) -> bool:
+    """The target point is downrange of the EI state (ahead along its flight), not behind it."""
+    r, v = np.asarray(np.real(r_ei), float), np.asarray(np.real(v_ei), float)
+    return float(np.cross(r, np.asarray(target_unit, float)) @ np.cross(r, v)) > 0.0
+
+
 # --- usability: the operational EI constraints ----------------------------------------------
 @dataclass(frozen=True)
 class Usability:
@@ -114,6 +121,7 @@ class Usability:
     floor_altitude_m: float
     crossrange_km: float
     crossrange_tol_km: float
+    target_ahead: bool = True
 
     def as_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -122,16 +130,20 @@ class Usability:
 
 
 def assess_usability(ei: EIConditions, final_coast_s: float, min_altitude_before_ei_m: float, constraints,
-                     crossrange_tol_m: float, range_tol_rad: float = 1e-6) -> Usability:
+                     crossrange_tol_m: float, range_tol_rad: float = 1e-6, target_ahead: bool = True) -> Usability:
     """The Usability of an EI against the EIConstraints (constants.EIConstraints) and the
     crossrange tolerance. final_coast_s: from the last engine cutoff to EI (0 when a burn
-    ends at EI); min_altitude_before_ei_m: lowest altitude before the final descent to EI."""
+    ends at EI); min_altitude_before_ei_m: lowest altitude before the final descent to EI.
+    target_ahead: the target point lies ahead of the EI along the flight (Θ_EI is unsigned,
+    so an EI past the point has a range in the window too; target_is_ahead)."""
     c = constraints
     reasons = []
     th = float(ei.range_angle_rad)
     if c.window_active and math.isfinite(th) and not c.in_window(th, range_tol_rad):
         reasons.append(f"EI range {th:.3f} rad outside the window [{c.ei_range_min_rad:.3f}, "
                        f"{c.ei_range_max_rad:.3f}] rad")
+    elif c.window_active and not target_ahead:
+        reasons.append(f"EI past the target point: it lies {th:.3f} rad behind the EI, not ahead")
     if c.min_final_coast_s > 0 and not final_coast_s >= c.min_final_coast_s:
         what = "the last burn ends at EI" if final_coast_s <= 0 else f"final coast {final_coast_s:.0f} s"
         reasons.append(f"{what}: engine off less than {c.min_final_coast_s:.0f} s before EI")
@@ -143,7 +155,7 @@ def assess_usability(ei: EIConditions, final_coast_s: float, min_altitude_before
         reasons.append(f"crossrange {cr:.0f} km above the {crossrange_tol_m / 1e3:.0f} km tolerance")
     return Usability(not reasons, tuple(reasons), th, c.ei_range_min_rad, c.ei_range_max_rad, float(final_coast_s),
                      c.min_final_coast_s, float(min_altitude_before_ei_m), c.floor_altitude_m, cr,
-                     crossrange_tol_m / 1e3)
+                     crossrange_tol_m / 1e3, bool(target_ahead))
 
 
 # --- plans ---------------------------------------------------------------------------------
@@ -203,6 +215,7 @@ class Plan:
     usability: Usability | None = None   # the operational EI constraints (None: not converged)
     runners_up: list = field(default_factory=list, repr=False)   # the search's next-best plans (plan_j2)
     watchdog: bool = False            # failed because the wall-clock watchdog fired (a fault, budget.py)
+    opportunity: Any = None           # the planning.opportunities.Opportunity planned (None: thesis rule)
 
     @property
     def usable(self) -> bool:
@@ -228,6 +241,7 @@ class Plan:
             "delta_v_mps": self.delta_v_mps, "ei": None if self.ei is None else dict(self.ei),
             "iterations": self.iterations, "solve_time_ms": self.solve_time_ms,
             **({"watchdog": True} if self.watchdog else {}),
+            **({"opportunity": self.opportunity.as_dict()} if self.opportunity is not None else {}),
             **({"candidates": self.candidates} if self.candidates else {}),
             **({"note": self.note} if self.note else {}),
             **({"usable": self.usable, "usability": self.usability.as_dict()} if self.usability else {}),

@@ -224,7 +224,7 @@ def test_j2_moves_a_free_plan_out_of_the_window_it_is_held_at_the_bound(seq):
     converge). Issue 14: the outer loop holds Θ_EI at the bound (1.399 rad) instead of
     keeping the out-of-window plan (which made `--sequence auto` fly BCB)."""
     from dataclasses import replace
-    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence=seq, gravity="j2")
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence=seq, gravity="j2", opportunity="thesis")
     mu, m = cfg.profile.mu_m3ps2, cfg.vehicle.mass_kg
     r, v = CASES["circular-3"].state(mu)
     kep = plan_deorbit(0.0, r, v, m, replace(cfg, gravity="kepler"))

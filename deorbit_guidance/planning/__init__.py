@@ -9,13 +9,16 @@ continuation.py  pseudo-arclength continuation
 warm_start.py    a plan carried to a later state or along its orbit
 validity.py      plannable states and valid plans
 search.py        the search over the crossrange window
-outer_loop.py    plan_deorbit, plan_auto: target point, manual coast, sequences
+opportunities.py the passes over the site and the policy that picks one
+outer_loop.py    plan_deorbit: target point, manual coast, the search of one pass
+auto.py          plan_auto: every sequence for one pass, the least propellant
 """
 from ..errors import PlanError
 from ..interfaces import require_state as check_state
 from ..kepler import orbital_period_s
 from ..solution import Arc, EIConditions, Plan, ei_conditions
-from .outer_loop import AUTO_CANDIDATES, choose_target, degenerate_final_coast, plan_auto, plan_deorbit
+from .auto import AUTO_CANDIDATES, plan_auto
+from .outer_loop import choose_target, degenerate_final_coast, plan_deorbit
 from .solver import Solver
 from .warm_start import remaining_sequence, shifted
 

@@ -1,13 +1,11 @@
 """Plans from a state (thesis Sec. 3.4): the target point, the manual coast, the search of
-the crossrange window (search.py), the J2-aware plan, degenerate final coasts, and
-`--sequence auto`."""
+the crossrange window (search.py) or of one opportunity (opportunities.py), the J2-aware
+plan, degenerate final coasts (`--sequence auto` is auto.py)."""
 from __future__ import annotations
 
 import math
 import time
 from dataclasses import replace
-
-import numpy as np
 
 from ..budget import Budget, BudgetExceeded
 from ..config import GuidanceConfig
@@ -27,18 +25,20 @@ from .ei_window import (
     pinned_plans,
     slide_until,
 )
+from .opportunities import Opportunity, list_opportunities, ranked, search_span
 from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
 from .solver import Solver
 from .validity import acceptable, usable_for_search
 
 J2_CROSSRANGE_MARGIN_M = 5e3
 J2_WINDOW_NEAR_RAD = 0.05   # a failed J2 solve of a free plan this near a window bound: try it held there
-AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
 GRID_MARGIN_M = 500e3      # off a circle: the predicted crossrange window widened by this (its edges)
 OTHER_POINT_RATIO = 1.1     # constrained / free burn above this: also search the other target point
 N_RUNNERS_UP = 3            # the search's next-best plans kept for a J2-aware plan whose J2 solve fails
 RUNNER_UP_SEPARATION_S = 120.0   # their ignitions this far from each other's and from the best's
 RUNNER_UP_RATIO = 1.2       # and their burns at most this times the best's
+OPPORTUNITY_HORIZON_S = 86400.0   # the opportunities a policy chooses among: EI within this
+MAX_OPPORTUNITIES_TRIED = 3       # ranked opportunities planned in turn until one is usable
 
 
 def choose_target(t_s, r_m, v_mps, config: GuidanceConfig, other: bool = False):
@@ -62,7 +62,7 @@ def reachable_site(t_s, r, v, config: GuidanceConfig):
 
 
 def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str | None = None,
-                 budget: Budget | None = None) -> Plan:
+                 budget: Budget | None = None, opportunity: Opportunity | None = None) -> Plan:
     """Full plan from a state (thesis Sec. 3.4, improved): pick the target point by the
     thesis rule and start from its manual coast (whole orbits); then, instead of taking
     the first 5-s search step that meets the crossrange tolerance, solve on a grid of
@@ -79,6 +79,10 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     the site (reachable_site); every other failure is a not-converged plan with its reason.
     All solves share `budget` (default: config.first_plan_budget()); when it runs out the
     plan is not converged with reason "budget exceeded: ...".
+
+    With an opportunity policy other than `thesis` (guidance.opportunity) the search covers
+    one opportunity (planning/opportunities.py): `opportunity`, or else those the policy
+    ranks, in turn until one gives a usable plan (Plan.opportunity says which).
     """
     r, v = require_state(r_m, v_mps, mass_kg, config)
     t_start = time.perf_counter()
@@ -87,13 +91,37 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     if budget is None:
         budget = config.first_plan_budget()
     try:
-        if config.gravity == "j2":
-            plan = plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget)
-        else:
-            plan = _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget)
+        opps, why = ([opportunity], "") if opportunity is not None else ranked_opportunities(t_s, r, v, mass_kg, config, budget)
+        plan = None
+        for opp in opps:
+            if config.gravity == "j2":
+                plan = plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget, opp)
+            else:
+                plan = _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp)
+            plan.opportunity = opp
+            if plan.usable or opp is None:
+                break
+        if plan is None:
+            plan = Plan(False, why, seq, config.targets.name, t_s, mass_kg=mass_kg)
     except BudgetExceeded as exc:
         plan = Plan(False, str(exc), seq, config.targets.name, t_s, mass_kg=mass_kg)
     return watchdog_fault(plan, budget, t_start)
+
+
+def ranked_opportunities(t_s, r, v, mass_kg, config, budget):
+    """The opportunities the policy would fly, in its order ([None]: the thesis's rule), and
+    when there is none, why."""
+    policy = config.opportunity_policy
+    if policy.kind == "thesis":
+        return [None], ""
+    every = list_opportunities(t_s, r, v, mass_kg, config, OPPORTUNITY_HORIZON_S, budget)
+    out = ranked(every, policy)[:MAX_OPPORTUNITIES_TRIED]
+    if out:
+        return out, ""
+    reasons = sorted({o.reason for o in every if o.reason})
+    return [], (f"no usable opportunity for guidance.opportunity {config.opportunity} within "
+                f"{OPPORTUNITY_HORIZON_S / 3600:.0f} h ({len(every)} listed"
+                + (": " + "; ".join(reasons) if reasons else "") + ")")
 
 
 def watchdog_fault(plan: Plan, budget: Budget, t_start: float) -> Plan:
@@ -109,8 +137,9 @@ def watchdog_fault(plan: Plan, budget: Budget, t_start: float) -> Plan:
     return plan
 
 
-def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
-    """plan_deorbit with Keplerian guidance (the search; see plan_deorbit)."""
+def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportunity | None = None):
+    """plan_deorbit with Keplerian guidance (the search; see plan_deorbit): over both target
+    points' first windows (the thesis's rule), or over the burn starts of one opportunity."""
     mu = config.profile.mu_m3ps2
     lim = config.limits
     P = orbital_period_s(r, v, mu)
@@ -118,16 +147,22 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
     circular = eccentricity(r, v, mu) < 1e-4
     searched: dict[bool, tuple] = {}                   # per target point: (solver, plans); bmax only filters them
     held = None                     # the first point's constrained plan while the other is tried
+    others = (False, True) if opp is None else (False,)
     for widen in (1.0, 1.5, 2.5):
         bmax = lim.burn_time_max_s * widen
-        for other in (False, True):
+        for other in others:
             budget.check()
             if other and circular and not searched[False][1]:
                 searched[True] = searched[False]     # on a circle no start converged for either point
             if other not in searched:
-                pt = choose_target(t_s, r, v, config, other)
-                t_k = pt.site_time_s - t_s
-                c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
+                end = None
+                if opp is None:
+                    pt = choose_target(t_s, r, v, config, other)
+                    t_k = pt.site_time_s - t_s
+                    c0 = max((math.floor(t_k / P) - 1) * P, 0.0)
+                else:
+                    pt = plane_intersections(r, v, config.site, config.profile, t_s, mu)[opp.point]
+                    c0, end = search_span(opp, t_s, P)
                 solver = Solver(config, seq, pt.unit, budget=budget)
                 first = first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
                 total_iters += first.iterations
@@ -137,7 +172,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
                     # off a circle the search only seeds each revolution's local optimum:
                     # the leading coast (CBC) or the burn start (refined after) is optimised
                     grid = window_grid(first, c0, t_s, config, pt.unit, P, spacing_s=150.0 if circular else P / 8,
-                                       margin_m=0.0 if circular else GRID_MARGIN_M)
+                                       margin_m=0.0 if circular else GRID_MARGIN_M, end_s=end)
                     if circular:
                         plans = search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
                     else:
@@ -158,6 +193,8 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
                         edge = boundary_plans(solver, plans, ok, t_s, r, v, mu)
                         total_iters += sum(p.iterations for p in edge)
                         plans = plans + edge
+                if opp is not None:
+                    plans = [p for p in plans if in_opportunity(p, opp, P)]
                 searched[other] = (solver, plans)
             solver, plans = searched[other]
             best = None
@@ -170,7 +207,8 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
                 # (a pinned EI breaks a circle's symmetry: the burn start matters again)
                 ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
                 total_iters += ref.iterations
-                if acceptable(ref, lim, bmax) and usable_for_search(ref, config) and ref.burn_time_s < best.burn_time_s:
+                if acceptable(ref, lim, bmax) and usable_for_search(ref, config) and ref.burn_time_s < best.burn_time_s \
+                        and in_opportunity(ref, opp, P):
                     best = ref
             if best is not None and seq[0] == "C" and len(seq) > 1:
                 # the grid took one coast step per point: finish the coast optimisation
@@ -178,7 +216,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
                 pol = solver.solve(best.t0_s, rc, vc, mass_kg, warm=best, coast_steps=15)
                 total_iters += pol.iterations
                 if acceptable(pol, lim, bmax) and usable_for_search(pol, config) and \
-                        pol.burn_time_s <= best.burn_time_s + 1e-9:
+                        pol.burn_time_s <= best.burn_time_s + 1e-9 and in_opportunity(pol, opp, P):
                     pol.manual_coast_s = best.manual_coast_s
                     best = pol
             if best is not None:
@@ -200,7 +238,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
         if held is not None:
             return held
     if seq.endswith("BCBC"):
-        deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq, budget=budget)
+        deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq, budget=budget, opportunity=opp)
         if deg is not None:
             deg.solve_time_ms = (time.perf_counter() - t_start) * 1e3
             return deg
@@ -225,6 +263,13 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget):
          if pinnable(config) else "no plan meets the crossrange tolerance and burn-time bounds")
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+def in_opportunity(plan, opp: Opportunity | None, period_s: float) -> bool:
+    """The plan's EI is in the opportunity's revolution (within half a period of its estimate)."""
+    if opp is None:
+        return True
+    return plan.converged and plan.ei is not None and abs(plan.t0_s + plan.ei.time_s - opp.ei_time_s) < 0.5 * period_s
+
 
 def _ignition_s(plan):
     return plan.t0_s + next((a.start_s for a in plan.arcs if a.kind == "burn"), 0.0)
@@ -253,7 +298,7 @@ def _search_filter(config, bmax):
     return ok
 
 
-def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
+def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None, opp: Opportunity | None = None):
     """J2-aware outer loop: search with the Keplerian model, fly its manual coast with J2
     and make the chosen plan J2-aware from there. The Keplerian search does not see the
     nodal regression over the manual coast, so when the J2 plan's EI crossrange exceeds the
@@ -264,7 +309,7 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
     kcfg = replace(config, gravity="kepler")
     iters = 0
     for _ in range(4):
-        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq, budget=budget)
+        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq, budget=budget, opportunity=opp)
         iters += kep.iterations
         if not kep.converged:
             kep.iterations = iters
@@ -285,6 +330,7 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None):
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         if not plan.converged or plan.ei["crossrange_km"] * 1e3 <= tol:
             return plan
+        assert plan.ei is not None and src.ei is not None        # converged plans
         shift = (plan.ei["crossrange_km"] - src.ei["crossrange_km"]) * 1e3     # J2's change of the crossrange
         tighter = min(kcfg.limits.crossrange_tol_m, tol - shift) - J2_CROSSRANGE_MARGIN_M
         if tighter <= 0:
@@ -380,14 +426,14 @@ def j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin):
 
 
 def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan | None = None,
-                           budget: Budget | None = None):
+                           budget: Budget | None = None, opportunity: Opportunity | None = None):
     """When `seq` (…BC) has no solution with a positive final coast: its optimum lies on
     the bound of a zero final coast, i.e. it is the plan without that coast (BCB), if the
     switching function there says the engine should still be on at EI. Returns that plan
     with a note, or None."""
     short = seq[:-1]
     if shorter is None:
-        shorter = plan_deorbit(t_s, r, v, mass_kg, config, short, budget=budget)
+        shorter = plan_deorbit(t_s, r, v, mass_kg, config, short, budget=budget, opportunity=opportunity)
     if not shorter.converged:
         return None
     s_f = Solver(config, short, shorter.target_unit).end_switching(shorter)
@@ -396,62 +442,3 @@ def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan
     shorter.note = (f"{seq}: no solution with a positive final coast; its optimum is the bound of a zero "
                     f"final coast, the {short} plan (S/q at EI = {s_f:+.3g} >= 0: the engine should still be on)")
     return shorter
-
-def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget | None = None) -> Plan:
-    """`--sequence auto`: plan every candidate sequence, drop the invalid ones (not
-    converged, below-floor pass, propellant) and those that break an operational EI
-    constraint (ei_constraints: range window, minimum final coast, floor; crossrange),
-    keep the least propellant. The returned plan carries every candidate's numbers in
-    `candidates`, with `dropped` saying why a candidate was not chosen. When no candidate
-    meets every constraint the least-propellant converged one is returned, not usable,
-    with its reasons (and a note). The candidates share one budget
-    (default: config.first_plan_budget() per candidate)."""
-    t_start = time.perf_counter()
-    require_state(r_m, v_mps, mass_kg, config)
-    reachable_site(t_s, np.asarray(r_m, float), np.asarray(v_mps, float), config)
-    if budget is None:
-        first = config.first_plan_budget()
-        budget = Budget(first.wall_s * len(AUTO_CANDIDATES), first.max_iterations * len(AUTO_CANDIDATES),
-                        "the first plan (auto)")
-    cands: list[dict] = []
-    best: Plan | None = None
-    fallback: Plan | None = None
-    plans: dict[str, Plan] = {}
-    for seq in AUTO_CANDIDATES:
-        p = None
-        if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
-            # skip the costly BCBC search when the BCB optimum already rules out a final coast
-            p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]),
-                                       budget=budget)
-        if p is None:
-            p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq, budget=budget)
-        plans[seq] = p
-        if not p.converged:
-            dropped = p.reason or "not converged"
-        elif not p.usable:
-            dropped = "; ".join(p.usability.reasons) if p.usability else "no usability verdict"
-        else:
-            dropped = ""
-        cands.append({"sequence": seq, "converged": p.converged, "reason": p.reason,
-                      "flown_as": p.sequence, "note": p.note, "usable": p.usable, "dropped": dropped,
-                      "burn_time_s": p.burn_time_s, "propellant_kg": p.propellant_kg,
-                      "delta_v_mps": p.delta_v_mps, "manual_coast_s": p.manual_coast_s,
-                      "ei_range_rad": p.ei.range_angle_rad if p.ei is not None else float("nan"),
-                      "solve_time_ms": p.solve_time_ms})
-        if p.converged and (fallback is None or p.propellant_kg < fallback.propellant_kg):
-            fallback = p
-        if p.usable and (best is None or p.propellant_kg < best.propellant_kg):
-            best = p
-    if best is None and fallback is not None:
-        best = fallback
-        best.note = ((best.note + "; ") if best.note else "") + \
-            "no candidate sequence meets every EI constraint: " + "; ".join(
-                f"{c['sequence']}: {c['dropped']}" for c in cands)
-    if best is None:
-        why = "no candidate sequence gives a valid plan"
-        if budget.exceeded:
-            why += f" ({budget.exceeded})"
-        best = Plan(False, why, "auto", config.targets.name, t_s)
-    best.candidates = cands
-    best.solve_time_ms = (time.perf_counter() - t_start) * 1e3
-    return watchdog_fault(best, budget, t_start)

@@ -180,16 +180,18 @@ def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
     plan.iterations = iters
     return plan
 
-def window_grid(plan, c0, t_s, config, target_unit, period, n_max=40, spacing_s=150.0, margin_m=0.0):
-    """Burn-start coasts (from t_s) across the first window, at or after c0, in which the
-    predicted EI crossrange is within tolerance + margin_m (predicted with this plan's EI
-    delay; off a circle the delay changes with the burn start, so the window's edges are
-    predicted loosely and the acceptance judges the real crossrange)."""
+def window_grid(plan, c0, t_s, config, target_unit, period, n_max=40, spacing_s=150.0, margin_m=0.0,
+                end_s=None):
+    """Burn-start coasts (from t_s) across the first window, at or after c0 (and at or
+    before end_s: one opportunity's span), in which the predicted EI crossrange is within
+    tolerance + margin_m (predicted with this plan's EI delay; off a circle the delay changes
+    with the burn start, so the window's edges are predicted loosely and the acceptance
+    judges the real crossrange)."""
     inner = plan._inner
     normal = np.cross(inner.r0, inner.v0)
     normal = normal / np.linalg.norm(normal)
     step = config.limits.search_step_s
-    cs = c0 + np.arange(0.0, 3 * period + 86400.0, step)
+    cs = c0 + np.arange(0.0, (3 * period + 86400.0) if end_s is None else max(end_s - c0, 0.0) + step, step)
     cr = site_crossrange_rad(t_s + cs + plan.ei["time_s"], config, target_unit, normal)
     ok = cr * config.profile.r_ref_m <= config.limits.crossrange_tol_m + margin_m
     if not ok.any():

@@ -20,7 +20,16 @@ from ..interfaces import FRAME_ID, check_state
 from ..kepler import propagate
 from ..shooting import ShootingProblem
 from ..shooting import solve as lm_solve
-from ..solution import Arc, Plan, SolvedProblem, assess_usability, ei_conditions, pack_z, unpack_z
+from ..solution import (
+    Arc,
+    Plan,
+    SolvedProblem,
+    assess_usability,
+    ei_conditions,
+    pack_z,
+    target_is_ahead,
+    unpack_z,
+)
 from ..targets import TerminalConditions
 from ..units import Scales
 from .coast_first import solve_coast_first
@@ -411,6 +420,7 @@ class Solver:
         if ctx.term.state_offset is not None and final_coast_s > 0:
             final_coast_s += ctx.term.time_offset_s
         r_min = min_radius_before_ei(prob, starts, ends, d, lead, ctx.r, ctx.v)
+        ahead = self.target_unit is None or target_is_ahead(r_ei, v_ei, self.target_unit)
         plan.usability = assess_usability(plan.ei, final_coast_s, r_min * sc.length_m - cfg.profile.r_ref_m,
-                                          cfg.ei_constraints, cfg.limits.crossrange_tol_m)
+                                          cfg.ei_constraints, cfg.limits.crossrange_tol_m, target_ahead=ahead)
 

@@ -71,9 +71,9 @@ def acceptable(plan, lim, bmax):
 
 
 def usable_for_search(plan, cfg, tol_rad=1e-6) -> bool:
-    """The search's own filter: EI range inside the window, the floor met, and for a
-    sequence ending in a coast the minimum final coast (a burn to EI is a property of the
-    sequence, judged by plan_auto)."""
+    """The search's own filter: EI range inside the window with the target point ahead, the
+    floor met, and for a sequence ending in a coast the minimum final coast (a burn to EI is
+    a property of the sequence, judged by plan_auto)."""
     u = plan.usability
     if u is None:
         return False
@@ -81,4 +81,4 @@ def usable_for_search(plan, cfg, tol_rad=1e-6) -> bool:
     th = plan.ei.range_angle_rad
     coast_ok = plan.sequence.endswith("B") or c.min_final_coast_s <= 0 or u.final_coast_s >= c.min_final_coast_s
     return (not c.window_active or not np.isfinite(th) or c.in_window(th, tol_rad)) and coast_ok and \
-        not (u.min_altitude_before_ei_m < c.floor_altitude_m - 1.0)
+        (u.target_ahead or not c.window_active) and not (u.min_altitude_before_ei_m < c.floor_altitude_m - 1.0)

@@ -191,8 +191,12 @@ def build_config(guidance_params: dict, overrides: Optional[dict] = None):
 
     Every recorded parameter is explicit (a value equal to a default is kept, so a preset
     cannot override it); an override of `<group>.name` selects that preset again
-    (config.merge_params)."""
-    params = merge_params(dict(guidance_params), dict(overrides or {}))
+    (config.merge_params). A bag without guidance.opportunity was recorded when the thesis's
+    rule chose the pass, so it replays with that rule."""
+    recorded = dict(guidance_params)
+    # recorded before guidance.opportunity existed: those runs chose by the thesis's rule
+    recorded.setdefault("guidance.opportunity", "thesis")
+    params = merge_params(recorded, dict(overrides or {}))
     try:
         return GuidanceConfig.from_params(params)
     except ConfigError as exc:
