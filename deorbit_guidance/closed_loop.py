@@ -227,7 +227,29 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
         tp = getattr(guidance, "target_point", None)
         target_point = None if tp is None else np.array(tp, dtype=float)
     alive = bool(holder.last_step_fresh)
-    return report(plant, config, target_point, holder.command_timeouts,
-                  time.perf_counter() - wall0, case_name, counts=holder.counts(),
-                  guidance_alive=alive, guidance_reason="" if alive else (reason or holder.last_reason),
-                  tolerances=tolerances)
+    out = report(plant, config, target_point, holder.command_timeouts,
+                 time.perf_counter() - wall0, case_name, counts=holder.counts(),
+                 guidance_alive=alive, guidance_reason="" if alive else (reason or holder.last_reason),
+                 tolerances=tolerances)
+    out.update(plan_summary(guidance))
+    return out
+
+
+def plan_summary(guidance) -> dict:
+    """What the guidance planned and kept, for the run report: the first plan's EI time
+    (absolute), burn and propellant, the opportunity flown, the re-targets, the cycles flown
+    open loop on a stale plan and the cold recoveries."""
+    fp = getattr(guidance, "first_plan", None)
+    ok = fp is not None and getattr(fp, "converged", False)
+    ei_t = float("nan")
+    if ok and getattr(fp, "ei", None) is not None:
+        ei_t = float(fp.t0_s + fp.ei["time_s"])
+    opp = getattr(guidance, "committed", None)
+    retargets = list(getattr(guidance, "retargets", []))
+    return {"planned_ei_time_s": ei_t,
+            "planned_burn_time_s": float(fp.burn_time_s) if ok else float("nan"),
+            "planned_propellant_kg": float(fp.propellant_kg) if ok else float("nan"),
+            "opportunity": None if opp is None else opp.as_dict(),
+            "retargets": len(retargets), "retarget_log": retargets,
+            "stale_cycles": int(getattr(guidance, "stale_cycles", 0)),
+            "recoveries": int(getattr(guidance, "recoveries", 0))}

@@ -16,14 +16,17 @@ import numpy as np
 from .config import GuidanceConfig
 from .errors import PlanError
 from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
+from .kepler import orbital_period_s
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
 from .planning.ei_window import bound_for, pin_value, pinnable
+from .planning.outer_loop import in_opportunity
 from .restart import KeptPlan, resume_plan
 from .solution import EIConditions, Plan, ei_conditions
 
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
 MAX_RETRY_S = 4096.0          # doubling up to this (most of an orbit): not the cold outer loop every cycle
 MAX_RESUME_FAILURES = 3       # a kept plan that cannot be resumed this often: plan from scratch
+RECOVER_AFTER = 5             # failed re-solves in a row before the rest of the plan is re-planned cold
 FREE_RESOLVE_RANGE_TOL_RAD = 1e-3   # a free re-solve of a held plan must keep Θ_EI in the window
 NEAR_BOUND_RAD = 5e-3               # a failed free re-solve of a plan this near a window bound: held there
 
@@ -51,6 +54,11 @@ class Guidance:
         self.resumed_from: int | None = None         # plan id of the kept plan resumed
         self._held: bool | None = None               # resumed: the kept first plan's _held_range()
         self.updated_s: float | None = None          # stamp of the last state updated on
+        self.committed = None                        # the Opportunity of the first plan (kept to EI)
+        self.retargets: list[str] = []               # each re-target taken, and why
+        self.stale_cycles = 0                        # cycles flown open loop on a stale plan
+        self.failed_in_row = 0                       # re-solves failed since the last converged one
+        self.recoveries = 0                          # cold re-plans of the rest after failed re-solves
 
     def resume(self, kept: KeptPlan | None):
         """Resume `kept` (a restarted guidance) at the next update instead of a first plan."""
@@ -61,7 +69,8 @@ class Guidance:
         if self.plan is None or not self.plan.converged or self.target_point is None:
             return None
         return KeptPlan.of(self.plan, self.target_point, self.sequence_flown or self.plan.sequence,
-                           self.plan_id, self.config, self.manual_end_s, self._held_range(), self.updated_s)
+                           self.plan_id, self.config, self.manual_end_s, self._held_range(), self.updated_s,
+                           self.committed, len(self.retargets))
 
     def _held_range(self) -> bool:
         """The outer loop's plan holds Θ_EI on a window bound (its re-solves keep it held)."""
@@ -125,11 +134,43 @@ class Guidance:
             new.reason = (f"free re-solve left the EI range window (Θ_EI {new.ei.range_angle_rad:.4f} rad)"
                           if new.ei is not None else "free re-solve without EI")
         if new.converged:
+            self.failed_in_row = 0
             self.plan = new
             self.plan_id += 1
             return self._command(t_s, new, None, solved=new)
+        self.failed_in_row += 1
+        if self.failed_in_row >= RECOVER_AFTER:
+            rec = self._recover(t_s, r, v, mass_kg)
+            if rec is not None:
+                return rec
         out = self._command(t_s, self.plan, None, solved=new)
+        self.stale_cycles += 1
+        out.stale_s = t_s - self.plan.t0_s
+        out.reason = (f"flying plan {self.plan_id} open loop, {out.stale_s:.0f} s old: the re-solve failed "
+                      f"({new.reason or 'not converged'})")
         return out
+
+    def _recover(self, t_s, r, v, mass_kg) -> GuidanceOutput | None:
+        """After RECOVER_AFTER failed re-solves in a row: the rest of the current plan solved
+        cold from this state toward the committed target point (restart.resume_plan, as a
+        restarted guidance would), so the guidance does not fly a whole burn blind. None when
+        that fails too (the stale plan is flown on; tried again after RECOVER_AFTER more)."""
+        kept = self.kept()
+        self.failed_in_row = 0
+        if kept is None:
+            return None
+        plan, solver = resume_plan(self.config, kept, t_s, r, v, mass_kg, budget=self.config.resolve_budget())
+        if plan is None or not plan.converged or not in_opportunity(plan, self.committed, self._period_s(r, v)):
+            return None
+        self.recoveries += 1
+        self.plan, self._solver = plan, solver
+        self.plan_id += 1
+        out = self._command(t_s, plan, None, solved=plan)
+        out.reason = f"recovered: the rest of the plan re-planned cold after {RECOVER_AFTER} failed re-solves"
+        return out
+
+    def _period_s(self, r, v) -> float:
+        return orbital_period_s(r, v, self.config.profile.mu_m3ps2)
 
     def _window_bound(self, free: Plan) -> float | None:
         """The EI range window bound a free re-solve is to be held at: the one its Θ_EI leaves
@@ -197,7 +238,7 @@ class Guidance:
             return GuidanceOutput(phase=Phase.FAULT, plan_id=self.plan_id, direction_eci=self._last_dir.copy(),
                                   reason=f"{self._first_reason}; first plan retried at t = {self.retry_at_s:.0f} s")
         try:
-            plan = (plan_auto if self.config.sequence == "auto" else plan_deorbit)(t_s, r, v, mass_kg, self.config)
+            plan = self._plan(t_s, r, v, mass_kg)
         except PlanError as exc:               # e.g. an unreachable landing site
             plan = Plan(False, str(exc), self.config.sequence, self.config.targets.name, t_s)
         short = short_burn(plan, self.config.limits.burn_time_min_s) if plan.converged else None
@@ -211,6 +252,7 @@ class Guidance:
                                   solve_time_ms=plan.solve_time_ms, plan_id=self.plan_id,
                                   direction_eci=self._last_dir.copy())
         self.retry_at_s = None
+        self.committed = plan.opportunity
         self.plan = self.first_plan = plan
         self.sequence_flown = plan.sequence
         self.plan_id = 1
@@ -219,6 +261,24 @@ class Guidance:
         self._solver = Solver(self.config, plan.sequence, plan.target_unit)
         phase = Phase.MANUAL_COAST if plan.manual_coast_s > 0 else None
         return self._command(t_s, plan, phase, solved=plan)
+
+    def _plan(self, t_s, r, v, mass_kg) -> Plan:
+        """The outer loop: for the committed opportunity once there is one (a plan from scratch
+        after a restart stays on it); when that one has no usable plan any more, a re-target
+        to the policy's choice from here, recorded in `retargets`."""
+        fn = plan_auto if self.config.sequence == "auto" else plan_deorbit
+        if self.committed is None:
+            return fn(t_s, r, v, mass_kg, self.config)
+        plan = fn(t_s, r, v, mass_kg, self.config, opportunity=self.committed)
+        if plan.usable:
+            return plan
+        other = fn(t_s, r, v, mass_kg, self.config)
+        if not (other.converged and other.opportunity is not None):
+            return plan
+        self.retargets.append(f"t = {t_s:.0f} s: from {self.committed.label()} to {other.opportunity.label()} "
+                              f"({plan.reason or 'its plan is not usable'})")
+        other.note = ((other.note + "; ") if other.note else "") + "re-targeted: " + self.retargets[-1]
+        return other
 
     def _resume(self, t_s, r, v, mass_kg):
         """The first update of a restarted guidance. With the kept plan's solved problem: that
@@ -239,6 +299,8 @@ class Guidance:
             return out
         self.target_point = np.asarray(kept.target_unit, float)
         self.sequence_flown = kept.sequence
+        self.committed = kept.committed()
+        self.retargets = [f"(before the restart, {i + 1})" for i in range(kept.retargets)]
         warm = kept.plan(self.config)
         if warm is not None:
             self._kept = None

@@ -87,6 +87,7 @@ class GuidanceOutput:
     ei: Mapping[str, float] | None = None        # solution.EIConditions, time from the state
     propellant_to_go_kg: float = 0.0
     burn_time_to_go_s: float = 0.0
+    stale_s: float = -1.0        # >= 0: the re-solve failed, the plan flown open loop is this old
 
 
 

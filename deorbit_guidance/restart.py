@@ -30,6 +30,7 @@ import numpy as np
 from .budget import Budget
 from .config import GuidanceConfig
 from .planning import Solver
+from .planning.opportunities import Opportunity
 from .planning.problem import engine_for
 from .solution import EI_KEYS, EIConditions, Plan, SolvedProblem
 from .units import Scales
@@ -68,10 +69,12 @@ class KeptPlan:
     manual_end_s: float | None = None  # end of the first plan's manual coast
     held_range: bool = False           # the first plan held Θ_EI on a window bound
     made_s: float | None = None        # stamp of the state last answered with this plan
+    opportunity: dict | None = None    # the committed opportunity (Opportunity.as_dict)
+    retargets: int = 0                 # re-targets taken so far
 
     @classmethod
     def of(cls, plan: Plan, target_unit, sequence: str, plan_id: int, config: GuidanceConfig,
-           manual_end_s=None, held_range=False, made_s=None) -> KeptPlan:
+           manual_end_s=None, held_range=False, made_s=None, opportunity=None, retargets=0) -> KeptPlan:
         inner = plan._inner
         pin = None if inner is None or inner.range_pin_rad is None else float(inner.range_pin_rad)
         arcs = tuple((a.kind, float(plan.t0_s + a.start_s), float(a.duration_s)) for a in plan.arcs)
@@ -88,7 +91,8 @@ class KeptPlan:
         return cls(tuple(float(c) for c in target_unit), sequence, arcs, int(plan_id), float(plan.t0_s), pin,
                    fingerprint(config), plan.sequence, float(plan.mass_kg), ei, solved,
                    None if manual_end_s is None else float(manual_end_s), bool(held_range),
-                   None if made_s is None else float(made_s))
+                   None if made_s is None else float(made_s),
+                   None if opportunity is None else opportunity.as_dict(), int(retargets))
 
     def plan(self, config: GuidanceConfig) -> Plan | None:
         """The kept plan as a converged Plan with its solved problem (the warm start of the
@@ -116,6 +120,10 @@ class KeptPlan:
             return None
         return c * Scales(config.profile.mu_m3ps2, config.vehicle.mass_kg, config.profile.r_ref_m).time_s
 
+    def committed(self):
+        """The committed Opportunity, or None (the thesis's rule, or an older checkpoint)."""
+        return None if self.opportunity is None else Opportunity.from_dict(self.opportunity)
+
     def remaining(self, t_s: float) -> str:
         """The part of the sequence still ahead at t_s ('' once the last burn is over), as
         planning.remaining_sequence."""
@@ -132,7 +140,8 @@ class KeptPlan:
                 "arcs": [list(a) for a in self.arcs], "plan_id": self.plan_id, "t0_s": self.t0_s,
                 "range_pin_rad": self.range_pin_rad, "config": self.config, "plan_sequence": self.plan_sequence,
                 "mass_kg": self.mass_kg, "ei": None if self.ei is None else list(self.ei), "solved": self.solved,
-                "manual_end_s": self.manual_end_s, "held_range": self.held_range, "made_s": self.made_s}
+                "manual_end_s": self.manual_end_s, "held_range": self.held_range, "made_s": self.made_s,
+                "opportunity": self.opportunity, "retargets": self.retargets}
 
     @classmethod
     def from_dict(cls, d) -> KeptPlan:
@@ -150,7 +159,9 @@ class KeptPlan:
                        None if pin is None else float(pin), d.get("config"), str(d.get("plan_sequence", "")),
                        float(d.get("mass_kg", 0.0)), None if ei is None else tuple(float(x) for x in ei),
                        solved, None if man is None else float(man), bool(d.get("held_range", False)),
-                       None if made is None else float(made))
+                       None if made is None else float(made), d.get("opportunity"), int(d.get("retargets", 0)))
+            if kept.opportunity is not None:
+                Opportunity.from_dict(kept.opportunity)          # well-formed, or CheckpointError
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             if isinstance(exc, CheckpointError):
                 raise

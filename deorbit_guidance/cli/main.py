@@ -16,6 +16,7 @@ from .parser import Parser
 # in the order of `deorbit --help`
 COMMAND_MODULES = (
     "deorbit_guidance.cli.solve",
+    "deorbit_guidance.cli.opportunities",
     "deorbit_guidance.cli.sim",
     "deorbit_guidance.cli.record",
     "deorbit_guidance.cli.bag",

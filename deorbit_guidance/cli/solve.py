@@ -11,8 +11,10 @@ import numpy as np
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import (
     COLD_FALLBACK_CHOICES,
+    GRAVITY_CHOICES,
     METHOD_CHOICES,
     MODE_CHOICES,
+    OPPORTUNITY_CHOICES,
     SEQUENCE_CHOICES,
     ConfigError,
     GuidanceConfig,
@@ -41,6 +43,11 @@ def add_common_options(p):
     p.add_argument("--ei-fpa", type=float, help="set5 EI flight-path angle in deg (default -1)")
     p.add_argument("--crossrange-tol-km", type=float, help="crossrange tolerance (default 1000 km)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--opportunity", metavar="POLICY",
+                   help="which pass over the site: " + OPPORTUNITY_CHOICES + " (default: the profile's, "
+                        "cheapest in standard, thesis in thesis; `deorbit opportunities` lists them)")
+    p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES,
+                   help="the guidance's gravity model: kepler (default) or j2 (J2-aware plans)")
 
 
 def config_from_args(args) -> GuidanceConfig:
@@ -66,7 +73,8 @@ def config_from_args(args) -> GuidanceConfig:
         limits = with_overrides(base.limits, crossrange_tol_m=None if args.crossrange_tol_km is None
                                 else args.crossrange_tol_km * 1e3)
         return GuidanceConfig(vehicle=VEHICLES[args.vehicle], site=site, profile=PROFILES[args.profile],
-                              targets=targets, sequence=args.sequence, limits=limits)
+                              targets=targets, sequence=args.sequence, limits=limits,
+                              gravity=args.guidance_gravity, opportunity=args.opportunity)
     except (ConfigError, ValueError) as exc:
         raise UsageError(str(exc)) from None
 

@@ -52,11 +52,21 @@ class Opportunity:
     reason: str = ""
 
     def as_dict(self) -> dict:
-        return {"index": self.index, "point": self.point, "site_pass_s": self.site_pass_s,
+        return {"index": self.index, "point": self.point, "target_unit": list(self.target_unit),
+                "site_pass_s": self.site_pass_s,
                 "ignition_s": self.ignition_s, "burn_start_window_s": list(self.burn_start_window_s),
                 "ei_time_s": self.ei_time_s, "range_angle_rad": self.range_angle_rad,
                 "crossrange_km": self.crossrange_km, "burn_time_s": self.burn_time_s,
                 "propellant_kg": self.propellant_kg, "usable": self.usable, "reason": self.reason}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Opportunity":
+        """The inverse of as_dict (with target_unit): a kept commitment (restart.KeptPlan)."""
+        return cls(int(d["index"]), int(d["point"]), tuple(float(x) for x in d["target_unit"]),
+                   float(d["site_pass_s"]), float(d["ignition_s"]),
+                   tuple(float(x) for x in d["burn_start_window_s"]), float(d["ei_time_s"]),
+                   float(d["range_angle_rad"]), float(d["crossrange_km"]), float(d["burn_time_s"]),
+                   float(d["propellant_kg"]), bool(d["usable"]), str(d.get("reason", "")))
 
     def label(self) -> str:
         return f"#{self.index} (point {self.point}, EI {self.ei_time_s:.0f} s)"

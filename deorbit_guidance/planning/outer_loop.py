@@ -346,11 +346,14 @@ def j2_aware(t_s, r, v, mass_kg, config, kcfg, kep, budget):
     solved warm from it; held on the window bound when J2 moves its EI out of the window
     or the free J2 solve fails near a bound (j2_window_pin, j2_pinned)."""
     mu = config.profile.mu_m3ps2
-    rc, vc = coast_j2(r, v, kep.manual_coast_s, mu)
-    solver = Solver(config, kep.sequence, kep.target_unit, budget=budget)
-    plan = solver.solve(t_s + kep.manual_coast_s, rc, vc, mass_kg, warm=kep)
+    seq, manual = j2_sequence(kep.sequence), kep.manual_coast_s
+    if seq != kep.sequence and kep._inner is not None:
+        manual = kep._inner.t0_s - t_s          # the leading coast too, flown with J2
+    rc, vc = coast_j2(r, v, manual, mu)
+    solver = Solver(config, seq, kep.target_unit, budget=budget)
+    plan = solver.solve(t_s + manual, rc, vc, mass_kg, warm=kep)
     budget.check()
-    plan.manual_coast_s = kep.manual_coast_s
+    plan.manual_coast_s = manual
     pin = kep._inner.range_pin_rad if kep._inner is not None else None
     if pin is None:
         pin = j2_window_pin(config, kep, plan)
@@ -361,6 +364,15 @@ def j2_aware(t_s, r, v, mass_kg, config, kcfg, kep, budget):
             alt.iterations = plan.iterations
             plan = alt
     return plan
+
+
+def j2_sequence(seq: str) -> str:
+    """The sequence a J2-aware plan is solved as: a coast-first one (CBC) without its leading
+    coast, which the Keplerian search optimised and which is then flown with J2 as part of
+    the manual coast, so that the plan starts at ignition with its J2 offset and predicts
+    the burn that is flown (a CBC plan whose leading coast was a Keplerian arc got its J2
+    correction only at ignition: circular-14, J2-J4 plant, 148.9 s planned, 194.5 s flown)."""
+    return seq[1:] if seq[0] == "C" and len(seq) > 1 else seq
 
 
 def _j2_rank(plan, config):
@@ -397,7 +409,7 @@ def j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin):
     its manual coast until its Θ_EI is at the bound, and pinned (ei_window.pin_j2)."""
     mu = config.profile.mu_m3ps2
     ksolver = Solver(kcfg, kep.sequence, kep.target_unit)
-    solver = Solver(config, kep.sequence, kep.target_unit)
+    solver = Solver(config, j2_sequence(kep.sequence), kep.target_unit)
     c = config.ei_constraints
     bound = c.ei_range_max_rad if pin > 0.5 * (c.ei_range_min_rad + c.ei_range_max_rad) else c.ei_range_min_rad
     side = 1.0 if bound == c.ei_range_max_rad else -1.0

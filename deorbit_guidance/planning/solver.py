@@ -158,11 +158,13 @@ class Solver:
                     lead = 0.0
         except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
+        fresh = start is None or ctx.term.state_offset is None       # no offset to start from
         if z is not None and cfg.gravity == "j2" and (start is None or seq[0] == "B"):
             # (during a leading coast the offset of the last plan is held; it is updated
-            # from the first burn on, when the final coast it describes is near)
+            # from the first burn on, when the final coast it describes is near; a plan warm
+            # from a Keplerian one gets its whole offset, outer_loop.j2_aware)
             with np.errstate(all="ignore"):      # its re-solves' trial points, as above
-                z, it2 = j2_offsets(ctx, seq, z, lead, max_iter=12 if start is None else 3)
+                z, it2 = j2_offsets(ctx, seq, z, lead, max_iter=12 if fresh else 3)
             iters += it2
             if z is None:
                 reason = "J2 offset iteration did not converge"
