@@ -240,15 +240,15 @@ def plan_summary(guidance) -> dict:
     (absolute), burn and propellant, the opportunity flown, the re-targets, the cycles flown
     open loop on a stale plan and the cold recoveries."""
     fp = getattr(guidance, "first_plan", None)
-    ok = fp is not None and getattr(fp, "converged", False)
-    ei_t = float("nan")
-    if ok and getattr(fp, "ei", None) is not None:
-        ei_t = float(fp.t0_s + fp.ei["time_s"])
+    nan = float("nan")
+    ei_t = burn = prop = nan
+    if fp is not None and getattr(fp, "converged", False):
+        burn, prop = float(fp.burn_time_s), float(fp.propellant_kg)
+        if getattr(fp, "ei", None) is not None:
+            ei_t = float(fp.t0_s + fp.ei["time_s"])
     opp = getattr(guidance, "committed", None)
     retargets = list(getattr(guidance, "retargets", []))
-    return {"planned_ei_time_s": ei_t,
-            "planned_burn_time_s": float(fp.burn_time_s) if ok else float("nan"),
-            "planned_propellant_kg": float(fp.propellant_kg) if ok else float("nan"),
+    return {"planned_ei_time_s": ei_t, "planned_burn_time_s": burn, "planned_propellant_kg": prop,
             "opportunity": None if opp is None else opp.as_dict(),
             "retargets": len(retargets), "retarget_log": retargets,
             "stale_cycles": int(getattr(guidance, "stale_cycles", 0)),

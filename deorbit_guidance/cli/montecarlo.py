@@ -26,7 +26,13 @@ from deorbit_guidance.config import GRAVITY_CHOICES, SEQUENCE_CHOICES, ConfigErr
 from deorbit_guidance.constants import PROFILES, VEHICLES
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.montecarlo.campaign import META, PARTIAL, CampaignError, read_rows, run_campaign
-from deorbit_guidance.montecarlo.run import DEFAULT_SETTINGS, SETTING_KEYS, VOLATILE, config_of, fly_run
+from deorbit_guidance.montecarlo.run import (
+    DEFAULT_SETTINGS,
+    VOLATILE,
+    config_of,
+    fly_run,
+    settings_of,
+)
 from deorbit_guidance.targets import SET_NAMES
 from sim_node.dispersions import DispersionError, default_spec_path, load_spec, parse_spec, run_seed
 from sim_node.gravity import GRAVITY_MODELS
@@ -57,6 +63,8 @@ def register(subparsers):
     p.add_argument("--guidance-gravity", default=d["guidance_gravity"], choices=GRAVITY_CHOICES)
     p.add_argument("--profile", default=d["profile"], choices=sorted(PROFILES))
     p.add_argument("--vehicle", default=d["vehicle"], choices=sorted(VEHICLES))
+    p.add_argument("--opportunity", metavar="POLICY", default=d["opportunity"],
+                   help="which pass over the site (guidance.opportunity; default: the profile's)")
     p.add_argument("--max-sim-time-s", type=float, default=d["max_sim_time_s"])
     p.add_argument("--run-timeout-s", type=float, default=d["timeout_s"],
                    help=f"wall-clock limit of one run (default {d['timeout_s']:g})")
@@ -69,7 +77,8 @@ def _settings(args) -> dict:
     s = {"case": args.case, "targets": args.targets, "sequence": args.sequence,
          "plant_gravity": args.plant_gravity, "guidance_gravity": args.guidance_gravity,
          "profile": args.profile, "vehicle": args.vehicle,
-         "max_sim_time_s": float(args.max_sim_time_s), "timeout_s": float(args.run_timeout_s)}
+         "max_sim_time_s": float(args.max_sim_time_s), "timeout_s": float(args.run_timeout_s),
+         "opportunity": args.opportunity or ""}
     try:
         get_case(s["case"])
         config_of(s)
@@ -153,7 +162,7 @@ def comparable(row: dict) -> dict:
 def rerun(args, log) -> int:
     out = Path(args.out)
     meta, spec = _load_campaign(out)
-    settings = {k: meta["settings"][k] for k in SETTING_KEYS}
+    settings = settings_of(meta["settings"])
     rid = int(args.rerun)
     if not 0 <= rid < int(meta["runs"]):
         raise UsageError(f"--rerun: run ids of this campaign are 0..{int(meta['runs']) - 1}, got {rid}")

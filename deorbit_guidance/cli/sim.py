@@ -30,6 +30,7 @@ from deorbit_guidance.config import (
     GRAVITY_CHOICES,
     METHOD_CHOICES,
     MODE_CHOICES,
+    OPPORTUNITY_CHOICES,
     SEQUENCE_CHOICES,
     ConfigError,
     GuidanceConfig,
@@ -65,6 +66,8 @@ def register(subparsers):
     p.add_argument("--method", default="indirect", choices=METHOD_CHOICES,
                    help="optimal guidance's solver: indirect shooting (default) or convex (SOCP, Pinson 2016)")
     p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
+    p.add_argument("--opportunity", metavar="POLICY",
+                   help="which pass over the site (guidance.opportunity): " + OPPORTUNITY_CHOICES)
     p.add_argument("--bag", metavar="DIR", help="record the run (recorder node) into DIR")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--in-process", action="store_true",
@@ -113,6 +116,8 @@ def build_setup(args) -> Setup:
               "guidance.gravity": args.guidance_gravity, "profile.name": args.profile,
               "vehicle.name": args.vehicle, "guidance.mode": args.mode,
               "guidance.method": args.method}
+    if args.opportunity:
+        params["guidance.opportunity"] = args.opportunity
     if args.site:
         if args.site in SITES:
             s = SITES[args.site]

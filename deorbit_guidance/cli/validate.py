@@ -66,6 +66,8 @@ def register(subparsers):
                    help=f"one or more of {', '.join(GRAVITY_CHOICES)}, comma-separated "
                         "(default kepler,j2)")
     p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
+    p.add_argument("--opportunity", metavar="POLICY",
+                   help="which pass over the site (guidance.opportunity; default: the profile's)")
     p.add_argument("--vehicle", default="shuttle-oms", choices=sorted(VEHICLES))
     p.add_argument("--site", metavar="LAT,LON",
                    help=f"landing site, degrees, or a name ({', '.join(SITES)}; default ksc)")
@@ -113,7 +115,7 @@ def parse_gravities(text: str) -> list:
 def settings_of(args) -> dict:
     return {"targets": args.targets, "sequence": args.sequence, "plant_gravity": args.plant_gravity,
             "profile": args.profile, "vehicle": args.vehicle, "site": args.site or "ksc",
-            "max_sim_time_s": float(args.max_sim_time_s)}
+            "max_sim_time_s": float(args.max_sim_time_s), "opportunity": args.opportunity or ""}
 
 
 def check_args(args):

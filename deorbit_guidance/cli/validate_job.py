@@ -34,7 +34,7 @@ ALARM_REPEAT_S = 0.25             # the timeout alarm repeats until its exceptio
 HEARTBEAT_EVERY_S = 5.0            # worker -> parent: sim time and phase
 EI_FIELDS = ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km")
 SETTING_KEYS = ("targets", "sequence", "plant_gravity", "profile", "vehicle", "site",
-                "max_sim_time_s")
+                "max_sim_time_s", "opportunity")
 
 
 def _sim_parser():
@@ -53,6 +53,8 @@ def job_setup(case: str, gravity: str, settings: dict):
             "--vehicle", settings["vehicle"], "--max-sim-time-s", repr(settings["max_sim_time_s"])]
     if settings.get("site") and settings["site"] != "ksc":
         argv += ["--site", settings["site"]]
+    if settings.get("opportunity"):
+        argv += ["--opportunity", settings["opportunity"]]
     return sim.build_setup(_sim_parser().parse_args(argv))
 
 
@@ -86,11 +88,12 @@ def job_key(case, gravity):
 
 def blank_row(case, gravity, settings, status, reason="", wall_time_s=0.0) -> dict:
     row = {"case": case, "guidance_gravity": gravity,
-           "settings": {k: settings[k] for k in SETTING_KEYS},   # of the sweep (resume key)
+           "settings": {k: settings.get(k) for k in SETTING_KEYS},   # of the sweep (resume key)
            "plant_gravity": settings["plant_gravity"], "targets": settings["targets"],
            "sequence_requested": settings["sequence"], "status": status, "reason": reason, "reached": False, "sequence": None,
            "candidates": [], "auto_least_ok": None, "auto_excess_pct": None,
-           "planned_burn_time_s": None, "planned_propellant_kg": None, "manual_coast_s": None,
+           "planned_burn_time_s": None, "planned_propellant_kg": None, "planned_ei_time_s": None,
+           "opportunity": None, "retargets": 0, "stale_cycles": 0, "manual_coast_s": None,
            "first_solve_ms": None, "burn_time_s": None, "propellant_kg": None,
            **{f"ei_{k}": None for k in EI_FIELDS},
            "ideal_fpa_deg": None, "ideal_speed_mps": None, "fpa_err_deg": None,
@@ -127,6 +130,8 @@ def make_row(case, gravity, settings, config, rep: dict, first_plan, wall_time_s
                                for c in (first_plan.candidates or [])],
                    planned_burn_time_s=first_plan.burn_time_s,
                    planned_propellant_kg=first_plan.propellant_kg,
+                   planned_ei_time_s=rep.get("planned_ei_time_s"), opportunity=rep.get("opportunity"),
+                   retargets=rep.get("retargets", 0), stale_cycles=rep.get("stale_cycles", 0),
                    manual_coast_s=first_plan.manual_coast_s,
                    first_solve_ms=first_plan.solve_time_ms,
                    planned_usable=first_plan.usable,

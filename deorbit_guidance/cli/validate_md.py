@@ -34,8 +34,31 @@ def summarize(rows, gravities) -> dict:
                   "max_crossrange_km": mx("ei_crossrange_km"),
                   "auto_checked": len(autos), "auto_least_ok": sum(bool(r["auto_least_ok"]) for r in autos),
                   "wall_time_s": sum(r["wall_time_s"] or 0.0 for r in rs),
-                  "failed_cases": [r["case"] for r in rs if not r["passed"]]}
+                  "failed_cases": [r["case"] for r in rs if not r["passed"]],
+                  **_plan_vs_flown(reached), "retargets": sum(int(r.get("retargets") or 0) for r in rs),
+                  "stale_cycles": sum(int(r.get("stale_cycles") or 0) for r in rs),
+                  **_first_plan_times(rs)}
     return out
+
+
+def flown_vs_planned_pct(row) -> float | None:
+    """(flown − planned) / planned propellant of a row, %."""
+    p, f = row.get("planned_propellant_kg"), row.get("propellant_kg")
+    return None if not p or f is None else (f - p) / p * 100.0
+
+
+def _plan_vs_flown(reached) -> dict:
+    d = [x for x in (flown_vs_planned_pct(r) for r in reached) if x is not None]
+    return {"flown_within_1pct": sum(abs(x) <= 1.0 for x in d), "max_abs_flown_vs_planned_pct": max(map(abs, d))
+            if d else None}
+
+
+def _first_plan_times(rs) -> dict:
+    t = sorted(r["first_solve_ms"] / 1e3 for r in rs if r.get("first_solve_ms") is not None)
+    if not t:
+        return {"first_plan_median_s": None, "first_plan_p90_s": None, "first_plan_max_s": None}
+    return {"first_plan_median_s": t[len(t) // 2] if len(t) % 2 else 0.5 * (t[len(t) // 2 - 1] + t[len(t) // 2]),
+            "first_plan_p90_s": t[min(len(t) - 1, int(0.9 * len(t)))], "first_plan_max_s": t[-1]}
 
 
 def fmt(x, spec, dash="—"):
@@ -48,6 +71,12 @@ def _cands(row):
         return "—"
     return " / ".join((f"{c['sequence']} {c['propellant_kg']:.1f}" + ("" if c.get("usable", True) else " (u)"))
                       if c["converged"] else f"{c['sequence']} ✗" for c in row["candidates"])
+
+
+def _opp(row):
+    o = row.get("opportunity")
+    return "—" if not o else f"#{o['index']} ({o['ei_time_s']:.0f})" + (f", {row['retargets']} re-target(s)"
+                                                                         if row.get("retargets") else "")
 
 
 def _auto(row):
@@ -92,7 +121,7 @@ def _miss(row):
 
 
 TABLE_COLUMNS = ("case", "sequence", "candidates: propellant kg (planned)", "auto least",
-                 "burn s", "propellant kg", "EI alt km", "V m/s", "γ °", "Θ rad", "window rad", "γ*(Θ) °",
+                 "burn s", "propellant kg", "flown − planned %", "opportunity (EI s)", "EI alt km", "V m/s", "γ °", "Θ rad", "window rad", "γ*(Θ) °",
                  "V*(Θ) m/s", "Δγ °", "ΔV m/s", "crossrange km", "final coast s", "min alt before EI km",
                  "usable", "result", "wall s", "other guidance Δγ / ΔV", "note")
 
@@ -148,6 +177,14 @@ def render_md(result) -> str:
                  f"{m['in_window']} | {m['coast_ok']} | {m['usable']} | {fmt(m['min_final_coast_s'], '.0f')} | "
                  f"{m['auto_least_ok']}/{m['auto_checked']} | {m['wall_time_s']:.0f} |")
     L.append("")
+    L += ["| guidance gravity | flown propellant within 1 % of the first plan's | max \\|flown − planned\\| % "
+          "| re-targets | cycles on a stale plan | first plan median / p90 / max s |", "|---|---|---|---|---|---|"]
+    for g in gravities:
+        m = summ[g]
+        L.append(f"| {g} | {m['flown_within_1pct']}/{m['reached']} | {fmt(m['max_abs_flown_vs_planned_pct'], '.2f')} "
+                 f"| {m['retargets']} | {m['stale_cycles']} | {fmt(m['first_plan_median_s'], '.1f')} / "
+                 f"{fmt(m['first_plan_p90_s'], '.1f')} / {fmt(m['first_plan_max_s'], '.1f')} |")
+    L.append("")
     for g in gravities:
         if summ[g]["failed_cases"]:
             L.append(f"- {g} guidance, not passing: {', '.join(summ[g]['failed_cases'])}")
@@ -183,7 +220,7 @@ def render_md(result) -> str:
             note = r["reason"].replace("|", "/") if r["status"] != "reached" else ""
             L.append("| " + " | ".join([
                 case, r["sequence"] or "—", _cands(r), _auto(r), fmt(r["burn_time_s"], ".1f"),
-                fmt(r["propellant_kg"], ".1f"), fmt(alt, ".3f"), fmt(r["ei_speed_mps"], ".2f"),
+                fmt(r["propellant_kg"], ".1f"), fmt(flown_vs_planned_pct(r), "+.2f"), _opp(r), fmt(alt, ".3f"), fmt(r["ei_speed_mps"], ".2f"),
                 fmt(r["ei_fpa_deg"], ".4f"), fmt(r["ei_range_angle_rad"], ".4f"), _window(r),
                 fmt(r["ideal_fpa_deg"], ".4f"), fmt(r["ideal_speed_mps"], ".2f"),
                 fmt(r["fpa_err_deg"], "+.4f"), fmt(r["speed_err_mps"], "+.2f"), cr,

@@ -1,8 +1,10 @@
 """Closed-loop guidance with the convex method: the same contract as guidance.Guidance.
 
-The first update fixes the targeted point (planning.choose_target, the thesis rule) and its
-manual coast ((⌊t_k/P⌋ − 1)·P), then finds the ignition time by the convex CBC search over
-the next orbit (bounded Brent on the propellant). After that: no solves on the long coast; in
+The first update fixes the targeted point and the ignition window: the opportunity the
+indirect guidance's policy picks (planning/opportunities.py: both methods fly the same pass),
+or by the thesis's rule (planning.choose_target, manual coast (⌊t_k/P⌋ − 1)·P, the next
+orbit); then it finds the ignition time by the convex CBC search over that window (bounded
+Brent on the propellant). After that: no solves on the long coast; in
 the last RESOLVE_BEFORE_S before ignition the burn is re-solved with the ignition time held;
 during the burn every cycle re-solves the rest of the burn from the current state (BC,
 ignition now), warm-started from the last plan at the same absolute times; the last
@@ -39,6 +41,7 @@ class ConvexGuidance:
         self._cutoff_abs = math.inf
         self._last_dir = np.array([1.0, 0.0, 0.0])
         self.cycle_times_ms: list = []
+        self.committed = None                 # the opportunity flown (planning/opportunities.py)
 
     # ------------------------------------------------------------------------------------
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
@@ -76,19 +79,36 @@ class ConvexGuidance:
         return out
 
     # ------------------------------------------------------------------------------------
+    def _passes(self, t_s, r, v, mass_kg, period):
+        """(target point, ignition-search coasts from t_s, opportunity) to try: the opportunity
+        the indirect guidance's policy picks (planning/opportunities.py, the same pass for both
+        methods), or by the thesis's rule each target point's next revolution."""
+        from ..planning import choose_target
+        from ..planning.outer_loop import ranked_opportunities
+        from ..site import plane_intersections
+        cfg = self.config
+        if cfg.opportunity_policy.kind != "thesis":
+            opps, _ = ranked_opportunities(t_s, r, v, mass_kg, cfg, cfg.first_plan_budget())
+            pts = plane_intersections(r, v, cfg.site, cfg.profile, t_s, cfg.profile.mu_m3ps2)
+            for o in opps:
+                lo, hi = o.burn_start_window_s
+                yield pts[o.point], (max(lo - t_s, 0.0), hi - t_s), o
+            return
+        for other in (False, True):
+            pt = choose_target(t_s, r, v, cfg, other)
+            c0 = max((math.floor((pt.site_time_s - t_s) / period) - 1) * period, 0.0)
+            yield pt, (c0, c0 + period), None
+
     def _first(self, t_s, r, v, mass_kg):
-        from ..planning import choose_target  # the thesis's target-point rule (read-only)
         cfg = self.config
         mu = cfg.profile.mu_m3ps2
         a = 1.0 / (2.0 / np.linalg.norm(r) - (v @ v) / mu)
         period = 2 * math.pi * math.sqrt(a ** 3 / mu)
         plan = None
-        for other in (False, True):
-            pt = choose_target(t_s, r, v, cfg, other)
-            c0 = max((math.floor((pt.site_time_s - t_s) / period) - 1) * period, 0.0)
+        for pt, bounds, opp in self._passes(t_s, r, v, mass_kg, period):
             cand = solve_convex(t_s, r, v, mass_kg, cfg, pt.unit, "CBC", budget_s=FIRST_BUDGET_S,
-                                coast_bounds_s=(c0, c0 + period))
-            cand.manual_coast_s = c0
+                                coast_bounds_s=bounds)
+            cand.manual_coast_s = bounds[0]
             if cand.converged and cand.ei["crossrange_km"] * 1e3 > cfg.limits.crossrange_tol_m:
                 cand.converged = False
                 cand.reason = f"EI crossrange {cand.ei['crossrange_km']:.0f} km above the tolerance"
@@ -96,6 +116,7 @@ class ConvexGuidance:
                 plan = cand
             if cand.converged:
                 self.target_point = pt.unit
+                self.committed = opp
                 break
         self.cycle_times_ms.append(plan.solve_time_ms)
         if not plan.converged:

@@ -22,7 +22,7 @@ from pathlib import Path
 from sim_node.dispersions import DispersionSpec, run_seed
 
 from .distributed import open_client, run_tasks
-from .run import SETTING_KEYS, blank_row, fly_run
+from .run import SETTING_KEYS, blank_row, fly_run, settings_of
 
 META = "campaign.json"
 PARTIAL = "rows.partial.jsonl"
@@ -70,6 +70,7 @@ def meta_of(settings: dict, spec: DispersionSpec, seed: int, runs: int) -> dict:
 
 
 def _same_campaign(old: dict, new: dict) -> str | None:
+    old = {**old, "settings": settings_of(old.get("settings", {}))}
     for k in ("settings", "seed", "dispersions_digest"):
         if old.get(k) != new.get(k):
             return k

@@ -24,10 +24,13 @@ from sim_node.engine_errors import EngineErrors
 from sim_node.navigation import Navigation
 
 SETTING_KEYS = ("case", "targets", "sequence", "plant_gravity", "guidance_gravity", "profile",
-                "vehicle", "max_sim_time_s", "timeout_s")
+                "vehicle", "max_sim_time_s", "timeout_s", "opportunity")
 DEFAULT_SETTINGS = {"case": "circular-15", "targets": "set3", "sequence": "CBC",
                     "plant_gravity": "j2j3j4", "guidance_gravity": "j2", "profile": "standard",
-                    "vehicle": "shuttle-oms", "max_sim_time_s": 24.0 * 3600.0, "timeout_s": 600.0}
+                    "vehicle": "shuttle-oms", "max_sim_time_s": 24.0 * 3600.0, "timeout_s": 600.0,
+                    "opportunity": ""}
+# campaigns recorded before a setting existed flew with this value of it
+LEGACY_SETTINGS = {"opportunity": "thesis"}
 EI_FIELDS = ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km")
 STATUSES = ("reached", "not reached", "no plan", "timeout", "error")
 VOLATILE = ("wall_time_s",)      # columns that depend on the machine, not on the run
@@ -39,11 +42,19 @@ def draw_column(name: str) -> str:
 
 
 def config_of(settings: dict) -> GuidanceConfig:
-    """The guidance configuration of a campaign's settings (ConfigError on bad values)."""
-    return GuidanceConfig.from_params({
-        "targets.set": settings["targets"], "guidance.sequence": settings["sequence"],
-        "guidance.gravity": settings["guidance_gravity"], "profile.name": settings["profile"],
-        "vehicle.name": settings["vehicle"]})
+    """The guidance configuration of a campaign's settings (ConfigError on bad values);
+    an empty `opportunity` is the profile's policy."""
+    params = {"targets.set": settings["targets"], "guidance.sequence": settings["sequence"],
+              "guidance.gravity": settings["guidance_gravity"], "profile.name": settings["profile"],
+              "vehicle.name": settings["vehicle"]}
+    if settings.get("opportunity"):
+        params["guidance.opportunity"] = settings["opportunity"]
+    return GuidanceConfig.from_params(params)
+
+
+def settings_of(recorded: dict) -> dict:
+    """A campaign's settings as recorded, a setting it predates at its LEGACY_SETTINGS value."""
+    return {k: recorded.get(k, LEGACY_SETTINGS.get(k)) for k in SETTING_KEYS}
 
 
 def blank_row(run_id: int, seed: int, draws: dict | None, status: str, reason: str = "") -> dict:
@@ -54,6 +65,8 @@ def blank_row(run_id: int, seed: int, draws: dict | None, status: str, reason: s
     row.update({f"ei_{k}": None for k in EI_FIELDS})
     row.update(ideal_fpa_deg=None, ideal_speed_mps=None, fpa_err_deg=None, speed_err_mps=None,
                altitude_err_m=None, burn_time_s=None, propellant_kg=None, sim_time_s=None,
+               planned_ei_time_s=None, planned_burn_time_s=None, planned_propellant_kg=None,
+               opportunity=None, opportunity_ei_time_s=None, retargets=0, stale_cycles=0,
                guidance_updates=0, solves=0, solves_not_converged=0, faults=0,
                wall_time_s=0.0)
     return row
@@ -85,8 +98,14 @@ def row_from_report(run_id, seed, draws, rep: dict, config, spec) -> dict:
     row["reached"] = bool(rep["reached"])
     for k in EI_FIELDS:
         row[f"ei_{k}"] = _f(rep.get(k))
+    opp = rep.get("opportunity")
     row.update(burn_time_s=_f(rep["burn_time_s"]), propellant_kg=_f(rep["propellant_kg"]),
-               sim_time_s=_f(rep["sim_time_s"]))
+               sim_time_s=_f(rep["sim_time_s"]), planned_ei_time_s=_f(rep.get("planned_ei_time_s")),
+               planned_burn_time_s=_f(rep.get("planned_burn_time_s")),
+               planned_propellant_kg=_f(rep.get("planned_propellant_kg")),
+               opportunity=None if opp is None else int(opp["index"]),
+               opportunity_ei_time_s=None if opp is None else _f(opp["ei_time_s"]),
+               retargets=int(rep.get("retargets", 0)), stale_cycles=int(rep.get("stale_cycles", 0)))
     th = row["ei_range_angle_rad"]
     if th is not None:
         g_ideal, v_ideal = config.targets.ideal(th)
@@ -98,6 +117,8 @@ def row_from_report(run_id, seed, draws, rep: dict, config, spec) -> dict:
     if row["ei_altitude_m"] is not None:
         row["altitude_err_m"] = row["ei_altitude_m"] - config.targets.ei_altitude_m
     bad = corridor_check(row, spec.corridor) if row["reached"] else ["not reached"]
+    if row["retargets"]:
+        bad.append("re-targeted")           # left the committed opportunity: another mission
     row["corridor_violations"] = ",".join(bad)
     row["success"] = row["reached"] and not bad
     return row

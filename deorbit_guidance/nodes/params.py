@@ -10,7 +10,7 @@ import math
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
-from deorbit_guidance.config import GRAVITY_CHOICES, MODE_CHOICES, SEQUENCE_CHOICES
+from deorbit_guidance.config import GRAVITY_CHOICES, MODE_CHOICES, OPPORTUNITY_CHOICES, SEQUENCE_CHOICES
 from deorbit_guidance.targets import SET_NAMES
 
 CROSSRANGE_CHOICES = ("plane", "target")   # profile.crossrange (checked by GuidanceConfig)
@@ -56,8 +56,11 @@ _CHOICES = {
 }
 
 
+_TEXT = {"guidance.opportunity": f"which pass over the site (planning/opportunities.py): {OPPORTUNITY_CHOICES}"}
+
+
 def descriptor(name: str, value) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=name)
+    d = ParameterDescriptor(description=_TEXT.get(name, name))
     if name in _RANGES:
         lo, hi, text = _RANGES[name]
         d.description = text
