@@ -2,55 +2,11 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 14892557139
+    nanoseconds: 27848818934
   starting_time:
-    nanoseconds_since_epoch: 1797546044024921933
-  message_count: 16286
+    nanoseconds_since_epoch: 1798158733722947274
+  message_count: 16218
   topics_with_message_count:
-  - topic_metadata:
-      name: /clock
-      type: rosgraph_msgs/msg/Clock
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 4071
-  - topic_metadata:
-      name: /deorbit/entry_interface_report
-      type: deorbit_msgs/msg/EntryInterfaceReport
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_5e6939a0cbfd51069fc24f2ddd523f17eb36cfebb625d785f8fbc16e55a508c5
-    message_count: 1
   - topic_metadata:
       name: /deorbit/guidance_status
       type: deorbit_msgs/msg/GuidanceStatus
@@ -72,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_f790fe69cf4afc88a88f797ae4dd002e42d88a5b7269e7671747b4192cb5cea4
-    message_count: 4071
+    message_count: 4054
   - topic_metadata:
       name: /deorbit/guidance_target
       type: deorbit_msgs/msg/GuidanceTarget
@@ -96,28 +52,6 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_24cd5927177f0baa739c9f2b9ce7edd90440089ae54838f4a9298d27e22ee226
     message_count: 1
   - topic_metadata:
-      name: /deorbit/vehicle_state
-      type: deorbit_msgs/msg/VehicleState
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_62540a71c69275507d539fe951ab077df98dba052329e98ee691bc0952beeb4e
-    message_count: 4071
-  - topic_metadata:
       name: /deorbit/thrust_command
       type: deorbit_msgs/msg/ThrustCommand
       serialization_format: cdr
@@ -138,7 +72,73 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_4373b69cf204b35166e0af108a42309207eef46f252e6b3d48ac0e3ec7f5104d
-    message_count: 4071
+    message_count: 4054
+  - topic_metadata:
+      name: /clock
+      type: rosgraph_msgs/msg/Clock
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+    message_count: 4054
+  - topic_metadata:
+      name: /deorbit/entry_interface_report
+      type: deorbit_msgs/msg/EntryInterfaceReport
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_5e6939a0cbfd51069fc24f2ddd523f17eb36cfebb625d785f8fbc16e55a508c5
+    message_count: 1
+  - topic_metadata:
+      name: /deorbit/vehicle_state
+      type: deorbit_msgs/msg/VehicleState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_62540a71c69275507d539fe951ab077df98dba052329e98ee691bc0952beeb4e
+    message_count: 4054
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -146,10 +146,10 @@ rosbag2_bagfile_information:
   files:
   - path: circular-15-cbc-j2_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797546044024921933
+      nanoseconds_since_epoch: 1798158733722947274
     duration:
-      nanoseconds: 14892557139
-    message_count: 16286
+      nanoseconds: 27848818934
+    message_count: 16218
   custom_data:
     command: deorbit sim
     case: circular-15
@@ -160,12 +160,13 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '81'
+    ros_domain_id: '76'
     namespace: /
     guidance_params: '{"ei_constraints.ei_range_max_rad": 1.4, "ei_constraints.ei_range_min_rad":
       1.1, "ei_constraints.floor_altitude_m": 120000.0, "ei_constraints.min_final_coast_s":
-      600.0, "guidance.gravity": "j2", "guidance.method": "indirect", "guidance.mode":
-      "optimal", "guidance.sequence": "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s":
+      600.0, "guidance.cold_fallback": "none", "guidance.gravity": "j2", "guidance.method":
+      "indirect", "guidance.mode": "optimal", "guidance.opportunity": "cheapest",
+      "guidance.sequence": "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s":
       1.0, "limits.crossrange_tol_m": 1000000.0, "limits.first_plan_max_iterations":
       100000.0, "limits.first_plan_wall_s": 300.0, "limits.max_apoapsis_altitude_m":
       5000000.0, "limits.resolve_max_iterations": 5000.0, "limits.resolve_wall_s":
@@ -181,6 +182,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: 37a754642218b5b90f09043d1424e51c6a03d296
-    recorded_at_utc: '2026-12-17T22:20:40Z'
+    git_revision: bf4c3f6269bc2cdac24b101f6940f5eaba95ab42
+    recorded_at_utc: '2026-12-25T00:32:09Z'
   ros_distro: jazzy
