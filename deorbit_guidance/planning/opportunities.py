@@ -5,15 +5,15 @@ An opportunity is one revolution's EI aimed at one of the two target points 1_HA
 inside a window of EI times in which the site's crossrange is within tolerance and that
 contains a pass of the site through that point. In the Keplerian model the target point is
 fixed in inertial space, so the deorbit to it is the same trajectory every revolution,
-shifted by whole periods: one cold BC solve per target point (the template) sizes every
+shifted by whole periods: one BC plan per target point (the template) sizes every
 opportunity of that point, and only the crossrange (where the site is at EI) tells them
-apart. The estimate is cheap (two cold solves and a vectorised crossrange scan); the planner
-then solves only the opportunity the policy picks (outer_loop.plan_deorbit).
+apart. The estimate is cheap (a few solves per point and a vectorised crossrange scan); the
+planner then solves only the opportunity the policy picks (outer_loop.plan_deorbit).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -29,7 +29,6 @@ SCAN_STEP_S = 30.0            # the crossrange scan of the horizon
 TIE_RATIO = 0.02              # `cheapest`: estimates this close to the least count as equal (the
                               # Keplerian revolutions of one point are): the earliest of them
 WINDOW_MARGIN_RAD = 0.02      # a template outside the EI range window: placed this far inside
-N_TEMPLATE_STARTS = 8         # cold solves per target point for its template
 
 
 @dataclass(frozen=True)
@@ -118,7 +117,6 @@ def list_opportunities(t_s, r_m, v_mps, mass_kg, config, horizon_s=DEFAULT_HORIZ
     """Every opportunity whose EI falls within `horizon_s` of t_s, in EI order, each with its
     estimate and whether it is usable (or why not). Keplerian: J2's nodal regression moves
     the crossrange by tens of km a day (plan_j2 corrects the plan it makes)."""
-    from dataclasses import replace
     if not (math.isfinite(horizon_s) and 0 < horizon_s <= 7 * 86400.0):
         raise ConfigError(f"the opportunity horizon must be in (0, 7 days], got {horizon_s!r} s")
     kcfg = replace(config, gravity="kepler")
@@ -165,8 +163,7 @@ def list_opportunities(t_s, r_m, v_mps, mass_kg, config, horizon_s=DEFAULT_HORIZ
             e_j = ei_t + j * period
             if e_j > t_s + horizon_s:
                 break
-            span = next(((s, e) for s, e in spans if s <= e_j <= e), None)
-            if span is None:
+            if not any(s <= e_j <= e for s, e in spans):
                 continue
             site_pass = min(passes, key=lambda p: abs(p - e_j))
             cr_j = float(site_crossrange_rad(np.array([e_j]), kcfg, pt.unit, normal)[0]) * config.profile.r_ref_m
