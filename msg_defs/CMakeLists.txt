@@ -1,7 +1,12 @@
 cmake_minimum_required(VERSION 3.16)
 project(deorbit_msgs)
 
+# One recipe for plain CMake, scripts/build_msgs.sh and colcon: the hints that the ROS 2 wheels
+# from PyPI need (Python from the wheels' prefix, AMENT_PREFIX_PATH, manylinux include dirs).
+include("${CMAKE_CURRENT_SOURCE_DIR}/cmake/pypi_ros.cmake")
+
 find_package(ament_cmake REQUIRED)
+deorbit_pypi_ros_hints()
 find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)

@@ -47,7 +47,8 @@ cmake_bin="$venv/bin/cmake"; [ -x "$cmake_bin" ] || cmake_bin="$(command -v cmak
 gen=()
 if [ -x "$venv/bin/ninja" ] || command -v ninja >/dev/null; then gen=(-G Ninja); fi
 
-export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+# The PyPI-wheel hints (venv python, AMENT_PREFIX_PATH, manylinux include dirs) are in
+# msg_defs/cmake/pypi_ros.cmake, shared with colcon; this script only points CMake at the venv.
 export CMAKE_PREFIX_PATH="$venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export PATH="$venv/bin:$PATH"
 export PYTHONDONTWRITEBYTECODE=1
@@ -67,10 +68,6 @@ echo "build_msgs: configuring deorbit_msgs ($("$cmake_bin" --version | head -1))
 "$cmake_bin" -S "$src" -B "$bld" "${gen[@]}" \
   -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_INSTALL_PREFIX="$venv" \
-  -DCMAKE_PROJECT_INCLUDE="$src/cmake/fix_manylinux_includes.cmake" \
-  -DPython3_EXECUTABLE="$py" \
-  -DPython3_FIND_VIRTUALENV=ONLY \
-  -DBUILD_TESTING=OFF \
   > "$bld/configure.log" 2>&1 || { tail -40 "$bld/configure.log" >&2; echo "build_msgs: configure failed (log: $bld/configure.log)" >&2; exit 1; }
 echo "build_msgs: building"
 "$cmake_bin" --build "$bld" --parallel "$(nproc 2>/dev/null || echo 2)" > "$bld/build.log" 2>&1 \

@@ -1,4 +1,4 @@
-# Injected with -DCMAKE_PROJECT_INCLUDE=<this file> (see scripts/build_msgs.sh).
+# Included by pypi_ros.cmake (deorbit_pypi_ros_hints) from the top-level CMakeLists.txt.
 #
 # The ROS 2 Jazzy wheels on PyPI were built in a manylinux container, so their
 # exported CMake targets `<pkg>__rosidl_generator_py` carry
