@@ -1,4 +1,20 @@
+import glob
+import os
+
 from setuptools import find_packages, setup
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def bag_files():
+    """(share dir, files) of bags/: the golden bags that `deorbit bags list --markdown` reads."""
+    out = [("share/deorbit_guidance/bags", ["bags/README.md"])]
+    for meta in sorted(glob.glob(os.path.join(HERE, "bags", "*", "metadata.yaml"))):
+        bag = os.path.relpath(os.path.dirname(meta), HERE)
+        files = sorted(os.path.relpath(f, HERE) for f in glob.glob(os.path.join(HERE, bag, "*")))
+        out.append((f"share/deorbit_guidance/{bag}", files))
+    return out
+
 
 setup(
     name="deorbit_guidance",
@@ -19,7 +35,10 @@ setup(
         ("share/deorbit_guidance", ["package.xml"]),
         ("share/deorbit_guidance/config", ["config/guidance.yaml", "config/sim.yaml", "config/dispersions.yaml"]),
         ("share/deorbit_guidance/launch", ["launch/deorbit_sim.launch.py"]),
-    ],
+        # colcon.pkg names this hook: puts lib/deorbit_guidance (the console scripts, where
+        # ros2 run looks) on PATH when install/setup.bash is sourced
+        ("share/deorbit_guidance/hook", ["resource/scripts_on_path.dsv"]),
+    ] + bag_files(),
     entry_points={"console_scripts": ["deorbit = deorbit_guidance.cli:main",
                                      "sim_node = sim_node.node:main",
                                      "guidance_node = deorbit_guidance.nodes.guidance_node:main"]},

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from deorbit_guidance.share import share_path
+
 DISTRIBUTIONS = ("normal", "truncnormal", "uniform", "fixed")
 # every quantity a spec must give (the draws the plant and the navigation use)
 QUANTITIES = (
@@ -212,12 +214,9 @@ def load_spec(path) -> DispersionSpec:
 
 
 def default_spec_path() -> Path:
-    """config/dispersions.yaml of the source tree (or of the installed share directory)."""
-    here = Path(__file__).resolve().parents[1] / "config" / "dispersions.yaml"
-    if here.exists():
-        return here
-    import sys
-    return Path(sys.prefix) / "share" / "deorbit_guidance" / "config" / "dispersions.yaml"
+    """config/dispersions.yaml of the package's share directory (deorbit_guidance.share: the
+    ament index, else the source tree, else sys.prefix)."""
+    return share_path("config", "dispersions.yaml")
 
 
 def run_seed(campaign_seed: int, run_id: int) -> int:

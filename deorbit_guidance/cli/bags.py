@@ -18,7 +18,7 @@ from deorbit_guidance.recording.golden import GOLDEN_RUNS, default_bags_dir, reg
 
 def _cmd_list(args):
     if args.markdown:
-        bags_dir = Path(args.dir) if args.dir else default_bags_dir()
+        bags_dir = Path(args.dir) if args.dir else default_bags_dir(write=args.write)
         if not bags_dir.is_dir():
             raise UsageError(f"--dir {bags_dir}: no such directory")
         text = readme_markdown(bags_dir)
@@ -37,7 +37,7 @@ def _cmd_list(args):
 
 def _cmd_regenerate(args):
     try:
-        bags_dir = Path(args.dir) if args.dir else default_bags_dir()
+        bags_dir = Path(args.dir) if args.dir else default_bags_dir(write=True)
         failed = regenerate(bags_dir, args.only, args.domain_id, args.timeout_s, args.retries)
     except ReplayError as exc:
         raise UsageError(str(exc)) from None

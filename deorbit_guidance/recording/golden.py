@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 
+from deorbit_guidance.share import share_path, source_checkout
+
 from .errors import ReplayError
 from .formatting import format_table
 from .loading import load_recording
@@ -73,12 +75,13 @@ def runs_by_name():
     return {r.name: r for r in GOLDEN_RUNS}
 
 
-def default_bags_dir() -> Path:
-    """bags/ of this source tree (the package lives in <repo>/deorbit_guidance/recording)."""
-    repo = Path(__file__).resolve().parents[2]
-    if (repo / "bags").is_dir() or (repo / "deorbit_guidance").is_dir():
-        return repo / "bags"
-    return Path.cwd() / "bags"
+def default_bags_dir(write: bool = False) -> Path:
+    """bags/ to read: the package's share files (deorbit_guidance.share: ament index, source tree,
+    sys.prefix); to write (regenerate, --write): the source tree's bags/, ./bags when installed."""
+    if not write:
+        return share_path("bags")
+    src = source_checkout()
+    return src / "bags" if src is not None else Path.cwd() / "bags"
 
 
 def check_report(rep: dict) -> List[str]:

@@ -26,9 +26,10 @@ _FIELD_TYPE_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 
 
 def share_dirs() -> List[Path]:
-    """Install prefixes' share dirs searched for interface files: sys.prefix, AMENT_PREFIX_PATH."""
+    """Install prefixes' share dirs searched for interface files: AMENT_PREFIX_PATH (a sourced
+    workspace overlays the venv, as its Python modules do), then sys.prefix."""
     out: List[Path] = []
-    prefixes = [sys.prefix] + os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]
     for prefix in prefixes:
         if not prefix:
             continue
