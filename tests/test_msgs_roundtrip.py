@@ -1,6 +1,7 @@
 """deorbit_msgs: generated interfaces import, carry their constants, and CDR round-trip exactly."""
 import importlib
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -186,9 +187,19 @@ def test_lookup_by_type_name(name):
     assert cls is SAMPLES[name]().__class__
 
 
-def test_installed_in_venv_prefix():
-    """Installed into sys.prefix: ament index entry and .msg sources (for MCAP schemas)."""
-    share = Path(sys.prefix) / "share"
+def install_prefix(package: str) -> Path:
+    """The install prefix of an imported interface package (<prefix>/lib/pythonX.Y/site-packages/pkg)."""
+    return Path(importlib.import_module(package).__file__).resolve().parents[4]
+
+
+def test_installed_in_a_ros_prefix():
+    """deorbit_msgs is installed where ROS looks: in the venv (scripts/build_msgs.sh) or in a
+    sourced colcon workspace (a prefix on AMENT_PREFIX_PATH), with its ament index entry and
+    .msg sources (for MCAP schemas) beside the imported module."""
+    prefix = install_prefix("deorbit_msgs")
+    ament = [Path(p).resolve() for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    assert prefix == Path(sys.prefix).resolve() or prefix in ament, (prefix, sys.prefix, ament)
+    share = prefix / "share"
     index = share / "ament_index" / "resource_index" / "rosidl_interfaces" / "deorbit_msgs"
     assert index.is_file()
     listed = index.read_text().split()

@@ -9,6 +9,7 @@ Bags are read back with three independent readers: rosbags.highlevel.AnyReader (
 mcap + mcap_ros2.decoder (the .mcap) and our reader (rclpy deserialization). Messages are
 compared field by field after deserialization, never as bytes (CDR padding is not zeroed).
 """
+import importlib
 import json
 import os
 import shutil
@@ -122,10 +123,16 @@ def _same(expected, got, path="msg"):
 
 # ------------------------------------------------------------------------------- ROS-free
 
+def _installed_msg(pkg, typ):
+    """The .msg file installed beside the imported package (venv or a sourced colcon workspace)."""
+    prefix = Path(importlib.import_module(pkg).__file__).resolve().parents[4]
+    return prefix / "share" / pkg / "msg" / f"{typ}.msg"
+
+
 def test_message_definition_is_rosbag2_full_text():
     enc, text = message_definition("deorbit_msgs/msg/GuidanceStatus")
     assert enc == "ros2msg"
-    own = (Path(sys.prefix) / "share/deorbit_msgs/msg/GuidanceStatus.msg").read_text()
+    own = _installed_msg("deorbit_msgs", "GuidanceStatus").read_text()
     assert text.startswith(own)
     blocks = text[len(own):].split("\n" + "=" * 80 + "\n")
     assert blocks[0] == ""
@@ -136,8 +143,7 @@ def test_message_definition_is_rosbag2_full_text():
     for b in blocks[1:]:
         name = b.splitlines()[0][5:]
         pkg, typ = name.split("/")
-        assert b[len(b.splitlines()[0]) + 1:] == \
-            (Path(sys.prefix) / f"share/{pkg}/msg/{typ}.msg").read_text()
+        assert b[len(b.splitlines()[0]) + 1:] == _installed_msg(pkg, typ).read_text()
     enc, text = message_definition("rosgraph_msgs/msg/Clock")
     assert "MSG: builtin_interfaces/Time" in text
     assert type_description_hash("deorbit_msgs/msg/VehicleState").startswith("RIHS01_")
