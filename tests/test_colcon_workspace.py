@@ -5,11 +5,12 @@ with the README's `colcon build` (plain install, no cmake arguments) by this ven
 in `bash -c 'source install/setup.bash && ...'` from outside the source tree: deorbit_msgs
 imports from the workspace, guidance_node (on PATH) reaches active, `deorbit solve --case
 circular-1` plans, the share files (dispersions, bags, launch) come from install/.../share, and
-`colcon test` runs the architecture tests. About 60-90 s: slow, so CI runs it, the quick set not.
+`colcon test` runs the architecture and share tests. About 60-90 s: slow, so CI runs it, the quick set not.
 """
 import json
 import os
 import queue
+import re
 import shlex
 import shutil
 import signal
@@ -140,13 +141,15 @@ def test_guidance_node_from_the_workspace_reaches_active(ws):
             node.wait()
 
 
-def test_colcon_test_runs_the_architecture_tests(ws):
+def test_colcon_test_runs_the_architecture_and_share_tests(ws):
+    """The README's `colcon test`, on two files (collecting the whole suite costs ~10 s more)."""
     path = ws["path"]
-    rc, out = _run(path, f"colcon test {BASE_PATHS} --packages-select deorbit_guidance "
-                         "--pytest-args -m 'not slow' -k architecture && colcon test-result --all",
-                   path, 300)
+    rc, out = _run(path, f"colcon test {BASE_PATHS} --packages-select deorbit_guidance --pytest-args "
+                         "-m 'not slow' tests/test_architecture.py tests/test_share.py "
+                         "&& colcon test-result --all", path, 300)
     assert rc == 0, out[-4000:]
-    assert ", 0 errors, 0 failures" in out, out[-2000:]
+    summary = re.search(r"Summary: (\d+) tests, 0 errors, 0 failures", out)
+    assert summary and int(summary.group(1)) > 100, out[-2000:]      # the tests did run
 
 
 def test_deorbit_solve_from_outside_the_source_tree(ws):
