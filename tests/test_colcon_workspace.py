@@ -41,12 +41,14 @@ def _copy_checkout(dest: Path):
 
 
 def _env(ws: Path) -> dict:
-    """A fresh shell's environment with the venv active; DDS on this host, in its own domain."""
+    """A fresh shell's environment with the venv active (no sourced ROS or colcon); DDS on this
+    host, in its own domain; ROS logs and colcon's home in the workspace."""
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(("AMENT_", "COLCON_", "CMAKE_", "ROS_")) and k != "PYTHONPATH"}
     env.update(VIRTUAL_ENV=str(VENV_BIN.parent), PATH=f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}",
                ROS_DOMAIN_ID=str(1 + os.getpid() % 100), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOG_DIR=str(ws / "ros_log"), PYTHONUNBUFFERED="1")
+               ROS_LOG_DIR=str(ws / "ros_log"), PYTHONUNBUFFERED="1",
+               COLCON_HOME=str(ws / "colcon_home"))     # no user defaults.yaml or mixins
     return env
 
 
