@@ -20,7 +20,7 @@ from deorbit_guidance.units import Scales
 
 
 def _setup(set_name, case="circular-15", gravity="kepler"):
-    cfg = GuidanceConfig(targets=TargetSpec(name=set_name), gravity=gravity)
+    cfg = GuidanceConfig(targets=TargetSpec(name=set_name), gravity=gravity, opportunity="thesis")   # its pass
     r, v = get_case(case).state(cfg.profile.mu_m3ps2)
     ind = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg)
     assert ind.converged
