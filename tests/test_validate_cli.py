@@ -136,7 +136,7 @@ def test_resume_key_is_the_requested_sequence(tmp_path):
     assert vj.read_partial(part, dict(SETTINGS, sequence="BC")) == {}
     # a row of the first version (flat settings keys, sequence = the chosen one) still matches
     legacy = {k: v for k, v in r.items() if k != "settings"}
-    legacy.update({k: SETTINGS[k] for k in vj.SETTING_KEYS if k != "sequence"})
+    legacy.update({k: SETTINGS[k] for k in vj.SETTING_KEYS if k in SETTINGS and k != "sequence"})   # predates opportunity
     part.write_text(json.dumps(legacy) + "\n")
     assert list(vj.read_partial(part, SETTINGS)) == ["circular-1|j2"]
 

@@ -88,7 +88,7 @@ def job_key(case, gravity):
 
 def blank_row(case, gravity, settings, status, reason="", wall_time_s=0.0) -> dict:
     row = {"case": case, "guidance_gravity": gravity,
-           "settings": {k: settings.get(k) for k in SETTING_KEYS},   # of the sweep (resume key)
+           "settings": _settings_key(settings),   # of the sweep (resume key)
            "plant_gravity": settings["plant_gravity"], "targets": settings["targets"],
            "sequence_requested": settings["sequence"], "status": status, "reason": reason, "reached": False, "sequence": None,
            "candidates": [], "auto_least_ok": None, "auto_excess_pct": None,
@@ -257,13 +257,21 @@ def append_partial(path: Path, row: dict):
         os.fsync(fh.fileno())
 
 
+LEGACY_SETTINGS = {"opportunity": "thesis"}     # rows recorded before the setting existed flew so
+
+
+def _settings_key(settings: dict) -> dict:
+    """The settings a row is resumed by; a setting the row predates at its legacy value."""
+    return {k: LEGACY_SETTINGS.get(k) if settings.get(k) is None else settings[k] for k in SETTING_KEYS}
+
+
 def _row_settings(row) -> dict:
     if isinstance(row.get("settings"), dict):
-        return row["settings"]
+        return _settings_key(row["settings"])
     # rows of the first version: settings as flat keys, "sequence" overwritten by the chosen one
-    flat = {k: row.get(k) for k in SETTING_KEYS}
+    flat = {k: row[k] for k in SETTING_KEYS if k in row}
     flat["sequence"] = "auto" if row.get("candidates") else row.get("sequence")
-    return flat
+    return _settings_key(flat)
 
 
 def read_partial(path: Path, settings: dict, log=None) -> dict:
@@ -280,6 +288,6 @@ def read_partial(path: Path, settings: dict, log=None) -> dict:
             if log:
                 log(f"{path}:{i}: unreadable line skipped (interrupted write?)")
             continue
-        if isinstance(row, dict) and _row_settings(row) == {k: settings[k] for k in SETTING_KEYS}:
+        if isinstance(row, dict) and _row_settings(row) == _settings_key(settings):
             rows[job_key(row["case"], row["guidance_gravity"])] = row
     return rows
