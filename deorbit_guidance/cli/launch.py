@@ -435,7 +435,8 @@ def run_dds(setup, args):
 
             def recorder(bag, log_name):
                 r = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", bag, *topics,
-                                        "--stop-on-ei", "--metadata-json", str(meta)],
+                                        "--stop-on-ei", "--use-sim-time",
+                                        "--metadata-json", str(meta)],
                            env, run_dir / log_name, RECORDER_GRACE_S)
                 r.self_stopping = True
                 return r

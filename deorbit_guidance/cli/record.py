@@ -1,7 +1,7 @@
 """`deorbit record`: record topics of a running system into an MCAP bag (the recorder node).
 
     deorbit record --bag DIR [--topics T ...] [--all] [--clock] [--stop-on-ei]
-                   [--duration-s N] [--metadata-json JSON_OR_FILE]
+                   [--duration-s N] [--metadata-json JSON_OR_FILE] [--use-sim-time]
 
 Also the recorder's own process: `python -m deorbit_guidance.cli.record --bag DIR ...` (what
 `deorbit sim --bag` starts), with the same options. Bad bag directories and arguments exit 2
@@ -33,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser, bag_required=True):
     p.add_argument("--metadata-json", default=None,
                    help="run configuration: a JSON object, inline or a file")
     p.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
+    p.add_argument("--use-sim-time", action="store_true",
+                   help="log times are sim time: the recorder's clock is /clock (as ros2 bag "
+                   "record --use-sim-time); messages are written in log-time order either way")
 
 
 def load_metadata_json(value: Optional[str]) -> dict:
@@ -61,7 +64,7 @@ def run_from_args(args) -> int:
     try:
         return run(args.bag, topics=args.topics, clock=args.clock, all_topics=args.all_topics,
                    stop_on_ei=args.stop_on_ei, duration_s=args.duration_s, metadata=metadata,
-                   compression=args.compression)
+                   compression=args.compression, use_sim_time=args.use_sim_time)
     except BagError as exc:
         raise UsageError(str(exc)) from None
 

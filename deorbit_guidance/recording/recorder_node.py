@@ -1,7 +1,7 @@
 """Recorder node: records deorbit topics (raw CDR) into a rosbag2-compatible MCAP bag.
 
     run(bag, topics=None, clock=False, all_topics=False, stop_on_ei=False, duration_s=None,
-        metadata=None)
+        metadata=None, use_sim_time=False)
 
 started as its own process by `deorbit record` / `python -m deorbit_guidance.cli.record`
 (the command line is in deorbit_guidance.cli.record; `deorbit sim --bag` starts it that way).
@@ -16,9 +16,16 @@ started as its own process by `deorbit record` / `python -m deorbit_guidance.cli
   compatible with all its publishers (reliable if all offer reliable, transient-local if all offer
   it; keep-last 1000) -- rosbag2's adaptive QoS -- and the publishers' QoS is stored as
   ``offered_qos_profiles``. Subscriptions are ``raw=True``: the CDR bytes are stored unchanged.
-- Time stamps (rosbag2 semantics): ``log_time`` = receive time, the middleware's
-  ``received_timestamp`` (system clock, ns since the epoch); ``publish_time`` = the publisher's
-  ``source_timestamp``. Header stamps (simulation time) stay inside the messages.
+- Time stamps, with ``use_sim_time`` (what `deorbit sim` runs; rosbag2's ``--use-sim-time``):
+  the recorder's clock is the clock topic (``/clock``, or the recorded topic ending in
+  ``/clock``; subscribed for time even when not recorded), so ``log_time`` = the sim time at
+  receive: the newest /clock seen, or the message's own stamp (a leading ``std_msgs/Header`` or
+  ``builtin_interfaces/Time``) when that is later (a state can be delivered before the /clock
+  of its own step); ``publish_time`` = that stamp, else log_time. Without it (rosbag2's
+  default): ``log_time`` = the middleware's ``received_timestamp`` (system clock, ns since the
+  epoch), ``publish_time`` = the publisher's ``source_timestamp``. Either way the writer puts
+  the messages in log_time order across topics (``writer``: a reorder window of
+  ``SIM_REORDER_WINDOW_NS`` of sim time, ``WALL_REORDER_WINDOW_NS`` of wall time).
 - Stops and closes the bag cleanly (summary, footer, metadata.yaml) on SIGINT / SIGTERM, after
   ``duration_s``, or with ``stop_on_ei`` when an EntryInterfaceReport has been recorded
   (messages already delivered are drained for up to 0.3 s first).
@@ -34,6 +41,7 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 import time
 from typing import Dict, List, Optional
 
@@ -44,7 +52,7 @@ from .errors import BagError
 from .qos import INFINITE_TIME, qos_profile
 from .reader import message_class
 from .runconfig import run_config
-from .schemas import type_description_hash
+from .schemas import message_definition, type_description_hash
 from .writer import BagWriter
 
 # the contract topics in the root namespace, as `deorbit sim` runs the nodes
@@ -56,6 +64,33 @@ RECORD_DEPTH = 1000                # keep-last depth of the recorder's subscript
 EXCLUDED_WITH_ALL = {"/rosout", "/parameter_events"}
 DISCOVERY_PERIOD_S = 0.2
 DRAIN_S = 0.3
+SIM_REORDER_WINDOW_NS = 10 * 10**9      # 10 s of sim time (10 lockstep steps)
+WALL_REORDER_WINDOW_NS = 250 * 10**6    # 0.25 s of receive time
+STAMP_FIRST_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
+
+
+def leads_with_stamp(type_name: str) -> bool:
+    """True if the type's first field is a Header or a Time (its stamp is the CDR's first 8
+    bytes after the encapsulation): the stamp is then read without deserializing."""
+    try:
+        _, text = message_definition(type_name)
+    except BagError:
+        return False
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            kind = line.split()[0]
+            return kind in STAMP_FIRST_TYPES or kind in ("Header", "builtin_interfaces/msg/Time")
+    return False
+
+
+def cdr_stamp_ns(data: bytes) -> Optional[int]:
+    """The leading Time (sec int32, nanosec uint32) of a CDR message, in ns (None if short)."""
+    if len(data) < 12:
+        return None
+    fmt = "<iI" if data[1] & 1 else ">iI"      # encapsulation: CDR_LE (0x0001) or CDR_BE
+    sec, nsec = struct.unpack_from(fmt, data, 4)
+    return sec * 10**9 + nsec
 
 
 def _abs(topic: str) -> str:
@@ -101,7 +136,8 @@ class Recorder:
     """Records topics of a running ROS graph into a BagWriter (single-threaded executor)."""
 
     def __init__(self, node, writer: BagWriter, topics: Optional[Dict[str, Optional[str]]] = None,
-                 all_topics: bool = False, stop_on_ei: bool = False, log=None):
+                 all_topics: bool = False, stop_on_ei: bool = False, log=None,
+                 use_sim_time: bool = False):
         self.node = node
         self.writer = writer
         # topic -> expected type (None: take it from the graph)
@@ -111,11 +147,18 @@ class Recorder:
         self.stop_reason: Optional[str] = None
         self.subscriptions = {}
         self.received = 0
+        self.use_sim_time = use_sim_time
+        self.clock_topic = next((t for t in self.wanted if t == CLOCK_TOPIC or
+                                 t.endswith(CLOCK_TOPIC)), CLOCK_TOPIC)
+        self.sim_ns = 0                      # the recorder's clock (sim time) with use_sim_time
+        self._stamped: Dict[str, bool] = {}
         self._log = log or (lambda text: print(text, flush=True))
         self._timer = node.create_timer(DISCOVERY_PERIOD_S, self.discover)
         self.discover()
 
     def _wants(self, name: str) -> bool:
+        if self.use_sim_time and name == self.clock_topic:
+            return True                      # the recorder's clock (recorded if wanted)
         if name in self.wanted:
             return True
         return self.all_topics and name not in EXCLUDED_WITH_ALL
@@ -129,6 +172,8 @@ class Recorder:
             if not infos:
                 continue  # wait for a publisher: its QoS decides ours
             want_type = self.wanted.get(name)
+            if want_type is None and name == self.clock_topic:
+                want_type = CLOCK_TYPE
             if want_type is not None and want_type not in types:
                 self._log(f"recorder: {name} has type {types}, expected {want_type}: skipped")
                 self.subscriptions[name] = None
@@ -146,7 +191,9 @@ class Recorder:
             thash = type_description_hash(type_name)
             if not thash and infos:
                 thash = str(getattr(infos[0], "topic_type_hash", "") or "")
-            self.writer.add_topic(name, type_name, [qos_to_dict(q) for q in offered], thash)
+            if self._records(name):
+                self.writer.add_topic(name, type_name, [qos_to_dict(q) for q in offered], thash)
+            self._stamped[name] = leads_with_stamp(type_name)
             is_ei = type_name == EI_TYPE
 
             def callback(data, info, _name=name, _is_ei=is_ei):
@@ -154,13 +201,30 @@ class Recorder:
 
             self.subscriptions[name] = self.node.create_subscription(
                 cls, name, callback, adapted_qos(offered), raw=True)
-            self._log(f"recorder: recording {name} [{type_name}]")
+            self._log(f"recorder: {'recording' if self._records(name) else 'clock from'} "
+                      f"{name} [{type_name}]")
+
+    def _records(self, name: str) -> bool:
+        return name in self.wanted or (self.all_topics and name not in EXCLUDED_WITH_ALL)
+
+    def now_ns(self) -> int:
+        """The recorder's clock: sim time with use_sim_time, else system time."""
+        return self.sim_ns if self.use_sim_time else time.time_ns()
 
     def _on_message(self, name, data, info, is_ei):
-        recv = (info or {}).get("received_timestamp") or time.time_ns()
-        src = (info or {}).get("source_timestamp") or recv
         seq = (info or {}).get("publication_sequence_number") or 0
-        self.writer.write(name, data, recv, src, seq)
+        if self.use_sim_time:
+            stamp = cdr_stamp_ns(data) if self._stamped.get(name) else None
+            if name == self.clock_topic and stamp is not None:
+                self.sim_ns = max(self.sim_ns, stamp)
+            log_ns = self.sim_ns if stamp is None else max(self.sim_ns, stamp)
+            pub_ns = log_ns if stamp is None else stamp
+        else:
+            log_ns = (info or {}).get("received_timestamp") or time.time_ns()
+            pub_ns = (info or {}).get("source_timestamp") or log_ns
+        if not self._records(name):
+            return
+        self.writer.write(name, data, log_ns, pub_ns, seq)
         self.received += 1
         if is_ei and self.stop_on_ei and self.stop_reason is None:
             self.stop_reason = "entry interface report"
@@ -180,7 +244,8 @@ def wanted_topics(topics: Optional[List[str]], clock: bool) -> Dict[str, Optiona
 
 def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
         all_topics: bool = False, stop_on_ei: bool = False, duration_s: Optional[float] = None,
-        metadata: Optional[dict] = None, compression: str = "zstd", log=None) -> int:
+        metadata: Optional[dict] = None, compression: str = "zstd", log=None,
+        use_sim_time: bool = False) -> int:
     """Records until SIGINT/SIGTERM, duration_s, or (stop_on_ei) an EI report; closes the bag.
 
     Raises BagError for a bad bag directory. Returns the number of messages recorded.
@@ -191,7 +256,9 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
     log = log or (lambda text: print(text, flush=True))
     if duration_s is not None and duration_s <= 0:
         raise BagError("--duration-s must be positive")
-    writer = BagWriter(bag, run_config=run_config(metadata), compression=compression)
+    window = SIM_REORDER_WINDOW_NS if use_sim_time else WALL_REORDER_WINDOW_NS
+    writer = BagWriter(bag, run_config=run_config(metadata), compression=compression,
+                       reorder_window_ns=window)
     stop = {"signal": None}
 
     def on_signal(signum, _frame):
@@ -209,14 +276,15 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         log(f"recorder: started, bag {writer.bag_dir}")
-        rec = Recorder(node, writer, wanted_topics(topics, clock), all_topics, stop_on_ei, log)
+        rec = Recorder(node, writer, wanted_topics(topics, clock), all_topics, stop_on_ei, log,
+                       use_sim_time=use_sim_time)
         deadline = None if duration_s is None else time.monotonic() + duration_s
         while stop["signal"] is None and rec.stop_reason is None:
             if deadline is not None and time.monotonic() >= deadline:
                 rec.stop_reason = "duration"
                 break
             executor.spin_once(timeout_sec=0.1)
-            writer.tick()
+            writer.tick(log_now_ns=rec.now_ns())
         reason = stop["signal"] or rec.stop_reason
         # drain what the middleware has already delivered
         end = time.monotonic() + DRAIN_S
@@ -225,8 +293,11 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
             last = rec.received
             executor.spin_once(timeout_sec=0.05)
         info = writer.close()
+        late = f" ({writer.late_messages} later than the reorder window)" \
+            if writer.late_messages else ""
         log(f"recorder: stopped ({reason}); closed bag {writer.bag_dir}: "
-            f"{info['message_count']} messages")
+            f"{info['message_count']} messages{late}, "
+            f"{'sim' if use_sim_time else 'system'} time")
         return info["message_count"]
     finally:
         if not getattr(writer, "_closed", True):

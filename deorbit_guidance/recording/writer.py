@@ -15,15 +15,28 @@ bag readable. (Data handed to the OS survives a killed process; after a power lo
 OS had synced survives: call ``BagWriter.fsync()`` where that matters.)
 
 Times are integers in nanoseconds. ``log_time`` is the receive time (rosbag2 semantics); the caller
-chooses the clock (the recorder uses the middleware receive timestamp, system time).
+chooses the clock (the recorder: the sim time of its /clock with ``use_sim_time``, else the
+middleware receive timestamp, system time).
+
+Order (what ``mcap doctor --strict-message-order`` and ``order.check_file`` ask): messages are
+written to the file in non-decreasing log_time across all channels. ``write`` puts a message in a
+reorder buffer (a heap by log_time, then arrival); a message leaves it once the newest log_time
+seen (or the caller's ``tick(log_now_ns=...)``) is more than ``reorder_window_ns`` past it, and
+everything leaves at ``flush_pending`` / ``close``. Memory is bounded by the window times the
+message rate. A message later than the window (its log_time before one already written) is
+written with the last written log_time (counted in ``late_messages``), so the order always
+holds; chunks then never overlap in time, and the Statistics record (kept by ``mcap.Writer``
+from the messages written) matches them. The buffer holds at most one window of messages, so
+a SIGKILL loses that too (repair cannot recover it).
 """
 from __future__ import annotations
 
+import heapq
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 from mcap.writer import Writer
 
@@ -54,6 +67,11 @@ class _Topic:
     count: int = 0
 
 
+# heap entry: (log_time, arrival, topic, data, publish_time, sequence)
+_Pending = Tuple[int, int, str, bytes, int, int]
+DEFAULT_REORDER_WINDOW_NS = 100_000_000    # 0.1 s of log time
+
+
 class BagWriter:
     """Writes one rosbag2 bag directory (MCAP storage). Not thread-safe.
 
@@ -66,7 +84,8 @@ class BagWriter:
 
     def __init__(self, bag_dir, *, run_config: Optional[Dict[str, str]] = None,
                  compression: str = "zstd", flush_interval_s: float = 0.5,
-                 max_chunk_messages: int = 1000, chunk_size: int = 256 * 1024):
+                 max_chunk_messages: int = 1000, chunk_size: int = 256 * 1024,
+                 reorder_window_ns: int = DEFAULT_REORDER_WINDOW_NS):
         self.bag_dir = Path(bag_dir)
         if self.bag_dir.exists() and (not self.bag_dir.is_dir() or any(self.bag_dir.iterdir())):
             raise BagError(f"bag directory {self.bag_dir} already exists and is not empty")
@@ -90,6 +109,12 @@ class BagWriter:
         self._open_chunk_since: Optional[float] = None
         self._open_chunk_messages = 0
         self._closed = False
+        self.reorder_window_ns = max(0, int(reorder_window_ns))
+        self._pending: List[_Pending] = []
+        self._arrivals = 0
+        self._newest: Optional[int] = None       # newest log_time handed to write()
+        self._last_written: Optional[int] = None  # log_time of the last message in the file
+        self.late_messages = 0
         self.run_config = dict(run_config) if run_config else {}
         if self.run_config:
             self.add_metadata(RUN_CONFIG_RECORD, self.run_config)
@@ -127,46 +152,81 @@ class BagWriter:
         self._topics[name] = _Topic(name, type_name, cid, qos, thash)
         return cid
 
+    @property
+    def pending(self) -> int:
+        """Messages in the reorder buffer (not yet in the file)."""
+        return len(self._pending)
+
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: Optional[int] = None, sequence: int = 0):
+        """Queues one message; it reaches the file in log_time order (see the module doc)."""
         if self._closed:
             raise BagError("bag is closed")
-        t = self._topics.get(topic)
-        if t is None:
+        if topic not in self._topics:
             raise BagError(f"topic {topic} was not added to the bag")
         log_time_ns = int(log_time_ns)
-        self._writer.add_message(channel_id=t.channel_id, log_time=log_time_ns, data=bytes(data),
-                                 publish_time=int(publish_time_ns if publish_time_ns is not None
-                                                  else log_time_ns),
-                                 sequence=int(sequence) & 0xFFFFFFFF)
+        pub = int(publish_time_ns if publish_time_ns is not None else log_time_ns)
+        heapq.heappush(self._pending, (log_time_ns, self._arrivals, topic, bytes(data), pub,
+                                       int(sequence) & 0xFFFFFFFF))
+        self._arrivals += 1
+        if self._newest is None or log_time_ns > self._newest:
+            self._newest = log_time_ns
+        self._release(self._newest - self.reorder_window_ns)
+        self.tick()
+
+    def _release(self, until_ns: Optional[int]):
+        """Writes the buffered messages with log_time <= until_ns (all with None)."""
+        while self._pending and (until_ns is None or self._pending[0][0] <= until_ns):
+            log_time, _, topic, data, pub, seq = heapq.heappop(self._pending)
+            if self._last_written is not None and log_time < self._last_written:
+                log_time = self._last_written
+                self.late_messages += 1
+            self._emit(self._topics[topic], data, log_time, pub, seq)
+
+    def _emit(self, t: _Topic, data: bytes, log_time_ns: int, publish_time_ns: int,
+              sequence: int):
+        self._writer.add_message(channel_id=t.channel_id, log_time=log_time_ns, data=data,
+                                 publish_time=publish_time_ns, sequence=sequence)
+        self._last_written = log_time_ns
         t.count += 1
         self._stats.add(log_time_ns)
         if self._open_chunk_since is None:
             self._open_chunk_since = time.monotonic()
         self._open_chunk_messages += 1
         if self._open_chunk_messages >= self.max_chunk_messages:
-            self.flush()
-        else:
-            self.tick()
+            self._close_chunk()
+
+    def flush_pending(self):
+        """Writes every buffered message (the end of a recording, or before a cut)."""
+        self._release(None)
 
     def add_metadata(self, name: str, data: Dict[str, str]):
         self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
 
-    def tick(self, now: Optional[float] = None):
-        """Closes the open chunk if it is older than flush_interval_s (call periodically)."""
+    def tick(self, now: Optional[float] = None, log_now_ns: Optional[int] = None):
+        """Call periodically: releases buffered messages older than the window before
+        log_now_ns (the caller's clock, when it has one), and closes the open chunk if it is
+        older than flush_interval_s (monotonic seconds)."""
+        if log_now_ns is not None and not self._closed:
+            self._release(int(log_now_ns) - self.reorder_window_ns)
         if self._open_chunk_since is None:
             return
         now = time.monotonic() if now is None else now
         if now - self._open_chunk_since >= self.flush_interval_s:
-            self.flush()
+            self._close_chunk()
 
-    def flush(self):
-        """Closes the open chunk and hands everything written so far to the OS."""
-        if self._closed:
-            return
+    def _close_chunk(self):
         self._writer.flush()
         self._open_chunk_since = None
         self._open_chunk_messages = 0
+
+    def flush(self):
+        """Writes the reorder buffer, closes the open chunk and hands everything to the OS
+        (a cut: a message queued later with an earlier log_time is late)."""
+        if self._closed:
+            return
+        self.flush_pending()
+        self._close_chunk()
 
     def fsync(self):
         self.flush()
@@ -177,6 +237,7 @@ class BagWriter:
         """Writes summary, footer and metadata.yaml; returns the bag information dict."""
         if self._closed:
             return self.info
+        self.flush_pending()
         topics = [(t.name, t.type, t.qos, t.type_hash, t.count) for t in self._topics.values()]
         # the embedded copy (the `rosbag2` record) equals metadata.yaml, custom_data included
         self.info = bag_information([self.file_name], topics, self._stats, self.run_config)
