@@ -8,11 +8,12 @@ import pytest
 import yaml
 from mcap.writer import CompressionType, Writer
 
+from deorbit_guidance.recording.golden import MAX_BAG_BYTES
 from deorbit_guidance.recording.order import check_bag, check_file
 from deorbit_guidance.recording.writer import BagWriter
 
 BAGS = sorted(p for p in (Path(__file__).resolve().parents[1] / "bags").iterdir() if p.is_dir())
-MAX_GOLDEN_BYTES = 2 * 1000 * 1000
+MAX_GOLDEN_BYTES = MAX_BAG_BYTES
 TOPICS = ("/a", "/b", "/c")
 
 

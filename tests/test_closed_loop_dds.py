@@ -88,8 +88,27 @@ def test_closed_loop_dds_matches_in_process(tmp_path):
     assert abs(dds["fpa_deg"] - cfg.targets.fpa_deg) < 0.01, info
     # the recorder process (`python -m deorbit_guidance.cli.record`) wrote a bag that replays
     assert dds["bag"] == str(bag), info
+    _check_sim_time_order(bag)
     res = subprocess.run([PY, "-m", "deorbit_guidance.cli", "replay", str(bag), "--json"],
                          cwd=REPO, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, f"{res.stdout[-3000:]}\n{res.stderr[-2000:]}\n{info}"
     rep = json.loads(res.stdout)
     assert rep["ok"] and rep["case"] == "circular-15" and rep["states"] > 1000
+
+
+def _check_sim_time_order(bag):
+    """A `deorbit sim` bag: in log-time order (recording.order), log times are sim time (the
+    recorder's /clock) never before the header stamp, publish_time the stamp."""
+    from mcap.reader import make_reader
+
+    from deorbit_guidance.recording.order import check_bag
+    for rep in check_bag(bag):
+        assert rep.ok, rep.summary()
+    lag = {}
+    with open(bag / f"{bag.name}_0.mcap", "rb") as f:
+        for _, ch, m in make_reader(f).iter_messages():
+            d = m.log_time - m.publish_time
+            assert 0 <= d <= 2 * 10**9, (ch.topic, m.log_time, m.publish_time)
+            lag[ch.topic] = max(lag.get(ch.topic, 0), d)
+    assert lag["/clock"] == 0 and set(lag) >= {"/deorbit/vehicle_state", "/clock"}
+

@@ -25,6 +25,7 @@ from deorbit_guidance import cli
 from deorbit_guidance.recording.bagdir import is_complete
 from deorbit_guidance.recording.errors import BagError
 from deorbit_guidance.recording.info import bag_info
+from deorbit_guidance.recording.order import check_bag
 from deorbit_guidance.recording.reader import read_bag, read_metadata
 from deorbit_guidance.recording.repair import repair, scan_counts
 from deorbit_guidance.recording.schemas import message_definition, type_description_hash
@@ -309,6 +310,10 @@ def _check_bag(bag, counts, config=None):
             seen[kind] += 1
         assert seen == counts
         assert {c.topic: c.msgcount for c in r.connections} == yaml_counts
+
+    # the file itself in log-time order across topics, chunks apart, Statistics right
+    for rep in check_bag(bag):
+        assert rep.ok, rep.summary()
 
     # our reader: rclpy messages, log-time order
     got = list(read_bag(bag))

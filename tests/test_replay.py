@@ -242,3 +242,49 @@ def test_topic_in_two_namespaces_exits_2(tmp_path, capsys):
     bag = _renamespaced(REF, tmp_path / "two", ["/", "sat1"])
     rc, _, err = _run(["replay", str(bag), "--mode", "open", "--until-s", "5"], capsys)
     assert rc == 2 and "several namespaces" in err
+
+
+# --- the recorded target is read, and recomputed only to check it ----------------------------
+
+def _with_target_changed(src, dst, change):
+    """A copy of bag `src` whose GuidanceTarget messages went through change(msg)."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from deorbit_guidance.recording.bagdir import RUN_CONFIG_RECORD
+    from deorbit_guidance.recording.qos import parse_qos
+    from deorbit_guidance.recording.reader import message_class, read_metadata
+    w = BagWriter(dst, run_config=read_metadata(src)[RUN_CONFIG_RECORD])
+    with open(src / f"{src.name}_0.mcap", "rb") as f:
+        for schema, channel, msg in make_reader(f).iter_messages(log_time_order=True):
+            if channel.topic not in w.topics:
+                w.add_topic(channel.topic, schema.name,
+                            parse_qos(channel.metadata.get("offered_qos_profiles", "")),
+                            channel.metadata.get("topic_type_hash", ""))
+            data = msg.data
+            if schema.name == "deorbit_msgs/msg/GuidanceTarget":
+                m = deserialize_message(data, message_class(schema.name))
+                change(m)
+                data = serialize_message(m)
+            w.write(channel.topic, data, msg.log_time, msg.publish_time, msg.sequence)
+    w.close()
+    return dst
+
+
+def test_recorded_target_matches_the_replayed_guidance(capsys):
+    rc, out, err = _run(["replay", str(REF), "--mode", "open", "--until-s", "5", "--json"], capsys)
+    assert rc == 0, err
+    rows = {c["quantity"]: c for c in json.loads(out)["target"]}
+    assert rows["target.config"]["ok"] and rows["target.first_rad"]["error"] == 0.0
+
+
+def test_a_different_recorded_target_is_a_finding(tmp_path, capsys):
+    def change(m):
+        m.target_unit_eci.z += 1e-6            # ~6 m on the ground: more than 1e-9 rad
+        m.site_lon_deg += 0.5
+    bag = _with_target_changed(REF, tmp_path / "moved", change)
+    rc, out, _ = _run(["replay", str(bag), "--mode", "open", "--until-s", "5", "--json"], capsys)
+    got = json.loads(out)
+    assert rc == 1 and set(got["failed"]) == {"target.config", "target.first_rad"}, got["failed"]
+    cfg = next(c for c in got["target"] if c["quantity"] == "target.config")
+    assert "site.lon_deg" in cfg["note"] and cfg["error"] == 1

@@ -104,6 +104,7 @@ def run_metadata(setup, args, domain_id) -> dict:
             "mass_kg": setup.mass_kg, "plant_gravity": setup.plant_gravity,
             "pacing": args.pacing, "speed_factor": args.speed_factor, "step_s": 1.0,
             "ros_domain_id": domain_id, "namespace": namespace_of(args),
+            "start_s": getattr(setup, "start_s", 0.0),
             "guidance_params": setup.config.to_params()}
 
 

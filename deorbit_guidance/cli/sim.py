@@ -38,6 +38,7 @@ from deorbit_guidance.config import (
 from deorbit_guidance.constants import PROFILES, SITES, VEHICLES
 from deorbit_guidance.errors import PlanError, UsageError
 from deorbit_guidance.interfaces import FRAME_ID, Phase, check_state
+from deorbit_guidance.kepler import coast_si
 from deorbit_guidance.planning.outer_loop import reachable_site
 from deorbit_guidance.targets import SET_NAMES
 from sim_node.gravity import GRAVITY_MODELS
@@ -51,6 +52,11 @@ def register(subparsers):
         "sim", help="fly a case in closed loop (sim + guidance nodes over ROS 2, or in-process)",
         description=__doc__.split("\n\n")[0])
     p.add_argument("--case", default="circular-15", help="case name (default circular-15)")
+    p.add_argument("--start-s", type=float, default=0.0, metavar="S",
+                   help="start S s into the case: its state coasted S s (two-body, the profile's "
+                   "mu; Kepler plant only) and the Earth turned by omega*S "
+                   "(profile.earth_angle_deg), on a clock that starts at 0 (golden bags: skip "
+                   "the long manual coast)")
     p.add_argument("--state", metavar="x,y,z,vx,vy,vz",
                    help="initial ECI state instead of a case (m, m/s)")
     p.add_argument("--mass", type=float, metavar="KG", help="initial mass (default: vehicle's)")
@@ -109,6 +115,7 @@ class Setup:
     v0: list
     mass_kg: float
     plant_gravity: str
+    start_s: float = 0.0
 
 
 def build_setup(args) -> Setup:
@@ -130,7 +137,10 @@ def build_setup(args) -> Setup:
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
     mu = config.profile.mu_m3ps2
+    start_s = float(getattr(args, "start_s", 0.0) or 0.0)
     if args.state:
+        if start_s:
+            raise UsageError("--start-s coasts a --case; with --state give the state itself")
         x = parse_floats(args.state, 6, "--state")
         r0, v0, case_name = x[:3], x[3:], "state"
     else:
@@ -138,6 +148,8 @@ def build_setup(args) -> Setup:
             r, v = get_case(args.case).state(mu)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
+        if start_s:
+            r, v, config = start_later(config, params, r, v, start_s, args.plant_gravity)
         r0, v0, case_name = [float(c) for c in r], [float(c) for c in v], args.case
     mass = config.vehicle.mass_kg if args.mass is None else args.mass
     if not (math.isfinite(mass) and config.vehicle.dry_mass_kg <= mass <= 1e7):
@@ -171,7 +183,25 @@ def build_setup(args) -> Setup:
         raise UsageError(f"--namespace {ns!r}: not a ROS namespace (e.g. /v1)")
     if args.domain_id is not None and not 0 <= args.domain_id <= 101:
         raise UsageError(f"--domain-id must be in 0..101, got {args.domain_id}")
-    return Setup(config, case_name, r0, v0, float(mass), args.plant_gravity)
+    return Setup(config, case_name, r0, v0, float(mass), args.plant_gravity, start_s)
+
+
+def start_later(config: GuidanceConfig, params: dict, r, v, start_s: float, plant_gravity: str):
+    """(r, v, config) of a run that starts start_s into the case: the state coasted two-body
+    (what the Kepler plant flies), the Earth's angle at the new t = 0 advanced by omega*start_s,
+    so site, passes and EI geometry are the case's own, only the clock starts later."""
+    if not (math.isfinite(start_s) and 0.0 <= start_s <= 7 * 86400.0):
+        raise UsageError(f"--start-s must be in 0..604800 s, got {start_s}")
+    if plant_gravity != "kepler":
+        raise UsageError("--start-s coasts two-body: it needs --plant-gravity kepler")
+    prof = config.profile
+    rr, vv = coast_si(r, v, start_s, prof.mu_m3ps2)
+    angle = (prof.earth_angle_deg + math.degrees(prof.omega_earth_radps * start_s)) % 360.0
+    try:
+        config = GuidanceConfig.from_params(dict(params, **{"profile.earth_angle_deg": angle}))
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    return [float(c) for c in rr], [float(c) for c in vv], config
 
 
 def parse_fault(text: str):

@@ -25,6 +25,15 @@ processes, lockstep pacing), replayed by `tests/test_replay.py` without DDS
 (`NAME/NAME_0.mcap` + `metadata.yaml`) with the run configuration in the MCAP metadata record
 `deorbit_run_config` (also `custom_data` of metadata.yaml).
 
+What a golden bag records: the whole run, first state to EI, at 1 Hz on every topic (manual
+coast, coast, burn(s), final coast: every phase), at most 2 MB. A case whose manual coast is
+hours long starts later on its own trajectory (`--start-s S`: the case's state coasted S s
+two-body and the Earth turned by ω·S, on a clock from 0), a few hundred seconds before
+ignition; nothing is thinned. Log times are sim time (the recorder's clock is /clock, as
+`ros2 bag record --use-sim-time`), in order across topics, chunks apart in time
+(`tests/test_bag_order.py` checks every bag, as `mcap doctor --strict-message-order` would);
+`ros2 bag play --clock` replays a bag in sim time (docs/interfaces.md).
+
 This page is generated from the bags (`deorbit bags list --markdown > bags/README.md`); every
 figure below is the bag's own EntryInterfaceReport.
 """
@@ -38,8 +47,10 @@ FOOTER = """
 
 The named runs are `GOLDEN_RUNS` in `deorbit_guidance/recording/golden.py`. A new bag replaces
 the old one only if the run reached EI with no command timeouts, every EI report field is
-finite, the report is sensible and `deorbit replay` of the new bag passes. Record at a clean
-revision (the revision column says `-dirty` otherwise) on an otherwise idle machine.
+finite, the report is sensible, the bag is at most 2 MB and in log-time order and `deorbit
+replay` of the new bag passes. Record all of them at one clean revision (commit first; the
+revision column says `-dirty` otherwise, and `tests/test_bag_order.py` fails on it) on an
+otherwise idle machine.
 """
 
 
@@ -58,7 +69,8 @@ def bag_row(bag: Path, run: Optional[GoldenRun]) -> List[str]:
     ei = (f"{_f(m.time_s, '.3f')} s, {_f(m.speed_mps, '.4f')} m/s, {_f(m.fpa_deg, '.5f')}°, "
           f"{_f(m.range_angle_rad, '.5f')} rad, {_f(m.crossrange_km, '.3f')} km")
     burn = f"{_f(m.burn_time_s, '.3f')} s, {_f(m.propellant_used_kg, '.3f')} kg"
-    extra = f"plant {rec.plant_gravity}, {m.command_timeouts} timeouts"
+    size = sum(f.stat().st_size for f in bag.iterdir() if f.is_file())
+    extra = f"plant {rec.plant_gravity}, {m.command_timeouts} timeouts, {size / 1e6:.2f} MB"
     return [f"`{bag.name}`", what, command, ei, burn, extra, f"`{rev[:12]}{'-dirty' if rev.endswith('-dirty') else ''}`"]  # noqa: E501
 
 

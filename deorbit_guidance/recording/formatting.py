@@ -49,7 +49,7 @@ def format_table(res: ReplayResult) -> str:
                 rec, new = "(worst state)", "(worst state)"
             err = _fmt(c.error) if not c.quantity.startswith(("command.engine_on",
                                                               "command.valid", "command.count",
-                                                              "ei.reached")) \
+                                                              "ei.reached", "target.config")) \
                 else f"{int(c.error) if math.isfinite(c.error) else c.error}"
             out.append(f"  {c.quantity:<24} {rec:>22} {new:>22} {err:>14} {c.tolerance:>11.4g}  "
                        f"{c.unit:<4} {verdict}{where}")
@@ -66,6 +66,9 @@ def format_table(res: ReplayResult) -> str:
     if res.closed_loop:
         lines.append("closed loop (EI report, re-flown from the first recorded state):")
         lines += rows(res.closed_loop)
+    if res.target:
+        lines.append("target (the recorded GuidanceTarget, recomputed only to check it):")
+        lines += rows(res.target)
     for n in res.notes:
         lines.append(f"note: {n}")
     timing = ", ".join(f"{k} {v:.1f} s" for k, v in res.wall_s.items())

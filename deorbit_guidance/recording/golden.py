@@ -5,10 +5,18 @@
                                                report, replay each new bag, then replace
                                                bags/NAME
 
+What a golden bag records (each at most MAX_BAG_BYTES, 2 MB; tests/test_bag_order.py): the
+whole run from its first state to EI, every phase (manual coast, coast, burn(s), final coast).
+A case whose manual coast is long (hours at 1 Hz on four topics: 11 MB for elliptic-1) starts
+later on its own trajectory instead (`deorbit sim --start-s S`: the case's state coasted S s
+two-body, the Earth turned by omega*S, a clock from 0), a few hundred seconds before the
+ignition; nothing is thinned, so replay needs no rule to understand.
+
 Each run is `deorbit sim <args> --bag DIR --json --quiet` in a domain of its own (ROS_DOMAIN_ID
 from --domain-id, discovery on localhost, ROS logs in a temporary run directory). A new bag
 replaces the old one only if the run reached EI with no command timeouts, the EI report is
-sensible (`check_report`) and `deorbit replay` of the new bag passes; otherwise the old bag
+sensible (`check_report`), the bag is at most MAX_BAG_BYTES and in log-time order
+(`order.check_bag`) and `deorbit replay` of the new bag passes; otherwise the old bag
 stays and the command exits 1.
 """
 from __future__ import annotations
@@ -24,12 +32,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 
-from .errors import ReplayError
+from .errors import BagError, ReplayError
 from .formatting import format_table
 from .loading import load_recording
+from .order import check_bag
 from .replay import replay
 
 SHORT_COAST_SITE = "28.615,-120"
+MAX_BAG_BYTES = 2 * 1000 * 1000
 
 
 @dataclass(frozen=True)
@@ -45,8 +55,9 @@ class GoldenRun:
 GOLDEN_RUNS = (
     GoldenRun("circular-1-cbc",
               ("--case", "circular-1", "--sequence", "CBC", "--targets", "set3",
-               "--site", SHORT_COAST_SITE),
-              "low circular orbit (200 km), coast-burn-coast, shuttle targeting functions"),
+               "--site", SHORT_COAST_SITE, "--start-s", "4800"),
+              "low circular orbit (200 km), coast-burn-coast, shuttle targeting functions; "
+              "starts 4,800 s into the case, in the manual coast ~860 s before ignition"),
     GoldenRun("circular-15-cbc",
               ("--case", "circular-15", "--sequence", "CBC", "--targets", "set3",
                "--site", SHORT_COAST_SITE),
@@ -58,8 +69,10 @@ GOLDEN_RUNS = (
               "standard profile's 600 s final coast rules out a last burn that ends at EI"),
     GoldenRun("elliptic-1-cbc",
               ("--case", "elliptic-1", "--sequence", "CBC", "--targets", "set3",
-               "--site", "28.615,23"),
-              "elliptic orbit (200 km perigee, e = 0.02), coast-burn-coast"),
+               "--site", "28.615,23", "--start-s", "57300", "--opportunity", "earliest"),
+              "elliptic orbit (200 km perigee, e = 0.02), coast-burn-coast; starts 57,300 s "
+              "into the case, ~800 s before ignition, on the pass the case flies from t = 0 "
+              "(the earliest from there; EI and burn as the full run's to 1e-8)"),
     GoldenRun("circular-15-cbc-j2",
               ("--case", "circular-15", "--sequence", "CBC", "--targets", "set3",
                "--site", SHORT_COAST_SITE, "--plant-gravity", "j2", "--guidance-gravity", "j2"),
@@ -166,6 +179,15 @@ def _record(run: GoldenRun, dom: int, timeout_s: float, log):
     if gaps or unanswered:
         return None, rep, work, (f"incomplete recording ({gaps} states missing, {unanswered} "
                                  f"without a command: the recorder lagged)"), True
+    size = sum(f.stat().st_size for f in bag.iterdir())
+    if size > MAX_BAG_BYTES:
+        return None, rep, work, f"new bag is {size} bytes, over {MAX_BAG_BYTES}", False
+    try:
+        disorder = [r.summary() for r in check_bag(bag) if not r.ok]
+    except BagError as exc:
+        disorder = [str(exc)]
+    if disorder:
+        return None, rep, work, f"new bag out of order: {'; '.join(disorder)}", False
     try:
         rr = replay(bag)
     except ReplayError as exc:

@@ -84,7 +84,9 @@ def format_info(info: dict) -> str:
              f"messages:  {info['message_count']}",
              f"chunks:    {info.get('chunks_verified', 0)} (CRCs and decompression verified)",
              f"duration:  {info['duration_s']:.3f} s"]
-    if info["start_ns"] is not None:
+    if info["start_ns"] is not None and info["start_ns"] < 10**9 * 86400 * 365:
+        lines.append(f"start:     {info['start_ns'] / 1e9:.3f} s (sim time)")
+    elif info["start_ns"] is not None:
         lines.append("start:     %s.%09d UTC" % (
             time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(info["start_ns"] // 10**9)),
             info["start_ns"] % 10**9))

@@ -1,5 +1,6 @@
-"""A recorded run read back for replay and reports: its states, commands, EI report and the
-guidance configuration it ran with.
+"""A recorded run read back for replay and reports: its states, commands, EI report, the
+guidance configuration it ran with and the target point(s) the guidance published
+(GuidanceTarget, latched: one per fix or re-fix, with the geometry it measured EI with).
 
 Topics are matched by their relative name (`interfaces.STATE_TOPIC` ...) in whatever namespace
 they were recorded: `/deorbit/vehicle_state` (the root namespace, as `deorbit sim` records) and
@@ -8,18 +9,21 @@ namespaces is refused (which run would be meant is not known).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 from deorbit_guidance.config import ConfigError, GuidanceConfig, merge_params
+from deorbit_guidance.constants import Site
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     EI_TOPIC,
     STATE_TOPIC,
     STATUS_TOPIC,
+    TARGET_TOPIC,
     TOPIC_TYPES,
     qualified,
     stamp_to_s,
@@ -42,6 +46,66 @@ class State:
     engine_on: bool
 
 
+@dataclass(frozen=True)
+class Target:
+    """One recorded GuidanceTarget: the target point the guidance fixed (at the state stamped
+    t_s) and the geometry it measures EI with."""
+    t_s: float
+    unit: Tuple[float, float, float]
+    sequence: str
+    targets: str
+    site_name: str
+    site_lat_deg: float
+    site_lon_deg: float
+    earth_angle_deg: float
+    omega_earth_radps: float
+    r_ref_m: float
+    ei_altitude_m: float
+    mu_m3ps2: float
+    crossrange: str
+    profile: str
+    plan_id: int
+
+    @classmethod
+    def from_message(cls, m) -> "Target":
+        u = m.target_unit_eci
+        return cls(stamp_to_s(m.header.stamp.sec, m.header.stamp.nanosec),
+                   (float(u.x), float(u.y), float(u.z)), str(m.sequence), str(m.targets),
+                   str(m.site_name), float(m.site_lat_deg), float(m.site_lon_deg),
+                   float(m.earth_angle_deg), float(m.omega_earth_radps), float(m.r_ref_m),
+                   float(m.ei_altitude_m), float(m.mu_m3ps2), str(m.crossrange), str(m.profile),
+                   int(m.plan_id))
+
+    def config_differences(self, config: GuidanceConfig) -> List[str]:
+        """Where this target's geometry differs from `config` ('name recorded != config')."""
+        p, site = config.profile, config.site
+        pairs = [("targets", self.targets, config.targets.name),
+                 ("site.lat_deg", self.site_lat_deg, float(site.lat_deg)),
+                 ("site.lon_deg", self.site_lon_deg, float(site.lon_deg)),
+                 ("profile.earth_angle_deg", self.earth_angle_deg, float(p.earth_angle_deg)),
+                 ("profile.omega_earth_radps", self.omega_earth_radps, float(p.omega_earth_radps)),
+                 ("profile.r_ref_m", self.r_ref_m, float(p.r_ref_m)),
+                 ("targets.ei_altitude_m", self.ei_altitude_m,
+                  float(config.targets.ei_altitude_m)),
+                 ("profile.mu_m3ps2", self.mu_m3ps2, float(p.mu_m3ps2)),
+                 ("profile.crossrange", self.crossrange, p.crossrange),
+                 ("profile.name", self.profile, p.name)]
+        if config.sequence != "auto":
+            pairs.append(("guidance.sequence", self.sequence, config.sequence))
+        return [f"{k} {a!r} != {b!r}" for k, a, b in pairs if a != b]
+
+    def measuring_config(self, config: GuidanceConfig) -> GuidanceConfig:
+        """`config` with this target's site, profile geometry and EI altitude: what the
+        guidance (and the plant's EI report) measured range angle and crossrange with."""
+        profile = dataclasses.replace(
+            config.profile, name=self.profile or config.profile.name, mu_m3ps2=self.mu_m3ps2,
+            earth_angle_deg=self.earth_angle_deg, crossrange=self.crossrange,
+            r_ref_m=self.r_ref_m, omega_earth_radps=self.omega_earth_radps)
+        targets = dataclasses.replace(config.targets, ei_altitude_m=self.ei_altitude_m)
+        site = Site(self.site_name, self.site_lat_deg, self.site_lon_deg)
+        return dataclasses.replace(config, site=site, profile=profile, targets=targets)
+
+
 @dataclass
 class Recording:
     bag_dir: Path
@@ -51,6 +115,21 @@ class Recording:
     commands: Dict[tuple, list]            # state_stamp (sec, nanosec) -> [ThrustCommand]
     ei: Optional[object]                   # EntryInterfaceReport or None
     statuses: List[object] = field(default_factory=list)
+    targets: List[Target] = field(default_factory=list)     # in stamp order
+
+    @property
+    def first_target(self) -> Optional[Target]:
+        """The target the guidance fixed first (at its first plan), None if none recorded."""
+        return self.targets[0] if self.targets else None
+
+    @property
+    def target_at_ei(self) -> Optional[Target]:
+        """The target in force at EI: the last one fixed at or before the EI time."""
+        if not self.targets:
+            return None
+        t_ei = self.ei.time_s if self.ei is not None else math.inf
+        before = [t for t in self.targets if t.t_s <= t_ei]
+        return before[-1] if before else self.targets[-1]
 
     @property
     def case(self) -> str:
@@ -129,7 +208,7 @@ def load_recording(bag_dir, need_ei: bool = True) -> Recording:
     if not isinstance(params, dict):
         raise ReplayError(f"{bag}: run configuration has no 'guidance_params' object")
 
-    states, commands, ei, statuses = [], {}, None, []
+    states, commands, ei, statuses, targets = [], {}, None, [], []
     for name, _log_ns, msg in messages:
         topic = names[name]
         want = _expected_class(topic)
@@ -152,12 +231,15 @@ def load_recording(bag_dir, need_ei: bool = True) -> Recording:
                 ei = msg
         elif topic == STATUS_TOPIC:
             statuses.append(msg)
+        elif topic == TARGET_TOPIC:
+            targets.append(Target.from_message(msg))
     if not states:
         raise ReplayError(f"{bag}: no {qualified(STATE_TOPIC)} messages")
     states.sort(key=lambda s: s.stamp)
     if need_ei and ei is None:
         raise ReplayError(f"{bag}: no {qualified(EI_TOPIC)} message (the run did not finish?)")
-    return Recording(bag, run_config, params, states, commands, ei, statuses)
+    targets.sort(key=lambda t: t.t_s)
+    return Recording(bag, run_config, params, states, commands, ei, statuses, targets)
 
 
 def parse_overrides(items) -> Dict[str, object]:

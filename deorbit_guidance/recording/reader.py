@@ -4,7 +4,8 @@
         ...
 
 Topics are as recorded (fully qualified, e.g. ``/deorbit/vehicle_state``); ``log_time_ns`` is
-the receive time (system clock, ns since the epoch); messages are instances of the generated
+the receive time (sim time for a bag recorded with ``--use-sim-time``, as `deorbit sim` records,
+else system time, ns since the epoch); messages are instances of the generated
 Python classes (``deorbit_msgs.msg.VehicleState`` ...), deserialized with
 ``rclpy.serialization.deserialize_message`` (no ROS context needed). Messages come in log-time
 order. An unfinished bag (recorder killed) must be repaired first (``deorbit bag repair``).

@@ -13,10 +13,17 @@ closed loop   `closed_loop.fly` re-flies the case from the bag's first VehicleSt
               its position, velocity and mass) with the recorded plant gravity, and the new EI
               report is compared with the recorded EntryInterfaceReport: time, altitude,
               speed, flight-path angle, range angle, crossrange, burn time, propellant, mass
-              and whether EI was reached. The sim node records NaN for range angle and
-              crossrange (it does not know the target); they are then computed from the
-              recorded EI position/velocity with the recorded configuration and the target
-              point the guidance picks at its first update -- as `deorbit sim` reports them.
+              and whether EI was reached. Where the recorded report has NaN range angle or
+              crossrange (a plant that did not get the target) they are computed from the
+              recorded EI state with the recorded target point in force at EI and the
+              geometry it carries (GuidanceTarget); a bag without GuidanceTarget falls back
+              to the target the guidance picks at its first update (said in a note).
+target        What was recorded is read, and recomputed only to check it: the recorded
+              GuidanceTarget's geometry against the recorded configuration
+              (`target.config`: differing fields), its first target point against the one the
+              replayed guidance fixes at its first update (`target.first_rad`) and, after the
+              closed loop, the one in force at EI against the re-flown guidance's last
+              (`target.at_ei_rad`). A mismatch is a REGRESSION row like any other.
 
 Shared pass: with both replays asked for, the closed loop runs first with the guidance
 tapped; if every state it fed the guidance is bit-for-bit the recorded one (the normal case:
@@ -61,6 +68,7 @@ class _Tap:
     def __init__(self, guidance):
         self.guidance = guidance
         self.calls = []
+        self.first_target = None           # the target point after the first update that had one
 
     @property
     def target_point(self):
@@ -72,12 +80,14 @@ class _Tap:
         self.calls.append(entry)
         out = self.guidance.update(t_s, r_m, v_mps, mass_kg)
         entry[4] = out
+        if self.first_target is None and self.target_point is not None:
+            self.first_target = tuple(float(c) for c in self.target_point)
         return out
 
 
-def replay_open_loop(rec: Recording, config, tol) -> List[Check]:
-    """Feeds the recorded states to a fresh Guidance(config), compares the commands."""
-    g = make_guidance(config)
+def replay_open_loop(rec: Recording, config, tol, tap: Optional[_Tap] = None) -> List[Check]:
+    """Feeds the recorded states to a fresh Guidance(config) (or `tap`), compares the commands."""
+    g = tap if tap is not None else make_guidance(config)
     produced = []
     for st in rec.states:
         reason = check_state(st.frame_id, st.r, st.v, st.mass_kg)
@@ -138,8 +148,50 @@ def target_point(config, st: State):
     return None if tp is None else np.array(tp, dtype=float)
 
 
+def angle_rad(a, b) -> float:
+    """Angle between two vectors (nan if either is missing or zero)."""
+    if a is None or b is None:
+        return float("nan")
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na == 0.0 or nb == 0.0:
+        return float("nan")
+    return float(math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b)))
+
+
+def recorded_target(rec: Recording, config, first: State):
+    """(target point, measuring config, note) for the recorded EI geometry: the recorded
+    GuidanceTarget in force at EI, or (none recorded) the first-update target recomputed."""
+    t = rec.target_at_ei
+    if t is not None:
+        return np.array(t.unit, dtype=float), t.measuring_config(config), ""
+    return (target_point(config, first), config,
+            "the bag has no GuidanceTarget: the target point is recomputed from the first state")
+
+
+def target_checks(rec: Recording, config, tol, first_tp=None, last_tp=None) -> List[Check]:
+    """The recorded GuidanceTarget against the configuration and the replayed guidance."""
+    t0, tei = rec.first_target, rec.target_at_ei
+    if t0 is None:
+        return []
+    diffs = t0.config_differences(config)
+    out = [Check("target.config", "recorded", "run config", float(len(diffs)),
+                 tol["target.config"], len(diffs) <= tol["target.config"],
+                 t_s=t0.t_s, note="; ".join(diffs))]
+    for name, rec_t, new in (("target.first_rad", t0, first_tp), ("target.at_ei_rad", tei, last_tp)):
+        if rec_t is None or (new is None and name == "target.at_ei_rad"):
+            continue
+        err = angle_rad(rec_t.unit, new)
+        ok = math.isfinite(err) and err <= tol[name]
+        note = "" if new is not None else "the replayed guidance fixed no target"
+        out.append(Check(name, list(rec_t.unit), None if new is None else list(new), err,
+                         tol[name], ok, t_s=rec_t.t_s, note=note))
+    return out
+
+
 def recorded_ei(rec: Recording, config, target_point) -> dict:
-    """The recorded EI report in fly()'s keys; NaN range angle / crossrange recomputed."""
+    """The recorded EI report in fly()'s keys; NaN range angle / crossrange computed with
+    `config` and `target_point` (see recorded_target)."""
     m = rec.ei
     pos = [m.position_m.x, m.position_m.y, m.position_m.z]
     vel = [m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z]
@@ -167,6 +219,7 @@ class ReplayResult:
     states: int
     open_loop: List[Check] = field(default_factory=list)
     closed_loop: List[Check] = field(default_factory=list)
+    target: List[Check] = field(default_factory=list)
     open_loop_source: str = ""
     notes: List[str] = field(default_factory=list)
     wall_s: Dict[str, float] = field(default_factory=dict)
@@ -174,7 +227,7 @@ class ReplayResult:
 
     @property
     def checks(self) -> List[Check]:
-        return self.open_loop + self.closed_loop
+        return self.open_loop + self.closed_loop + self.target
 
     @property
     def ok(self) -> bool:
@@ -191,6 +244,7 @@ class ReplayResult:
                 "failed": self.failed, "open_loop_source": self.open_loop_source,
                 "open_loop": [c.as_dict() for c in self.open_loop],
                 "closed_loop": [c.as_dict() for c in self.closed_loop],
+                "target": [c.as_dict() for c in self.target],
                 "notes": self.notes, "wall_s": self.wall_s}
 
 
@@ -243,12 +297,10 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
                              "state with the recorded dispersions (navigation and engine errors of "
                              f"run seed {rec.run_config['dispersions'].get('seed')})")
         res.replayed_report = new
-        if config == base_config:
-            tp = tap.target_point
-            tp = None if tp is None else np.array(tp, dtype=float)
-        else:
-            tp = target_point(base_config, first)
-        recd = recorded_ei(rec, base_config, tp)
+        tp, measuring, why = recorded_target(rec, base_config, first)
+        if why:
+            res.notes.append(why)
+        recd = recorded_ei(rec, measuring, tp)
         res.closed_loop = ei_checks(recd, new, tol)
         # the re-flown EI against the operational constraints (ei_constraints, docs/usable_ei.md):
         # an EI the entry vehicle cannot fly is a failed replay whatever the bag recorded
@@ -267,6 +319,7 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
         produced = None
         if tap is not None and not separate:
             produced = shared_commands(rec, tap)
+        open_tap = None
         if produced is not None:
             res.open_loop = compare_commands(rec, produced, tol)
             res.open_loop_source = ("shared pass: the re-flown states equal the recorded ones "
@@ -274,9 +327,22 @@ def replay(bag_dir, overrides: Optional[dict] = None, tolerances: Optional[dict]
                                     "open-loop commands")
         else:
             w0 = time.perf_counter()
-            res.open_loop = replay_open_loop(rec, config, tol)
+            open_tap = _Tap(make_guidance(config))
+            res.open_loop = replay_open_loop(rec, config, tol, open_tap)
             res.wall_s["open_loop"] = time.perf_counter() - w0
             res.open_loop_source = "separate pass: recorded states fed to a fresh Guidance"
+    # the recorded target, recomputed only to check it (the replays above fixed their own)
+    if config == base_config:
+        src = tap if tap is not None else open_tap
+        first_tp = None if src is None else src.first_target
+        last_tp = None if tap is None or tap.target_point is None else \
+            tuple(float(c) for c in tap.target_point)
+        res.target = target_checks(rec, base_config, tol, first_tp, last_tp)
+    elif rec.first_target is not None:
+        res.notes.append("with overrides the recorded target is not compared with the "
+                         "replayed guidance's")
+    if rec.first_target is None:
+        res.notes.append("no GuidanceTarget recorded: nothing to compare the target with")
     for c in res.open_loop:
         if c.quantity == "command.count" and c.note:
             res.notes.append(c.note)

@@ -22,9 +22,12 @@ out-of-plane part of u is not shown by Θ_TA (the summary gives its largest angl
 
 Ground track: Earth-fixed longitude = atan2(y, x) − (θ₀ + ω t) with θ₀ = the run's
 `profile.earth_angle_deg` and ω = 7.2921159e-5 rad/s; latitude = asin(z/|r|) (spherical Earth,
-as the guidance's site model). The achieved range angle and crossrange are computed from the
-recorded EI state with the run's configuration and the target point the guidance picks at its
-first update (as `deorbit sim` reports them).
+as the guidance's site model). The EI range angle and crossrange are the recorded report's;
+where it has NaN they are computed from the recorded EI state with the recorded GuidanceTarget in
+force at EI (its target point and geometry). The summary's "Target point" section shows the
+recorded target and checks it: its geometry against the run configuration, and its first target
+point against the one a fresh guidance fixes at the first recorded state (recomputed only for
+that check; a bag without GuidanceTarget falls back to the recomputed one, and says so).
 """
 from __future__ import annotations
 
@@ -37,7 +40,8 @@ import numpy as np
 
 from .errors import ReplayError, ReportError
 from .loading import build_config, load_recording
-from .replay import recorded_ei, target_point
+from .replay import angle_rad, recorded_ei, recorded_target, target_point
+from .tolerances import DEFAULT_TOLERANCES
 
 FIG_W_IN, FIG_H_IN, DPI = 8.0, 5.0, 100
 FIG_W_PX, FIG_H_PX = int(FIG_W_IN * DPI), int(FIG_H_IN * DPI)
@@ -112,6 +116,28 @@ def _usability(ei: dict, t, alt_km, burns, cfg):
                             ACHIEVED_RANGE_TOL_RAD)
 
 
+def _target_section(rec, cfg, first, tp) -> List[str]:
+    """summary.md lines: the recorded target point(s), checked against a recomputation."""
+    lines = ["## Target point", ""]
+    t0 = rec.first_target
+    if t0 is None:
+        u = "none" if tp is None else "(" + ", ".join(f"{c:+.9f}" for c in tp) + ")"
+        return lines + [f"No GuidanceTarget in the bag: recomputed from the first state: {u}.", ""]
+    for t in rec.targets:
+        lines.append(f"- recorded at t = {t.t_s:.3f} s (plan {t.plan_id}, {t.sequence}, "
+                     f"{t.targets}, site {t.site_lat_deg:.4f}, {t.site_lon_deg:.4f}): "
+                     "(" + ", ".join(f"{c:+.9f}" for c in t.unit) + ")")
+    diffs = t0.config_differences(cfg)
+    again = target_point(cfg, first)
+    err = angle_rad(t0.unit, again)
+    lines.append("- geometry vs the run configuration: " +
+                 ("agrees" if not diffs else "MISMATCH: " + "; ".join(diffs)))
+    ok = math.isfinite(err) and err <= DEFAULT_TOLERANCES["target.first_rad"]
+    lines += [f"- first target vs a fresh guidance at the first state: "
+              f"{'agrees' if ok else 'MISMATCH'} ({err:.3g} rad)", ""]
+    return lines
+
+
 def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     """Writes the plots and summary.md; returns {name: path}. Raises ReportError."""
     import matplotlib
@@ -143,8 +169,9 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
         dirs.append(None if c is None else (c.direction_eci.x, c.direction_eci.y,
                                             c.direction_eci.z))
     burns = _burns(list(t), on)
-    tp = target_point(cfg, st[0])
-    ei = recorded_ei(rec, cfg, tp) if rec.ei is not None else None
+    tp, measuring, _ = recorded_target(rec, cfg, st[0])
+    ei = recorded_ei(rec, measuring, tp) if rec.ei is not None else None
+    target_lines = _target_section(rec, cfg, st[0], tp)
 
     paths = {}
 
@@ -309,6 +336,7 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
         lines += ["| quantity | value | unit |", "|---|---:|---|"]
         lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
         lines.append("")
+    lines += target_lines
     lines += ["## Burns", ""]
     if burns:
         lines += ["| # | start [s] | end [s] | duration [s] |", "|---:|---:|---:|---:|"]

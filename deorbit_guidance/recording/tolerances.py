@@ -39,12 +39,17 @@ DEFAULT_TOLERANCES: Dict[str, float] = {
     "ei.burn_time_s": 0.1,
     "ei.propellant_kg": 0.01,
     "ei.mass_kg": 0.01,
+    # the recorded GuidanceTarget (replay recomputes it only to check it)
+    "target.config": 0.0,           # fields of its geometry that differ from the run config
+    "target.first_rad": 1e-9,       # first target point vs the replayed guidance's
+    "target.at_ei_rad": 1e-9,       # the one in force at EI vs the re-flown guidance's last
 }
 UNITS = {"command.direction_deg": "deg", "command.switch_after_s": "s", "command.engine_on": "",
          "command.valid": "", "command.count": "", "ei.reached": "", "ei.time_s": "s",
          "ei.altitude_m": "m", "ei.speed_mps": "m/s", "ei.fpa_deg": "deg",
          "ei.range_angle_rad": "rad", "ei.crossrange_km": "km", "ei.burn_time_s": "s",
-         "ei.propellant_kg": "kg", "ei.mass_kg": "kg"}
+         "ei.propellant_kg": "kg", "ei.mass_kg": "kg", "target.config": "",
+         "target.first_rad": "rad", "target.at_ei_rad": "rad"}
 def load_tolerances(path=None, items=None) -> Dict[str, float]:
     """Defaults, then a YAML file (flat mapping name: value), then NAME=VALUE items."""
     tol = dict(DEFAULT_TOLERANCES)
