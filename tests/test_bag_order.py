@@ -81,3 +81,29 @@ def test_golden_bag_in_order_small_and_clean(bag):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     rev = meta["custom_data"]["git_revision"]
     assert rev and not rev.endswith("-dirty"), f"{bag.name} was recorded at {rev}"
+
+
+def test_start_s_is_the_case_later_on_its_own_trajectory():
+    """--start-s (the long golden runs): the case's state coasted two-body and the Earth
+    turned by omega*S, so the site is where it would be S s into the case."""
+    import numpy as np
+
+    from deorbit_guidance.cli.main import build_parser
+    from deorbit_guidance.cli.sim import build_setup
+    from deorbit_guidance.errors import UsageError
+    from deorbit_guidance.kepler import coast_si
+    from deorbit_guidance.site import site_unit_vector
+
+    def setup(*extra):
+        return build_setup(build_parser().parse_args(
+            ["sim", "--case", "elliptic-1", "--site", "28.615,23", *extra]))
+
+    s0, s1 = setup(), setup("--start-s", "57300")
+    r, v = coast_si(s0.r0, s0.v0, 57300.0, s0.config.profile.mu_m3ps2)
+    assert np.allclose(s1.r0, r, rtol=0, atol=1e-6) and np.allclose(s1.v0, v, rtol=0, atol=1e-9)
+    assert s1.start_s == 57300.0 and s1.case_name == "elliptic-1"
+    a = site_unit_vector(s0.config.site, s0.config.profile, 57300.0)
+    b = site_unit_vector(s1.config.site, s1.config.profile, 0.0)
+    assert float(np.linalg.norm(np.cross(a, b))) < 1e-9 and float(np.dot(a, b)) > 0
+    with pytest.raises(UsageError, match="kepler"):
+        setup("--start-s", "100", "--plant-gravity", "j2")
