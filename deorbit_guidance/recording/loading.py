@@ -90,9 +90,13 @@ class Target:
                  ("profile.mu_m3ps2", self.mu_m3ps2, float(p.mu_m3ps2)),
                  ("profile.crossrange", self.crossrange, p.crossrange),
                  ("profile.name", self.profile, p.name)]
-        if config.sequence != "auto":
-            pairs.append(("guidance.sequence", self.sequence, config.sequence))
-        return [f"{k} {a!r} != {b!r}" for k, a, b in pairs if a != b]
+        out = [f"{k} {a!r} != {b!r}" for k, a, b in pairs if a != b]
+        # the flown sequence: the configured one ("auto": any), or without its leading coast
+        # when that is flown as part of the manual coast (J2-aware guidance: CBC -> BC)
+        seq = config.sequence
+        if seq != "auto" and self.sequence not in (seq, seq[1:] if seq.startswith("C") else seq):
+            out.append(f"guidance.sequence {self.sequence!r} != {seq!r}")
+        return out
 
     def measuring_config(self, config: GuidanceConfig) -> GuidanceConfig:
         """`config` with this target's site, profile geometry and EI altitude: what the
