@@ -211,6 +211,9 @@ def regenerate(bags_dir: Path, only: Optional[List[str]] = None, domain_base: Op
     base = os.getpid() if domain_base is None else domain_base
     failures = 0
     k = 0
+    # record every run first, replace bags/ only after the last one: a bag moved in earlier
+    # would make the source tree dirty for the next recordings (their git_revision '-dirty')
+    done = []
     for name in names:
         run = runs[name]
         for _attempt in range(1 + max(0, retries)):
@@ -225,6 +228,8 @@ def regenerate(bags_dir: Path, only: Optional[List[str]] = None, domain_base: Op
             log(f"[bags] {name}: {problem}; kept the old bag")
             shutil.rmtree(work, ignore_errors=True)
             continue
+        done.append((name, bag, rep, work))
+    for name, bag, rep, work in done:
         dest = bags_dir / name
         if dest.exists():
             shutil.rmtree(dest)
