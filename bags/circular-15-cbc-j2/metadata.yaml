@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 27848818934
+    nanoseconds: 4053972273043
   starting_time:
-    nanoseconds_since_epoch: 1798158733722947274
+    nanoseconds_since_epoch: 0
   message_count: 16218
   topics_with_message_count:
   - topic_metadata:
@@ -146,9 +146,9 @@ rosbag2_bagfile_information:
   files:
   - path: circular-15-cbc-j2_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1798158733722947274
+      nanoseconds_since_epoch: 0
     duration:
-      nanoseconds: 27848818934
+      nanoseconds: 4053972273043
     message_count: 16218
   custom_data:
     command: deorbit sim
@@ -160,8 +160,9 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '76'
+    ros_domain_id: '2'
     namespace: /
+    start_s: '0.0'
     guidance_params: '{"ei_constraints.ei_range_max_rad": 1.4, "ei_constraints.ei_range_min_rad":
       1.1, "ei_constraints.floor_altitude_m": 120000.0, "ei_constraints.min_final_coast_s":
       600.0, "guidance.cold_fallback": "none", "guidance.gravity": "j2", "guidance.method":
@@ -182,6 +183,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: bf4c3f6269bc2cdac24b101f6940f5eaba95ab42
-    recorded_at_utc: '2026-12-25T00:32:09Z'
+    git_revision: 34fe801c3beba21cf35cd182927e7fdc7a9dfa3a
+    recorded_at_utc: '2026-12-25T01:29:27Z'
   ros_distro: jazzy

@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 13576842173
+    nanoseconds: 3963562137532
   starting_time:
-    nanoseconds_since_epoch: 1797545711668972839
+    nanoseconds_since_epoch: 0
   message_count: 15858
   topics_with_message_count:
   - topic_metadata:
@@ -74,6 +74,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_f790fe69cf4afc88a88f797ae4dd002e42d88a5b7269e7671747b4192cb5cea4
     message_count: 3964
   - topic_metadata:
+      name: /deorbit/guidance_target
+      type: deorbit_msgs/msg/GuidanceTarget
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_24cd5927177f0baa739c9f2b9ce7edd90440089ae54838f4a9298d27e22ee226
+    message_count: 1
+  - topic_metadata:
       name: /deorbit/thrust_command
       type: deorbit_msgs/msg/ThrustCommand
       serialization_format: cdr
@@ -117,28 +139,6 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_62540a71c69275507d539fe951ab077df98dba052329e98ee691bc0952beeb4e
     message_count: 3964
-  - topic_metadata:
-      name: /deorbit/guidance_target
-      type: deorbit_msgs/msg/GuidanceTarget
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_24cd5927177f0baa739c9f2b9ce7edd90440089ae54838f4a9298d27e22ee226
-    message_count: 1
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -146,9 +146,9 @@ rosbag2_bagfile_information:
   files:
   - path: circular-15-cbc_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797545711668972839
+      nanoseconds_since_epoch: 0
     duration:
-      nanoseconds: 13576842173
+      nanoseconds: 3963562137532
     message_count: 15858
   custom_data:
     command: deorbit sim
@@ -160,12 +160,14 @@ rosbag2_bagfile_information:
     pacing: lockstep
     speed_factor: '1.0'
     step_s: '1.0'
-    ros_domain_id: '38'
+    ros_domain_id: '81'
     namespace: /
+    start_s: '0.0'
     guidance_params: '{"ei_constraints.ei_range_max_rad": 1.4, "ei_constraints.ei_range_min_rad":
       1.1, "ei_constraints.floor_altitude_m": 120000.0, "ei_constraints.min_final_coast_s":
-      600.0, "guidance.gravity": "kepler", "guidance.method": "indirect", "guidance.mode":
-      "optimal", "guidance.sequence": "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s":
+      600.0, "guidance.cold_fallback": "none", "guidance.gravity": "kepler", "guidance.method":
+      "indirect", "guidance.mode": "optimal", "guidance.opportunity": "cheapest",
+      "guidance.sequence": "CBC", "limits.burn_time_max_s": 3000.0, "limits.burn_time_min_s":
       1.0, "limits.crossrange_tol_m": 1000000.0, "limits.first_plan_max_iterations":
       100000.0, "limits.first_plan_wall_s": 300.0, "limits.max_apoapsis_altitude_m":
       5000000.0, "limits.resolve_max_iterations": 5000.0, "limits.resolve_wall_s":
@@ -181,6 +183,6 @@ rosbag2_bagfile_information:
       50000.0, "vehicle.isp_s": 313.0, "vehicle.mass_flow_kgps": 17.02, "vehicle.mass_kg":
       95254.38, "vehicle.name": "shuttle-oms", "vehicle.thrust_n": 53378.6}'
     package_version: 0.1.0
-    git_revision: e2eeba2099af6ec2534cf5425aa9eb96431eebe9-dirty
-    recorded_at_utc: '2026-12-17T22:15:07Z'
+    git_revision: 34fe801c3beba21cf35cd182927e7fdc7a9dfa3a
+    recorded_at_utc: '2026-12-25T01:26:58Z'
   ros_distro: jazzy
