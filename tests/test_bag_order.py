@@ -107,3 +107,14 @@ def test_start_s_is_the_case_later_on_its_own_trajectory():
     assert float(np.linalg.norm(np.cross(a, b))) < 1e-9 and float(np.dot(a, b)) > 0
     with pytest.raises(UsageError, match="kepler"):
         setup("--start-s", "100", "--plant-gravity", "j2")
+
+
+def test_bag_check_command(tmp_path, capsys):
+    from deorbit_guidance.cli import main
+    assert main(["bag", "check", str(BAGS[0])]) == 0
+    assert "in order" in capsys.readouterr().out
+    (tmp_path / "x").mkdir()
+    _raw_mcap(tmp_path / "x" / "x_0.mcap", [(0, 10), (1, 7)])
+    assert main(["bag", "check", str(tmp_path / "x")]) == 1
+    assert "1 messages have a log_time earlier" in capsys.readouterr().out
+    assert main(["bag", "check", str(tmp_path / "none")]) == 2

@@ -1,4 +1,6 @@
-"""`deorbit bag info|repair DIR`: inspect a bag, or make one left by a killed recorder readable."""
+"""`deorbit bag info|check|repair DIR`: inspect a bag, check its time order (exit 1 when out of
+order, as `mcap doctor --strict-message-order` would complain), or make one left by a killed
+recorder readable."""
 from __future__ import annotations
 
 import json
@@ -6,6 +8,7 @@ import json
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.recording.errors import BagError
 from deorbit_guidance.recording.info import bag_info, format_info
+from deorbit_guidance.recording.order import check_bag
 from deorbit_guidance.recording.repair import repair
 
 
@@ -19,6 +22,16 @@ def _cmd_info(args):
     else:
         print(format_info(info))
     return 0
+
+
+def _cmd_check(args):
+    try:
+        reports = check_bag(args.dir)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    for r in reports:
+        print(r.summary())
+    return 0 if all(r.ok for r in reports) else 1
 
 
 def _cmd_repair(args):
@@ -40,6 +53,10 @@ def register(subparsers):
     info.add_argument("dir", help="bag directory")
     info.add_argument("--json", action="store_true", help="print as JSON")
     info.set_defaults(func=_cmd_info)
+    chk = bag_sub.add_parser("check", help="log times in order across topics, chunks apart in "
+                             "time, Statistics matching the messages (exit 1 if not)")
+    chk.add_argument("dir", help="bag directory")
+    chk.set_defaults(func=_cmd_check)
     rep = bag_sub.add_parser("repair", help="make a bag left by a killed recorder readable")
     rep.add_argument("dir", help="bag directory")
     rep.add_argument("--keep-original", action="store_true",
