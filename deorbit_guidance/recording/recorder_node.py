@@ -29,8 +29,9 @@ started as its own process by `deorbit record` / `python -m deorbit_guidance.cli
 - Stops and closes the bag cleanly (summary, footer, metadata.yaml) on SIGINT / SIGTERM, after
   ``duration_s``, or with ``stop_on_ei`` when an EntryInterfaceReport has been recorded
   (messages already delivered are drained for up to 0.3 s first).
-- Crash safety: chunks are closed every 0.5 s, so SIGKILL loses at most ~0.6 s of messages;
-  ``deorbit bag repair DIR`` makes such a bag readable.
+- Crash safety: chunks are closed every 0.5 s, so SIGKILL loses at most ~0.6 s of messages
+  plus the reorder window still in memory (10 s of sim time: ~20 ms of wall time at 500x;
+  0.25 s on wall time); ``deorbit bag repair DIR`` makes such a bag readable.
 - ``metadata``: run configuration (a dict), stored as the MCAP metadata record
   ``deorbit_run_config`` (strings; non-strings as JSON) with ``package_version`` and
   ``git_revision`` added (`runconfig.run_config`).
