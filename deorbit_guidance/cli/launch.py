@@ -104,6 +104,7 @@ def run_metadata(setup, args, domain_id) -> dict:
             "mass_kg": setup.mass_kg, "plant_gravity": setup.plant_gravity,
             "pacing": args.pacing, "speed_factor": args.speed_factor, "step_s": 1.0,
             "ros_domain_id": domain_id, "namespace": namespace_of(args),
+            "start_s": getattr(setup, "start_s", 0.0),
             "guidance_params": setup.config.to_params()}
 
 
@@ -435,7 +436,8 @@ def run_dds(setup, args):
 
             def recorder(bag, log_name):
                 r = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", bag, *topics,
-                                        "--stop-on-ei", "--metadata-json", str(meta)],
+                                        "--stop-on-ei", "--use-sim-time",
+                                        "--metadata-json", str(meta)],
                            env, run_dir / log_name, RECORDER_GRACE_S)
                 r.self_stopping = True
                 return r
