@@ -12,7 +12,7 @@ coast to the EI radius (the model's predicted EI):
   radius, first-order perturbation correction.
 
 Each model's own steering law (its primer vector) is then flown through DOP853 with
-inverse-square gravity, and the coast from its end by validation/open_loop.py; the miss is
+inverse-square gravity, and the coast from its end by deorbit_guidance/open_loop.py; the miss is
 flown EI minus predicted EI.
 This is what the plan would miss open loop had it been solved with that model.
 """
