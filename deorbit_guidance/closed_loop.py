@@ -104,6 +104,8 @@ def verdict(rep: dict, config: GuidanceConfig, tolerances: Tolerances = DEFAULT_
     failed: list[str] = []
     met: list[str] = []
     fe = se = None
+    if rep.get("infeasible"):
+        failed.append(f"stopped: {rep['infeasible']}")
     if not rep.get("reached"):
         failed.append(f"EI not reached (stopped at t = {rep.get('sim_time_s', float('nan')):.0f} s)")
     else:
@@ -136,11 +138,12 @@ def verdict(rep: dict, config: GuidanceConfig, tolerances: Tolerances = DEFAULT_
 
 
 def report(plant, config, target_point, command_timeouts, wall_time_s, case_name="", counts=None,
-           guidance_alive=None, guidance_reason="", tolerances: Tolerances | None = None):
+           guidance_alive=None, guidance_reason="", tolerances: Tolerances | None = None, infeasible=""):
     """The run report of a finished or stopped plant: EI keys, burn/propellant/time totals and
     the usable-EI verdict (`usable`, `usable_reasons`, `final_coast_s`,
     `min_altitude_before_ei_m`, the window). With `counts` (CommandHolder.counts()) it also
-    carries the timeouts by phase and the run's verdict (`ok`, `verdict`)."""
+    carries the timeouts by phase and the run's verdict (`ok`, `verdict`). `infeasible`: why
+    the run was ended at a first plan no retry can make (GuidanceOutput.infeasible)."""
     st = plant.ei_state if plant.ei_state is not None else plant.state
     out = achieved_ei(st.r_m, st.v_mps, st.t_s, config, target_point)
     u, final_coast = achieved_usability(out, plant, config)
@@ -152,6 +155,8 @@ def report(plant, config, target_point, command_timeouts, wall_time_s, case_name
                usable=bool(u.usable and plant.done), usable_reasons=list(u.reasons),
                final_coast_s=float(final_coast), min_altitude_before_ei_m=float(u.min_altitude_before_ei_m),
                ei_range_min_rad=float(u.ei_range_min_rad), ei_range_max_rad=float(u.ei_range_max_rad))
+    if infeasible:
+        out["infeasible"] = infeasible
     if counts is not None:
         out.update(counts)
         out["guidance_alive"] = guidance_alive
@@ -202,6 +207,7 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     target_point = None
     first = True
     reason: str | None = ""
+    infeasible = ""
     while not plant.done and plant.t_s < t_end:
         t = roundtrip_s(plant.t_s)
         r, v, m = plant.r_m, plant.v_mps, plant.mass_kg
@@ -218,6 +224,9 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
                 first = False
         if progress is not None:
             progress(t, out)
+        if out is not None and getattr(out, "infeasible", False):    # no retry can change it: end the run
+            infeasible = out.reason
+            break
         cmd = command_from_output(out, t)
         cmds = [cmd] if answer is None else answer(t, cmd)
         for c in ([] if cmds is None else [cmds] if isinstance(cmds, Command) else cmds):
@@ -226,8 +235,8 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
     if target_point is None:
         tp = getattr(guidance, "target_point", None)
         target_point = None if tp is None else np.array(tp, dtype=float)
-    alive = bool(holder.last_step_fresh)
+    alive = None if infeasible else bool(holder.last_step_fresh)     # ended by the guidance itself
     return report(plant, config, target_point, holder.command_timeouts,
                   time.perf_counter() - wall0, case_name, counts=holder.counts(),
-                  guidance_alive=alive, guidance_reason="" if alive else (reason or holder.last_reason),
-                  tolerances=tolerances)
+                  guidance_alive=alive, guidance_reason="" if alive is not False else (reason or holder.last_reason),
+                  tolerances=tolerances, infeasible=infeasible)

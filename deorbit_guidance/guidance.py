@@ -5,11 +5,16 @@ call runs the outer loop (target point, manual coast); after that each call re-s
 part of the sequence still ahead, warm-started from the previous plan. After the last
 burn the vehicle coasts to EI without further solves (thesis Sec. 7: the last command is
 given at the end of the burn). A solve that fails keeps flying the last valid plan and
-says so; with no valid plan the command is flagged invalid (engine off). A guidance given
+says so; with no valid plan the command is flagged invalid (engine off). A first plan that
+fails is retried with a back-off, unless no retry can change the failure (permanent: the
+planner's PlanError, or less propellant on board than reaching EI at all needs): then the
+output says `infeasible` and the guidance does not plan again. A guidance given
 a KeptPlan (`resume`, restart.py) resumes it at its first update instead of planning from
 scratch.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -45,6 +50,7 @@ class Guidance:
         self.first_failures = 0                      # failed first plans so far
         self.retry_at_s = None                       # no first plan before this time
         self._first_reason = ""
+        self.infeasible: str | None = None           # why no first plan can be made (not retried)
         self.sequence_flown: str | None = None       # the outer loop's (or the kept plan's) sequence
         self._kept: KeptPlan | None = None           # to resume at the first update (restart)
         self.resume_failures = 0
@@ -172,7 +178,7 @@ class Guidance:
         on its executor thread and runs only the solves off it."""
         t_s = float(t_s)
         if self.plan is None:
-            return self.retry_at_s is None or t_s + 1e-9 >= self.retry_at_s
+            return self.infeasible is None and (self.retry_at_s is None or t_s + 1e-9 >= self.retry_at_s)
         if self.manual_end_s is not None and t_s + 1e-9 < self.manual_end_s:
             return False
         return bool(remaining_sequence(self.plan, t_s))
@@ -192,14 +198,27 @@ class Guidance:
 
     # ------------------------------------------------------------------------------------
     def _first(self, t_s, r, v, mass_kg):
-        """The outer loop; a failure is retried after FIRST_RETRY_S, doubling to MAX_RETRY_S."""
+        """The outer loop; a failure is retried after FIRST_RETRY_S, doubling to MAX_RETRY_S,
+        unless it is permanent (Plan.permanent): then every later update answers `infeasible`."""
+        if self.infeasible is not None:
+            return GuidanceOutput(phase=Phase.FAULT, plan_id=self.plan_id, direction_eci=self._last_dir.copy(),
+                                  reason=f"no first plan: {self.infeasible}", infeasible=True)
         if self.retry_at_s is not None and t_s + 1e-9 < self.retry_at_s:
             return GuidanceOutput(phase=Phase.FAULT, plan_id=self.plan_id, direction_eci=self._last_dir.copy(),
                                   reason=f"{self._first_reason}; first plan retried at t = {self.retry_at_s:.0f} s")
         try:
             plan = (plan_auto if self.config.sequence == "auto" else plan_deorbit)(t_s, r, v, mass_kg, self.config)
-        except PlanError as exc:               # e.g. an unreachable landing site
-            plan = Plan(False, str(exc), self.config.sequence, self.config.targets.name, t_s)
+        except PlanError as exc:               # e.g. an unreachable landing site: geometry, not time
+            plan = Plan(False, str(exc), self.config.sequence, self.config.targets.name, t_s, permanent=True)
+        if not plan.converged and not plan.permanent:
+            short_of = propellant_shortfall(r, v, mass_kg, self.config)
+            if short_of:
+                plan.permanent, plan.reason = True, f"{short_of} ({plan.reason})" if plan.reason else short_of
+        if plan.permanent:
+            self.infeasible = plan.reason
+            return GuidanceOutput(phase=Phase.FAULT, reason=f"no first plan: {plan.reason}", infeasible=True,
+                                  iterations=plan.iterations, solve_time_ms=plan.solve_time_ms,
+                                  plan_id=self.plan_id, direction_eci=self._last_dir.copy())
         short = short_burn(plan, self.config.limits.burn_time_min_s) if plan.converged else None
         if not plan.converged or short is not None:
             reason = short or plan.reason
@@ -319,6 +338,35 @@ def short_burn(plan: Plan, burn_time_min_s: float) -> str | None:
             return (f"planned burn of {a.duration_s:.3f} s is shorter than "
                     f"limits.burn_time_min_s = {burn_time_min_s:g} s")
     return None
+
+
+def propellant_shortfall(r_m, v_mps, mass_kg, config: GuidanceConfig) -> str:
+    """Why the propellant on board cannot reach EI from this orbit at all, or "": a lower bound
+    that no burn start, target point or later state of the flight can beat - the retrograde
+    impulse at apoapsis that lowers the periapsis to the EI radius (the cheapest way down to it;
+    a finite burn, and the targets' descending flight-path angle, need more), with the plant's
+    exhaust speed thrust / mass flow."""
+    mu = config.profile.mu_m3ps2
+    r, v = np.asarray(r_m, float), np.asarray(v_mps, float)
+    rn, vn = float(np.linalg.norm(r)), float(np.linalg.norm(v))
+    energy = 0.5 * vn * vn - mu / rn
+    if energy >= 0.0:
+        return ""
+    a = -mu / (2.0 * energy)
+    h = float(np.linalg.norm(np.cross(r, v)))
+    e = math.sqrt(max(0.0, 1.0 - h * h / (mu * a)))
+    r_a, r_p = a * (1.0 + e), a * (1.0 - e)
+    r_ei = config.profile.r_ref_m + config.targets.ei_altitude_m
+    if r_p <= r_ei:
+        return ""
+    dv = math.sqrt(mu * (2.0 / r_a - 1.0 / a)) - math.sqrt(mu * (2.0 / r_a - 2.0 / (r_a + r_ei)))
+    veh = config.vehicle
+    need = float(mass_kg) * (1.0 - math.exp(-dv / (veh.thrust_n / veh.mass_flow_kgps)))
+    on_board = float(mass_kg) - veh.dry_mass_kg
+    if need <= on_board:
+        return ""
+    return (f"reaching the EI altitude at all needs at least {need:.0f} kg of propellant "
+            f"({dv:.1f} m/s at apoapsis), only {on_board:.0f} kg on board")
 
 
 def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EIConditions:

@@ -87,6 +87,9 @@ class GuidanceOutput:
     ei: Mapping[str, float] | None = None        # solution.EIConditions, time from the state
     propellant_to_go_kg: float = 0.0
     burn_time_to_go_s: float = 0.0
+    # the first plan is infeasible for a reason no retry can change (reason says which):
+    # the guidance will not plan again, a loop flying it may stop
+    infeasible: bool = False
 
 
 

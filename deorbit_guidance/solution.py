@@ -202,6 +202,9 @@ class Plan:
     shuttle: dict | None = None       # the Shuttle-style mode: its targeting result
     usability: Usability | None = None   # the operational EI constraints (None: not converged)
     runners_up: list = field(default_factory=list, repr=False)   # the search's next-best plans (plan_j2)
+    # failed for a reason no retry from a later state of this flight can change (propellant,
+    # geometry, configuration): set by Guidance on a first plan, which then is not retried
+    permanent: bool = False
 
     @property
     def usable(self) -> bool:

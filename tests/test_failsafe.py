@@ -287,10 +287,10 @@ def test_failed_first_plan_is_retried_with_back_off(monkeypatch):
     def failing(t_s, r, v, m, config):
         calls.append(t_s)
         from deorbit_guidance.solution import Plan
-        return Plan(False, "needs 1940 kg of propellant, only 1000 kg on board", "CBC", "set3", t_s)
+        return Plan(False, "budget exceeded (wall-clock)", "CBC", "set3", t_s)    # transient: retried
     monkeypatch.setattr(gmod, "plan_deorbit", failing)
     g = Guidance(CFG)
-    outs = [g.update(float(t), R15, V15, 51000.0) for t in range(0, 200)]
+    outs = [g.update(float(t), R15, V15, CFG.vehicle.mass_kg) for t in range(0, 200)]
     assert all(o.phase == Phase.FAULT and not o.valid for o in outs)
     assert calls == [0.0, FIRST_RETRY_S, 3 * FIRST_RETRY_S, 7 * FIRST_RETRY_S, 15 * FIRST_RETRY_S]
     assert "retried at t = 8 s" in outs[1].reason

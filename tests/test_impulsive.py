@@ -440,9 +440,10 @@ def test_cli_altitude_and_cases(capsys):
     rc, out, _ = _run(["--altitude-km", "250", "--json"], capsys)
     d = json.loads(out)
     assert rc == 0 and d["exists"] and d["delta_v_mps"] == pytest.approx(156.42, abs=0.01)
-    rc, out, _ = _run(["--altitude-km", "350", "--json"], capsys)
-    d = json.loads(out)
-    assert rc == 0 and not d["exists"] and d["delta_v_mps"] is None
+    rc, out, err = _run(["--altitude-km", "350", "--json"], capsys)
+    d = json.loads(out)        # no solution: still the JSON, and exit 1 with one stderr line
+    assert rc == 1 and not d["exists"] and d["delta_v_mps"] is None
+    assert err.count("\n") == 1 and "no solution" in err
     rc, out, _ = _run(["--case", "circular-6", "--json"], capsys)
     assert json.loads(out)["delta_v_mps"] == pytest.approx(156.42, abs=0.01)
     rc, out, _ = _run(["--case", "elliptic-3", "--json"], capsys)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 from deorbit_guidance.baselines import impulsive as imp
 from deorbit_guidance.baselines.thesis_tables import (
@@ -18,11 +19,25 @@ from deorbit_guidance.baselines.thesis_tables import (
     THESIS_MODEL_EI_ALTITUDE_OFFSET_M,
 )
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.constants import EI_ALTITUDE_M, MU_THESIS_M3PS2, MU_WGS84_M3PS2, SHUTTLE_TARGETING
+from deorbit_guidance.constants import (
+    EI_ALTITUDE_M,
+    MU_THESIS_M3PS2,
+    MU_WGS84_M3PS2,
+    R_REF_M,
+    SHUTTLE_TARGETING,
+)
 from deorbit_guidance.errors import UsageError
 
 DEFAULT_EI_SPEED_MPS = 7879.5
 DEFAULT_EI_FPA_DEG = -1.0
+# Sane ranges of the physical inputs (exit 2 outside them). The model's radius is the Earth's
+# (R_REF_M), so mu is the Earth's to 1 % (WGS-84 and the thesis' value differ by 2e-6); an orbit
+# between the EI altitude and 100,000 km; EI below 1000 km (as TargetSpec); the EI speed between
+# the circular and the escape speed at the EI radius (below: no transfer orbit reaches back up
+# to an orbit above EI; above: the "transfer" is not bound).
+MU_RANGE_M3PS2 = (0.99 * MU_WGS84_M3PS2, 1.01 * MU_WGS84_M3PS2)
+ALTITUDE_MAX_KM = 1.0e5
+EI_ALTITUDE_MAX_KM = 1000.0
 
 
 def register(sub):
@@ -52,9 +67,27 @@ def _mu(text):
         mu = float(t)
     except ValueError:
         raise UsageError(f"--mu must be wgs84, thesis or a number in m^3/s^2, got {text!r}") from None
-    if not (math.isfinite(mu) and mu > 0):
-        raise UsageError(f"--mu must be a positive number, got {text!r}")
+    lo, hi = MU_RANGE_M3PS2
+    if not (math.isfinite(mu) and lo <= mu <= hi):
+        raise UsageError(f"--mu must be the Earth's, {lo:.4e}..{hi:.4e} m^3/s^2 (the model's radius is "
+                         f"the Earth's), got {text!r}")
     return mu
+
+
+def check_ranges(args, mu):
+    """Physical inputs outside the sane ranges above are bad input (UsageError, exit 2)."""
+    he_km = args.ei_altitude_km
+    if not 0.0 < he_km < EI_ALTITUDE_MAX_KM:
+        raise UsageError(f"--ei-altitude-km must be in (0, {EI_ALTITUDE_MAX_KM:g}) km, got {he_km:g}")
+    if args.altitude_km is not None and not he_km < args.altitude_km <= ALTITUDE_MAX_KM:
+        raise UsageError(f"--altitude-km must be above the EI altitude {he_km:g} km and at most "
+                         f"{ALTITUDE_MAX_KM:g} km, got {args.altitude_km:g}")
+    if args.ei_speed is not None:
+        r_ei = R_REF_M + he_km * 1e3
+        v_c, v_esc = math.sqrt(mu / r_ei), math.sqrt(2.0 * mu / r_ei)
+        if not v_c < args.ei_speed < v_esc:
+            raise UsageError(f"--ei-speed must be between the circular speed {v_c:.1f} m/s and the escape "
+                             f"speed {v_esc:.1f} m/s at the EI altitude {he_km:g} km, got {args.ei_speed:g}")
 
 
 def run(args):
@@ -67,6 +100,7 @@ def run(args):
         raise UsageError(f"--ei-speed does not apply with --ei-relation {args.ei_relation}")
     if args.ei_relation == "shuttle" and args.ei_fpa is not None:
         raise UsageError("--ei-fpa does not apply with --ei-relation shuttle (the relation sets it)")
+    check_ranges(args, mu)
     try:
         if args.table:
             if args.ei_relation != "fixed":
@@ -83,6 +117,9 @@ def run(args):
         print(json.dumps(_clean(out)))
     else:
         _print(out)
+    if out.get("exists") is False:      # a single case without a solution: the exit code says so too
+        print(f"deorbit: no solution: {out['reason']}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import sys
 from dataclasses import dataclass
 
 from deorbit_guidance.cases import get_case
@@ -36,6 +37,7 @@ from deorbit_guidance.config import (
 )
 from deorbit_guidance.constants import PROFILES, SITES, VEHICLES
 from deorbit_guidance.errors import PlanError, UsageError
+from deorbit_guidance.guidance import propellant_shortfall
 from deorbit_guidance.interfaces import FRAME_ID, Phase, check_state
 from deorbit_guidance.planning.outer_loop import reachable_site
 from deorbit_guidance.targets import SET_NAMES
@@ -209,6 +211,12 @@ def parse_state_fault(text: str) -> list:
 
 def run(args):
     setup = build_setup(args)
+    # a flight no retry of the first plan can save ends before any process starts (both runs);
+    # the in-process loop also ends at once on the guidance's own `infeasible` answer
+    short = propellant_shortfall(setup.r0, setup.v0, setup.mass_kg, setup.config)
+    if short:
+        print(f"deorbit: error: no first plan: {short}", file=sys.stderr)
+        return 1
     if args.in_process:
         return run_in_process(setup, args)
     return run_dds(setup, args)
@@ -223,4 +231,7 @@ def run_in_process(setup: Setup, args):
               progress=lambda t, out: prog(t, int(Phase.FAULT) if out is None else int(out.phase)))
     rep["bag"] = None
     print_report(rep, args.json)
+    if rep.get("infeasible"):          # ended at once: a first plan no retry can make
+        print(f"deorbit: error: {rep['infeasible']}", file=sys.stderr)
+        return 1
     return 0 if rep["ok"] else 1
