@@ -1,10 +1,12 @@
-"""Shared fixtures: the repository root on sys.path (for `validation`), logs out of home."""
+"""Shared fixtures: the repository root (for `validation`) and tests/helpers (the tests' own
+modules, e.g. `domains`) on sys.path, logs out of home."""
 import os
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+for _p in (ROOT, ROOT / "tests" / "helpers"):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 os.environ.setdefault("ROS_LOG_DIR", str(ROOT / ".ros_log"))
 

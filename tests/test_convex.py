@@ -17,6 +17,7 @@ from deorbit_guidance.errors import PlanError
 from deorbit_guidance.planning import plan_deorbit
 from deorbit_guidance.targets import TargetSpec
 from deorbit_guidance.units import Scales
+from domains import domain_id
 
 
 def _setup(set_name, case="circular-15", gravity="kepler"):
@@ -254,7 +255,7 @@ def test_dds_sim_with_the_convex_method_reaches_ei(tmp_path):
     root = Path(__file__).resolve().parents[1]
     env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "ros"))
     p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", "--method", "convex", "--case",
-                        "circular-15", "--domain-id", "54", "--json", "--quiet", "--run-dir", str(tmp_path)],
+                        "circular-15", "--domain-id", str(domain_id(54)), "--json", "--quiet", "--run-dir", str(tmp_path)],
                        capture_output=True, text=True, timeout=1500, cwd=root, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     rep = json.loads(p.stdout)

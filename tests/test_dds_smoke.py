@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from domains import domain_id
+
 # the one cheap DDS run kept in the quick subset (~1 s): a broken ROS install shows there
 pytestmark = pytest.mark.ros
 
@@ -20,7 +22,7 @@ def _env(tmp_path):
     env = dict(os.environ)
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; conflicts with the discovery range
     env.update(
-        ROS_DOMAIN_ID=str(1 + os.getpid() % 100),
+        ROS_DOMAIN_ID=str(domain_id()),
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         ROS_LOG_DIR=str(tmp_path / "ros_log"),
         DDS_SMOKE_TIMEOUT_S="20",

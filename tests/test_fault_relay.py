@@ -8,6 +8,7 @@ from deorbit_guidance.cli.sim import parse_fault, parse_state_fault
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.restart import KeptPlan, fingerprint, save_checkpoint
+from domains import domain_id
 
 
 def test_state_fault_options():
@@ -38,7 +39,7 @@ def relay(monkeypatch, tmp_path):
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=47)
+    rclpy.init(context=ctx, domain_id=domain_id(47))
     made = []
 
     def make(**kw):
@@ -113,7 +114,7 @@ def test_guidance_node_resumes_its_checkpoint(monkeypatch, tmp_path):
     save_checkpoint(good, _kept(cfg))
     bad.write_text(json.dumps({**_kept(cfg).to_dict(), "config": {"site.name": "elsewhere"}}))
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=47)
+    rclpy.init(context=ctx, domain_id=domain_id(47))
     try:
         nodes = {}
         for name, path in (("good", good), ("bad", bad), ("none", tmp_path / "missing.json")):

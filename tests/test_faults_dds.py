@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from domains import domain_id
+
 ROOT = Path(__file__).resolve().parents[1]
 BURN_MID_S = 2080          # circular-15 to 28.615 N 120 W burns from 2024 s to 2168 s
 
@@ -21,7 +23,7 @@ BCB = ["--case", "circular-22", "--sequence", "BCB", "--site", "28.615,23", "--p
 def _sim(tmp_path, domain, *extra, case=CASE, wait_s="2"):
     env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "ros"))
     p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", *case,
-                        "--domain-id", str(domain), "--json", "--quiet",
+                        "--domain-id", str(domain_id(domain)), "--json", "--quiet",
                         "--command-timeout-s", wait_s, "--max-sim-time-s", "8000", "--run-dir", str(tmp_path),
                         *extra], capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
     return p, (json.loads(p.stdout) if p.stdout.strip().startswith("{") else None)
@@ -109,7 +111,7 @@ def test_recorder_killed_and_restarted_keeps_the_first_bag_readable(tmp_path):
 @pytest.mark.ros
 def test_guidance_node_answers_signals_within_1_s(tmp_path):
     from validation.faults import SIGNAL_LIMIT_S, signal_latency
-    rows = signal_latency(domain_id=44, trials=1, log_dir=tmp_path)
+    rows = signal_latency(domain_id=domain_id(44), trials=1, log_dir=tmp_path)
     assert len(rows) == 6
     for r in rows:
         assert max(r["exit_s"]) < SIGNAL_LIMIT_S and r["codes"] == [0] and not r["notes"], r

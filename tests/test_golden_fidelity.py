@@ -16,6 +16,7 @@ import yaml
 
 from deorbit_guidance.recording.golden import EI_FIELDS
 from deorbit_guidance.recording.loading import load_recording
+from domains import domain_id
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = sorted(p for p in (REPO / "bags").iterdir() if (p / "metadata.yaml").is_file())
@@ -69,13 +70,15 @@ def test_golden_bag_fidelity(bag, tmp_path):
 @pytest.mark.slow
 @pytest.mark.ros
 def test_regenerated_golden_bag_passes(tmp_path, monkeypatch):
+    from deorbit_guidance.recording import golden
     from deorbit_guidance.recording.bags_readme import readme_markdown
-    from deorbit_guidance.recording.golden import regenerate
 
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
+    # each attempt in a domain of this xdist worker's block (tests/helpers/domains.py)
+    monkeypatch.setattr(golden, "_domain", lambda base, k: domain_id(base + k))
     out = tmp_path / "bags"
-    failed = regenerate(out, only=["circular-15-cbc"], domain_base=66, timeout_s=1500.0,
-                        retries=2)
+    failed = golden.regenerate(out, only=["circular-15-cbc"], domain_base=66, timeout_s=1500.0,
+                               retries=2)
     assert failed == 0
     bag = out / "circular-15-cbc"
     check_bag(bag, tmp_path)

@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.config import ConfigError
 from deorbit_guidance.nodes.guidance_node import GuidanceNode
+from domains import domain_id
 from fake_guidance import FakeGuidance
 
 pytestmark = pytest.mark.ros
@@ -26,7 +27,7 @@ def make_node(monkeypatch, tmp_path):
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=68)
+    rclpy.init(context=ctx, domain_id=domain_id(68))
     nodes = []
 
     def make(**params):
@@ -94,7 +95,7 @@ def test_config_file_loads_and_gives_the_defaults(monkeypatch, tmp_path):
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
     ctx = Context()
     path = Path(__file__).resolve().parents[1] / "config" / "guidance.yaml"
-    rclpy.init(args=["--ros-args", "--params-file", str(path)], context=ctx, domain_id=68)
+    rclpy.init(args=["--ros-args", "--params-file", str(path)], context=ctx, domain_id=domain_id(68))
     try:
         n = GuidanceNode(guidance_factory=FakeGuidance, context=ctx)
         assert n.config == GuidanceConfig()

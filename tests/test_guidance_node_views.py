@@ -27,7 +27,7 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from deorbit_guidance.cases import get_case
-from ros_harness import PY, RosProbe, ros_env
+from ros_harness import PY, RosProbe, domain_id, ros_env
 
 pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
@@ -53,7 +53,8 @@ def test_lifecycle_and_standard_views(tmp_path):
                          "    site.lat_deg: 28.615\n    site.lon_deg: -120\n")   # an integer value
     r, v = get_case("circular-15").state()
     probe = RosProbe(tmp_path)
-    probe.domain, probe.env = 66, ros_env(tmp_path, 66)
+    probe.domain = domain_id(66)
+    probe.env = ros_env(tmp_path, probe.domain)
     with probe as p:
         g = p.start("guidance_node", [PY, "-m", "deorbit_guidance.nodes.guidance_node",
                                       "--ros-args", "--params-file", str(yaml_path)])

@@ -14,11 +14,12 @@ import pytest
 
 from deorbit_guidance.montecarlo.campaign import PARTIAL, append_row, prepare
 from deorbit_guidance.montecarlo.run import DEFAULT_SETTINGS, VOLATILE, fly_run, initial_conditions
+from domains import domain_id
 from sim_node.dispersions import default_spec_path, draw, parse_spec, run_seed
 from sim_node.navigation import Navigation
 
 pytestmark = [pytest.mark.slow, pytest.mark.ros, pytest.mark.campaign]
-DOMAIN_ID = 71
+DOMAIN_ID = domain_id(71)
 SETTINGS = dict(DEFAULT_SETTINGS, plant_gravity="kepler", guidance_gravity="kepler",
                 max_sim_time_s=60.0)
 

@@ -15,6 +15,7 @@ import yaml
 from deorbit_guidance.recording.golden import ei_mismatch
 from deorbit_guidance.recording.loading import load_recording
 from deorbit_guidance.recording.replay import replay
+from domains import domain_id
 
 pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
@@ -24,7 +25,7 @@ RUNS = {"/v1": ("circular-15", "28.615,-120"), "/v2": ("circular-1", "28.615,-12
 def _env(tmp_path):
     env = dict(os.environ)
     env.pop("ROS_LOCALHOST_ONLY", None)
-    env.update(ROS_DOMAIN_ID="65", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env.update(ROS_DOMAIN_ID=str(domain_id(65)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_LOG_DIR=str(tmp_path / "ros_log"))
     return env
 
@@ -35,7 +36,7 @@ def test_two_namespaced_vehicles_in_one_domain(tmp_path):
         name = ns.strip("/")
         cmd = [sys.executable, "-m", "deorbit_guidance.cli", "sim", "--case", case,
                "--sequence", "CBC", "--targets", "set3", "--site", site, "--namespace", ns,
-               "--domain-id", "65", "--bag", str(tmp_path / f"bag_{name}"), "--json", "--quiet",
+               "--domain-id", str(domain_id(65)), "--bag", str(tmp_path / f"bag_{name}"), "--json", "--quiet",
                "--run-dir", str(tmp_path / f"run_{name}"), "--timeout-s", "1500"]
         procs[ns] = subprocess.Popen(cmd, env=_env(tmp_path), stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True)

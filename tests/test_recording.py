@@ -34,6 +34,7 @@ HELPERS = Path(__file__).resolve().parent / "helpers"
 PUBLISHER = HELPERS / "deorbit_publisher.py"
 sys.path.insert(0, str(HELPERS))
 import deorbit_publisher as pubhelper
+from domains import domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -54,7 +55,7 @@ def _env(tmp_path):
     env = dict(os.environ)
     env.pop("ROS_LOCALHOST_ONLY", None)
     env.update(
-        ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + 13 * _domain_counter[0]) % 101),
+        ROS_DOMAIN_ID=str(domain_id(13 * _domain_counter[0])),
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         ROS_LOG_DIR=str(tmp_path / "ros_log"),
         DEORBIT_PUB_TIMEOUT_S="20",

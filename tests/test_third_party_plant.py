@@ -14,7 +14,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
-from ros_harness import PY, REPO, RosProbe, ros_env
+from ros_harness import PY, REPO, RosProbe, domain_id, ros_env
 
 EXAMPLE = REPO / "examples" / "third_party_plant.py"
 SITE = (28.615, -120.0)
@@ -48,7 +48,8 @@ def test_third_party_plant_flies_j2_case_to_ei(tmp_path):
     gyaml.write_text("/**:\n  ros__parameters:\n" + "".join(
         f"    {k}: {json.dumps(val)}\n" for k, val in params.items()))
     probe = RosProbe(tmp_path)
-    probe.domain, probe.env = 64, ros_env(tmp_path, 64)
+    probe.domain = domain_id(64)
+    probe.env = ros_env(tmp_path, probe.domain)
     with probe as p:
         g = p.start("guidance_node", [PY, "-m", "deorbit_guidance.nodes.guidance_node",
                                       "--ros-args", "--params-file", str(gyaml)])

@@ -19,12 +19,11 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from domains import domain_id
+
 REPO = Path(__file__).resolve().parents[2]
 PY = sys.executable
-
-
-def domain_id(offset: int = 0) -> int:
-    return 1 + (os.getpid() + 37 * offset) % 100
+__all__ = ["PY", "REPO", "Child", "RosProbe", "domain_id", "ros_env"]
 
 
 def ros_env(tmp_path, domain: int) -> dict:
