@@ -6,12 +6,14 @@ from pathlib import Path
 import pytest
 import yaml
 
+from golden_bags import bag_params
+
 BAGS = sorted(p for p in (Path(__file__).resolve().parents[1] / "bags").iterdir() if p.is_dir())
 TYPES = {"deorbit_msgs/msg/VehicleState", "deorbit_msgs/msg/ThrustCommand", "deorbit_msgs/msg/GuidanceStatus",
          "deorbit_msgs/msg/EntryInterfaceReport"}
 
 
-@pytest.mark.parametrize("bag", BAGS, ids=[b.name for b in BAGS])
+@pytest.mark.parametrize("bag", bag_params(BAGS))
 def test_golden_bag_opens_with_rosbags_and_mcap(bag):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

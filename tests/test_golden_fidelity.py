@@ -17,35 +17,42 @@ import yaml
 from deorbit_guidance.recording.golden import EI_FIELDS
 from deorbit_guidance.recording.loading import load_recording
 from domains import domain_id
+from golden_bags import bag_params
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = sorted(p for p in (REPO / "bags").iterdir() if (p / "metadata.yaml").is_file())
 INFINITE = {"sec": 9223372036, "nsec": 854775807}
 
 
-def check_bag(bag: Path, tmp_path: Path):
+def check_bag(bag: Path, tmp_path: Path, readers: bool = True):
+    """The checks of the module doc on one bag. readers=False leaves out decoding every message
+    with rosbags and mcap-ros2 (for the bags of bags/ test_golden_bags_readers does that, and
+    compares the counts with the metadata as well)."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
-    from deorbit_guidance.recording.report import make_report
+    from deorbit_guidance.recording import report
 
     rec = load_recording(bag)
     m = rec.ei
     for f in EI_FIELDS:
         assert math.isfinite(float(getattr(m, f))), f"{bag.name}: EI {f} = {getattr(m, f)}"
-    summary = make_report(bag, tmp_path / f"report_{bag.name}")["summary.md"].read_text()
+    with pytest.MonkeyPatch.context() as mp:      # the report reads the recording just read (once)
+        mp.setattr(report, "load_recording", lambda bag_dir, need_ei=True: rec)
+        summary = report.make_report(bag, tmp_path / f"report_{bag.name}")["summary.md"].read_text()
     assert f"| range angle | {m.range_angle_rad:.6f} | rad |" in summary
     assert f"| crossrange | {m.crossrange_km:.3f} | km |" in summary
     # readers
-    with AnyReader([bag]) as r:
-        n_rosbags = sum(1 for conn, _, raw in r.messages() if r.deserialize(raw, conn.msgtype))
     with next(bag.glob("*.mcap")).open("rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        n_mcap = sum(1 for *_, d in reader.iter_decoded_messages() if d is not None)
-        fh.seek(0)
         recs = {x.name: x.metadata for x in make_reader(fh).iter_metadata()}
-    assert n_rosbags == n_mcap > 0
+    if readers:
+        with AnyReader([bag]) as r:
+            n_rosbags = sum(1 for conn, _, raw in r.messages() if r.deserialize(raw, conn.msgtype))
+        with next(bag.glob("*.mcap")).open("rb") as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            n_mcap = sum(1 for *_, d in reader.iter_decoded_messages() if d is not None)
+        assert n_rosbags == n_mcap > 0
     on_disk = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert yaml.safe_load(recs["rosbag2"]["serialized_metadata"]) == on_disk
     assert on_disk["custom_data"] and "guidance_params" in on_disk["custom_data"]
@@ -62,9 +69,9 @@ def check_bag(bag: Path, tmp_path: Path):
     assert abs(firing - m.burn_time_s) <= 1.0 + 2 * m.burn_time_s / 1000.0, (firing, m.burn_time_s)
 
 
-@pytest.mark.parametrize("bag", BAGS, ids=[b.name for b in BAGS])
+@pytest.mark.parametrize("bag", bag_params(BAGS))
 def test_golden_bag_fidelity(bag, tmp_path):
-    check_bag(bag, tmp_path)
+    check_bag(bag, tmp_path, readers=False)
 
 
 @pytest.mark.slow

@@ -24,6 +24,7 @@ from deorbit_guidance.recording.golden import GOLDEN_RUNS
 from deorbit_guidance.recording.runconfig import run_config
 from deorbit_guidance.recording.tolerances import DEFAULT_TOLERANCES, load_tolerances
 from deorbit_guidance.recording.writer import BagWriter
+from golden_bags import bag_params
 
 # the bag reader deserializes with rclpy
 pytestmark = pytest.mark.ros
@@ -67,8 +68,7 @@ def test_golden_bag_prefix_replays(bag, capsys):
     assert on["mismatches"] == 0
 
 
-@pytest.mark.parametrize("bag", [pytest.param(b, marks=pytest.mark.slow) if b.name in PREFIX_ONLY else b
-                                 for b in GOLDEN], ids=[p.name for p in GOLDEN])
+@pytest.mark.parametrize("bag", bag_params(GOLDEN, also_slow=PREFIX_ONLY))
 def test_golden_bag_replays(bag, capsys):
     rc, out, err = _run(["replay", str(bag), "--json"], capsys)
     res = json.loads(out)
