@@ -3,7 +3,8 @@
 # then the deorbit_msgs interfaces via scripts/build_msgs.sh), then run a job.
 #   scripts/dev.sh run       -> closed-loop run of the default case
 #   scripts/dev.sh test      -> the quick tests (-m "not slow", a few minutes)
-#   scripts/dev.sh test-all  -> the whole suite but the campaign-scale tests (what CI runs)
+#   scripts/dev.sh test-all  -> the whole suite but the campaign-scale tests (what CI runs), on
+#                               DEORBIT_TEST_WORKERS pytest-xdist workers (default 2; 0: no xdist)
 #   scripts/dev.sh test-campaign -> the campaign-scale tests (Monte Carlo on dask, 10k fuzz, DDS faults)
 #   scripts/dev.sh lint      -> ruff over the repo, mypy on the core (pyproject.toml; what CI runs)
 # Extra arguments go to pytest (test, test-all) or are not allowed (lint).
@@ -33,7 +34,12 @@ case "${1:-test}" in
           exec "$venv/bin/deorbit" report "$out/bag" --out "$out/report"
         fi ;;
   test) shift; exec "$venv/bin/python" -m pytest -q -m "not slow" "$@" ;;
-  test-all) shift; exec "$venv/bin/python" -m pytest -q -m "not campaign" "$@" ;;
+  test-all) shift
+        # most tests are single-core (numba/numpy solves, one flight): two workers keep two cores
+        # busy; --dist worksteal evens out the long tests at the end
+        workers="${DEORBIT_TEST_WORKERS:-2}"
+        if [ "$workers" = 0 ]; then xdist=(-p no:xdist); else xdist=(-n "$workers" --dist worksteal); fi
+        exec "$venv/bin/python" -m pytest -q -m "not campaign" "${xdist[@]}" "$@" ;;
   test-campaign) shift; exec "$venv/bin/python" -m pytest -q -m campaign "$@" ;;
   lint) shift
         [ $# -eq 0 ] || { echo "usage: scripts/dev.sh lint (no arguments)" >&2; exit 2; }
