@@ -11,7 +11,9 @@ shows progress from GuidanceStatus on stderr, prints the report and shuts the ch
 (SIGINT, then SIGTERM / kill after a grace period). The report ends with a verdict
 (closed_loop.verdict): ok when EI is within 0.02 deg / 2 m/s of the targets and the crossrange
 limit, no command timed out during a burn and the guidance answered to the end. Exit 0 =
-verdict ok, 1 = not ok or run failed (timeout, child crash, EI not reached), 2 = bad input.
+verdict ok, 1 = not ok or run failed (timeout, child crash, EI not reached, or at once with one
+stderr line: a first plan no retry can make, guidance.propellant_shortfall / GuidanceOutput.infeasible),
+2 = bad input.
 
 `--in-process` runs deorbit_guidance.closed_loop.fly (same Plant, Guidance, step order) with
 no ROS at all; both give the same EI report. This module is the option handling (a Setup from
