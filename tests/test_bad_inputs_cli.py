@@ -110,3 +110,11 @@ def test_transient_first_plan_failure_keeps_the_back_off(monkeypatch):
     out = g.update(0.0, R15, V15, CFG.vehicle.mass_kg)
     assert not out.infeasible and out.phase == Phase.FAULT and g.retry_at_s == gmod.FIRST_RETRY_S
     assert g.will_solve(gmod.FIRST_RETRY_S)
+
+
+def test_dds_sim_with_too_little_propellant_ends_before_starting_the_nodes(capsys):
+    """Over DDS (no --in-process) the same check ends the run before any process starts."""
+    t0 = time.monotonic()
+    rc, out, err = _cli(["sim", "--case", "circular-15", "--mass", "51000", "--run-dir", "/nonexistent/x"], capsys)
+    assert rc == 1 and out == "" and err.count("\n") == 1 and "only 1000 kg on board" in err
+    assert time.monotonic() - t0 < 60
