@@ -439,7 +439,13 @@ def render(repro, rows, burn, lowprop, fuzz, dds=None, signals=None) -> str:
     for what, args, res in repro:
         line = res["line"].replace("|", "\\|")
         L.append(f"| {what} | `deorbit {' '.join(args)}` | {res['exit']} | {line} | {res['wall_s']:.1f} |")
-    if lowprop:
+    if lowprop and lowprop["attempts"] == 1 and lowprop["sim_time_s"] == 0.0:
+        L += ["", "In the loop (`fly`, the in-process `deorbit sim`) with `--mass 51000` the first plan is not "
+                  "retried: 1,000 kg on board is less than reaching EI at all needs (guidance.propellant_shortfall), "
+                  f"so the run ends at t = 0 ({lowprop['wall_s']:.0f} s of wall time; `deorbit sim` exits 1 with one "
+                  f"stderr line before starting anything). Verdict: "
+                  f"{'ok' if lowprop['ok'] else 'not ok'} ({'; '.join(lowprop['reasons'])})."]
+    elif lowprop:
         L += ["", f"In the loop (`fly`, the in-process `deorbit sim`) with `--mass 51000` the failed first plan is "
                   f"retried with back-off (8 s doubling to 4,096 s): **{lowprop['attempts']} attempts** in "
                   f"{lowprop['sim_time_s']:.0f} s of simulated time, {lowprop['wall_s']:.0f} s of wall time "
