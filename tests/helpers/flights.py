@@ -5,9 +5,10 @@ Most of a catalogue flight is the manual coast (circular-1 to 28.615 N 120 W: 34
 state coasted t_s by the plant itself (engine off, 1-s steps as in `fly`), and the site's
 longitude advanced by the Earth's rotation in t_s, so the guidance sees the same geometry
 (the site enters only as longitude + Earth angle + ω t; the zonal plants do not see it).
-`opportunity_skip` is how far to skip: whole orbits up to the last one before the targeted
-site pass, the start of the planner's own search (outer_loop: c0 = (⌊t_k / P⌋ - 1) P), so the
-first plan from the later state searches the same burn starts.
+Skipping whole orbits (`periods`) keeps a circular orbit's burn starts where they were; the
+first plan from the later state may still pick another opportunity than the flight from t = 0
+(its search reaches further ahead), so a test that checks the numbers of one opportunity flies
+from t = 0.
 """
 from __future__ import annotations
 
@@ -20,16 +21,6 @@ from deorbit_guidance.closed_loop import make_plant
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import Site
 from deorbit_guidance.kepler import orbital_period_s
-from deorbit_guidance.planning import choose_target
-
-
-def opportunity_skip(config: GuidanceConfig, r, v) -> float:
-    """Seconds of manual coast that can be skipped: whole periods up to one orbit before the
-    targeted point's site pass (choose_target: geometry only, no solve)."""
-    mu = config.profile.mu_m3ps2
-    period = orbital_period_s(np.asarray(r, float), np.asarray(v, float), mu)
-    t_k = choose_target(0.0, r, v, config).site_time_s
-    return max((math.floor(t_k / period) - 1) * period, 0.0)
 
 
 def periods(config: GuidanceConfig, r, v, n: int) -> float:
