@@ -112,16 +112,19 @@ def test_patched_speed_offset_open_loop_json(capsys):
 
 
 def test_loose_tolerances_accept_a_small_patch(tmp_path, capsys):
-    """A tiny speed-offset patch fails at the default tolerances and passes loose ones."""
+    """A tiny speed-offset patch fails at the default tolerances and passes loose ones: one
+    closed-loop flight, its EI speed error above the default tolerance and within the loose one
+    (the verdict at the defaults is test_patched_gamma_offset_is_a_regression's)."""
     patch = ["--set", "targets.speed_offset_ftps=25551.01", "--mode", "closed"]
-    rc, out, _ = _run(["replay", str(REF), *patch], capsys)
-    assert rc == 1 and "ei.speed_mps" in out
     tol = tmp_path / "tol.yaml"
     tol.write_text("ei.speed_mps: 1.0\nei.time_s: 10.0\nei.fpa_deg: 0.01\n"
                    "ei.range_angle_rad: 0.01\nei.crossrange_km: 10\nei.burn_time_s: 1\n"
                    "ei.propellant_kg: 20\nei.mass_kg: 20\nei.altitude_m: 1\n")
-    rc, out, _ = _run(["replay", str(REF), *patch, "--tolerances", str(tol)], capsys)
-    assert rc == 0, out
+    rc, out, _ = _run(["replay", str(REF), *patch, "--tolerances", str(tol), "--json"], capsys)
+    res = json.loads(out)
+    assert rc == 0 and res["ok"], out
+    speed = next(c for c in res["closed_loop"] if c["quantity"] == "ei.speed_mps")
+    assert speed["tolerance"] == 1.0 and DEFAULT_TOLERANCES["ei.speed_mps"] < abs(speed["error"]) <= 1.0, speed
 
 
 def test_tolerance_input_errors(tmp_path, capsys):
