@@ -88,6 +88,9 @@ class GuidanceOutput:
     propellant_to_go_kg: float = 0.0
     burn_time_to_go_s: float = 0.0
     stale_s: float = -1.0        # >= 0: the re-solve failed, the plan flown open loop is this old
+    # the first plan is infeasible for a reason no retry can change (reason says which):
+    # the guidance will not plan again, a loop flying it may stop
+    infeasible: bool = False
 
 
 

@@ -216,6 +216,9 @@ class Plan:
     runners_up: list = field(default_factory=list, repr=False)   # the search's next-best plans (plan_j2)
     watchdog: bool = False            # failed because the wall-clock watchdog fired (a fault, budget.py)
     opportunity: Any = None           # the planning.opportunities.Opportunity planned (None: thesis rule)
+    # failed for a reason no retry from a later state of this flight can change (propellant,
+    # geometry, configuration): set by Guidance on a first plan, which then is not retried
+    permanent: bool = False
 
     @property
     def usable(self) -> bool:
