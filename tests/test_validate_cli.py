@@ -158,7 +158,9 @@ def test_real_sweep_and_resume(tmp_path):
     assert set(rows) == {"kepler", "j2"} and res["complete"]
     spec = TargetSpec("set3")
     for r in rows.values():
-        assert r["status"] == "reached" and r["reached"] and r["sequence"] == "CBC"
+        # a J2-aware CBC is solved as BC from ignition, its leading coast flown with J2 (outer_loop.j2_sequence)
+        assert r["status"] == "reached" and r["reached"] and r["sequence"] == ("BC" if r["guidance_gravity"] == "j2"
+                                                                                else "CBC")
         g, v = spec.ideal(r["ei_range_angle_rad"])
         assert r["ideal_fpa_deg"] == pytest.approx(g) and r["ideal_speed_mps"] == pytest.approx(v)
         assert r["fpa_err_deg"] == pytest.approx(r["ei_fpa_deg"] - g, abs=1e-12)
