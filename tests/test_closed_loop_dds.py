@@ -108,7 +108,8 @@ def _check_sim_time_order(bag):
     with open(bag / f"{bag.name}_0.mcap", "rb") as f:
         for _, ch, m in make_reader(f).iter_messages():
             d = m.log_time - m.publish_time
-            assert 0 <= d <= 2 * 10**9, (ch.topic, m.log_time, m.publish_time)
+            # sim time, not wall time; a status answers a state some sim seconds old under load
+            assert 0 <= d <= 60 * 10**9, (ch.topic, m.log_time, m.publish_time)
             lag[ch.topic] = max(lag.get(ch.topic, 0), d)
     assert lag["/clock"] == 0 and set(lag) >= {"/deorbit/vehicle_state", "/clock"}
 

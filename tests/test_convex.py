@@ -122,8 +122,10 @@ def test_j2_plan_is_j2_exact_and_near_keplerian_below_the_limit():
     cfg, ind, rc, vc = _setup("set3", gravity="j2")
     lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
     m0 = cfg.vehicle.mass_kg
-    cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, "CBC", coast_s=lead, budget_s=120)
-    kep = solve_convex(ind.t0_s, rc, vc, m0, replace(cfg, gravity="kepler"), ind.target_unit, "CBC", coast_s=lead,
+    # (a J2-aware plan starts at ignition: its leading coast is flown with J2 in the manual coast)
+    seq, coast_s = ("CBC", lead) if lead > 0 else ("BC", None)
+    cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, seq, coast_s=coast_s, budget_s=120)
+    kep = solve_convex(ind.t0_s, rc, vc, m0, replace(cfg, gravity="kepler"), ind.target_unit, seq, coast_s=coast_s,
                        budget_s=60)
     assert cvx.converged and kep.converged, (cvx.reason, kep.reason)
     assert abs(cvx.propellant_kg / kep.propellant_kg - 1) < 0.05     # J2 is a perturbation here
@@ -145,8 +147,10 @@ def test_j2_set5_needs_the_longer_burn_at_the_transfer_apogee_limit():
     cfg, ind, rc, vc = _setup("set5", gravity="j2")
     lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
     m0 = cfg.vehicle.mass_kg
-    cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, "CBC", coast_s=lead, budget_s=120)
-    kep = solve_convex(ind.t0_s, rc, vc, m0, replace(cfg, gravity="kepler"), ind.target_unit, "CBC", coast_s=lead,
+    # (a J2-aware plan starts at ignition: its leading coast is flown with J2 in the manual coast)
+    seq, coast_s = ("CBC", lead) if lead > 0 else ("BC", None)
+    cvx = solve_convex(ind.t0_s, rc, vc, m0, cfg, ind.target_unit, seq, coast_s=coast_s, budget_s=120)
+    kep = solve_convex(ind.t0_s, rc, vc, m0, replace(cfg, gravity="kepler"), ind.target_unit, seq, coast_s=coast_s,
                        budget_s=60)
     assert cvx.converged and kep.converged, (cvx.reason, kep.reason)
     sc = Scales(cfg.profile.mu_m3ps2, m0, cfg.profile.r_ref_m)

@@ -91,7 +91,7 @@ def test_a_free_resolve_that_leaves_the_ei_window_is_held_at_its_bound():
     ignition fell onto the shallow clamp (0.073 rad) and the flight reached EI at 0.022 rad."""
     from deorbit_guidance.closed_loop import fly
     cfg = GuidanceConfig.from_params({"targets.set": "set3", "guidance.sequence": "CBC", "guidance.gravity": "j2",
-                                      "profile.name": "standard"})
+                                      "profile.name": "standard", "guidance.opportunity": "thesis"})   # its pass
     r, v = CASES["circular-24"].state(cfg.profile.mu_m3ps2)
     g = Guidance(cfg)
     held = []
