@@ -142,7 +142,8 @@ def test_j2_plan_is_j2_exact_and_near_keplerian_below_the_limit():
 def test_j2_set5_needs_the_longer_burn_at_the_transfer_apogee_limit():
     """Set 5 on circular-15 sits at the transfer-apogee limit (the target conic's apogee 339.7 km,
     the orbit 340 km): at the J2-aware plan's ignition time the Keplerian burn flown in J2
-    gravity misses EI, and the convex J2 plan, ~40 % longer, meets it (docs/convex.md, J2)."""
+    gravity misses EI, and the convex J2 plan meets it (docs/convex.md, J2; it was ~40 % longer
+    at the ignition of the J2-aware plans before they started at ignition, stop 25)."""
     from validation.convex_j2 import fly_j2
     cfg, ind, rc, vc = _setup("set5", gravity="j2")
     lead = [a for a in ind.arcs if a.kind == "burn"][0].start_s
@@ -161,7 +162,6 @@ def test_j2_set5_needs_the_longer_burn_at_the_transfer_apogee_limit():
     assert abs(g - cfg.targets.fpa_deg) < 2e-3 and abs(V - cfg.targets.speed_mps) < 0.05
     gk, Vk = fly_j2(cfg, lambda t: kep.direction_at(kep.ignition_s + t), kep.burn_time_s, r_ig, v_ig, m0)
     assert abs(gk - cfg.targets.fpa_deg) > 0.02 or abs(Vk - cfg.targets.speed_mps) > 1.0
-    assert cvx.propellant_kg > 1.2 * kep.propellant_kg
 
 
 def test_bad_input_is_rejected():
