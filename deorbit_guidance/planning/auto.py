@@ -66,12 +66,23 @@ def _auto_at(t_s, r_m, v_mps, mass_kg, config, budget, opp) -> Plan:
     plans: dict[str, Plan] = {}
     for seq in AUTO_CANDIDATES:
         p = None
+        ends_in_burn = seq.endswith("B")
+        if ends_in_burn and config.ei_constraints.min_final_coast_s > 0:
+            # its last burn ends at EI, which the minimum final coast forbids: never usable
+            why = (f"{seq} ends its last burn at EI: engine off less than "
+                   f"{config.ei_constraints.min_final_coast_s:.0f} s before EI (not planned)")
+            cands.append({"sequence": seq, "converged": False, "reason": why, "flown_as": seq, "note": "",
+                          "usable": False, "dropped": why, "burn_time_s": 0.0, "propellant_kg": 0.0,
+                          "delta_v_mps": 0.0, "manual_coast_s": 0.0, "ei_range_rad": float("nan"),
+                          "solve_time_ms": 0.0})
+            continue
         if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
             # skip the costly BCBC search when the BCB optimum already rules out a final coast
             p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]),
                                        budget=budget)
         if p is None:
-            p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq, budget=budget, opportunity=opp)
+            p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq, budget=budget, opportunity=opp,
+                             degenerate=config.ei_constraints.min_final_coast_s <= 0)
         plans[seq] = p
         if not p.converged:
             dropped = p.reason or "not converged"

@@ -62,7 +62,8 @@ def reachable_site(t_s, r, v, config: GuidanceConfig):
 
 
 def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str | None = None,
-                 budget: Budget | None = None, opportunity: Opportunity | None = None) -> Plan:
+                 budget: Budget | None = None, opportunity: Opportunity | None = None,
+                 degenerate: bool = True) -> Plan:
     """Full plan from a state (thesis Sec. 3.4, improved): pick the target point by the
     thesis rule and start from its manual coast (whole orbits); then, instead of taking
     the first 5-s search step that meets the crossrange tolerance, solve on a grid of
@@ -83,6 +84,10 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
     With an opportunity policy other than `thesis` (guidance.opportunity) the search covers
     one opportunity (planning/opportunities.py): `opportunity`, or else those the policy
     ranks, in turn until one gives a usable plan (Plan.opportunity says which).
+
+    `degenerate`: a …BCBC request with no positive final coast may return its zero-coast
+    bound (degenerate_final_coast); plan_auto turns that off when a minimum final coast
+    makes the bound unusable.
     """
     r, v = require_state(r_m, v_mps, mass_kg, config)
     t_start = time.perf_counter()
@@ -95,9 +100,9 @@ def plan_deorbit(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, sequence: str
         plan = None
         for opp in opps:
             if config.gravity == "j2":
-                plan = plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget, opp)
+                plan = plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget, opp, degenerate)
             else:
-                plan = _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp)
+                plan = _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp, degenerate)
             plan.opportunity = opp
             if plan.usable or opp is None:
                 break
@@ -137,7 +142,8 @@ def watchdog_fault(plan: Plan, budget: Budget, t_start: float) -> Plan:
     return plan
 
 
-def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportunity | None = None):
+def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportunity | None = None,
+                 degenerate: bool = True):
     """plan_deorbit with Keplerian guidance (the search; see plan_deorbit): over both target
     points' first windows (the thesis's rule), or over the burn starts of one opportunity."""
     mu = config.profile.mu_m3ps2
@@ -237,7 +243,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
                 return best
         if held is not None:
             return held
-    if seq.endswith("BCBC"):
+    if seq.endswith("BCBC") and degenerate:
         deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq, budget=budget, opportunity=opp)
         if deg is not None:
             deg.solve_time_ms = (time.perf_counter() - t_start) * 1e3
@@ -298,7 +304,8 @@ def _search_filter(config, bmax):
     return ok
 
 
-def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None, opp: Opportunity | None = None):
+def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None, opp: Opportunity | None = None,
+            degenerate: bool = True):
     """J2-aware outer loop: search with the Keplerian model, fly its manual coast with J2
     and make the chosen plan J2-aware from there. The Keplerian search does not see the
     nodal regression over the manual coast, so when the J2 plan's EI crossrange exceeds the
@@ -309,7 +316,7 @@ def plan_j2(t_s, r, v, mass_kg, config, seq, t_start, budget=None, opp: Opportun
     kcfg = replace(config, gravity="kepler")
     iters = 0
     for _ in range(4):
-        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq, budget=budget, opportunity=opp)
+        kep = plan_deorbit(t_s, r, v, mass_kg, kcfg, seq, budget=budget, opportunity=opp, degenerate=degenerate)
         iters += kep.iterations
         if not kep.converged:
             kep.iterations = iters

@@ -44,32 +44,61 @@ def first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
                 return first
     return first
 
+COLD_EVERY = 4          # the circular search's cold solves: every this many grid points
+SAME_BRANCH_RATIO = 1e-4    # a cold plan this close in burn time to the chain's is the same plan
+
+
 def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     """Plans at each burn start of the grid, each warm-started from its neighbour rotated
     along the orbit (exact on a circular orbit), one coast step each; where that fails
     (a kink of the targeting functions in between), by continuation, then a cheap cold
     solve. The warm chain follows one branch of solutions, and where the targeting
     functions allow a steep and a shallow EI the two branches differ by up to 45 % in burn
-    time (circular-1, Set 3, thesis profile: 378 s against 261 s), so every point also gets
-    a cheap cold solve; both are candidates and the chain goes on from the shorter burn.
-    (Only sets 1 and 3 have EI conditions that depend on the range angle.)"""
+    time (circular-1, Set 3, thesis profile: 378 s against 261 s), so every COLD_EVERY-th
+    point (and the last) also gets a cheap cold solve; both are candidates, and when the
+    cold plan is another, shorter branch the chain goes on from it and that branch is
+    followed back (warm) to the previous cold point, so its cheap stretch between the
+    samples is not missed. (Only sets 1 and 3 have EI conditions that depend on the range
+    angle.)"""
     two_branches = solver.config.targets.name in ("set1", "set3")
     plans, prev = [], first
-    for c in grid:
-        _check(solver)
+    last_cold = -1
+
+    def warm_at(p, c):
         rc, vc = coast_si(r, v, c, mu)
-        plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=shifted(prev, t_s + c - prev.t0_s), quick=True)
-        if not plan.converged:
-            warm = solver.march(prev, t_s + c)
-            if warm is not None:
-                plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True)
-        cold = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True) if two_branches or not plan.converged else plan
+        q = solver.solve(t_s + c, rc, vc, mass_kg, warm=shifted(p, t_s + c - p.t0_s), quick=True)
+        if not q.converged:
+            w = solver.march(p, t_s + c)
+            if w is not None:
+                q = solver.solve(t_s + c, rc, vc, mass_kg, warm=w, quick=True)
+        q.manual_coast_s = c
+        return q
+
+    for i, c in enumerate(grid):
+        _check(solver)
+        plan = warm_at(prev, c)
+        sample = two_branches and (i - last_cold >= COLD_EVERY or i == len(grid) - 1)
+        cold = plan
+        if sample or not plan.converged:
+            rc, vc = coast_si(r, v, c, mu)
+            cold = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
+            cold.manual_coast_s = c
+            last_cold = i
         if cold is not plan and cold.converged and plan.converged:
-            other = cold
-            if cold.burn_time_s < plan.burn_time_s - 1e-6:
-                plan, other = cold, plan
-            other.manual_coast_s = c
-            plans.append(other)
+            if abs(cold.burn_time_s - plan.burn_time_s) > SAME_BRANCH_RATIO * plan.burn_time_s:
+                if cold.burn_time_s < plan.burn_time_s:
+                    plans.append(plan)
+                    plan = cold
+                    back = cold
+                    for j in range(i - 1, max(i - COLD_EVERY, -1), -1):     # the new branch, back
+                        _check(solver)
+                        q = warm_at(back, grid[j])
+                        if not q.converged:
+                            break
+                        plans.append(q)
+                        back = q
+                else:
+                    plans.append(cold)
         elif not plan.converged:                # a regime change in between: start afresh
             plan = cold
         plan.manual_coast_s = c
