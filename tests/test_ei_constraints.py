@@ -134,15 +134,20 @@ def test_cbc_places_its_burn_so_the_ei_range_lies_on_the_window_bound():
 
 @pytest.mark.slow
 def test_a_burn_to_ei_is_not_usable_and_auto_drops_it_with_the_reason():
+    """A sequence ending in a burn ends it at EI: with a minimum final coast auto does not
+    even plan it (it could never be flown), and says so; the cheaper burn to EI is allowed
+    again with the limit at 0."""
     cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="auto")
     r, v = CASES["circular-5"].state(cfg.profile.mu_m3ps2)
     plan = plan_auto(0.0, r, v, cfg.vehicle.mass_kg, cfg)
     assert plan.usable and plan.sequence in ("CBC", "BC", "BCBC")
     by_seq = {c["sequence"]: c for c in plan.candidates}
-    assert by_seq["BCB"]["converged"] and not by_seq["BCB"]["usable"]
-    assert "last burn ends at EI" in by_seq["BCB"]["dropped"]
-    assert by_seq["BCB"]["propellant_kg"] < plan.propellant_kg      # the cheaper one is not flyable
-    # with the limit at 0 the burn to EI is allowed again
+    assert not by_seq["BCB"]["converged"] and not by_seq["BCB"]["usable"]
+    assert "last burn at EI" in by_seq["BCB"]["dropped"] and "not planned" in by_seq["BCB"]["dropped"]
+    bcb = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg, "BCB")
+    assert bcb.converged and not bcb.usable
+    assert any("last burn ends at EI" in why for why in bcb.usability.reasons)
+    assert bcb.propellant_kg < plan.propellant_kg      # the cheaper one is not flyable
     free = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg,
                         replace(cfg, ei_constraints=replace(cfg.ei_constraints, min_final_coast_s=0.0)), "BCB")
     assert free.usable

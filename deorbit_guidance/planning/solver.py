@@ -44,6 +44,7 @@ LAST_BURN_RETARGET_S = 60.0   # a shorter last burn is not re-targeted when Newt
 COLD_START_ITERATIONS = 400   # with guidance.cold_fallback: a costly cold start stopped after this
 COLD_FALLBACK_SHARE = 0.5     # many iterations, or this share of the request's remaining ones
                               # (the rest is the fallback's): counts, so the choice is the same anywhere
+PIN_NEWTON_RAD = 2e-3         # pin_range: Newton at the pinned Θ_EI directly when this near it
 COLD_FALLBACKS: dict = {}      # name -> fn(config, target_unit, ctx, seq, budget) -> (z0 | None, note)
 
 
@@ -252,11 +253,23 @@ class Solver:
             term.range_pin = th
 
         with np.errstate(all="ignore"):
-            try:
-                z = continue_path(lambda zz: ctx.problem(seq, zz), set_pin, inner.z, theta0, float(theta_rad),
-                                  max_steps=max_steps)
-            except (FloatingPointError, np.linalg.LinAlgError, ValueError):
-                z = None
+            z = None
+            if abs(theta_rad - theta0) <= PIN_NEWTON_RAD:
+                # a short way (the search's plans are slid to the bound first): Newton at the
+                # pinned value directly, the continuation only when that fails
+                term.range_pin = float(theta_rad)
+                try:
+                    res = lm_solve(ctx.problem(seq, inner.z), inner.z, quick=True)
+                    z = res.z if res.converged else None
+                except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+                    z = None
+                term.range_pin = theta0
+            if z is None:
+                try:
+                    z = continue_path(lambda zz: ctx.problem(seq, zz), set_pin, inner.z, theta0, float(theta_rad),
+                                      max_steps=max_steps)
+                except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+                    z = None
         if z is None:
             return Plan(False, f"EI range continuation to {theta_rad:.4f} rad failed", plan.sequence,
                         plan.targets, plan.t0_s)
