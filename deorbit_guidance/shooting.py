@@ -171,10 +171,44 @@ class NewtonResult:
     wall_ms: float
 
 
-def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, quick=False):
+class _Capped(Exception):
+    """A solve's Jacobian count reached its cap (solve(max_jacobians=...))."""
+
+
+class _CappedProblem:
+    """`problem` whose jacobian raises _Capped once it has been evaluated `cap` times."""
+
+    def __init__(self, problem, cap):
+        self._problem, self._left = problem, cap
+
+    def __getattr__(self, name):
+        return getattr(self._problem, name)
+
+    def jacobian(self, z):
+        if self._left <= 0:
+            raise _Capped()
+        self._left -= 1
+        return self._problem.jacobian(z)
+
+
+def solve(problem: ShootingProblem, z0, tol=1e-10, max_iter=60, quick=False, max_jacobians=None):
     """Newton from a good start; then Powell's hybrid method (MINPACK hybrj, as the
     thesis) with the exact Jacobian; then Levenberg-Marquardt. `quick` stops after Newton
-    (for warm starts that are expected to be close). Durations must come out >= 0."""
+    (for warm starts that are expected to be close). `max_jacobians`: give up (not
+    converged) after this many Jacobians in all, a count, so the outcome is the same on
+    any machine (the outer loop's cheap cold solves: those that converge need far fewer
+    than those that fail use). Durations must come out >= 0."""
+    if max_jacobians is None:
+        return _solve(problem, z0, tol, max_iter, quick)
+    t0 = time.perf_counter()
+    try:
+        return _solve(_CappedProblem(problem, max_jacobians), z0, tol, max_iter, quick)
+    except _Capped:
+        return NewtonResult(np.array(z0, float), False, max_jacobians, float("inf"),
+                            f"stopped after {max_jacobians} Jacobians", (time.perf_counter() - t0) * 1e3)
+
+
+def _solve(problem, z0, tol, max_iter, quick):
     t0 = time.perf_counter()
     nd = problem.N
     z, F, its = _newton(problem, np.array(z0, float), tol, 8, max_damped=None if quick else 3)

@@ -9,6 +9,9 @@ from ..shooting import solve as lm_solve
 from .continuation import continue_path
 
 KINK_BLEND_RAD = 0.05         # kinks of the targeting functions blended on a stopped continuation
+CHEAP_JACOBIANS = 45          # a cheap cold solve's shooting from the guess: at most this many Jacobians
+                              # (those that converge took <= 39 over the J2-aware first plans of
+                              # circular-15/-23, elliptic-10/-16; those that fail ran 60-90)
 
 
 def solve_cold(ctx, seq):
@@ -40,7 +43,7 @@ def solve_cold_once(ctx, seq, fpa_only, pitch=0.0):
     if abs(delta) < 1e-9:
         delta = 0.0
     term.speed_offset = delta
-    res = lm_solve(prob, z0)
+    res = lm_solve(prob, z0, max_jacobians=CHEAP_JACOBIANS if ctx.cheap else None)
     iters = res.iterations
     if not res.converged:
         term.speed_offset = 0.0

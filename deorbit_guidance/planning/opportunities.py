@@ -29,6 +29,8 @@ SCAN_STEP_S = 30.0            # the crossrange scan of the horizon
 TIE_RATIO = 0.02              # `cheapest`: estimates this close to the least count as equal (the
                               # Keplerian revolutions of one point are): the earliest of them
 WINDOW_MARGIN_RAD = 0.02      # a template outside the EI range window: placed this far inside
+TEMPLATE_REFINE_S = 1.0       # its burn start refined to this: an estimate (the burn time is flat
+                              # at the optimum, so 1 s moves it by micro-seconds)
 
 
 @dataclass(frozen=True)
@@ -100,7 +102,7 @@ def _template(t_s, r, v, mass_kg, config, unit, period, budget):
                 best = plan
     if not best.converged:
         return best
-    ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
+    ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu, tol_s=TEMPLATE_REFINE_S)
     if ref.converged and ref.burn_time_s < best.burn_time_s and (
             not win.window_active or win.in_window(ref.ei.range_angle_rad, -WINDOW_MARGIN_RAD)):
         best = ref

@@ -166,10 +166,11 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
                 prev = plan
     return plans
 
-def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
+def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12, tol_s=1e-3):
     """Least burn time over the burn start of a burn-first plan: Newton on
     g(c) = dBT/dc (exact from the implicit-function theorem, Solver.burn_time_slope) with
-    a secant second derivative, each step by continuation (Solver.march)."""
+    a secant second derivative (a 5-s probe, then the iterates), each step by continuation
+    (Solver.march), until a step is below tol_s."""
     h = 5.0
 
     def at(p, dt):
@@ -185,16 +186,18 @@ def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
         return q if q.converged else None
 
     g = solver.burn_time_slope(plan)
+    gp = None
+    limit = 600.0                   # step bound: twice the last step the continuation managed
     iters = 0
     for _ in range(max_iter):
         _check(solver)
-        ph = at(plan, h)
-        if ph is None:
-            break
-        gh = solver.burn_time_slope(ph)
-        gp = (gh - g) / h
+        if gp is None:              # the curvature from a probe; after that secant on the iterates
+            ph = at(plan, h)
+            if ph is None:
+                break
+            gp = (solver.burn_time_slope(ph) - g) / h
         step = -g / gp if gp > 0 else -math.copysign(120.0, g)
-        step = float(np.clip(step, -600.0, 600.0))
+        step = float(np.clip(step, -limit, limit))
         for _h in range(5):
             pn = at(plan, step)
             if pn is not None and pn.burn_time_s <= plan.burn_time_s + 1e-9:
@@ -202,9 +205,14 @@ def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12):
             step *= 0.5
         else:
             break
+        limit = min(600.0, 2.0 * abs(step)) if _h else 600.0
         iters += pn.iterations
-        plan, g = pn, solver.burn_time_slope(pn)
-        if abs(step) < 1e-3 or abs(g) < 1e-9:
+        g_new = solver.burn_time_slope(pn)
+        gp = (g_new - g) / step if abs(step) > 1e-6 else gp
+        if gp is not None and gp <= 0:
+            gp = None               # not convex between the iterates: probe again
+        plan, g = pn, g_new
+        if abs(step) < tol_s or abs(g) < 1e-9:
             break
     plan.iterations = iters
     return plan
