@@ -77,6 +77,7 @@ def main(argv=None):
     ap.add_argument("--guidance-gravity", default="j2")
     ap.add_argument("--opportunity", default="")
     ap.add_argument("--out", help="write the rows and summary as JSON")
+    ap.add_argument("--md", help="write the table as markdown (docs/first_plans.md)")
     a = ap.parse_args(argv)
     cases = list(CASES) if a.cases == "all" else a.cases.split(",")
     settings = {"targets": a.targets, "sequence": a.sequence, "plant_gravity": "j2j3j4", "profile": a.profile,
@@ -101,6 +102,31 @@ def main(argv=None):
           f"load {load0[0]:.1f} -> {out['load_avg_end'][0]:.1f}")
     if a.out:
         Path(a.out).write_text(json.dumps(out, indent=1) + "\n")
+    if a.md:
+        Path(a.md).write_text(markdown(out))
+
+
+def markdown(out) -> str:
+    """The run as a page: command, commit, machine load, summary, one row per case."""
+    w, c, n = out["wall_s"], out["cpu_s"], out["residuals"]
+    lines = ["# First plans (`benchmarks/bench_first_plans.py`)", "",
+             f"Written by `{out['command']}` at {out['commit']} ({out['jobs']} job(s); load average "
+             f"{out['load_avg_start'][0]:.1f} at the start, {out['load_avg_end'][0]:.1f} at the end, 2 cores). "
+             f"Settings: {out['settings']}. Each row is the guidance's first plan from the case's catalogue "
+             "state at t = 0, made as `deorbit validate` makes it, not flown.", "",
+             f"Usable {out['usable']} of {len(out['rows'])}. Wall s median / p90 / max: {w['median']:.1f} / "
+             f"{w['p90']:.1f} / {w['max']:.1f}; CPU s {c['median']:.1f} / {c['p90']:.1f} / {c['max']:.1f}; "
+             f"shooting residuals evaluated {n['median']:.0f} / {n['p90']:.0f} / {n['max']:.0f}.", "",
+             "| case | sequence | usable | propellant kg | ignition s | EI s | opportunity | wall s | CPU s | residuals |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    def f(x, d=1):
+        return "" if x is None else f"{x:.{d}f}"
+
+    for r in out["rows"]:
+        lines.append(f"| {r['case']} | {r['sequence']} | {'yes' if r['usable'] else 'no'} | {f(r['propellant_kg'])} | "
+                     f"{f(r['ignition_s'], 0)} | {f(r['ei_time_s'], 0)} | {'' if r['opportunity'] is None else r['opportunity']} | "
+                     f"{r['wall_s']:.1f} | {r['cpu_s']:.1f} | {r['residuals']} |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
