@@ -21,6 +21,7 @@ from deorbit_guidance.config import (
 )
 from deorbit_guidance.constants import PROFILES, SITES, VEHICLES, Site, with_overrides
 from deorbit_guidance.errors import PlanError, UsageError
+from deorbit_guidance.interfaces import require_state
 from deorbit_guidance.planning import plan_auto, plan_deorbit
 from deorbit_guidance.shuttle import ShuttleGuidance
 from deorbit_guidance.targets import SET_NAMES, TargetSpec
@@ -101,13 +102,13 @@ def state_from_args(args, config):
 
 def _convex_plan(config, r, v, mass):
     """`--method convex`: the convex guidance's first plan (target point, manual coast, ignition
-    search) from the state; one burn (BC/CBC)."""
+    search) from the state; one burn (BC/CBC). (plan, "") or (None, why): a state the guidance
+    refuses is bad input (PlanError), a solve that fails is not."""
     from deorbit_guidance.convex import ConvexGuidance
+    require_state(r, v, mass, config)
     g = ConvexGuidance(config)
     out = g.update(0.0, r, v, mass)
-    if g.first_plan is None:
-        raise PlanError(out.reason or "the convex method found no plan")
-    return g.first_plan
+    return g.first_plan, (out.reason or "the convex method found no plan")
 
 
 def register(sub):
@@ -132,7 +133,12 @@ def run(args):
             import deorbit_guidance.convex  # noqa: F401  (registers the fallback with the planner)
             config = replace(config, cold_fallback=args.cold_fallback)
         if getattr(args, "method", "indirect") == "convex":
-            plan = _convex_plan(replace(config, method="convex"), r, v, mass)
+            plan, why = _convex_plan(replace(config, method="convex"), r, v, mass)
+            if plan is None:
+                if args.json:
+                    print(json.dumps({"converged": False, "reason": why, "case": name, "method": "convex"}))
+                print(f"deorbit: solve did not converge: {why}", file=sys.stderr)
+                return 1
         else:
             plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
     except PlanError as exc:

@@ -14,9 +14,11 @@ last valid plan and says so; with none the command is flagged invalid.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
+from ..budget import Budget, BudgetExceeded
 from ..config import GuidanceConfig
 from ..errors import PlanError
 from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
@@ -42,6 +44,7 @@ class ConvexGuidance:
         self._last_dir = np.array([1.0, 0.0, 0.0])
         self.cycle_times_ms: list = []
         self.committed = None                 # the opportunity flown (planning/opportunities.py)
+        self._why_none = ""                   # why the policy ranked no opportunity
 
     # ------------------------------------------------------------------------------------
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
@@ -88,7 +91,12 @@ class ConvexGuidance:
         from ..site import plane_intersections
         cfg = self.config
         if cfg.opportunity_policy.kind != "thesis":
-            opps, _ = ranked_opportunities(t_s, r, v, mass_kg, cfg, cfg.first_plan_budget())
+            try:
+                opps, self._why_none = ranked_opportunities(t_s, r, v, mass_kg, cfg,
+                                               Budget(FIRST_BUDGET_S, cfg.limits.first_plan_max_iterations,
+                                                      "the convex first plan's opportunities"))
+            except BudgetExceeded:
+                return              # _first says the budget ran out
             pts = plane_intersections(r, v, cfg.site, cfg.profile, t_s, cfg.profile.mu_m3ps2)
             for o in opps:
                 lo, hi = o.burn_start_window_s
@@ -105,19 +113,35 @@ class ConvexGuidance:
         a = 1.0 / (2.0 / np.linalg.norm(r) - (v @ v) / mu)
         period = 2 * math.pi * math.sqrt(a ** 3 / mu)
         plan = None
+        t0 = time.perf_counter()
         for pt, bounds, opp in self._passes(t_s, r, v, mass_kg, period):
-            cand = solve_convex(t_s, r, v, mass_kg, cfg, pt.unit, "CBC", budget_s=FIRST_BUDGET_S,
+            # one budget for the whole first plan; when it runs out that is the answer (a
+            # fault), not another pass
+            left = FIRST_BUDGET_S - (time.perf_counter() - t0)
+            if left <= 0:
+                break
+            cand = solve_convex(t_s, r, v, mass_kg, cfg, pt.unit, "CBC", budget_s=left,
                                 coast_bounds_s=bounds)
             cand.manual_coast_s = bounds[0]
             if cand.converged and cand.ei["crossrange_km"] * 1e3 > cfg.limits.crossrange_tol_m:
                 cand.converged = False
                 cand.reason = f"EI crossrange {cand.ei['crossrange_km']:.0f} km above the tolerance"
-            if plan is None or cand.converged:
+            if plan is None or cand.converged or cand.reason.startswith("budget exceeded"):
                 plan = cand
             if cand.converged:
                 self.target_point = pt.unit
                 self.committed = opp
                 break
+            if cand.reason.startswith("budget exceeded"):
+                cand.reason = (f"budget exceeded: the convex first plan stopped at its {FIRST_BUDGET_S:g}-s budget "
+                               f"({time.perf_counter() - t0:.1f} s, {cand.socp_solves} SOCP solves in the last pass)")
+                break
+        if plan is None:
+            took = time.perf_counter() - t0
+            why = (f"budget exceeded: the convex first plan stopped at its {FIRST_BUDGET_S:g}-s budget "
+                   f"({took:.1f} s) before any pass was solved" if took >= FIRST_BUDGET_S else
+                   self._why_none or "no opportunity to plan for")
+            return GuidanceOutput(phase=Phase.FAULT, reason=why)
         self.cycle_times_ms.append(plan.solve_time_ms)
         if not plan.converged:
             return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,

@@ -24,10 +24,14 @@ previous iterate (s̄, r̄, ū; bars are parameters):
 """
 from __future__ import annotations
 
+import time
+import warnings
+
 import cvxpy as cp
 import numpy as np
 
 VIRTUAL_CONTROL_WEIGHT = 1.0e3
+TIME_LIMIT = "time limit"      # BurnSOCP.solve: the deadline came before a solution
 
 
 class BurnSOCP:
@@ -36,6 +40,7 @@ class BurnSOCP:
     def __init__(self, n_nodes: int, n_terminal: int):
         N, k = int(n_nodes), int(n_terminal)
         self.N, self.k = N, k
+        self.last_solve_s = 0.0          # wall time of the last solve: one more fits a deadline?
         h1 = 0.5 / (N - 1)
         P = cp.Parameter
         self.r0 = P(3, name="r0")
@@ -84,22 +89,37 @@ class BurnSOCP:
         self.problem = cp.Problem(cp.Minimize(ds + VIRTUAL_CONTROL_WEIGHT * cp.norm1(self.nu)), cons)
         assert self.problem.is_dcp(dpp=True)  # type: ignore[call-arg]
 
-    def solve(self, **values):
-        """Set the parameters (keyword = attribute name) and solve; returns cvxpy's status."""
+    def solve(self, deadline: float | None = None, **values):
+        """Set the parameters (keyword = attribute name) and solve; returns cvxpy's status, or
+        TIME_LIMIT when the deadline (time.perf_counter()) came first, passed to Clarabel as
+        its own time limit so a solve does not run past it. cvxpy's warnings are not let
+        through: the status says what they say."""
         hG = values.pop("hG")
         for i in range(3):
             for m in range(3):
                 self.hG[i][m].value = hG[:, i, m]
         for name, val in values.items():
             getattr(self, name).value = val
-        try:
-            self.problem.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError:
-            try:                     # Clarabel stopped early (insufficient progress): looser, longer
-                self.problem.solve(solver=cp.CLARABEL, max_iter=400, tol_gap_abs=1e-7, tol_gap_rel=1e-7,
-                                   tol_feas=1e-7, static_regularization_constant=1e-7)
-            except cp.error.SolverError as exc:
-                return f"solver error: {exc}"
+        opts = {}
+        t0 = time.perf_counter()
+        if deadline is not None:
+            left = deadline - t0
+            if left <= self.last_solve_s:    # cvxpy's canonicalisation is not under Clarabel's limit
+                return TIME_LIMIT
+            opts["time_limit"] = left
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                self.problem.solve(solver=cp.CLARABEL, **opts)
+            except cp.error.SolverError:
+                try:                     # Clarabel stopped early (insufficient progress): looser, longer
+                    self.problem.solve(solver=cp.CLARABEL, max_iter=400, tol_gap_abs=1e-7, tol_gap_rel=1e-7,
+                                       tol_feas=1e-7, static_regularization_constant=1e-7, **opts)
+                except cp.error.SolverError as exc:
+                    return f"solver error: {exc}"
+        self.last_solve_s = time.perf_counter() - t0
+        if deadline is not None and time.perf_counter() >= deadline and self.problem.status != "optimal":
+            return TIME_LIMIT
         return self.problem.status
 
     def velocity_duals(self):

@@ -31,7 +31,7 @@ from ..targets import TerminalConditions
 from ..units import Scales
 from .cold_start import cold_burn, cold_controls
 from .dynamics import CoastMap, coast, full_thrust, gravity, gravity_gradient, propagate_burn, rtn_frame
-from .socp import VIRTUAL_CONTROL_WEIGHT, get_problem
+from .socp import TIME_LIMIT, VIRTUAL_CONTROL_WEIGHT, get_problem
 
 DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
 MIN_NODES, MAX_NODES = 41, 301
@@ -138,6 +138,7 @@ class _Context:
         if gravity_form not in GRAVITY_FORMS:
             raise PlanError(f"gravity_form must be one of {', '.join(GRAVITY_FORMS)}, got {gravity_form!r}")
         self.config = config
+        self.deadline: float | None = None     # time.perf_counter() the solve must end by
         veh = config.vehicle
         self.sc = Scales(config.profile.mu_m3ps2, mass_kg, config.profile.r_ref_m)
         self.T = veh.thrust_n / (mass_kg * self.sc.accel_mps2)             # T/m0 (nondim)
@@ -232,8 +233,10 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
         if time.perf_counter() > deadline:
             raise _Budget()
         sb = ref.sbar
-        status = prob.solve(**_params(ctx, r0, v0, ref, kappa))
+        status = prob.solve(deadline, **_params(ctx, r0, v0, ref, kappa))
         stats["socp"] += 1
+        if status == TIME_LIMIT:
+            raise _Budget()
         if status not in ("optimal", "optimal_inaccurate"):
             if _DEBUG:
                 print(f"  it {it} kappa {kappa:.2e} SOCP status {status}")
@@ -295,8 +298,10 @@ def _polish(ctx, r0, v0, ref, prob, hist, stats):
     the solution stays where it is); its step is kept only if it is no worse. How far its
     solution moved is reported (ConvexPlan.polish_step_m): when it moved, its duals belong to
     another linearised solution and the dual primer is not that of the plan."""
-    status = prob.solve(**_params(ctx, r0, v0, ref, POLISH_KAPPA))
+    status = prob.solve(ctx.deadline, **_params(ctx, r0, v0, ref, POLISH_KAPPA))
     stats["socp"] += 1
+    if status == TIME_LIMIT:
+        raise _Budget()
     if status in ("optimal", "optimal_inaccurate"):
         stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
         cand = _evaluate(ctx, r0, v0, ref.sbar + float(prob.ds.value), np.asarray(prob.u.value))
@@ -499,6 +504,7 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
         budget_s = max(budget_s - (time.perf_counter() - t_start), 1.0)
         deadline = time.perf_counter() + budget_s
     ctx = _Context(config, float(mass_kg), target_unit, gravity_form)
+    ctx.deadline = deadline
     sc = ctx.sc
     r0, v0 = r / sc.length_m, v / sc.velocity_mps
     stats = {"iterations": 0, "socp": 0}
@@ -512,7 +518,9 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
             return _finish(ctx, t_s, lead, sequence, status, ref, prob, hist, stats, t_start)
         return _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, coast_bounds_s)
     except _Budget:
-        plan = ConvexPlan(False, f"budget of {budget_s:.1f} s exceeded", sequence, config.targets.name, t_s)
+        plan = ConvexPlan(False, f"budget exceeded: the convex {sequence} solve stopped at its {budget_s:.1f}-s "
+                          f"budget after {stats['socp']} SOCP solves ({time.perf_counter() - t_start:.1f} s)",
+                          sequence, config.targets.name, t_s)
         plan.iterations, plan.socp_solves = stats["iterations"], stats["socp"]
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
         return plan
