@@ -17,7 +17,8 @@ lockstep with the guidance node over DDS:
 
     python examples/third_party_plant.py --state x,y,z,vx,vy,vz [--j2] [--json]
 
-Prints the EI report as JSON (--json) and exits 0 when EI was reached.
+Prints the EI report as JSON (--json; with the final state `position_m`, `velocity_mps` and the
+last engine cutoff `last_cutoff_s`) and exits 0 when EI was reached.
 """
 from __future__ import annotations
 
@@ -67,6 +68,7 @@ class Vehicle:
     def __init__(self, r, v, mass_kg, j2):
         self.t, self.r, self.v, self.m = 0.0, np.array(r, float), np.array(v, float), mass_kg
         self.j2, self.done, self.burn_s, self.firing = j2, False, 0.0, False
+        self.cutoff_t = None         # when the engine last stopped firing (None: it never fired)
 
     def _segment(self, dur, on, d):
         """Integrate dur seconds with the engine on/off; stop at EI. Returns False at EI."""
@@ -96,6 +98,7 @@ class Vehicle:
         if on:
             self.m -= MASS_FLOW_KGPS * tau
             self.burn_s += tau
+            self.cutoff_t = self.t   # (a burn that reaches EI: at EI)
         self.firing = on
         if sol.status == 1:
             self.done = True
@@ -220,7 +223,9 @@ def main(argv=None):
            "fpa_deg": math.degrees(math.asin(float(veh.r @ veh.v) / (rn * vn))),
            "range_angle_rad": theta, "crossrange_km": cr, "burn_time_s": veh.burn_s,
            "propellant_kg": args.mass - veh.m, "mass_kg": veh.m, "command_timeouts": timeouts,
-           "reached": veh.done, "sequence": getattr(target.get("t"), "sequence", "")}
+           "reached": veh.done, "sequence": getattr(target.get("t"), "sequence", ""),
+           "position_m": [float(c) for c in veh.r], "velocity_mps": [float(c) for c in veh.v],
+           "last_cutoff_s": veh.cutoff_t}
     e = EntryInterfaceReport()
     e.header.stamp.sec, e.header.stamp.nanosec = stamp(veh.t)
     e.header.frame_id = "eci"
