@@ -72,16 +72,52 @@ class Budget:
                 self.exceeded = (f"budget exceeded: {self.label} used more than "
                                  f"{self.max_iterations:.0f} iterations")
             elif self.clock() > self.deadline:
-                self.watchdog_fired = True
-                self.exceeded = (f"watchdog: {self.label} ran past its {self.wall_s:g} s wall-clock limit "
-                                 f"after {self.iterations} iterations (a fault of the computer, not the plan)")
+                self._fire()
         if self.exceeded:
             raise (WatchdogExpired if self.watchdog_fired else BudgetExceeded)(self.exceeded)
+
+    def _fire(self) -> None:
+        self.watchdog_fired = True
+        self.exceeded = (f"watchdog: {self.label} ran past its {self.wall_s:g} s wall-clock limit "
+                         f"after {self.iterations} iterations (a fault of the computer, not the plan)")
 
     def charge(self, n: int = 1) -> None:
         """Count n iterations (Jacobians, corrector steps) and check both limits."""
         self.iterations += int(n)
         self.check()
+
+    def watch(self) -> None:
+        """Check the watchdog only: raise WatchdogExpired past the deadline (or once it has
+        fired). Neither counts nor checks iterations, so work outside the counted iterations
+        (an uncounted continuation, see WatchOnly) can be stopped on time without changing
+        what the iteration cap decides when the watchdog does not fire."""
+        if not self.exceeded and self.clock() > self.deadline:
+            self._fire()
+        if self.watchdog_fired:
+            raise WatchdogExpired(self.exceeded)
+
+
+class WatchOnly:
+    """A budget's watchdog alone, for a ShootingProblem / Context whose Jacobians are not
+    part of the request's iteration count (the solver's continuations in the EI range pin,
+    the held final coast and the burn-time slope): check() and charge() only watch(). Their
+    Jacobians then stop within one residual of the deadline (issue 29: a solve ends within
+    50 ms of its wall budget), and the counted iterations, which decide the plan, are the
+    same as without it."""
+
+    def __init__(self, budget: Budget):
+        self.budget = budget
+
+    def check(self) -> None:
+        self.budget.watch()
+
+    def charge(self, n: int = 1) -> None:
+        self.budget.watch()
+
+
+def watch_only(budget: Budget | None) -> WatchOnly | None:
+    """WatchOnly(budget), None for None."""
+    return None if budget is None else WatchOnly(budget)
 
 
 def check(budget: Budget | None, n: int = 0) -> None:

@@ -8,7 +8,9 @@ from validation import fuzz
 def _check(res):
     assert res["failed"] == {}, res["failed"]
     assert res["crashes"] == 0 and res["violations"] == 0
-    assert res["max_solve_s"] <= fuzz.WALL_S + fuzz.SLACK_S
+    # every bounded call stopped within 50 ms (10 %) of its budget, scaled by the CPU share it
+    # got on a loaded machine (fuzz.OVERRUN_S, fuzz.allowed_overrun_s); asserted per call too
+    assert res["max_overrun_share"] <= 1.0, res
 
 
 def test_fuzz_quick_profile():

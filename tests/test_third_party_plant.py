@@ -60,8 +60,8 @@ def test_third_party_plant_flies_j2_case_to_a_usable_ei_on_the_set3_targets(tmp_
 
     from deorbit_guidance.cases import get_case
     from deorbit_guidance.config import GuidanceConfig
-    from deorbit_guidance.nodes.qos import qos_profile
     from deorbit_guidance.interfaces import TARGET_QOS, TARGET_TOPIC, qualified
+    from deorbit_guidance.nodes.qos import qos_profile
     from deorbit_guidance.targets import TargetSpec
 
     ex = _example_module()

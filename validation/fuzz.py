@@ -53,7 +53,17 @@ CFG = GuidanceConfig()
 MU = CFG.profile.mu_m3ps2
 R_REF = CFG.profile.r_ref_m
 WALL_S = 0.3                      # the small solve budget of the fuzzed solves
-SLACK_S = 2.0                     # allowed past it (a shared, loaded 2-core machine)
+# A solve stops within 50 ms (or 10 %) of its wall budget (issue 29): the watchdog is checked
+# at every residual and Jacobian (budget.py), also in the solver's uncounted continuations
+# (budget.WatchOnly), so the work between two checks is at most a few ms of CPU and a solve
+# returns within one check of its deadline. On a machine loaded by other processes that one
+# check takes longer in wall time: this process got only a share of a CPU. The bound is
+# therefore the overrun past the deadline scaled by wall / CPU time of the call (1 on an idle
+# machine, where it is the plain 50 ms); it fails when the code runs long between checks (an
+# integration, a line search or a cold start that does not look at the clock), not when the
+# machine is busy. Measured on the quick profile (tests/test_fuzz.py, 2 cores shared with
+# other work): the longest call 0.313 s against the 0.3 s budget.
+OVERRUN_S = max(0.05, 0.1 * WALL_S)
 TINY = replace(CFG, limits=replace(GuidanceLimits(), first_plan_wall_s=WALL_S, first_plan_max_iterations=200,
                                    resolve_wall_s=WALL_S, resolve_max_iterations=50))
 
@@ -111,6 +121,8 @@ class Tally:
     violations: int = 0              # examples that broke a property (bad command, over budget, ...)
     failed: dict = field(default_factory=dict)      # property -> the error hypothesis shrank to
     max_solve_s: float = 0.0
+    max_overrun_s: float = -math.inf    # longest time past the budget (s; negative: none ran past it)
+    max_overrun_share: float = -math.inf  # the largest overrun / allowed_overrun_s (<= 1 holds the bound)
     slowest: dict = field(default_factory=dict)     # property -> longest call (s)
 
     def count(self, name):
@@ -179,18 +191,34 @@ def prop_holder(ops, safe_action):
 holder_ops = st.lists(st.one_of(command, st.floats(1e-3, 2.0), st.just(1.0)), max_size=25)
 
 
+def _start():
+    """(wall, this thread's CPU) clocks at the start of a bounded call."""
+    return time.perf_counter(), time.thread_time()
+
+
+def allowed_overrun_s(wall_s: float, cpu_s: float) -> float:
+    """OVERRUN_S scaled by the share of a CPU the call got (wall / CPU time, at least 1)."""
+    return OVERRUN_S * max(1.0, wall_s / max(cpu_s, 1e-6))
+
+
 def _bounded(t0, name):
-    dt = time.perf_counter() - t0
+    dt = time.perf_counter() - t0[0]
+    cpu = time.thread_time() - t0[1]
+    over = dt - WALL_S
     TALLY.max_solve_s = max(TALLY.max_solve_s, dt)
     TALLY.slowest[name] = max(TALLY.slowest.get(name, 0.0), dt)
-    assert dt <= WALL_S + SLACK_S, f"took {dt:.2f} s, budget {WALL_S} s"
+    TALLY.max_overrun_s = max(TALLY.max_overrun_s, over)
+    allowed = allowed_overrun_s(dt, cpu)
+    TALLY.max_overrun_share = max(TALLY.max_overrun_share, over / allowed)
+    assert over <= allowed, (f"took {dt:.3f} s ({cpu:.3f} s CPU), {over * 1e3:.0f} ms past the {WALL_S} s budget "
+                             f"(allowed {allowed * 1e3:.0f} ms)")
 
 
 def prop_guidance(states):
     TALLY.count("guidance_update")
     g = Guidance(TINY)
     for t, r, v, m in states:
-        t0 = time.perf_counter()
+        t0 = _start()
         out = g.update(t, r, v, m)
         _bounded(t0, "guidance_update")
         cmd = command_from_output(out, float(t) if math.isfinite(float(t)) else 0.0)
@@ -202,7 +230,7 @@ def prop_guidance(states):
 def prop_plan_deorbit(case):
     TALLY.count("plan_deorbit")
     r, v, m, seq = case
-    t0 = time.perf_counter()
+    t0 = _start()
     try:
         plan = plan_deorbit(0.0, r, v, m, TINY, sequence=seq, budget=Budget(WALL_S, 200, "fuzz"))
     except PlanError as exc:
@@ -220,7 +248,7 @@ def prop_solver(case):
         unit = choose_target(0.0, r, v, CFG).unit
     except Exception:              # noqa: BLE001 - a state choose_target cannot use: no target
         unit = np.array([1.0, 0.0, 0.0])
-    t0 = time.perf_counter()
+    t0 = _start()
     plan = Solver(CFG, seq, unit).solve(0.0, r, v, m, budget=Budget(WALL_S, 100, "fuzz"))
     _bounded(t0, "solver_solve")
     assert plan.converged or plan.reason
@@ -257,6 +285,7 @@ def run(scale: float = 1.0, seed: int | None = 0, names=None) -> dict:
     TALLY.failed.clear()
     TALLY.crashes = TALLY.violations = 0
     TALLY.max_solve_s = 0.0
+    TALLY.max_overrun_s = TALLY.max_overrun_share = -math.inf
     TALLY.slowest.clear()
     compile_all()                  # load the compiled kernels once: not a cost of any one solve
     t0 = time.perf_counter()
@@ -275,7 +304,9 @@ def run(scale: float = 1.0, seed: int | None = 0, names=None) -> dict:
             TALLY.failed[name] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
     return {"cases": dict(TALLY.cases), "total": TALLY.total, "crashes": TALLY.crashes,
             "violations": TALLY.violations, "failed": dict(TALLY.failed),
-            "max_solve_s": TALLY.max_solve_s, "slowest_s": dict(TALLY.slowest), "solve_budget_s": WALL_S, "wall_s": time.perf_counter() - t0}
+            "max_solve_s": TALLY.max_solve_s, "slowest_s": dict(TALLY.slowest), "solve_budget_s": WALL_S,
+            "max_overrun_s": TALLY.max_overrun_s, "max_overrun_share": TALLY.max_overrun_share,
+            "overrun_limit_s": OVERRUN_S, "wall_s": time.perf_counter() - t0}
 
 
 def main(argv=None):

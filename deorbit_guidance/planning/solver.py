@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from ..budget import Budget, BudgetExceeded
+from ..budget import Budget, BudgetExceeded, watch_only
 from ..config import GuidanceConfig
 from ..errors import PlanError
 from ..interfaces import FRAME_ID, check_state
@@ -246,7 +246,8 @@ class Solver:
         theta0 = float(plan.ei.range_angle_rad)
         term.range_pin = theta0
         term.final_coast_pin = inner.final_coast_pin
-        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
+        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc,
+                      budget=watch_only(self.budget))    # watchdog only: not counted
 
         def set_pin(_prob, th):
             term.range_pin = th
@@ -284,7 +285,8 @@ class Solver:
             term.state_offset = inner.j2_offset.copy()
             term.time_offset_s = inner.j2_time_offset_s
         term.range_pin = inner.range_pin_rad
-        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
+        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc,
+                      budget=watch_only(self.budget))    # watchdog only: not counted
         p0, nodes, d = unpack_z(inner.z, len(inner.seq))
         if inner.seq.endswith("C"):
             z0, c0, n_seg = inner.z, float(d[-1]), list(inner.n_seg)
@@ -340,7 +342,8 @@ class Solver:
             term.state_offset = inner.j2_offset.copy()
         term.range_pin = inner.range_pin_rad
         term.final_coast_pin = inner.final_coast_pin
-        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc)
+        ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc,
+                      budget=watch_only(self.budget))    # watchdog only: not counted
         burns = np.array([c == "B" for c in inner.seq])
         with np.errstate(all="ignore"):
             dz = burn_start_tangent(ctx, inner.seq, inner.z)
