@@ -16,3 +16,4 @@ sim_node:
     max_time_s: 86400.0          # stop (EI not reached) after this much simulated time
     startup_timeout_s: 60.0      # wall seconds to wait for the guidance to match
     min_state_subscribers: 1     # 2 when a recorder must see the first state
+    hold_for_recorder: false     # lockstep: true = do not advance until false again (set by `deorbit sim --respawn` while a dead recorder restarts)

@@ -99,8 +99,9 @@ DEFAULT_TOLERANCES = Tolerances()
 def verdict(rep: dict, config: GuidanceConfig, tolerances: Tolerances = DEFAULT_TOLERANCES) -> dict:
     """{"ok", "reasons", "fpa_err_deg", "speed_err_mps"} of a run report: ok when EI was
     reached within the tolerances of the targets (targets.TargetSpec.ei_errors) and the
-    crossrange limit, with no command timeout during a burn and the guidance answering
-    to the end. `reasons` lists the failed checks, or what was met when ok."""
+    crossrange limit, with no command timeout during a burn, the guidance answering to the
+    end and, for a recorded run, every state in its bags (`recording`: a gap names its sim
+    seconds). `reasons` lists the failed checks, or what was met when ok."""
     failed: list[str] = []
     met: list[str] = []
     fe = se = None
@@ -127,6 +128,9 @@ def verdict(rep: dict, config: GuidanceConfig, tolerances: Tolerances = DEFAULT_
         met.append("no command timeout during a burn")
     if rep.get("usable") is False:
         failed.append("EI not usable: " + "; ".join(rep.get("usable_reasons") or ()))
+    rec = rep.get("recording")          # the bags' coverage of the states (recording.coverage)
+    if rec:
+        (failed if rec.get("states_missing") else met).append(rec["reason"])
     alive = rep.get("guidance_alive")
     if alive is False:
         failed.append("guidance not answering at the end of the run" +

@@ -11,6 +11,11 @@ pacing:
                       A peer that appears meanwhile (a respawned guidance, a restarted
                       recorder) gets the awaited state again: states are volatile, so a node
                       that joins late would otherwise not see it and the wait would time out.
+                      A recorder is part of the step: when `deorbit sim --respawn` restarts a
+                      dead recorder it sets the parameter hold_for_recorder, and the plant does
+                      not advance until it is set false again (the new recorder has recorded a
+                      state), at most startup_timeout_s; meanwhile it sends its last state again
+                      every HOLD_RESEND_S (unchanged, as to a new peer).
   realtime            advance step_s every step_s / speed_factor seconds of wall time with the
                       latest valid command.
 Invalid commands (valid=False, NaN, non-unit direction, wrong frame) are rejected with a
@@ -65,6 +70,7 @@ from .plant import Plant
 CLOCK_TOPIC = "/clock"                  # the ROS time source (absolute: not namespaced)
 PACINGS = ("lockstep", "realtime")      # also the choices of `deorbit sim --pacing`
 REPUBLISH_DELAYS_S = (0.05, 0.5)        # lockstep: the awaited state again this long after a new peer
+HOLD_RESEND_S = 0.25                    # hold_for_recorder: the last state again this often
 
 STATE_QOS = qos_profile(interfaces.STATE_QOS)
 EI_QOS = qos_profile(interfaces.EI_QOS)
@@ -154,6 +160,10 @@ class SimNode(Node):
             description="Monte Carlo: dispersion YAML; '' = the nominal engine", **ro))
         self.declare_parameter("dispersions.seed", "", ParameterDescriptor(
             description="Monte Carlo: the run's seed (decimal string, 64 bits) for the draws", **ro))
+        self.declare_parameter("hold_for_recorder", False, ParameterDescriptor(
+            description="lockstep: true (set by the launcher when it restarts a dead recorder) and the "
+                        "plant does not advance until it is false again, at most startup_timeout_s, "
+                        "sending its last state again meanwhile (a recorder is part of the step)"))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         p = self.get_parameter
@@ -203,6 +213,9 @@ class SimNode(Node):
         self._answer = None
         self._timer = None
         self._sent = {}             # (sec, nanosec) -> monotonic time the state was published
+        self._hold = None           # monotonic time hold_for_recorder was set (None: not held)
+        self._hold_released = False
+        self.holds = []             # (sim t, wall seconds held, released by the launcher)
         self.latency_ms = []        # answer latency: a state published to its command taken
         # EI report fields that need the guidance's target (range angle, crossrange): from the
         # guidance's latched GuidanceTarget; without one they stay NaN
@@ -241,6 +254,11 @@ class SimNode(Node):
     # --- parameters ------------------------------------------------------------------
     def _on_set_parameters(self, params):
         for prm in params:
+            if prm.name == "hold_for_recorder":
+                if prm.value is True:
+                    self._hold, self._hold_released = time.monotonic(), False
+                else:
+                    self._hold_released = True
             if prm.name in ("speed_factor", "command_timeout_s"):
                 if not (isinstance(prm.value, float) and math.isfinite(prm.value)
                         and prm.value > 0.0):
@@ -275,6 +293,27 @@ class SimNode(Node):
         self._sent[(sec, nsec)] = time.monotonic()
         self._last_state = (clk, m)
         return sec, nsec
+
+    def _hold_for_recorder(self, executor):
+        """lockstep, hold_for_recorder set: do not advance until it is false again (at most
+        startup_timeout_s of wall time), the last state sent again every HOLD_RESEND_S so that
+        the new recorder has one to record (the launcher releases the hold when it has)."""
+        t0 = self._hold
+        limit = self.get_parameter("startup_timeout_s").value
+        resend = time.monotonic()
+        while (rclpy.ok(context=self.context) and not self._hold_released
+               and time.monotonic() - t0 < limit):
+            if self._last_state is not None and time.monotonic() >= resend:
+                self._republish_state()
+                self.republished += 1
+                resend = time.monotonic() + HOLD_RESEND_S
+            executor.spin_once(timeout_sec=0.02)
+        held, released = time.monotonic() - t0, self._hold_released
+        self._hold = None
+        self.holds.append((self.plant.t_s, held, released))
+        (self.get_logger().info if released else self.get_logger().warn)(
+            f"held at t={self.plant.t_s:.3f} s for {held:.2f} s: "
+            + ("released (the new recorder records)" if released else f"not released within {limit:.1f} s"))
 
     def _peers(self):
         return self.state_pub.get_subscription_count(), self.cmd_sub.get_publisher_count()
@@ -408,6 +447,8 @@ class SimNode(Node):
 
     def run_lockstep(self, executor):
         while not self._finished() and rclpy.ok(context=self.context):
+            if self._hold is not None:
+                self._hold_for_recorder(executor)
             self._answer = None
             self._awaited = self._publish_state()
             timeout = self.get_parameter("command_timeout_s").value

@@ -90,20 +90,60 @@ def test_dropped_states_end_at_ei_or_fail_naming_the_timeouts(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.campaign
 @pytest.mark.ros
 def test_recorder_killed_and_restarted_keeps_the_first_bag_readable(tmp_path):
+    """The recorder SIGKILLed mid-burn with --respawn: the first bag stays readable (repaired),
+    the second holds the EI report, the plant held until the new recorder recorded (no restart
+    gap: before, 1,732 of 3,964 states were in neither bag), and no gap is silent: the states
+    that neither bag holds (read back here from both bags: what the dead recorder had not yet
+    written) are exactly the report's `recording.missing_s`, and the verdict is not ok naming
+    them (ok only when the bags hold every state). Cheap: the flight starts 1,800 s into
+    circular-15 (`--start-s`), 224 s before ignition."""
+    import math
+
     from deorbit_guidance.recording.info import bag_info
+    from deorbit_guidance.recording.reader import read_bag
     from deorbit_guidance.recording.repair import repair, scan_counts
+    start_s, kill_s = 1800, BURN_MID_S - 1800 + 16          # mid-burn: the burn is 224-368 s
+    state = "/deorbit/vehicle_state"
     bag = tmp_path / "bag"
-    p, rep = _sim(tmp_path, 42, "--fault", f"killrec@{BURN_MID_S}", "--respawn", "--bag", str(bag))
-    assert p.returncode == 0 and rep["ok"] and rep["bags"] == [str(bag), f"{bag}.1"]
-    recorded = scan_counts(bag)["/deorbit/vehicle_state"]
-    assert recorded > 1000                                  # the states up to the kill (less < 0.6 s)
+    p, rep = _sim(tmp_path, 42, "--fault", f"killrec@{kill_s}", "--respawn", "--bag", str(bag),
+                  "--start-s", str(start_s))
+    assert rep is not None and rep["reached"], p.stderr[-3000:]
+    assert rep["bags"] == [str(bag), f"{bag}.1"] and len(rep["respawns"]) == 1
+    assert abs(rep["verdict"]["fpa_err_deg"]) < 0.02 and abs(rep["verdict"]["speed_err_mps"]) < 2.0
+    assert rep["timeouts_burning"] == 0
+    recorded = scan_counts(bag)[state]
+    assert 100 < recorded <= kill_s + 1                     # the states up to the kill
     repair(bag)
-    assert bag_info(bag)["topics"]["/deorbit/vehicle_state"]["count"] == recorded
-    second = bag_info(f"{bag}.1")
-    assert second["topics"]["/deorbit/entry_interface_report"]["count"] == 1
+    assert bag_info(bag)["topics"][state]["count"] == recorded
+    assert bag_info(f"{bag}.1")["topics"]["/deorbit/entry_interface_report"]["count"] == 1
+    # the states at t = 0, 1, ... before EI that neither bag holds, read back from the bags
+    held = {m.message.header.stamp.sec for b in (bag, f"{bag}.1") for m in read_bag(b, [state])}
+    expected = set(range(math.ceil(rep["sim_time_s"])))
+    missing = sorted(expected - held)
+    runs = []
+    for k in missing:
+        if runs and k == runs[-1][1] + 1:
+            runs[-1][1] = k
+        else:
+            runs.append([k, k])
+    cov = rep["recording"]
+    assert cov["states_expected"] == len(expected) and cov["states_missing"] == len(missing), cov
+    assert cov["missing_s"] == [[float(a), float(b)] for a, b in runs], (cov, runs)
+    print(f"recorder killed at t = {kill_s} s: {len(missing)} of {len(expected)} states in no bag "
+          f"{runs}; bags {cov['per_bag']}")
+    # the plant held for the new recorder: what is missing is the dead recorder's unwritten
+    # tail (the states after its last complete chunk) up to the kill, not the restart
+    assert [h["released"] for h in cov["plant_holds"]] == [True], cov
+    assert all(recorded <= k <= kill_s + 5 for k in missing), runs
+    if missing:
+        assert p.returncode == 1 and not rep["ok"]
+        gap = next(r for r in rep["verdict"]["reasons"] if r.startswith("recording gap"))
+        assert f"{len(missing)} of {len(expected)} states" in gap
+        assert all((f"{a:g}-{b:g}" if a != b else f"{a:g}") in gap for a, b in runs), gap
+    else:
+        assert p.returncode == 0 and rep["ok"], rep["verdict"]
 
 
 @pytest.mark.slow

@@ -248,10 +248,17 @@ def bag_check(rep, run_dir) -> str:
         return f"bag not readable: {exc}"
     n1 = first["topics"].get(state, {}).get("count", 0)
     n2 = second["topics"].get(state, {}).get("count", 0)
-    total = int(rep["sim_time_s"]) + 1
+    cov = rep.get("recording") or {}
+    holds = cov.get("plant_holds") or []
+    held = "; ".join(f"plant held {h['wall_s']:.1f} s at t = {h['sim_t_s']:.0f} s for the new recorder"
+                     + ("" if h["released"] else " (timed out)") for h in holds) or "plant did not hold"
+    gap = (f"{cov['states_missing']} of {cov['states_expected']} states in neither ("
+           f"{', '.join(f'{a:g}-{b:g}' if a != b else f'{a:g}' for a, b in cov['missing_s'])} s: the dead "
+           "recorder's unwritten tail), named in the verdict" if cov.get("states_missing")
+           else f"every one of {cov.get('states_expected', '?')} states in one of the bags")
     return (f"bag 1: {before} states in complete chunks at the kill, {n1} after `deorbit bag repair` "
-            f"({fix.messages} messages, {first['chunks_verified']} chunks verified); bag 2: {n2} states to EI; "
-            f"{total - n1 - n2} of {total} states in neither (the restart gap)")
+            f"({fix.messages} messages, {first['chunks_verified']} chunks verified); {held}; bag 2: {n2} states "
+            f"to EI; {gap}")
 
 
 def dds_table(b0, b1, domain_ids=(41, 42, 43, 45, 46, 47, 48, 49)):

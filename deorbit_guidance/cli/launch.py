@@ -222,6 +222,16 @@ def plant_latency(log_path) -> dict:
     return {"count": int(n), "median": float(med), "p99": float(p99), "max": float(mx)}
 
 
+def plant_holds(log_path) -> list:
+    """The plant's holds for a new recorder (sim_node log): [{sim_t_s, wall_s, released}]."""
+    try:
+        text = Path(log_path).read_text(errors="replace")
+    except OSError:
+        return []
+    return [{"sim_t_s": float(t), "wall_s": float(w), "released": how == "released"}
+            for t, w, how in re.findall(r"held at t=([\d.]+) s for ([\d.]+) s: (released|not released)", text)]
+
+
 def plant_timeouts(log_path):
     """(during a burn, coasting) command timeouts from the sim node's EI log line, or None."""
     try:
@@ -293,6 +303,7 @@ def ros_args_for(ns: str) -> list:
     return ["-r", f"__ns:={ns}", "-r", f"/clock:={qualified('clock', ns)}"]
 
 
+RECORDER_HOLD_S = 60.0       # --respawn: the plant holds at most this long for a restarted recorder
 LIFECYCLE_RETRY_S = 5.0      # a lifecycle call unanswered this long is asked again (see drive_lifecycle)
 
 
@@ -362,6 +373,55 @@ def drive_lifecycle(node, executor, target: str, deadline: float, children) -> s
     finally:
         node.destroy_client(client)
         node.destroy_client(getter)
+
+
+class PlantHold:
+    """`deorbit sim --respawn` with a bag, lockstep: the recorder is part of the step. When the
+    recorder dies the launcher sets the plant's hold_for_recorder (sim_node.node): the plant
+    does not advance, sending its last state again meanwhile, until the new recorder says it
+    has recorded a state (its log line "first message on <state topic>"), the new recorder
+    exits, or RECORDER_HOLD_S. What the dead recorder had not yet written (its open chunk and
+    reorder window) is lost all the same: recording.coverage measures it and the verdict
+    names those seconds."""
+
+    def __init__(self, node, sim_node: str, state_topic: str):
+        from rcl_interfaces.srv import SetParameters
+        self.client = node.create_client(SetParameters, f"{sim_node}/set_parameters")
+        self.line = f"recorder: first message on {state_topic}"
+        self.waiting = None             # (recorder child, give-up monotonic time)
+        self.held = False
+
+    def _set(self, value: bool) -> bool:
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+        if not self.client.service_is_ready():
+            print("[deorbit sim] warning: the plant's parameter service is not ready: it does not hold for "
+                  "the new recorder", file=sys.stderr)
+            return False
+        v = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        self.client.call_async(SetParameters.Request(parameters=[Parameter(name="hold_for_recorder", value=v)]))
+        return True
+
+    def hold(self):
+        """The recorder died: hold the plant (before the new recorder starts)."""
+        self.held = self._set(True)
+
+    def wait_for(self, rec):
+        """Release the plant once `rec`, the new recorder, records (see poll)."""
+        if self.held:
+            self.waiting = (rec, time.monotonic() + RECORDER_HOLD_S)
+
+    def poll(self):
+        if self.waiting is None:
+            return
+        rec, give_up = self.waiting
+        try:
+            recording = self.line in Path(rec.log_path).read_text(errors="replace")
+        except OSError:
+            recording = False
+        if recording or rec.poll() is not None or time.monotonic() > give_up:
+            self.waiting = None
+            self._set(False)
 
 
 def run_dds(setup, args):
@@ -460,6 +520,9 @@ def run_dds(setup, args):
         children.append(_Child("sim_node", [py, "-m", SIM_MODULE, "--ros-args", "--params-file",
                                             str(spath), *ros_ns], env, run_dir / "sim_node.log",
                                GRACE_S))
+        # a recorder is part of the step: the plant holds while a respawned recorder starts
+        hold = (PlantHold(node, qualified("sim_node", ns), qualified(STATE_TOPIC, ns))
+                if have_recorder and getattr(args, "respawn", False) and args.pacing == "lockstep" else None)
         deadline = wall0 + args.timeout_s
         pending = sorted(getattr(args, "faults", []), key=lambda f: f[1])
         if managed:
@@ -503,11 +566,17 @@ def run_dds(setup, args):
                 respawns.append({"node": "recorder", "exit": rec.poll(), "sim_t_s": sim_t})
                 print(f"[deorbit sim] recorder exited ({rec.poll()}) at sim t {sim_t:.0f} s: new bag "
                       f"{args.bag}.{len(bags)}", file=sys.stderr)
+                if hold is not None:
+                    hold.hold()
                 rec.log.close()
                 children.remove(rec)
                 rec = recorder(f"{args.bag}.{len(bags)}", f"recorder.{len(bags)}.log")
                 bags.append(f"{args.bag}.{len(bags)}")
                 children.append(rec)
+                if hold is not None:
+                    hold.wait_for(rec)
+            if hold is not None:
+                hold.poll()
             for c in children:
                 rc = c.poll()
                 if rc is not None and "ei" not in got:
@@ -566,6 +635,11 @@ def run_dds(setup, args):
     rep["answer_latency_ms"] = plant_latency(run_dir / "sim_node.log")
     rep["guidance_alive"] = guidance_alive
     rep["guidance_reason"] = "" if guidance_alive else "the guidance node had exited before EI"
+    if want_bag:
+        # no silent gaps: which states the bags (the first and any respawned recorder's) hold
+        from deorbit_guidance.recording.coverage import coverage
+        rep["recording"] = coverage(bags, qualified(STATE_TOPIC, ns), float(m.time_s), 1.0)
+        rep["recording"]["plant_holds"] = plant_holds(run_dir / "sim_node.log")
     v = verdict(rep, setup.config)
     rep["ok"], rep["verdict"] = v["ok"], v
     print_report(rep, args.json)

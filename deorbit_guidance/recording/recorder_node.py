@@ -153,6 +153,7 @@ class Recorder:
                                  t.endswith(CLOCK_TOPIC)), CLOCK_TOPIC)
         self.sim_ns = 0                      # the recorder's clock (sim time) with use_sim_time
         self._stamped: Dict[str, bool] = {}
+        self._first: set = set()             # topics with a message recorded
         self._log = log or (lambda text: print(text, flush=True))
         self._timer = node.create_timer(DISCOVERY_PERIOD_S, self.discover)
         self.discover()
@@ -227,6 +228,10 @@ class Recorder:
             return
         self.writer.write(name, data, log_ns, pub_ns, seq)
         self.received += 1
+        if name not in self._first:
+            # (`deorbit sim --respawn` releases a plant held for a restarted recorder on this line)
+            self._first.add(name)
+            self._log(f"recorder: first message on {name}")
         if is_ei and self.stop_on_ei and self.stop_reason is None:
             self.stop_reason = "entry interface report"
 
