@@ -479,7 +479,9 @@ def render(repro, rows, burn, lowprop, fuzz, dds=None, signals=None) -> str:
               "`--fault` hook when the guidance status reaches the given simulated time; state faults by the "
               "relay node `sim_node.fault_relay` between the plant and the guidance (hidden `--state-fault`). "
               "With `--respawn` a guidance node that dies is started again and resumes the plan it kept in its "
-              "checkpoint (`deorbit_guidance.restart`); a recorder that dies is started again on a new bag. "
+              "checkpoint (`deorbit_guidance.restart`); a recorder that dies is started again on a new bag, "
+              "the plant holding until the new one records; what no bag holds is named in the verdict "
+              "(`recording`). "
               "Exit 0 only when the verdict is ok; a run that ends without an EI report is a failure naming the "
               "dead process. Each row's command adds `--domain-id N --max-sim-time-s 8000 --run-dir DIR`.", "",
               "| scenario | command | EI | dγ deg | dV m/s | burn s | timeouts burn / coast | respawns | exit | "
