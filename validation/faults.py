@@ -248,10 +248,17 @@ def bag_check(rep, run_dir) -> str:
         return f"bag not readable: {exc}"
     n1 = first["topics"].get(state, {}).get("count", 0)
     n2 = second["topics"].get(state, {}).get("count", 0)
-    total = int(rep["sim_time_s"]) + 1
+    cov = rep.get("recording") or {}
+    holds = cov.get("plant_holds") or []
+    held = "; ".join(f"plant held {h['wall_s']:.1f} s at t = {h['sim_t_s']:.0f} s for the new recorder"
+                     + ("" if h["released"] else " (timed out)") for h in holds) or "plant did not hold"
+    gap = (f"{cov['states_missing']} of {cov['states_expected']} states in neither ("
+           f"{', '.join(f'{a:g}-{b:g}' if a != b else f'{a:g}' for a, b in cov['missing_s'])} s: the dead "
+           "recorder's unwritten tail), named in the verdict" if cov.get("states_missing")
+           else f"every one of {cov.get('states_expected', '?')} states in one of the bags")
     return (f"bag 1: {before} states in complete chunks at the kill, {n1} after `deorbit bag repair` "
-            f"({fix.messages} messages, {first['chunks_verified']} chunks verified); bag 2: {n2} states to EI; "
-            f"{total - n1 - n2} of {total} states in neither (the restart gap)")
+            f"({fix.messages} messages, {first['chunks_verified']} chunks verified); {held}; bag 2: {n2} states "
+            f"to EI; {gap}")
 
 
 def dds_table(b0, b1, domain_ids=(41, 42, 43, 45, 46, 47, 48, 49)):
@@ -472,7 +479,9 @@ def render(repro, rows, burn, lowprop, fuzz, dds=None, signals=None) -> str:
               "`--fault` hook when the guidance status reaches the given simulated time; state faults by the "
               "relay node `sim_node.fault_relay` between the plant and the guidance (hidden `--state-fault`). "
               "With `--respawn` a guidance node that dies is started again and resumes the plan it kept in its "
-              "checkpoint (`deorbit_guidance.restart`); a recorder that dies is started again on a new bag. "
+              "checkpoint (`deorbit_guidance.restart`); a recorder that dies is started again on a new bag, "
+              "the plant holding until the new one records; what no bag holds is named in the verdict "
+              "(`recording`). "
               "Exit 0 only when the verdict is ok; a run that ends without an EI report is a failure naming the "
               "dead process. Each row's command adds `--domain-id N --max-sim-time-s 8000 --run-dir DIR`.", "",
               "| scenario | command | EI | dγ deg | dV m/s | burn s | timeouts burn / coast | respawns | exit | "
