@@ -74,6 +74,16 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
         q.manual_coast_s = c
         return q
 
+    def back_from(p, i):
+        """p's branch followed back over the points since the previous cold solve."""
+        for j in range(i - 1, max(i - COLD_EVERY, -1), -1):
+            _check(solver)
+            q = warm_at(p, grid[j])
+            if not q.converged:
+                break
+            plans.append(q)
+            p = q
+
     for i, c in enumerate(grid):
         _check(solver)
         plan = warm_at(prev, c)
@@ -89,23 +99,20 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
                 if cold.burn_time_s < plan.burn_time_s:
                     plans.append(plan)
                     plan = cold
-                    back = cold
-                    for j in range(i - 1, max(i - COLD_EVERY, -1), -1):     # the new branch, back
-                        _check(solver)
-                        q = warm_at(back, grid[j])
-                        if not q.converged:
-                            break
-                        plans.append(q)
-                        back = q
+                    back_from(cold, i)          # the new, shorter branch
                 else:
                     plans.append(cold)
         elif not plan.converged:                # a regime change in between: start afresh
             plan = cold
+            if cold.converged:
+                back_from(cold, i)              # and the new regime followed back
         plan.manual_coast_s = c
         if plan.converged:
             plans.append(plan)
             prev = plan
-    return plans
+    # in burn-start order (the branches followed back were found late): the outer loop keeps
+    # the first of equal burns, i.e. the earliest (a circle without a range window has many)
+    return sorted(plans, key=lambda p: p.t0_s)
 
 def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=None):
     """Plans across the grid on a non-circular orbit: continuation in the burn-start time
