@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constants import MU_WGS84_M3PS2, R_REF_M
+from .constants import MU_WGS84_M3PS2, R_REF_M, Profile
+from .kepler import coast_si
 
 CIRCULAR_ALTITUDES_KM = [200 + 10 * k for k in range(21)] + [500 + 100 * k for k in range(7)]
 ELLIPTIC_PERIGEES_KM = [200, 250, 300, 350, 400, 500]
@@ -35,6 +36,27 @@ class Case:
         return elements_to_state(R_REF_M + self.perigee_altitude_m, self.eccentricity,
                                  self.inclination_deg, self.raan_deg, self.arg_perigee_deg,
                                  self.true_anomaly_deg, mu_m3ps2)
+
+
+MAX_START_S = 7 * 86400.0          # `--start-s` / a campaign's start_s: at most a week into a case
+
+
+def later_start(r, v, start_s: float, profile: Profile):
+    """A case S s into its own two-body trajectory, on a clock that starts at 0 there:
+    (r m, v m/s, the Greenwich angle at the new t = 0, deg in [0, 360)). The state is coasted
+    with the profile's mu (what the Kepler plant flies) and the Earth turned by omega*S, so the
+    site, the passes and the EI geometry are the case's own (`deorbit sim --start-s`, a Monte
+    Carlo campaign's `start_s`). ValueError outside 0..MAX_START_S s."""
+    start_s = float(start_s)
+    if not (math.isfinite(start_s) and 0.0 <= start_s <= MAX_START_S):
+        raise ValueError(f"start_s must be in 0..{MAX_START_S:.0f} s, got {start_s}")
+    rr, vv = coast_si(np.asarray(r, float), np.asarray(v, float), start_s, profile.mu_m3ps2)
+    return np.asarray(rr, float), np.asarray(vv, float), earth_angle_after(profile, start_s)
+
+
+def earth_angle_after(profile: Profile, start_s: float) -> float:
+    """The Greenwich angle S s after the profile's t = 0, deg in [0, 360)."""
+    return float((profile.earth_angle_deg + math.degrees(profile.omega_earth_radps * float(start_s))) % 360.0)
 
 
 def elements_to_state(rp_m, e, i_deg, raan_deg, argp_deg, nu_deg, mu):

@@ -1,7 +1,7 @@
 """`deorbit montecarlo`: a dispersion campaign of one case on dask.distributed.
 
     deorbit montecarlo --case C --runs N [--seed S] [--dispersions FILE] [--workers N]
-                       [--scheduler ADDRESS] [--resume] --out DIR
+                       [--scheduler ADDRESS] [--start-s S] [--resume] --out DIR
     deorbit montecarlo --render --out DIR            (results from the recorded rows only)
     deorbit montecarlo --rerun RUN_ID --out DIR [--bag BAGDIR]
 
@@ -12,7 +12,8 @@ DIR/runs.parquet, DIR/summary.md and the plots are written. `--rerun` re-flies o
 draws: in-process it prints its row and whether it equals the recorded one; with --bag it flies
 over ROS 2 (sim node, navigation node, guidance node, recorder) and records the bag, which
 `deorbit replay` replays. Exit 0: done (a rerun: its row matches); 1: a rerun that differs or
-failed; 2: bad input; 130: interrupted (rerun with --resume).
+failed, or runs whose task was lost for good (a worker that kept dying; they have no row, the
+error line names them: rerun with --resume); 2: bad input; 130: interrupted (rerun with --resume).
 """
 from __future__ import annotations
 
@@ -21,11 +22,18 @@ import math
 import sys
 from pathlib import Path
 
-from deorbit_guidance.cases import get_case
+from deorbit_guidance.cases import MAX_START_S, get_case
 from deorbit_guidance.config import GRAVITY_CHOICES, SEQUENCE_CHOICES, ConfigError
 from deorbit_guidance.constants import PROFILES, VEHICLES
 from deorbit_guidance.errors import UsageError
-from deorbit_guidance.montecarlo.campaign import META, PARTIAL, CampaignError, read_rows, run_campaign
+from deorbit_guidance.montecarlo.campaign import (
+    META,
+    PARTIAL,
+    CampaignError,
+    CampaignIncomplete,
+    read_rows,
+    run_campaign,
+)
 from deorbit_guidance.montecarlo.run import (
     DEFAULT_SETTINGS,
     VOLATILE,
@@ -65,6 +73,10 @@ def register(subparsers):
     p.add_argument("--vehicle", default=d["vehicle"], choices=sorted(VEHICLES))
     p.add_argument("--opportunity", metavar="POLICY", default=d["opportunity"],
                    help="which pass over the site (guidance.opportunity; default: the profile's)")
+    p.add_argument("--start-s", type=float, default=d["start_s"], metavar="S",
+                   help="every run starts S s into the case (as `deorbit sim --start-s`: the state "
+                   "coasted two-body, the Earth turned by omega*S; Kepler plant only), its "
+                   "dispersions applied from there (short campaigns: skip the manual coast)")
     p.add_argument("--max-sim-time-s", type=float, default=d["max_sim_time_s"])
     p.add_argument("--run-timeout-s", type=float, default=d["timeout_s"],
                    help=f"wall-clock limit of one run (default {d['timeout_s']:g})")
@@ -78,7 +90,11 @@ def _settings(args) -> dict:
          "plant_gravity": args.plant_gravity, "guidance_gravity": args.guidance_gravity,
          "profile": args.profile, "vehicle": args.vehicle,
          "max_sim_time_s": float(args.max_sim_time_s), "timeout_s": float(args.run_timeout_s),
-         "opportunity": args.opportunity or ""}
+         "opportunity": args.opportunity or "", "start_s": float(args.start_s)}
+    if not (math.isfinite(s["start_s"]) and 0.0 <= s["start_s"] <= MAX_START_S):
+        raise UsageError(f"--start-s must be in 0..{MAX_START_S:.0f} s, got {s['start_s']}")
+    if s["start_s"] and s["plant_gravity"] != "kepler":
+        raise UsageError("--start-s coasts two-body: it needs --plant-gravity kepler")
     try:
         get_case(s["case"])
         config_of(s)
@@ -121,6 +137,10 @@ def run(args):
                      scheduler=args.scheduler, resume=args.resume, log=log)
     except CampaignError as exc:
         raise UsageError(str(exc)) from None
+    except CampaignIncomplete as exc:
+        render(Path(args.out), log)
+        print(f"deorbit montecarlo: error: {exc}", file=sys.stderr)
+        return 1
     except OSError as exc:
         if args.scheduler:
             raise UsageError(f"cannot reach the scheduler {args.scheduler}: {exc}") from None

@@ -101,6 +101,7 @@ def rerun_dds(settings, spec, run_id, seed, args, log) -> dict:
     meta = run_dir / "run_config.json"
     meta.write_text(json.dumps({
         "command": "deorbit montecarlo --rerun", "case": settings["case"],
+        "start_s": float(settings.get("start_s") or 0.0),
         "initial_state": [float(c) for c in (*r0, *v0)], "mass_kg": float(mass),
         "plant_gravity": settings["plant_gravity"], "pacing": "lockstep", "step_s": 1.0,
         "ros_domain_id": domain_id, "guidance_params": config.to_params(),

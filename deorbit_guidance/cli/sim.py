@@ -27,7 +27,7 @@ import re
 import sys
 from dataclasses import dataclass
 
-from deorbit_guidance.cases import get_case
+from deorbit_guidance.cases import MAX_START_S, get_case, later_start
 from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, fly
 from deorbit_guidance.config import (
     GRAVITY_CHOICES,
@@ -42,7 +42,6 @@ from deorbit_guidance.constants import PROFILES, SITES, VEHICLES
 from deorbit_guidance.errors import PlanError, UsageError
 from deorbit_guidance.guidance import propellant_shortfall
 from deorbit_guidance.interfaces import FRAME_ID, Phase, check_state
-from deorbit_guidance.kepler import coast_si
 from deorbit_guidance.planning.outer_loop import reachable_site
 from deorbit_guidance.targets import SET_NAMES
 from sim_node.gravity import GRAVITY_MODELS
@@ -191,16 +190,14 @@ def build_setup(args) -> Setup:
 
 
 def start_later(config: GuidanceConfig, params: dict, r, v, start_s: float, plant_gravity: str):
-    """(r, v, config) of a run that starts start_s into the case: the state coasted two-body
-    (what the Kepler plant flies), the Earth's angle at the new t = 0 advanced by omega*start_s,
-    so site, passes and EI geometry are the case's own, only the clock starts later."""
-    if not (math.isfinite(start_s) and 0.0 <= start_s <= 7 * 86400.0):
-        raise UsageError(f"--start-s must be in 0..604800 s, got {start_s}")
+    """(r, v, config) of a run that starts start_s into the case (cases.later_start): the state
+    coasted two-body (what the Kepler plant flies), the Earth's angle at the new t = 0 advanced
+    by omega*start_s, so site, passes and EI geometry are the case's own, only the clock starts later."""
+    if not (math.isfinite(start_s) and 0.0 <= start_s <= MAX_START_S):
+        raise UsageError(f"--start-s must be in 0..{MAX_START_S:.0f} s, got {start_s}")
     if plant_gravity != "kepler":
         raise UsageError("--start-s coasts two-body: it needs --plant-gravity kepler")
-    prof = config.profile
-    rr, vv = coast_si(r, v, start_s, prof.mu_m3ps2)
-    angle = (prof.earth_angle_deg + math.degrees(prof.omega_earth_radps * start_s)) % 360.0
+    rr, vv, angle = later_start(r, v, start_s, config.profile)
     try:
         config = GuidanceConfig.from_params(dict(params, **{"profile.earth_angle_deg": angle}))
     except ConfigError as exc:

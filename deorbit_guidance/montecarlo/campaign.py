@@ -10,6 +10,13 @@ Run i flies with seed `run_seed(S, i)` (sim_node.dispersions), so the rows do no
 number of workers or the finishing order. `resume=True` re-reads rows.partial.jsonl and flies
 only the run ids not in it (the settings, seed and dispersions must be the campaign's; the run
 count may grow). A killed driver loses at most the runs that were in flight.
+
+Only the driver writes rows, one per finished task, so no run is recorded twice. A run whose
+worker process dies (SIGKILL, OOM, a crash) is re-run by dask on another worker (the scheduler's
+`distributed.scheduler.allowed-failures`, 3 by default), to the same row. A run that still has no
+result (its task lost for good: KilledWorker, a lost scheduler) is not a row - `fly_run` turns
+every failure of the run itself into a row, so what is left is the machinery's - : the campaign
+writes the rows it has and raises `CampaignIncomplete` naming those runs, and `--resume` flies them.
 """
 from __future__ import annotations
 
@@ -22,7 +29,7 @@ from pathlib import Path
 from sim_node.dispersions import DispersionSpec, run_seed
 
 from .distributed import open_client, run_tasks
-from .run import SETTING_KEYS, blank_row, fly_run, settings_of
+from .run import SETTING_KEYS, fly_run, settings_of
 
 META = "campaign.json"
 PARTIAL = "rows.partial.jsonl"
@@ -31,6 +38,18 @@ PARQUET = "runs.parquet"
 
 class CampaignError(ValueError):
     """A campaign that cannot start (the CLI makes it one line, exit 2)."""
+
+
+class CampaignIncomplete(RuntimeError):
+    """Runs that got no row because their task was lost (not the run's own failure: the
+    worker died for good, the scheduler went away); `--resume` flies them (CLI: exit 1)."""
+
+    def __init__(self, lost: dict):
+        self.lost = dict(sorted(lost.items()))
+        ids = ", ".join(str(i) for i in self.lost)
+        first = next(iter(self.lost.values()), "")
+        super().__init__(f"{len(self.lost)} run(s) got no row, their task was lost ({first}): "
+                         f"run ids {ids}; --resume flies them")
 
 
 def _clean(x):
@@ -123,12 +142,16 @@ def run_campaign(out_dir, settings: dict, spec: DispersionSpec, seed: int, runs:
     tasks = [(i, (settings, spec.text, i, run_seed(seed, i))) for i in todo]
     ctx = open_client(workers, scheduler) if client is None else _given(client)
     finished = 0
+    lost: dict = {}
     with ctx as cl:
         for key, outcome, value in run_tasks(cl, tasks, fly_run, tag="mc-run"):
-            if outcome == "result":
-                row = value
-            else:
-                row = blank_row(key, run_seed(seed, key), None, "error", f"worker: {value}")
+            if outcome != "result":
+                # fly_run returns a row for every failure of the run itself: this is the
+                # machinery's (the task's worker died past dask's retries, the scheduler is gone)
+                lost[key] = str(value)
+                log(f"run {key}: no row, its task was lost ({value}); --resume flies it")
+                continue
+            row = value
             append_row(partial, row)
             done[key] = row
             finished += 1
@@ -140,6 +163,8 @@ def run_campaign(out_dir, settings: dict, spec: DispersionSpec, seed: int, runs:
                    f"{row['propellant_kg']:.0f} kg, {'in' if row['success'] else 'OUT of'} corridor"
                    if row.get("fpa_err_deg") is not None else f" ({row['reason']})")
                 + f"; {rate:.0f} runs/h, ETA {eta / 60:.0f} min")
+    if lost:
+        raise CampaignIncomplete(lost)
     return done
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import time
 
-from deorbit_guidance.cases import get_case
+from deorbit_guidance.cases import earth_angle_after, get_case, later_start
 from deorbit_guidance.closed_loop import fly
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.guidance import make_guidance
@@ -24,13 +24,13 @@ from sim_node.engine_errors import EngineErrors
 from sim_node.navigation import Navigation
 
 SETTING_KEYS = ("case", "targets", "sequence", "plant_gravity", "guidance_gravity", "profile",
-                "vehicle", "max_sim_time_s", "timeout_s", "opportunity")
+                "vehicle", "max_sim_time_s", "timeout_s", "opportunity", "start_s")
 DEFAULT_SETTINGS = {"case": "circular-15", "targets": "set3", "sequence": "CBC",
                     "plant_gravity": "j2j3j4", "guidance_gravity": "j2", "profile": "standard",
                     "vehicle": "shuttle-oms", "max_sim_time_s": 24.0 * 3600.0, "timeout_s": 600.0,
-                    "opportunity": ""}
+                    "opportunity": "", "start_s": 0.0}
 # campaigns recorded before a setting existed flew with this value of it
-LEGACY_SETTINGS = {"opportunity": "thesis"}
+LEGACY_SETTINGS = {"opportunity": "thesis", "start_s": 0.0}
 EI_FIELDS = ("time_s", "altitude_m", "speed_mps", "fpa_deg", "range_angle_rad", "crossrange_km")
 STATUSES = ("reached", "not reached", "no plan", "timeout", "error")
 VOLATILE = ("wall_time_s",)      # columns that depend on the machine, not on the run
@@ -43,13 +43,19 @@ def draw_column(name: str) -> str:
 
 def config_of(settings: dict) -> GuidanceConfig:
     """The guidance configuration of a campaign's settings (ConfigError on bad values);
-    an empty `opportunity` is the profile's policy."""
+    an empty `opportunity` is the profile's policy; a `start_s` turns the Earth by omega*start_s
+    (the Greenwich angle at the run's t = 0, cases.later_start)."""
     params = {"targets.set": settings["targets"], "guidance.sequence": settings["sequence"],
               "guidance.gravity": settings["guidance_gravity"], "profile.name": settings["profile"],
               "vehicle.name": settings["vehicle"]}
     if settings.get("opportunity"):
         params["guidance.opportunity"] = settings["opportunity"]
-    return GuidanceConfig.from_params(params)
+    config = GuidanceConfig.from_params(params)
+    start_s = float(settings.get("start_s") or 0.0)
+    if start_s:
+        angle = earth_angle_after(config.profile, start_s)
+        config = GuidanceConfig.from_params(dict(params, **{"profile.earth_angle_deg": angle}))
+    return config
 
 
 def settings_of(recorded: dict) -> dict:
@@ -125,9 +131,14 @@ def row_from_report(run_id, seed, draws, rep: dict, config, spec) -> dict:
 
 
 def initial_conditions(settings: dict, draws: dict, config=None):
-    """(config, r0 m, v0 m/s, true initial mass kg) of a run."""
+    """(config, r0 m, v0 m/s, true initial mass kg) of a run: the case's state at t = 0, or
+    `start_s` into the case on its own two-body trajectory (cases.later_start; the dispersions
+    apply from there: navigation errors at the run's t = 0, the engine's at its burns)."""
     config = config or config_of(settings)
     r0, v0 = get_case(settings["case"]).state(config.profile.mu_m3ps2)
+    start_s = float(settings.get("start_s") or 0.0)
+    if start_s:
+        r0, v0, _ = later_start(r0, v0, start_s, config.profile)
     return config, r0, v0, config.vehicle.mass_kg + draws["vehicle.initial_mass_delta_kg"]
 
 
