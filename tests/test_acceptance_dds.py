@@ -1,0 +1,108 @@
+"""Fault and convex acceptance over DDS in CI (issue 29, item 1): short flights, each a burn to EI.
+
+`deorbit sim` as separate processes (sim node, guidance node, recorder) in a domain of this
+xdist worker (tests/helpers/domains.py), started shortly before ignition with `--start-s` (the
+case's state coasted two-body, the Earth turned by omega*S) instead of hours of manual coast:
+
+- elliptic-1 to 28.615 N 23 E from 57,800 s (the golden bag elliptic-1-cbc's pass, `--opportunity
+  earliest`): burn ~105-408 s, EI at ~1,163 s. The guidance SIGSTOPped mid-burn for 5 s (the
+  plant waits 2 s for each command): the engine is off within 3 s of sim time (read from the bag),
+  `deorbit sim` exits 1 naming the burn timeouts, and no process of the run is left. SIGKILLed
+  mid-burn with `--respawn`: the restarted node resumes its plan, EI on target.
+- circular-15 to 28.615 N 120 W from 1,950 s (burn ~74-218 s, EI at ~2,014 s): `--method convex`
+  reaches EI within 0.02 deg / 2 m/s with no command timeout in the burn.
+
+The full-length versions (and the other fault rows) stay campaign tests (tests/test_faults_dds.py,
+tests/test_convex.py).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from domains import domain_id
+
+pytestmark = [pytest.mark.slow, pytest.mark.ros]
+ROOT = Path(__file__).resolve().parents[1]
+ELLIPTIC = ["--case", "elliptic-1", "--sequence", "CBC", "--targets", "set3", "--site", "28.615,23",
+            "--start-s", "57800", "--opportunity", "earliest"]
+BURN_MID_S = 250             # elliptic-1 from 57,800 s burns from ~105 s to ~408 s
+CONVEX = ["--case", "circular-15", "--targets", "set3", "--site", "28.615,-120", "--start-s", "1950",
+          "--opportunity", "earliest", "--method", "convex"]
+
+
+def _sim(tmp_path, domain, case, *extra, wait_s="2"):
+    pytest.importorskip("rclpy")
+    pytest.importorskip("deorbit_msgs")
+    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "ros"))
+    p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", *case,
+                        "--domain-id", str(domain_id(domain)), "--json", "--quiet",
+                        "--command-timeout-s", wait_s, "--max-sim-time-s", "4000", "--timeout-s", "600",
+                        "--run-dir", str(tmp_path / "run"), *extra],
+                       capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
+    return p, (json.loads(p.stdout) if p.stdout.strip().startswith("{") else None)
+
+
+def _left_running(tmp_path) -> list:
+    """Processes whose command line names this test's directory (every node of the run gets its
+    parameter file, bag or log from there)."""
+    left = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if str(tmp_path) in cmd and int(pid) != os.getpid():
+            left.append(f"{pid}: {cmd[:200]}")
+    return left
+
+
+def _assert_on_target(rep):
+    assert rep["reached"] and rep["ok"], rep["verdict"]
+    assert abs(rep["verdict"]["fpa_err_deg"]) < 0.02 and abs(rep["verdict"]["speed_err_mps"]) < 2.0
+    assert rep["timeouts_burning"] == 0
+
+
+def test_guidance_sigstopped_mid_burn_engine_off_within_3_s_exit_1_nothing_left(tmp_path):
+    from deorbit_guidance.recording.loading import load_recording
+    bag = tmp_path / "bag"
+    p, rep = _sim(tmp_path, 61, ELLIPTIC, "--fault", f"stop@{BURN_MID_S}:5", "--bag", str(bag))
+    assert p.returncode == 1, p.stderr[-2000:]
+    assert rep is not None and rep["reached"] and not rep["ok"]
+    assert rep["timeouts_burning"] >= 1
+    assert any("during a burn" in r for r in rep["verdict"]["reasons"]), rep["verdict"]
+    (fault,) = rep["faults"]
+    t_stop = fault["sim_t_s"]
+    assert fault["action"] == "stop" and BURN_MID_S <= t_stop < BURN_MID_S + 5
+    states = load_recording(bag).states
+    burning = [s.t_s for s in states if s.engine_on]
+    assert burning[0] < t_stop < burning[-1]                      # stopped mid-burn
+    at = {s.t_s: s.engine_on for s in states}
+    assert at[float(round(t_stop))]                               # firing when it stopped
+    off = min(s.t_s for s in states if s.t_s > t_stop and not s.engine_on)
+    assert off - t_stop <= 3.0, f"engine still on {off - t_stop:.1f} s after the stop"
+    assert _left_running(tmp_path) == []
+
+
+def test_guidance_sigkilled_mid_burn_and_respawned_reaches_ei_on_target(tmp_path):
+    p, rep = _sim(tmp_path, 62, ELLIPTIC, "--fault", f"kill@{BURN_MID_S}", "--respawn", wait_s="30")
+    assert p.returncode == 0, p.stderr[-2000:]
+    _assert_on_target(rep)
+    (resp,) = rep["respawns"]
+    assert resp["node"] == "guidance_node" and BURN_MID_S <= resp["sim_t_s"] < 408
+    assert 250.0 < rep["burn_time_s"] < 350.0                    # one burn, flown to its end
+    assert "resuming plan" in (tmp_path / "run" / "guidance_node.1.log").read_text()
+    assert _left_running(tmp_path) == []
+
+
+def test_convex_method_over_dds_reaches_ei_on_target(tmp_path):
+    p, rep = _sim(tmp_path, 63, CONVEX, wait_s="30")
+    assert p.returncode == 0, p.stderr[-2000:]
+    _assert_on_target(rep)
+    assert 100.0 < rep["burn_time_s"] < 200.0 and rep["sim_time_s"] < 2500.0
+    assert _left_running(tmp_path) == []

@@ -1,0 +1,181 @@
+"""Short Monte Carlo campaigns that fly to EI, in CI (issue 29, items 1 and 5).
+
+Every run of these campaigns starts 25,440 s into circular-15 (`start_s`, `deorbit montecarlo
+--start-s`: the case's state coasted two-body, the Earth turned by omega*S), ~65 s before the
+ignition of the earliest pass, and flies the burn and the final coast to EI (~2,000 s of
+simulated time, a few seconds each) with the default dispersions, a Kepler plant and Keplerian
+guidance. Slow (CI), not campaign:
+
+- 1 and 2 workers give identical rows, every run reaching EI in the corridor;
+- a dask worker process SIGKILLed mid-campaign loses no run and records none twice: the campaign
+  finishes to the same rows (dask re-runs the killed worker's run on another worker);
+- `--rerun` of one run over DDS records a bag that gives the same row and replays green.
+
+The quick test here checks what a run whose task is lost for good (past dask's retries) leaves:
+no row, exit 1 naming it, and `--resume` flies it. The campaign-length versions (the full
+circular-15 day, J2-J4) stay in tests/test_montecarlo.py and tests/test_montecarlo_dds.py.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from deorbit_guidance.cli.main import main
+from deorbit_guidance.montecarlo import campaign as campaign_mod
+from deorbit_guidance.montecarlo.campaign import (
+    PARTIAL,
+    CampaignIncomplete,
+    read_rows,
+    run_campaign,
+)
+from deorbit_guidance.montecarlo.distributed import open_client
+from deorbit_guidance.montecarlo.run import DEFAULT_SETTINGS, VOLATILE, blank_row
+from domains import domain_id
+from sim_node.dispersions import default_spec_path, parse_spec, run_seed
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = parse_spec(default_spec_path().read_text())
+START_S = 25440.0             # circular-15 (ksc): the earliest pass lights at ~25,505 s
+SHORT = dict(DEFAULT_SETTINGS, plant_gravity="kepler", guidance_gravity="kepler", start_s=START_S,
+             opportunity="earliest", max_sim_time_s=4000.0, timeout_s=600.0)
+SEED, RUNS = 11, 4
+KILL_RUNS = 3                 # after the first row, one or two runs are in flight on the workers
+CLI_SHORT = ["--plant-gravity", "kepler", "--guidance-gravity", "kepler", "--start-s", f"{START_S:g}",
+             "--opportunity", "earliest", "--max-sim-time-s", "4000"]
+
+
+def _strip(rows):
+    return {i: {k: v for k, v in r.items() if k not in VOLATILE} for i, r in rows.items()}
+
+
+def _lines(out: Path) -> list:
+    return [json.loads(x)["run_id"] for x in (out / PARTIAL).read_text().splitlines() if x.strip()]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The short campaign on one worker: its directory and rows."""
+    out = tmp_path_factory.mktemp("mc_short1")
+    run_campaign(out, SHORT, SPEC, SEED, RUNS, workers=1)
+    return out, read_rows(out / PARTIAL)
+
+
+def _assert_reached_in_corridor(rows):
+    assert sorted(rows) == list(range(RUNS))
+    for i, r in rows.items():
+        assert r["status"] == "reached" and r["success"], (i, r["status"], r["reason"], r["corridor_violations"])
+        assert r["burn_time_s"] > 100.0 and r["propellant_kg"] > 1000.0       # the burn was flown
+        assert abs(r["fpa_err_deg"]) < 0.02 and abs(r["speed_err_mps"]) < 2.0
+        assert r["opportunity"] == 0 and r["retargets"] == 0
+        assert r["sim_time_s"] < 2500.0                                       # the short start
+    assert len({r["d_engine_thrust_scale"] for r in rows.values()}) == RUNS   # dispersed
+
+
+@pytest.mark.slow
+def test_short_campaign_reaches_ei_with_identical_rows_on_one_and_two_workers(reference, tmp_path):
+    out1, rows1 = reference
+    _assert_reached_in_corridor(rows1)
+    run_campaign(tmp_path, SHORT, SPEC, SEED, RUNS, workers=2)
+    rows2 = read_rows(tmp_path / PARTIAL)
+    assert _strip(rows2) == _strip(rows1)
+    assert sorted(_lines(tmp_path)) == list(range(RUNS))
+
+
+@pytest.mark.slow
+def test_worker_killed_mid_campaign_loses_no_run_and_records_none_twice(reference, tmp_path):
+    """SIGKILL of one dask worker process (not the driver) while it flies a run: the nanny
+    starts a new worker, the scheduler gives the run to a worker again, the campaign ends with
+    every run's row once, equal to the one-worker campaign's."""
+    killed: dict = {}
+    with open_client(workers=2) as client:
+        pids = client.run(os.getpid)
+
+        def log(msg):
+            # after the first row: the other runs are in flight; kill a worker that is flying one
+            if killed or not msg.startswith("[1/"):
+                return
+            busy = {a: ks for a, ks in client.processing().items() if ks}
+            addr = max(busy, key=lambda a: len(busy[a]))
+            killed.update(addr=addr, pid=pids[addr], keys=list(busy[addr]))
+            os.kill(pids[addr], signal.SIGKILL)
+
+        run_campaign(tmp_path, SHORT, SPEC, SEED, KILL_RUNS, client=client, log=log)
+        after = client.run(os.getpid)
+    assert killed and killed["keys"], "no worker was flying a run after the first row"
+    assert killed["pid"] not in after.values()                # that process is gone, a new one took over
+    rows = read_rows(tmp_path / PARTIAL)
+    assert sorted(_lines(tmp_path)) == list(range(KILL_RUNS))  # every run once: none lost, none twice
+    ref = _strip(reference[1])
+    assert _strip(rows) == {i: ref[i] for i in range(KILL_RUNS)}   # and each is the run's own row
+
+
+def test_a_run_whose_task_is_lost_for_good_is_no_row_and_resume_flies_it(tmp_path, monkeypatch, capsys):
+    """A task that dask gives up on (KilledWorker: its workers kept dying) is the machinery's
+    failure, not the run's: no row, exit 1 with one line naming it, and --resume flies it (quick:
+    the engine is replaced by one that flies nothing)."""
+    flown: list = []
+
+    def fake_tasks(client, tasks, fn, tag="task"):
+        for key, (settings, _text, rid, seed) in tasks:
+            flown.append(rid)
+            if rid == 2 and lose:
+                yield key, "error", "KilledWorker: attempted to run task mc-run-2 on 4 different workers"
+            else:
+                yield key, "result", blank_row(rid, seed, None, "reached")
+
+    monkeypatch.setattr(campaign_mod, "run_tasks", fake_tasks)
+    monkeypatch.setattr(campaign_mod, "open_client", lambda workers, scheduler: contextlib.nullcontext())
+    lose = True
+    with pytest.raises(CampaignIncomplete, match="run ids 2; --resume") as exc:
+        run_campaign(tmp_path / "a", SHORT, SPEC, SEED, RUNS, workers=1)
+    assert list(exc.value.lost) == [2] and sorted(_lines(tmp_path / "a")) == [0, 1, 3]
+    out = tmp_path / "b"
+    argv = ["montecarlo", "--runs", str(RUNS), "--seed", str(SEED), "--workers", "1", "--out", str(out),
+            "--quiet", *CLI_SHORT]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run ids 2" in err[0] and "KilledWorker" in err[0], err
+    assert sorted(read_rows(out / PARTIAL)) == [0, 1, 3]
+    lose, flown[:] = False, []
+    assert main(argv + ["--resume"]) == 0
+    assert flown == [2]                                        # only the run that had no row
+    assert sorted(_lines(out)) == [0, 1, 2, 3]
+    assert read_rows(out / PARTIAL)[2]["seed"] == run_seed(SEED, 2)
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+def test_short_campaign_rerun_over_dds_gives_its_row_and_a_bag_that_replays_green(reference, tmp_path):
+    pytest.importorskip("rclpy")
+    pytest.importorskip("deorbit_msgs")
+    out, rows = reference
+    bag = tmp_path / "bag"
+    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "ros_log"))
+    res = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "montecarlo", "--rerun", "1",
+                          "--out", str(out), "--bag", str(bag), "--domain-id", str(domain_id(72))],
+                         capture_output=True, text=True, timeout=600, env=env, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "reproduces its recorded row exactly" in res.stderr
+    row = json.loads(res.stdout)
+    assert {k: v for k, v in row.items() if k not in VOLATILE} == _strip(rows)[1]
+    assert row["status"] == "reached" and row["success"]
+    rep = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "replay", str(bag), "--json"],
+                         capture_output=True, text=True, timeout=600, env=env, cwd=ROOT)
+    assert rep.returncode == 0, rep.stdout[-3000:] + rep.stderr[-2000:]
+    assert json.loads(rep.stdout)["ok"]
+
+
+def test_start_s_bad_input_exits_2_with_one_line(tmp_path, capsys):
+    for extra, words in ((["--start-s", "-5"], "--start-s must be in 0..604800"),
+                         (["--start-s", "nan"], "--start-s must be in"),
+                         (["--start-s", "100", "--plant-gravity", "j2"], "needs --plant-gravity kepler")):
+        assert main(["montecarlo", "--runs", "2", "--out", str(tmp_path / "o"), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0], err
