@@ -18,8 +18,10 @@ circular-15 day, J2-J4) stay in tests/test_montecarlo.py and tests/test_montecar
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -29,6 +31,7 @@ import pytest
 
 from deorbit_guidance.cli.main import main
 from deorbit_guidance.montecarlo import campaign as campaign_mod
+from deorbit_guidance.montecarlo import results as results_mod
 from deorbit_guidance.montecarlo.campaign import (
     PARTIAL,
     CampaignIncomplete,
@@ -61,9 +64,19 @@ def _lines(out: Path) -> list:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    """The short campaign on one worker: its directory and rows."""
-    out = tmp_path_factory.mktemp("mc_short1")
-    run_campaign(out, SHORT, SPEC, SEED, RUNS, workers=1)
+    """The short campaign on one worker: its directory and rows. Flown once per test session
+    even when pytest-xdist spreads these tests over its workers: the first to get here flies it,
+    under a lock in the session's temp root (shared by the workers of one session), the others
+    read it."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    out = root / "mc_short_reference"
+    with open(root / "mc_short_reference.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "done").exists():
+            shutil.rmtree(out, ignore_errors=True)
+            run_campaign(out, SHORT, SPEC, SEED, RUNS, workers=1)
+            (out / "done").write_text("")
     return out, read_rows(out / PARTIAL)
 
 
@@ -123,7 +136,7 @@ def test_a_run_whose_task_is_lost_for_good_is_no_row_and_resume_flies_it(tmp_pat
     flown: list = []
 
     def fake_tasks(client, tasks, fn, tag="task"):
-        for key, (settings, _text, rid, seed) in tasks:
+        for key, (_settings, _text, rid, seed) in tasks:
             flown.append(rid)
             if rid == 2 and lose:
                 yield key, "error", "KilledWorker: attempted to run task mc-run-2 on 4 different workers"
@@ -132,6 +145,7 @@ def test_a_run_whose_task_is_lost_for_good_is_no_row_and_resume_flies_it(tmp_pat
 
     monkeypatch.setattr(campaign_mod, "run_tasks", fake_tasks)
     monkeypatch.setattr(campaign_mod, "open_client", lambda workers, scheduler: contextlib.nullcontext())
+    monkeypatch.setattr(results_mod, "write_results", lambda out, meta, spec, rows: [])   # no plots
     lose = True
     with pytest.raises(CampaignIncomplete, match="run ids 2; --resume") as exc:
         run_campaign(tmp_path / "a", SHORT, SPEC, SEED, RUNS, workers=1)

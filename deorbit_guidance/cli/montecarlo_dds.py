@@ -12,7 +12,9 @@ starts them (cli.launch), with one more between plant and guidance:
 The bag's run configuration carries the dispersions (YAML text, run seed, true initial state and
 mass) so that `deorbit replay` re-flies the same dispersed run. The row is built from the EI report
 and the recorded GuidanceStatus messages (updates, solves, solves not converged, faults) exactly
-as the in-process run builds it, so it can be compared with the campaign's row.
+as the in-process run builds it, so it can be compared with the campaign's row; the guidance's own
+bookkeeping that no message carries (first plan, opportunity, re-targets, stale cycles) comes from
+the recorded states fed to a fresh guidance (`guidance_bookkeeping`).
 """
 from __future__ import annotations
 
@@ -24,14 +26,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from deorbit_guidance.closed_loop import achieved_ei, guidance_step
+from deorbit_guidance.closed_loop import achieved_ei, guidance_step, plan_summary
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.interfaces import EI_QOS, EI_TOPIC, STATE_TOPIC, Phase
 from deorbit_guidance.montecarlo.run import initial_conditions, row_from_report
 from sim_node.dispersions import draw
 from sim_node.nav_node import TRUE_STATE_TOPIC
-from sim_node.navigation import Navigation
 
 from .launch import (
     GRACE_S,
@@ -51,12 +52,19 @@ GUIDANCE_MODULE = "deorbit_guidance.nodes.guidance_node"
 DDS_TIMEOUT_S = 3600.0
 
 
-def first_target_point(config, nav_first):
-    """The target point the guidance picks at its first update (from the navigated t=0 state)."""
+def guidance_bookkeeping(config, states):
+    """(plan_summary, first target point) of the run: what the guidance keeps for itself and no
+    message carries (its first plan's EI time, burn and propellant, the committed opportunity,
+    re-targets, cycles flown on a stale plan), from the recorded states - the navigated states
+    the DDS guidance answered - fed to a fresh guidance in this process, as `deorbit replay
+    --mode open` does. Deterministic: iteration budgets, not the clock, decide every plan."""
     g = make_guidance(config)
-    r, v, m = nav_first
-    guidance_step(g, 0.0, r, v, m)
-    return getattr(g, "target_point", None)
+    tp = None
+    for st in states:
+        guidance_step(g, st.t_s, st.r, st.v, st.mass_kg)
+        if tp is None:
+            tp = getattr(g, "target_point", None)
+    return plan_summary(g), tp
 
 
 def counts_from_statuses(statuses) -> dict:
@@ -167,14 +175,14 @@ def rerun_dds(settings, spec, run_id, seed, args, log) -> dict:
     m = got["ei"]
     pos = [m.position_m.x, m.position_m.y, m.position_m.z]
     vel = [m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z]
-    nav = Navigation.from_draws(spec.nav_process, draws, seed)
-    tp = first_target_point(config, nav.measure(0.0, r0, v0, mass))
+    from deorbit_guidance.recording.loading import load_recording
+    rec_ = load_recording(bag)
+    summary, tp = guidance_bookkeeping(config, rec_.states)
     rep = achieved_ei(pos, vel, m.time_s, config, tp)
     rep.update(burn_time_s=m.burn_time_s, propellant_kg=m.propellant_used_kg, sim_time_s=m.time_s,
                reached=bool(m.reached))
+    rep.update(summary)
     row = row_from_report(run_id, seed, draws, rep, config, spec)
-    from deorbit_guidance.recording.loading import load_recording
-    rec_ = load_recording(bag)
     row.update(counts_from_statuses(rec_.statuses))
     row["wall_time_s"] = time.monotonic() - wall0
     if int(m.command_timeouts):
