@@ -25,6 +25,8 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -49,7 +51,7 @@ START_S = 25440.0             # circular-15 (ksc): the earliest pass lights at ~
 SHORT = dict(DEFAULT_SETTINGS, plant_gravity="kepler", guidance_gravity="kepler", start_s=START_S,
              opportunity="earliest", max_sim_time_s=4000.0, timeout_s=600.0)
 SEED, RUNS = 11, 4
-KILL_RUNS = 3                 # after the first row, one or two runs are in flight on the workers
+KILL_RUNS = 2                 # one worker is killed 1 s into its run: the run is flown again
 CLI_SHORT = ["--plant-gravity", "kepler", "--guidance-gravity", "kepler", "--start-s", f"{START_S:g}",
              "--opportunity", "earliest", "--max-sim-time-s", "4000"]
 
@@ -91,37 +93,57 @@ def _assert_reached_in_corridor(rows):
     assert len({r["d_engine_thrust_scale"] for r in rows.values()}) == RUNS   # dispersed
 
 
+@pytest.fixture(scope="module")
+def two_workers():
+    """A LocalCluster of two single-threaded worker processes (the engine's own), shared by the
+    two-worker tests of this module."""
+    with open_client(workers=2) as client:
+        client.wait_for_workers(2, timeout=120)
+        yield client
+
+
 @pytest.mark.slow
-def test_short_campaign_reaches_ei_with_identical_rows_on_one_and_two_workers(reference, tmp_path):
+def test_short_campaign_reaches_ei_with_identical_rows_on_one_and_two_workers(reference, two_workers, tmp_path):
     out1, rows1 = reference
     _assert_reached_in_corridor(rows1)
-    run_campaign(tmp_path, SHORT, SPEC, SEED, RUNS, workers=2)
+    two_workers.wait_for_workers(2, timeout=120)
+    run_campaign(tmp_path, SHORT, SPEC, SEED, RUNS, client=two_workers)
     rows2 = read_rows(tmp_path / PARTIAL)
     assert _strip(rows2) == _strip(rows1)
     assert sorted(_lines(tmp_path)) == list(range(RUNS))
 
 
 @pytest.mark.slow
-def test_worker_killed_mid_campaign_loses_no_run_and_records_none_twice(reference, tmp_path):
+def test_worker_killed_mid_campaign_loses_no_run_and_records_none_twice(reference, two_workers, tmp_path):
     """SIGKILL of one dask worker process (not the driver) while it flies a run: the nanny
     starts a new worker, the scheduler gives the run to a worker again, the campaign ends with
     every run's row once, equal to the one-worker campaign's."""
+    client = two_workers
+    client.wait_for_workers(2, timeout=120)
+    pids = client.run(os.getpid)
     killed: dict = {}
-    with open_client(workers=2) as client:
-        pids = client.run(os.getpid)
 
-        def log(msg):
-            # after the first row: the other runs are in flight; kill a worker that is flying one
-            if killed or not msg.startswith("[1/"):
-                return
+    def killer():
+        # as soon as both workers fly a run, and 1 s into it: kill one of them
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
             busy = {a: ks for a, ks in client.processing().items() if ks}
-            addr = max(busy, key=lambda a: len(busy[a]))
-            killed.update(addr=addr, pid=pids[addr], keys=list(busy[addr]))
-            os.kill(pids[addr], signal.SIGKILL)
+            if len(busy) == len(pids):
+                time.sleep(1.0)
+                busy = {a: ks for a, ks in client.processing().items() if ks}
+                if busy:
+                    addr = max(busy, key=lambda a: len(busy[a]))
+                    killed.update(addr=addr, pid=pids[addr], keys=list(busy[addr]))
+                    os.kill(pids[addr], signal.SIGKILL)
+                return
+            time.sleep(0.1)
 
-        run_campaign(tmp_path, SHORT, SPEC, SEED, KILL_RUNS, client=client, log=log)
-        after = client.run(os.getpid)
-    assert killed and killed["keys"], "no worker was flying a run after the first row"
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    run_campaign(tmp_path, SHORT, SPEC, SEED, KILL_RUNS, client=client)
+    thread.join(timeout=5)
+    after = client.run(os.getpid)
+    assert killed and killed["keys"], "no worker was flying a run"
     assert killed["pid"] not in after.values()                # that process is gone, a new one took over
     rows = read_rows(tmp_path / PARTIAL)
     assert sorted(_lines(tmp_path)) == list(range(KILL_RUNS))  # every run once: none lost, none twice
