@@ -215,3 +215,28 @@ def test_start_s_bad_input_exits_2_with_one_line(tmp_path, capsys):
         assert main(["montecarlo", "--runs", "2", "--out", str(tmp_path / "o"), *extra]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and words in err[0], err
+
+
+def test_start_s_is_the_case_later_on_its_own_trajectory_and_a_setting_of_the_campaign():
+    """A run's start_s: the case's state coasted two-body and the Earth turned by omega*S (the
+    site where it is S s into the case), as `deorbit sim --start-s`; campaigns recorded before
+    the setting flew from t = 0."""
+    import numpy as np
+
+    from deorbit_guidance.cases import get_case
+    from deorbit_guidance.kepler import coast_si
+    from deorbit_guidance.montecarlo.run import config_of, initial_conditions, settings_of
+    from deorbit_guidance.site import site_unit_vector
+    from sim_node.dispersions import draw
+    draws = draw(SPEC, run_seed(SEED, 0))
+    cfg0, r0, v0, m0 = initial_conditions(dict(SHORT, start_s=0.0), draws)
+    cfg1, r1, v1, m1 = initial_conditions(SHORT, draws)
+    r, v = coast_si(*get_case("circular-15").state(cfg0.profile.mu_m3ps2), START_S, cfg0.profile.mu_m3ps2)
+    assert np.allclose(r1, r, rtol=0, atol=1e-6) and np.allclose(v1, v, rtol=0, atol=1e-9) and m1 == m0
+    assert np.allclose(r0, get_case("circular-15").state(cfg0.profile.mu_m3ps2)[0], rtol=0, atol=0)
+    a = site_unit_vector(cfg0.site, cfg0.profile, START_S)
+    b = site_unit_vector(cfg1.site, cfg1.profile, 0.0)
+    assert float(np.linalg.norm(np.cross(a, b))) < 1e-9 and float(np.dot(a, b)) > 0
+    assert config_of(SHORT) == cfg1
+    legacy = {k: v for k, v in SHORT.items() if k != "start_s"}
+    assert settings_of(legacy)["start_s"] == 0.0
