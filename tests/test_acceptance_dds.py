@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -77,15 +78,20 @@ def test_guidance_sigstopped_mid_burn_engine_off_within_3_s_exit_1_nothing_left(
     assert rep["timeouts_burning"] >= 1
     assert any("during a burn" in r for r in rep["verdict"]["reasons"]), rep["verdict"]
     (fault,) = rep["faults"]
-    t_stop = fault["sim_t_s"]
-    assert fault["action"] == "stop" and BURN_MID_S <= t_stop < BURN_MID_S + 5
+    t_stop = fault["sim_t_s"]                     # the last answer the launcher saw before SIGSTOP
+    assert fault["action"] == "stop" and BURN_MID_S <= t_stop
+    # the first state the stopped guidance did not answer, as the plant logs it (a first plan
+    # slower than the plant's 2 s wait may have cost a coasting timeout at t = 0 already)
+    log = (tmp_path / "run" / "sim_node.log").read_text()
+    missed = [float(t) for t in re.findall(r"no ThrustCommand for t=([0-9.]+) s", log)]
+    t_miss = min(t for t in missed if t >= t_stop)
+    assert t_miss < t_stop + 30
     states = load_recording(bag).states
     burning = [s.t_s for s in states if s.engine_on]
-    assert burning[0] < t_stop < burning[-1]                      # stopped mid-burn
-    at = {s.t_s: s.engine_on for s in states}
-    assert at[float(round(t_stop))]                               # firing when it stopped
-    off = min(s.t_s for s in states if s.t_s > t_stop and not s.engine_on)
-    assert off - t_stop <= 3.0, f"engine still on {off - t_stop:.1f} s after the stop"
+    assert burning[0] < t_miss < burning[-1]                      # stopped mid-burn
+    assert {s.t_s: s.engine_on for s in states}[t_miss]            # firing when it stopped answering
+    off = min(s.t_s for s in states if s.t_s > t_miss and not s.engine_on)
+    assert off - t_miss <= 3.0, f"engine still on {off - t_miss:.1f} s after the guidance stopped"
     assert _left_running(tmp_path) == []
 
 
