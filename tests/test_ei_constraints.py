@@ -263,3 +263,24 @@ def test_run_report_judges_the_achieved_ei():
     far, _ = achieved_usability(dict(ei, range_angle_rad=1.45), SimpleNamespace(last_cutoff_s=4000.0,
                                                                                  min_radius_m=6528e3), cfg)
     assert not far.usable and "window" in far.reasons[0]
+
+
+def test_a_free_plan_on_the_edge_of_the_window_is_one_to_hold_inside():
+    """On the kink of the targeting functions at a window bound the closed loop chatters
+    (circular-11, J2-J4: free at 1.39989 rad, 207.7 s planned, 657 s flown): within
+    PIN_MARGIN_RAD of a bound a free plan is held, a pinned one or one well inside is not."""
+    from types import SimpleNamespace
+
+    from deorbit_guidance.planning.ei_window import PIN_MARGIN_RAD
+    from deorbit_guidance.planning.outer_loop import on_window_edge
+    cfg = GuidanceConfig(targets=TargetSpec("set3"))
+
+    def plan(theta, pin=None):
+        return SimpleNamespace(converged=True, ei=SimpleNamespace(range_angle_rad=theta),
+                               _inner=SimpleNamespace(range_pin_rad=pin))
+    assert on_window_edge(plan(1.39989), cfg) == 1.4
+    assert on_window_edge(plan(1.1 + 0.5 * PIN_MARGIN_RAD), cfg) == 1.1
+    assert on_window_edge(plan(1.4 - 2 * PIN_MARGIN_RAD), cfg) is None
+    assert on_window_edge(plan(1.39989, pin=1.399), cfg) is None
+    assert on_window_edge(plan(1.40001), cfg) is None             # outside: bound_for's case
+    assert on_window_edge(plan(1.39989), replace(cfg, ei_constraints=EI_CONSTRAINTS_OFF)) is None

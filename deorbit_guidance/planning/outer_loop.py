@@ -16,6 +16,7 @@ from ..perturbed import coast_j2
 from ..site import closest_crossrange, plane_intersections
 from ..solution import Plan
 from .ei_window import (
+    PIN_MARGIN_RAD,
     bound_for,
     boundary_plans,
     lengthen_final_coast,
@@ -367,7 +368,8 @@ def j2_aware(t_s, r, v, mass_kg, config, kcfg, kep, budget):
     if pin is not None:
         alt = j2_pinned(t_s, r, v, mass_kg, config, kcfg, kep, pin)
         plan.iterations += alt.iterations
-        if alt.converged and (not plan.converged or _j2_rank(alt, config) < _j2_rank(plan, config)):
+        edge = on_window_edge(plan, config)
+        if alt.converged and (not plan.converged or edge or _j2_rank(alt, config) < _j2_rank(plan, config)):
             alt.iterations = plan.iterations
             plan = alt
     return plan
@@ -388,6 +390,22 @@ def _j2_rank(plan, config):
     return (not inside, plan.burn_time_s)
 
 
+def on_window_edge(plan, config):
+    """The window bound a free converged plan's Θ_EI lies within PIN_MARGIN_RAD of (inside),
+    or None: on the kink of the targeting functions there (they clamp at the window's
+    bounds), where the closed loop's re-solves chatter and can fall onto the other side
+    (circular-11, J2-J4 plant: free at 1.39989 rad, 207.7 s planned, 657 s flown); such a
+    plan is held PIN_MARGIN_RAD inside instead, as a plan outside the window is."""
+    if not (pinnable(config) and plan.converged and plan.ei is not None and plan._inner is not None
+            and plan._inner.range_pin_rad is None):
+        return None
+    c, th = config.ei_constraints, plan.ei.range_angle_rad
+    for bound in (c.ei_range_max_rad, c.ei_range_min_rad):
+        if abs(th - bound) < PIN_MARGIN_RAD and c.in_window(th):
+            return bound
+    return None
+
+
 def j2_window_pin(config, kep, plan):
     """Where to hold Θ_EI when the Keplerian plan is free inside the window but J2 moves the
     EI out of it, or the J2-aware solve of the plan does not converge while its Keplerian
@@ -397,7 +415,7 @@ def j2_window_pin(config, kep, plan):
         return None
     c = config.ei_constraints
     if plan.converged:
-        bound = bound_for(plan.ei.range_angle_rad, c)
+        bound = bound_for(plan.ei.range_angle_rad, c) or on_window_edge(plan, config)
     else:
         th = kep.ei.range_angle_rad
         gaps = ((c.ei_range_max_rad - th, c.ei_range_max_rad), (th - c.ei_range_min_rad, c.ei_range_min_rad))
