@@ -239,9 +239,10 @@ def test_j2_moves_a_free_plan_out_of_the_window_it_is_held_at_the_bound(seq):
 
 @pytest.fixture(scope="module")
 def circular_22_bcb():
-    """circular-22, Set 3, standard profile: BCB's optimum (Θ_EI held at 1.399 rad) ends its
-    last burn at EI, and BCBC's optimum has no final coast (S/q at EI >= 0)."""
-    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BCB")
+    """circular-22, Set 3, standard profile, the thesis's pass (where these were measured):
+    BCB's optimum (Θ_EI held at 1.399 rad) ends its last burn at EI, and BCBC's optimum has
+    no final coast (S/q at EI >= 0)."""
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BCB", opportunity="thesis")
     r, v = CASES["circular-22"].state(cfg.profile.mu_m3ps2)
     bcb = plan_deorbit(0.0, r, v, cfg.vehicle.mass_kg, cfg, "BCB")
     assert bcb.converged, bcb.reason

@@ -203,8 +203,10 @@ def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12, tol_s=1
             if ph is None:
                 break
             gp = (solver.burn_time_slope(ph) - g) / h
-        step = -g / gp if gp > 0 else -math.copysign(120.0, g)
-        step = float(np.clip(step, -limit, limit))
+        full = -g / gp if gp > 0 else -math.copysign(120.0, g)
+        if gp > 0 and abs(full) < tol_s:
+            break                   # the Newton step is below the tolerance: converged
+        step = float(np.clip(full, -limit, limit))
         for _h in range(5):
             pn = at(plan, step)
             if pn is not None and pn.burn_time_s <= plan.burn_time_s + 1e-9:
@@ -219,7 +221,7 @@ def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12, tol_s=1
         if gp is not None and gp <= 0:
             gp = None               # not convex between the iterates: probe again
         plan, g = pn, g_new
-        if abs(step) < tol_s or abs(g) < 1e-9:
+        if abs(g) < 1e-9:
             break
     plan.iterations = iters
     return plan
