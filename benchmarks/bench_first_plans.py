@@ -77,7 +77,7 @@ def main(argv=None):
     ap.add_argument("--guidance-gravity", default="j2")
     ap.add_argument("--opportunity", default="")
     ap.add_argument("--out", help="write the rows and summary as JSON")
-    ap.add_argument("--md", help="write the table as markdown (docs/first_plans.md)")
+    ap.add_argument("--md", help="write the table as markdown")
     a = ap.parse_args(argv)
     cases = list(CASES) if a.cases == "all" else a.cases.split(",")
     settings = {"targets": a.targets, "sequence": a.sequence, "plant_gravity": "j2j3j4", "profile": a.profile,
