@@ -58,8 +58,8 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     point (and the last) also gets a cheap cold solve; both are candidates, and when the
     cold plan is another, shorter branch the chain goes on from it and that branch is
     followed back (warm) to the previous cold point, so its cheap stretch between the
-    samples is not missed. (Only sets 1 and 3 have EI conditions that depend on the range
-    angle.)"""
+    samples is not missed; so is a cold plan where the chain broke (a new regime). (Only
+    sets 1 and 3 have EI conditions that depend on the range angle.)"""
     two_branches = solver.config.targets.name in ("set1", "set3")
     plans, prev = [], first
     last_cold = -1
@@ -177,7 +177,7 @@ def refine_burn_start(solver, plan, t_s, r, v, mass_kg, mu, max_iter=12, tol_s=1
     """Least burn time over the burn start of a burn-first plan: Newton on
     g(c) = dBT/dc (exact from the implicit-function theorem, Solver.burn_time_slope) with
     a secant second derivative (a 5-s probe, then the iterates), each step by continuation
-    (Solver.march), until a step is below tol_s."""
+    (Solver.march), until the Newton step is below tol_s."""
     h = 5.0
 
     def at(p, dt):
