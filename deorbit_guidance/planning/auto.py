@@ -34,7 +34,9 @@ def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget |
     with its reasons (and a note). The candidates share one budget
     (default: config.first_plan_budget() per candidate). Every candidate is planned for the
     same opportunity (`opportunity`, or the policy's ranked ones in turn until one has a
-    usable candidate), so auto compares sequences, never passes."""
+    usable candidate), so auto compares sequences, never passes. A sequence ending in a burn
+    (which ends at EI) is not planned when a minimum final coast forbids it, nor is BCBC's
+    zero-coast bound (BCB) then."""
     t_start = time.perf_counter()
     require_state(r_m, v_mps, mass_kg, config)
     r, v = np.asarray(r_m, float), np.asarray(v_mps, float)
@@ -66,8 +68,7 @@ def _auto_at(t_s, r_m, v_mps, mass_kg, config, budget, opp) -> Plan:
     plans: dict[str, Plan] = {}
     for seq in AUTO_CANDIDATES:
         p = None
-        ends_in_burn = seq.endswith("B")
-        if ends_in_burn and config.ei_constraints.min_final_coast_s > 0:
+        if seq.endswith("B") and config.ei_constraints.min_final_coast_s > 0:
             # its last burn ends at EI, which the minimum final coast forbids: never usable
             why = (f"{seq} ends its last burn at EI: engine off less than "
                    f"{config.ei_constraints.min_final_coast_s:.0f} s before EI (not planned)")
