@@ -7,7 +7,7 @@ reaches EI (t_end_s); `deorbit sim` records them, and with `--respawn` a recorde
 is started again on a new bag (BAG.1, ...). The states of the dead recorder's last moments
 (its open chunk and reorder window, ~0.6 s of wall time) and those published until its
 successor subscribed are in neither bag. This reads the state stamps of every bag (the
-complete records of an unfinished MCAP too, as `scan_counts` / `repair` see them, without
+complete records of an unfinished MCAP too, repair.complete_messages, without
 changing the bag) and names the steps that no bag holds, as ranges of sim seconds; the run's
 verdict is then not ok (closed_loop.verdict, key `recording`).
 """
@@ -17,36 +17,20 @@ import math
 from pathlib import Path
 from typing import Dict, Iterable, List, Set
 
-from mcap.records import Channel, Message
-
-from .bagdir import mcap_files
-from .errors import BagError
 from .recorder_node import cdr_stamp_ns
-from .repair import _iter_records, _Scan
+from .repair import complete_messages
 
 
 def state_steps(bag_dir, topic: str, step_s: float = 1.0) -> Set[int]:
     """The step indices k (header stamp = k * step_s) of the `topic` messages in a bag's
     complete records (an unfinished bag's too). Empty for a bag with no MCAP file."""
-    try:
-        files = mcap_files(bag_dir)
-    except BagError:
-        return set()
     step_ns = step_s * 1e9
     out: Set[int] = set()
-    for path in files:
-        scan = _Scan()
-        try:
-            for rec in _iter_records(path, scan):
-                if isinstance(rec, Channel):
-                    scan.channels[rec.id] = rec
-                elif (isinstance(rec, Message) and rec.channel_id in scan.channels
-                      and scan.channels[rec.channel_id].topic == topic):
-                    ns = cdr_stamp_ns(rec.data)
-                    if ns is not None:
-                        out.add(int(round(ns / step_ns)))
-        except BagError:
-            continue
+    for t, msg in complete_messages(bag_dir):
+        if msg is not None and t == topic:
+            ns = cdr_stamp_ns(msg.data)
+            if ns is not None:
+                out.add(int(round(ns / step_ns)))
     return out
 
 

@@ -106,25 +106,33 @@ def _parse_record(opcode: int, body: bytes) -> list:
     return []  # indexes, attachments, statistics: rebuilt by the writer
 
 
-def scan_counts(bag_dir) -> Dict[str, int]:
-    """Messages per topic in the complete records of a bag's MCAP -- also while it is being
-    written or after a crash (what `repair` would recover). {} if there is no MCAP yet."""
+def complete_messages(bag_dir) -> Iterator[Tuple[str, "Message | None"]]:
+    """(topic, None) for each channel and (topic, message) for each message in the complete
+    records of a bag's MCAP files -- also while one is being written or after a crash (what
+    `repair` would recover); nothing if there is no MCAP yet."""
     try:
         files = mcap_files(bag_dir)
     except BagError:
-        return {}
-    counts: Dict[str, int] = {}
+        return
     for path in files:
         scan = _Scan()
         try:
             for rec in _iter_records(path, scan):
                 if isinstance(rec, Channel):
                     scan.channels[rec.id] = rec
-                    counts.setdefault(rec.topic, 0)
+                    yield rec.topic, None
                 elif isinstance(rec, Message) and rec.channel_id in scan.channels:
-                    counts[scan.channels[rec.channel_id].topic] += 1
+                    yield scan.channels[rec.channel_id].topic, rec
         except BagError:
             continue
+
+
+def scan_counts(bag_dir) -> Dict[str, int]:
+    """Messages per topic in the complete records of a bag's MCAP (complete_messages);
+    {} if there is no MCAP yet."""
+    counts: Dict[str, int] = {}
+    for topic, msg in complete_messages(bag_dir):
+        counts[topic] = counts.get(topic, 0) + (msg is not None)
     return counts
 
 
