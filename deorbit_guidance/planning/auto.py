@@ -70,14 +70,10 @@ def _auto_at(t_s, r_m, v_mps, mass_kg, config, budget, opp) -> Plan:
         p = None
         if seq.endswith("B") and config.ei_constraints.min_final_coast_s > 0:
             # its last burn ends at EI, which the minimum final coast forbids: never usable
-            why = (f"{seq} ends its last burn at EI: engine off less than "
-                   f"{config.ei_constraints.min_final_coast_s:.0f} s before EI (not planned)")
-            cands.append({"sequence": seq, "converged": False, "reason": why, "flown_as": seq, "note": "",
-                          "usable": False, "dropped": why, "burn_time_s": 0.0, "propellant_kg": 0.0,
-                          "delta_v_mps": 0.0, "manual_coast_s": 0.0, "ei_range_rad": float("nan"),
-                          "solve_time_ms": 0.0})
-            continue
-        if seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
+            p = Plan(False, f"{seq} ends its last burn at EI: engine off less than "
+                     f"{config.ei_constraints.min_final_coast_s:.0f} s before EI (not planned)",
+                     seq, config.targets.name, t_s, mass_kg=mass_kg)
+        elif seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
             # skip the costly BCBC search when the BCB optimum already rules out a final coast
             p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]),
                                        budget=budget)
