@@ -10,8 +10,8 @@ from .continuation import continue_path
 
 KINK_BLEND_RAD = 0.05         # kinks of the targeting functions blended on a stopped continuation
 CHEAP_JACOBIANS = 45          # a cheap cold solve's shooting from the guess: at most this many Jacobians
-                              # (those that converge took <= 39 over the J2-aware first plans of
-                              # circular-15/-23, elliptic-10/-16; those that fail ran 60-90)
+                              # (those that converge need far fewer than the 60-90 a failing one runs
+                              # to: a development read of four J2-aware first plans, not a repo command)
 
 
 def solve_cold(ctx, seq):
