@@ -25,9 +25,10 @@ from flights import later_start, periods, site_arg, state_arg
 pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
 # namespace: (case, site, whole orbits of manual coast skipped). Flown from t = 0, circular-15
-# ignites at 1990 s (within its first orbit: nothing to skip) and circular-1 at 34,400 s (6.5
-# orbits): from 6 orbits on, circular-1 is ~5,400 s of simulated time instead of 37,500 s.
-RUNS = {"/v1": ("circular-15", (28.615, -120.0), 0), "/v2": ("circular-1", (28.615, -120.0), 6)}
+# ignites at 1990 s (within its first orbit: nothing to skip); circular-1, 22 orbits in, flies
+# its policy's pass in ~5,500 s. (From 6 orbits in, the next pass would end its burn less
+# than 600 s before EI and the policy's pass was 62,365 s ahead: a 250,000-message bag.)
+RUNS = {"/v1": ("circular-15", (28.615, -120.0), 0), "/v2": ("circular-1", (28.615, -120.0), 22)}
 
 
 def _start(case, site, orbits):
@@ -62,7 +63,7 @@ def test_two_namespaced_vehicles_in_one_domain(tmp_path):
     reports = {}
     for ns, p in procs.items():
         out, err = p.communicate(timeout=1800)
-        assert p.returncode == 0, f"{ns}: {err[-3000:]}"
+        assert p.returncode == 0, f"{ns}: {err[-3000:]}\n{out[-3000:]}"
         reports[ns] = json.loads(out)
     for ns, rep in reports.items():
         name = ns.strip("/")
