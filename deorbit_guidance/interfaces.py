@@ -49,10 +49,21 @@ class QosSpec:
     transient_local: bool = False
 
 
-STATE_QOS = QosSpec(depth=10)                        # states, commands, statuses
+STATE_QOS = QosSpec(depth=10)                        # states, commands, statuses (subscribed)
 EI_QOS = QosSpec(depth=1, transient_local=True)      # latched: a late subscriber still sees it
 TARGET_QOS = QosSpec(depth=1, transient_local=True)   # latched, like the EI report
-CLOCK_QOS = QosSpec(depth=10)
+
+# lockstep with a recorder (`deorbit sim --bag`): the recorder acknowledges the states it has
+# written (rosgraph_msgs/Clock: the newest one's stamp, when RECORDED_EVERY_S of sim time past
+# the last) and the plant does not run more than its parameter recorder_window_s ahead of that,
+# so a recorder slower than the loop, or stopped a while, slows the loop instead of losing
+# messages. The loop's publishers (state, /clock, command, status) keep LOOP_PUBLISHED_QOS's
+# depth, more than that window of 1-s steps: a reliable reader that falls behind still gets each.
+RECORDED_TOPIC = "deorbit/recorded_state"
+RECORDED_QOS = QosSpec(depth=1)
+RECORDED_EVERY_S = 20.0
+RECORDER_WINDOW_S = 200.0
+LOOP_PUBLISHED_QOS = QosSpec(depth=256)
 
 
 # --- phases (same numbers as deorbit_msgs/GuidanceStatus PHASE_*) ---------------------------

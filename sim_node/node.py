@@ -15,7 +15,11 @@ pacing:
                       dead recorder it sets the parameter hold_for_recorder, and the plant does
                       not advance until it is set false again (the new recorder has recorded a
                       state), at most startup_timeout_s; meanwhile it sends its last state again
-                      every HOLD_RESEND_S (unchanged, as to a new peer).
+                      every HOLD_RESEND_S (unchanged, as to a new peer). With recorder_window_s
+                      > 0 (`deorbit sim --bag`) the plant also does not run more than that far
+                      ahead of the states the recorder acknowledges (interfaces.RECORDED_TOPIC),
+                      waiting at most command_timeout_s each time: a recorder slower than the
+                      loop slows the loop instead of losing states.
   realtime            advance step_s every step_s / speed_factor seconds of wall time with the
                       latest valid command.
 Invalid commands (valid=False, NaN, non-unit direction, wrong frame) are rejected with a
@@ -54,6 +58,7 @@ from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     EI_TOPIC,
     FRAME_ID,
+    RECORDED_TOPIC,
     STATE_TOPIC,
     TARGET_TOPIC,
     Command,
@@ -73,8 +78,9 @@ REPUBLISH_DELAYS_S = (0.05, 0.5)        # lockstep: the awaited state again this
 HOLD_RESEND_S = 0.25                    # hold_for_recorder: the last state again this often
 
 STATE_QOS = qos_profile(interfaces.STATE_QOS)
+PUBLISHED_QOS = qos_profile(interfaces.LOOP_PUBLISHED_QOS)     # state and /clock
 EI_QOS = qos_profile(interfaces.EI_QOS)
-CLOCK_QOS = qos_profile(interfaces.CLOCK_QOS)
+RECORDED_QOS = qos_profile(interfaces.RECORDED_QOS)
 TARGET_QOS = qos_profile(interfaces.TARGET_QOS)
 
 
@@ -164,6 +170,11 @@ class SimNode(Node):
             description="lockstep: true (set by the launcher when it restarts a dead recorder) and the "
                         "plant does not advance until it is false again, at most startup_timeout_s, "
                         "sending its last state again meanwhile (a recorder is part of the step)"))
+        self.declare_parameter("recorder_window_s", 0.0, ParameterDescriptor(
+            description="lockstep: run at most this much sim time ahead of the newest state the "
+                        "recorder acknowledged (deorbit/recorded_state), waiting up to "
+                        "command_timeout_s; 0 = do not wait for a recorder",
+            floating_point_range=_frange(0.0, 1e6), **ro))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         p = self.get_parameter
@@ -217,19 +228,25 @@ class SimNode(Node):
         self._hold_released = False
         self.holds = []             # (sim t, wall seconds held, released by the launcher)
         self.latency_ms = []        # answer latency: a state published to its command taken
+        self.recorder_window_s = p("recorder_window_s").value
+        self._recorded_s = 0.0      # the newest state the recorder acknowledged (sim s)
+        self.recorder_waits = [0, 0.0, 0]   # waits, wall seconds waited, waits timed out
         # EI report fields that need the guidance's target (range angle, crossrange): from the
         # guidance's latched GuidanceTarget; without one they stay NaN
         self._report_config = GuidanceConfig()
         self._target = None
         self.flown_sequence = ""
 
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
-        self.state_pub = self.create_publisher(VehicleState, STATE_TOPIC, STATE_QOS)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, PUBLISHED_QOS)
+        self.state_pub = self.create_publisher(VehicleState, STATE_TOPIC, PUBLISHED_QOS)
         self.ei_pub = self.create_publisher(EntryInterfaceReport, EI_TOPIC, EI_QOS)
         self.cmd_sub = self.create_subscription(ThrustCommand, COMMAND_TOPIC, self._on_command,
                                                 STATE_QOS)
         self.target_sub = self.create_subscription(GuidanceTarget, TARGET_TOPIC, self._on_target,
                                                    TARGET_QOS)
+        if self.recorder_window_s > 0.0:
+            self.recorded_sub = self.create_subscription(Clock, RECORDED_TOPIC, self._on_recorded,
+                                                         RECORDED_QOS)
         self.get_logger().info(
             f"case {self.case_name}, plant gravity {gravity}, mass {self.plant.mass_kg:.3f} kg, "
             f"pacing {self.pacing}, step {self.step_s} s")
@@ -314,6 +331,29 @@ class SimNode(Node):
         (self.get_logger().info if released else self.get_logger().warn)(
             f"held at t={self.plant.t_s:.3f} s for {held:.2f} s: "
             + ("released (the new recorder records)" if released else f"not released within {limit:.1f} s"))
+
+    def _on_recorded(self, msg: Clock):
+        self._recorded_s = max(self._recorded_s, stamp_to_s(msg.clock.sec, msg.clock.nanosec))
+
+    def _wait_for_recorder(self, executor):
+        """lockstep, recorder_window_s > 0: wait (at most command_timeout_s) until the recorder
+        has acknowledged a state within the window of the next one."""
+        if self.plant.t_s - self._recorded_s <= self.recorder_window_s:
+            return
+        t0 = time.monotonic()
+        limit = self.get_parameter("command_timeout_s").value
+        while (rclpy.ok(context=self.context) and self.plant.t_s - self._recorded_s > self.recorder_window_s
+               and time.monotonic() - t0 < limit):
+            executor.spin_once(timeout_sec=0.05)
+        waited = time.monotonic() - t0
+        self.recorder_waits[0] += 1
+        self.recorder_waits[1] += waited
+        if self.plant.t_s - self._recorded_s > self.recorder_window_s:
+            self.recorder_waits[2] += 1
+            self.get_logger().warn(
+                f"recorder: no acknowledgement of a state after t={self._recorded_s:.3f} s within "
+                f"{limit:.3f} s at t={self.plant.t_s:.3f} s; going on (the bag may miss states)")
+            self._recorded_s = self.plant.t_s
 
     def _peers(self):
         return self.state_pub.get_subscription_count(), self.cmd_sub.get_publisher_count()
@@ -406,6 +446,10 @@ class SimNode(Node):
             self.get_logger().info(
                 f"answer latency: {lat['count']} answers, median {lat['median']:.4f} ms, "
                 f"p99 {lat['p99']:.4f} ms, max {lat['max']:.4f} ms")
+        if self.recorder_window_s > 0.0:
+            n, wall, late = self.recorder_waits
+            self.get_logger().info(f"recorder: the plant waited for it {n} times, {wall:.3f} s in all "
+                                   f"({late} without an acknowledgement in time)")
         self.ei_pub.publish(m)
 
     @property
@@ -449,6 +493,8 @@ class SimNode(Node):
         while not self._finished() and rclpy.ok(context=self.context):
             if self._hold is not None:
                 self._hold_for_recorder(executor)
+            if self.recorder_window_s > 0.0:
+                self._wait_for_recorder(executor)
             self._answer = None
             self._awaited = self._publish_state()
             timeout = self.get_parameter("command_timeout_s").value

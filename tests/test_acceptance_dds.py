@@ -9,6 +9,7 @@ case's state coasted two-body, the Earth turned by omega*S) instead of hours of 
   plant waits 2 s for each command): the engine is off within 3 s of sim time (read from the bag),
   `deorbit sim` exits 1 naming the burn timeouts, and no process of the run is left. SIGKILLed
   mid-burn with `--respawn`: the restarted node resumes its plan, EI on target.
+  The recorder SIGSTOPped for 3 s: the plant waits for it, the bag holds every message.
 - circular-15 to 28.615 N 120 W from 1,950 s (burn ~74-218 s, EI at ~2,014 s): `--method convex`
   reaches EI within 0.02 deg / 2 m/s with no command timeout in the burn.
 
@@ -18,6 +19,7 @@ tests/test_convex.py).
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import subprocess
@@ -111,4 +113,25 @@ def test_convex_method_over_dds_reaches_ei_on_target(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     _assert_on_target(rep)
     assert 100.0 < rep["burn_time_s"] < 200.0 and rep["sim_time_s"] < 2500.0
+    assert _left_running(tmp_path) == []
+
+
+def test_recorder_sigstopped_3_s_the_plant_waits_and_the_bag_holds_every_message(tmp_path):
+    """The recorder is part of the step: stopped 3 s at t = 100 s (the loop runs ~1,000 steps a
+    second, more than the ~1,060 left to EI), the plant waits for its acknowledgement instead of
+    running on, and the bag holds every state, command and status: the verdict is ok."""
+    from deorbit_guidance.recording.loading import load_recording
+    bag = tmp_path / "bag"
+    p, rep = _sim(tmp_path, 67, ELLIPTIC, "--fault", "stoprec@100:3", "--bag", str(bag), wait_s="30")
+    assert p.returncode == 0, p.stderr[-2000:]
+    _assert_on_target(rep)
+    (fault,) = rep["faults"]
+    assert fault["action"] == "stoprec" and fault["sim_t_s"] < rep["sim_time_s"] - 400, fault
+    cov = rep["recording"]
+    assert cov["states_missing"] == 0 and cov["states_expected"] == math.ceil(rep["sim_time_s"]), cov
+    rec = load_recording(bag)
+    assert len(rec.states) == len(rec.commands) == len(rec.statuses) == cov["states_expected"]
+    log = (tmp_path / "run" / "sim_node.log").read_text()
+    waits = re.search(r"the plant waited for it (\d+) times, ([0-9.]+) s in all \((\d+) without", log)
+    assert waits and int(waits[1]) >= 1 and float(waits[2]) >= 2.0 and int(waits[3]) == 0, log[-2000:]
     assert _left_running(tmp_path) == []

@@ -20,6 +20,9 @@ def test_state_fault_options():
         with pytest.raises(UsageError, match="state-fault"):
             parse_state_fault(bad)
     assert parse_fault("killrec@2082") == ("killrec", 2082.0, 0.0)
+    assert parse_fault("stoprec@2082:3") == ("stoprec", 2082.0, 3.0)
+    with pytest.raises(UsageError, match="stoprec@SIM_S:WALL_S"):
+        parse_fault("pause@2082")
 
 
 class _Pub:

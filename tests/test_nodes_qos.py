@@ -1,7 +1,14 @@
 """nodes.qos: the contract's QosSpec as rclpy profiles (the same the nodes used to spell out)."""
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from deorbit_guidance.interfaces import CLOCK_QOS, EI_QOS, STATE_QOS, QosSpec
+from deorbit_guidance.interfaces import (
+    EI_QOS,
+    LOOP_PUBLISHED_QOS,
+    RECORDED_EVERY_S,
+    RECORDER_WINDOW_S,
+    STATE_QOS,
+    QosSpec,
+)
 from deorbit_guidance.nodes.qos import qos_profile
 
 
@@ -13,8 +20,10 @@ def test_contract_profiles():
     assert qos_profile(EI_QOS) == QoSProfile(history=keep, depth=1,
                                              reliability=ReliabilityPolicy.RELIABLE,
                                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    assert qos_profile(CLOCK_QOS) == QoSProfile(history=keep, depth=10,
-                                                reliability=ReliabilityPolicy.RELIABLE)
+    # the loop's publishers keep more than the window a lagging recorder may be behind
+    assert qos_profile(LOOP_PUBLISHED_QOS) == QoSProfile(history=keep, depth=256,
+                                                         reliability=ReliabilityPolicy.RELIABLE)
+    assert LOOP_PUBLISHED_QOS.depth > RECORDER_WINDOW_S + RECORDED_EVERY_S
 
 
 def test_best_effort_and_depth():

@@ -37,6 +37,8 @@ from deorbit_guidance.interfaces import (
     EI_QOS,
     EI_TOPIC,
     PHASE_NAMES,
+    RECORDED_TOPIC,
+    RECORDER_WINDOW_S,
     STATE_QOS,
     STATE_TOPIC,
     STATUS_TOPIC,
@@ -87,7 +89,7 @@ def guidance_params(config: GuidanceConfig) -> dict:
     return full
 
 
-def sim_params(setup, args, min_subscribers: int) -> dict:
+def sim_params(setup, args, min_subscribers: int, recorder_window_s: float = 0.0) -> dict:
     return {"case": setup.case_name, "initial_state": list(setup.r0) + list(setup.v0),
             "mass_kg": setup.mass_kg, "vehicle": setup.config.vehicle.name,
             "plant.gravity": setup.plant_gravity, "plant.mu_m3ps2": setup.config.profile.mu_m3ps2,
@@ -95,7 +97,7 @@ def sim_params(setup, args, min_subscribers: int) -> dict:
             "command_timeout_s": float(args.command_timeout_s), "step_s": 1.0,
             "max_time_s": float(args.max_sim_time_s),
             "startup_timeout_s": float(min(60.0, max(5.0, args.timeout_s / 2))),
-            "min_state_subscribers": int(min_subscribers)}
+            "min_state_subscribers": int(min_subscribers), "recorder_window_s": float(recorder_window_s)}
 
 
 def run_metadata(setup, args, domain_id) -> dict:
@@ -453,7 +455,9 @@ def run_dds(setup, args):
     # matches only /guidance_node)
     gpath.write_text(params_yaml("/**", gpar))
     # the plant waits for the guidance and the recorder
-    spath.write_text(params_yaml("/**", sim_params(setup, args, 2 if have_recorder else 1)))
+    # (and, in lockstep, does not run more than RECORDER_WINDOW_S ahead of what it recorded)
+    window = RECORDER_WINDOW_S if have_recorder and args.pacing == "lockstep" else 0.0
+    spath.write_text(params_yaml("/**", sim_params(setup, args, 2 if have_recorder else 1, window)))
 
     ros = LauncherNode(env, domain_id, "deorbit_launcher")
     node, executor = ros.node, ros.executor
@@ -496,7 +500,8 @@ def run_dds(setup, args):
 
             def recorder(bag, log_name):
                 r = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", bag, *topics,
-                                        "--stop-on-ei", "--use-sim-time",
+                                        "--stop-on-ei", "--use-sim-time", "--acknowledge",
+                                        qualified(STATE_TOPIC, ns), qualified(RECORDED_TOPIC, ns),
                                         "--metadata-json", str(meta)],
                            env, run_dir / log_name, RECORDER_GRACE_S)
                 r.self_stopping = True
@@ -534,13 +539,18 @@ def run_dds(setup, args):
             sim_t = st.state_stamp.sec + st.state_stamp.nanosec * 1e-9 if st is not None else -1.0
             while pending and sim_t >= pending[0][1] and stopped is None:
                 action, at_s, dur_s = pending.pop(0)
-                print(f"[deorbit sim] fault: {action} guidance_node at sim t {sim_t:.0f} s", file=sys.stderr)
+                target = "recorder" if action.endswith("rec") else "guidance_node"
+                print(f"[deorbit sim] fault: {action} {target} at sim t {sim_t:.0f} s", file=sys.stderr)
                 faults_done.append({"action": action, "sim_t_s": sim_t, "wall_s": dur_s})
                 if action == "kill":
                     guidance.proc.send_signal(signal.SIGKILL)
                 elif action == "killrec":
                     if rec is not None:
                         rec.proc.send_signal(signal.SIGKILL)
+                elif action == "stoprec":
+                    if rec is not None:
+                        rec.proc.send_signal(signal.SIGSTOP)
+                        stopped = (rec, time.monotonic() + dur_s)
                 else:
                     guidance.proc.send_signal(signal.SIGSTOP)
                     stopped = (guidance, time.monotonic() + dur_s)

@@ -2,6 +2,7 @@
 
     deorbit record --bag DIR [--topics T ...] [--all] [--clock] [--stop-on-ei]
                    [--duration-s N] [--metadata-json JSON_OR_FILE] [--use-sim-time]
+                   [--acknowledge STATE_TOPIC ACK_TOPIC]
 
 Also the recorder's own process: `python -m deorbit_guidance.cli.record --bag DIR ...` (what
 `deorbit sim --bag` starts), with the same options. Bad bag directories and arguments exit 2
@@ -36,6 +37,10 @@ def add_arguments(p: argparse.ArgumentParser, bag_required=True):
     p.add_argument("--use-sim-time", action="store_true",
                    help="log times are sim time: the recorder's clock is /clock (as ros2 bag "
                    "record --use-sim-time); messages are written in log-time order either way")
+    p.add_argument("--acknowledge", nargs=2, metavar=("STATE_TOPIC", "ACK_TOPIC"), default=None,
+                   help="publish on ACK_TOPIC (rosgraph_msgs/Clock) the stamp of the newest "
+                   "STATE_TOPIC message written, every few: a lockstep plant waits for it "
+                   "(sim_node recorder_window_s; what `deorbit sim --bag` runs)")
 
 
 def load_metadata_json(value: Optional[str]) -> dict:
@@ -64,7 +69,8 @@ def run_from_args(args) -> int:
     try:
         return run(args.bag, topics=args.topics, clock=args.clock, all_topics=args.all_topics,
                    stop_on_ei=args.stop_on_ei, duration_s=args.duration_s, metadata=metadata,
-                   compression=args.compression, use_sim_time=args.use_sim_time)
+                   compression=args.compression, use_sim_time=args.use_sim_time,
+                   acknowledge=tuple(args.acknowledge) if args.acknowledge else None)
     except BagError as exc:
         raise UsageError(str(exc)) from None
 

@@ -101,7 +101,7 @@ def register(subparsers):
                    help="restart the guidance node when it exits before EI (as ROS 2 launch's respawn=True)")
     p.add_argument("--max-respawns", type=int, default=3, help="with --respawn: at most this many restarts")
     # fault injection for the fault table (validation/faults.py): kill@SIM_S, stop@SIM_S:WALL_S
-    # (the guidance node), killrec@SIM_S (the recorder); --state-fault: the states reach the
+    # (the guidance node), killrec@SIM_S, stoprec@SIM_S:WALL_S (the recorder); --state-fault: the states reach the
     # guidance through sim_node.fault_relay, e.g. drop=0.1,seed=15 / delay=0.2 / dup,reorder
     p.add_argument("--fault", action="append", default=[], help=argparse.SUPPRESS)
     p.add_argument("--state-fault", default="", help=argparse.SUPPRESS)
@@ -205,17 +205,21 @@ def start_later(config: GuidanceConfig, params: dict, r, v, start_s: float, plan
     return [float(c) for c in rr], [float(c) for c in vv], config
 
 
+FAULT_HELP = "use kill@SIM_S, stop@SIM_S:WALL_S, killrec@SIM_S or stoprec@SIM_S:WALL_S"
+
+
 def parse_fault(text: str):
-    """'kill@25560' or 'stop@25560:5' -> (action, sim time s, wall seconds)."""
+    """'kill@25560', 'stop@25560:5' (guidance node), 'killrec@2082', 'stoprec@2082:3' (recorder)
+    -> (action, sim time s, wall seconds)."""
     action, _, rest = str(text).partition("@")
     at, _, dur = rest.partition(":")
     try:
         at_s, dur_s = float(at), float(dur or 0.0)
     except ValueError:
-        raise UsageError(f"--fault {text!r}: use kill@SIM_S or stop@SIM_S:WALL_S") from None
-    if action not in ("kill", "stop", "killrec") or not (math.isfinite(at_s) and at_s >= 0 and math.isfinite(dur_s)
+        raise UsageError(f"--fault {text!r}: {FAULT_HELP}") from None
+    if action not in ("kill", "stop", "killrec", "stoprec") or not (math.isfinite(at_s) and at_s >= 0 and math.isfinite(dur_s)
                                               and dur_s >= 0):
-        raise UsageError(f"--fault {text!r}: use kill@SIM_S or stop@SIM_S:WALL_S")
+        raise UsageError(f"--fault {text!r}: {FAULT_HELP}")
     return action, at_s, dur_s
 
 

@@ -53,6 +53,7 @@ from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     FRAME_ID,
     HOLD_S,
+    LOOP_PUBLISHED_QOS,
     STATE_QOS,
     STATE_TOPIC,
     STATUS_TOPIC,
@@ -69,7 +70,8 @@ from deorbit_guidance.nodes.messages import blank_status, target_message
 from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, descriptor
 from deorbit_guidance.nodes.qos import qos_profile
 
-QOS = qos_profile(STATE_QOS)  # states in, commands and statuses out
+QOS = qos_profile(STATE_QOS)  # states in (and the adapters' topics)
+PUBLISHED_QOS = qos_profile(LOOP_PUBLISHED_QOS)  # commands and statuses out
 LATCHED_QOS = qos_profile(TARGET_QOS)  # the target: reliable, transient-local
 MATCH_WAIT_S = 10.0          # first command: wait this long for the plant's subscription
 
@@ -140,7 +142,7 @@ class GuidanceNode(LifecycleNode):
         self._resume_from_checkpoint()
         self._published_target = None
         self._last_state_s = None
-        self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, QOS)
+        self.status_pub = self.create_publisher(GuidanceStatus, STATUS_TOPIC, PUBLISHED_QOS)
         self.target_pub = self.create_publisher(GuidanceTarget, TARGET_TOPIC, LATCHED_QOS)
         self.state_sub = self.create_subscription(VehicleState, STATE_TOPIC, self._on_state, QOS)
         self._create_adapters()
@@ -154,7 +156,7 @@ class GuidanceNode(LifecycleNode):
         # the command publisher appears at the first activation: a plant that waits for a
         # command publisher (the sim node does) starts only when its states will be answered
         if self.cmd_pub is None:
-            self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, QOS)
+            self.cmd_pub = self.create_publisher(ThrustCommand, COMMAND_TOPIC, PUBLISHED_QOS)
         self._active = True
         self.get_logger().info("active: answering states")
         return super().on_activate(state)

@@ -1,7 +1,7 @@
 """Recorder node: records deorbit topics (raw CDR) into a rosbag2-compatible MCAP bag.
 
     run(bag, topics=None, clock=False, all_topics=False, stop_on_ei=False, duration_s=None,
-        metadata=None, use_sim_time=False)
+        metadata=None, use_sim_time=False, acknowledge=None)
 
 started as its own process by `deorbit record` / `python -m deorbit_guidance.cli.record`
 (the command line is in deorbit_guidance.cli.record; `deorbit sim --bag` starts it that way).
@@ -26,6 +26,10 @@ started as its own process by `deorbit record` / `python -m deorbit_guidance.cli
   epoch), ``publish_time`` = the publisher's ``source_timestamp``. Either way the writer puts
   the messages in log_time order across topics (``writer``: a reorder window of
   ``SIM_REORDER_WINDOW_NS`` of sim time, ``WALL_REORDER_WINDOW_NS`` of wall time).
+- ``acknowledge`` = (state topic, ack topic): the recorder is part of a lockstep plant's step.
+  It publishes on the ack topic (rosgraph_msgs/Clock, ``interfaces.RECORDED_QOS``) the stamp of
+  the newest state it has handed to the writer, the first and then when ``RECORDED_EVERY_S``
+  of sim time past the last acknowledged, and the plant does not run more than its ``recorder_window_s`` ahead (sim_node.node).
 - Stops and closes the bag cleanly (summary, footer, metadata.yaml) on SIGINT / SIGTERM, after
   ``duration_s``, or with ``stop_on_ei`` when an EntryInterfaceReport has been recorded
   (messages already delivered are drained for up to 0.3 s first).
@@ -44,9 +48,16 @@ import os
 import signal
 import struct
 import time
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
-from deorbit_guidance.interfaces import EI_TOPIC, TOPIC_TYPES, QosSpec, qualified
+from deorbit_guidance.interfaces import (
+    EI_TOPIC,
+    RECORDED_EVERY_S,
+    RECORDED_QOS,
+    TOPIC_TYPES,
+    QosSpec,
+    qualified,
+)
 from deorbit_guidance.nodes.qos import qos_profile as rclpy_qos
 
 from .errors import BagError
@@ -138,7 +149,7 @@ class Recorder:
 
     def __init__(self, node, writer: BagWriter, topics: Optional[Dict[str, Optional[str]]] = None,
                  all_topics: bool = False, stop_on_ei: bool = False, log=None,
-                 use_sim_time: bool = False):
+                 use_sim_time: bool = False, acknowledge: Optional[Tuple[str, str]] = None):
         self.node = node
         self.writer = writer
         # topic -> expected type (None: take it from the graph)
@@ -155,6 +166,12 @@ class Recorder:
         self._stamped: Dict[str, bool] = {}
         self._first: set = set()             # topics with a message recorded
         self._log = log or (lambda text: print(text, flush=True))
+        self.acked_topic, self._ack_pub, self._acked_ns = None, None, None
+        if acknowledge:
+            from rosgraph_msgs.msg import Clock
+            self.acked_topic = _abs(acknowledge[0])
+            self._ack_pub = node.create_publisher(Clock, _abs(acknowledge[1]), rclpy_qos(RECORDED_QOS))
+            self._ack_msg = Clock()
         self._timer = node.create_timer(DISCOVERY_PERIOD_S, self.discover)
         self.discover()
 
@@ -228,12 +245,23 @@ class Recorder:
             return
         self.writer.write(name, data, log_ns, pub_ns, seq)
         self.received += 1
+        if name == self.acked_topic:
+            self._acknowledge(data)
         if name not in self._first:
             # (`deorbit sim --respawn` releases a plant held for a restarted recorder on this line)
             self._first.add(name)
             self._log(f"recorder: first message on {name}")
         if is_ei and self.stop_on_ei and self.stop_reason is None:
             self.stop_reason = "entry interface report"
+
+    def _acknowledge(self, data):
+        """The stamp of the state just written: the first, then RECORDED_EVERY_S past the last
+        acknowledged (by time, not count: after a gap the next state is acknowledged at once)."""
+        ns = cdr_stamp_ns(data)
+        if ns is not None and (self._acked_ns is None or ns - self._acked_ns >= RECORDED_EVERY_S * 1e9):
+            self._acked_ns = ns
+            self._ack_msg.clock.sec, self._ack_msg.clock.nanosec = divmod(ns, 10**9)
+            self._ack_pub.publish(self._ack_msg)
 
 
 def wanted_topics(topics: Optional[List[str]], clock: bool) -> Dict[str, Optional[str]]:
@@ -251,7 +279,7 @@ def wanted_topics(topics: Optional[List[str]], clock: bool) -> Dict[str, Optiona
 def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
         all_topics: bool = False, stop_on_ei: bool = False, duration_s: Optional[float] = None,
         metadata: Optional[dict] = None, compression: str = "zstd", log=None,
-        use_sim_time: bool = False) -> int:
+        use_sim_time: bool = False, acknowledge: Optional[Tuple[str, str]] = None) -> int:
     """Records until SIGINT/SIGTERM, duration_s, or (stop_on_ei) an EI report; closes the bag.
 
     Raises BagError for a bad bag directory. Returns the number of messages recorded.
@@ -283,7 +311,7 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
         executor.add_node(node)
         log(f"recorder: started, bag {writer.bag_dir}")
         rec = Recorder(node, writer, wanted_topics(topics, clock), all_topics, stop_on_ei, log,
-                       use_sim_time=use_sim_time)
+                       use_sim_time=use_sim_time, acknowledge=acknowledge)
         deadline = None if duration_s is None else time.monotonic() + duration_s
         while stop["signal"] is None and rec.stop_reason is None:
             if deadline is not None and time.monotonic() >= deadline:

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Dict, Optional
 
 
-def _git_revision(cwd: Path) -> str:
+def git_revision(cwd: Path) -> str:
+    """HEAD of the tree at `cwd`, '-dirty' with uncommitted changes to tracked files."""
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True,
                              text=True, timeout=5)
@@ -46,6 +47,6 @@ def run_config(config: Optional[dict] = None) -> Dict[str, str]:
     for key, value in (config or {}).items():
         out[str(key)] = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
     out.setdefault("package_version", package_version())
-    out.setdefault("git_revision", _git_revision(Path(__file__).resolve().parent))
+    out.setdefault("git_revision", git_revision(Path(__file__).resolve().parent))
     out.setdefault("recorded_at_utc", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     return out
