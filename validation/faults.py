@@ -28,6 +28,7 @@ import argparse
 import json
 import math
 import random
+import re
 import subprocess
 import sys
 import time
@@ -226,18 +227,24 @@ def dds_scenarios(b0, b1):
          "2", False),
         ("recorder SIGKILL mid-burn + respawn", f"SIGKILL of the recorder at t = {mid_burn:.0f} s, --respawn "
          "(new bag BAG.1)", [*CASE_ARGS, "--fault", f"killrec@{mid_burn:.0f}", *resp], "2", True),
+        ("recorder SIGSTOP 3 s mid-burn", f"SIGSTOP of the recorder at t = {mid_burn:.0f} s, SIGCONT 3 s later",
+         [*CASE_ARGS, "--fault", f"stoprec@{mid_burn:.0f}:3"], "2", True),
     ]
 
 
 def bag_check(rep, run_dir) -> str:
-    """What the killed recorder's bag and its successor hold: the first bag is repaired
-    (`deorbit bag repair`) and read, the successor read."""
+    """What the recorder's bags hold. Killed and restarted: the first bag is repaired (`deorbit
+    bag repair`) and read, the successor read. Stopped a while: the one bag's coverage and the
+    plant's waits for the recorder."""
     from deorbit_guidance.recording.errors import BagError
     from deorbit_guidance.recording.info import bag_info
     from deorbit_guidance.recording.repair import repair, scan_counts
     bags = rep.get("bags") or []
     if len(bags) < 2:
-        return f"{len(bags)} bag(s): the recorder was not restarted"
+        log = (Path(run_dir) / "sim_node.log").read_text(errors="replace")
+        waits = re.search(r"recorder: the plant (waited for it .*)", log)
+        return (f"{len(bags)} bag: {(rep.get('recording') or {}).get('reason', '?')}; the plant "
+                f"{waits[1] if waits else 'did not say whether it waited for the recorder'}")
     state = "/deorbit/vehicle_state"
     try:
         before = scan_counts(bags[0]).get(state, 0)
