@@ -33,6 +33,7 @@ from deorbit_guidance.interfaces import Phase
 from deorbit_guidance.kepler import coast_si, orbital_period_s, propagate
 from deorbit_guidance.open_loop import fly_open_loop
 from deorbit_guidance.planning import Solver, choose_target, plan_auto, plan_deorbit
+from deorbit_guidance.recording.runconfig import git_revision
 from deorbit_guidance.targets import TargetSpec
 
 # goals of issue 17, in units of the reference (DOP853 simulations of the plan) or seconds
@@ -185,14 +186,15 @@ def _loop_wall(log_text):
     return None if t0 is None or t1 is None else t1 - t0
 
 
-def bench_dds(case, executor="events"):
+def bench_dds(case, executor="events", bag=False):
     """`deorbit sim` over DDS (lockstep): whole-run and loop-only speed, the nodes spinning
-    `executor` (nodes/executor.py; 'single' is the reference: rclpy's SingleThreadedExecutor)."""
+    `executor` (nodes/executor.py; 'single' is the reference: rclpy's SingleThreadedExecutor);
+    with `bag`, the recorder too (part of the step: the plant waits for it when it lags)."""
     with tempfile.TemporaryDirectory(prefix="deorbit-bench-") as tmp:
         env = dict(os.environ, ROS_LOG_DIR=str(Path(tmp) / "ros_log"), DEORBIT_EXECUTOR=executor)
         cmd = [sys.executable, "-m", "deorbit_guidance.cli", "sim", "--json", "--quiet", "--case", case,
                "--targets", "set3", "--sequence", "CBC", "--run-dir", str(Path(tmp) / "run"),
-               "--domain-id", str(1 + (os.getpid() + 17) % 100)]
+               "--domain-id", str(1 + (os.getpid() + 17) % 100)] + (["--bag", str(Path(tmp) / "bag")] if bag else [])
         t = time.perf_counter()
         res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
         wall = time.perf_counter() - t
@@ -201,7 +203,7 @@ def bench_dds(case, executor="events"):
         d = json.loads(res.stdout)
         log = Path(tmp) / "run" / "sim_node.log"
         loop = _loop_wall(log.read_text()) if log.exists() else None
-    return {"executor": executor, "sim_time_s": d["sim_time_s"], "wall_s": wall,
+    return {"executor": executor, "bag": bag, "sim_time_s": d["sim_time_s"], "wall_s": wall,
             "x_realtime": d["sim_time_s"] / wall, "loop_wall_s": loop,
             "loop_x_realtime": None if not loop else d["sim_time_s"] / loop,
             "answer_latency_ms": d.get("answer_latency_ms")}
@@ -209,11 +211,8 @@ def bench_dds(case, executor="events"):
 
 def _machine():
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).resolve().parent, check=False).stdout.strip()
-    except OSError:
-        commit = ""
+    rev = git_revision(Path(__file__).resolve().parent)
+    commit = rev[:7] + ("-dirty" if rev.endswith("-dirty") else "")
     return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
             "python": platform.python_version(), "commit": commit, "load_avg": [round(x, 2) for x in load]}
 
@@ -256,13 +255,14 @@ def _lines(fig):
     for name, d in fig["loop"].items():
         goal = "  goal <= 5 s: " + ("met" if d["wall_s"] <= 5.0 else "not met") if name == "j2_auto" else ""
         L.append(f"  {name:34s} {d['wall_s']:8.2f} s wall, {d['x_realtime']:8.0f} x real time{goal}")
-    for key, label in (("dds", "closed loop over DDS (lockstep)"),
-                       ("dds_reference", "  reference: the same with rclpy's SingleThreadedExecutor")):
+    for key, label in (("dds_recorded", "closed loop over DDS (lockstep), recorder on"),
+                       ("dds", "closed loop over DDS (lockstep), no recorder"),
+                       ("dds_reference", "  reference: no recorder, rclpy's SingleThreadedExecutor")):
         d = fig.get(key)
         if d and "error" not in d:
             lx = d["loop_x_realtime"]
             lat = d.get("answer_latency_ms") or {}
-            goal = (f", goal >= 2000 x: {'met' if lx and lx >= 2000 else 'not met'}" if key == "dds" else "")
+            goal = (f", goal >= 2000 x: {'met' if lx and lx >= 2000 else 'not met'}" if key == "dds_recorded" else "")
             L.append(f"{label}: {d['wall_s']:.2f} s wall, {d['x_realtime']:.0f} x real time (whole run); "
                      f"loop alone {lx if lx is None else round(lx)} x{goal}"
                      + (f"; answer latency median {lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms"
@@ -284,6 +284,7 @@ def run(args):
            "j2": bench_j2(args.case, max(2, rep // 2), auto=not args.quick),
            "loop": bench_loop(args.case, auto=not args.quick)}
     if not (args.quick or args.skip_dds):
+        fig["dds_recorded"] = bench_dds(args.case, bag=True)
         fig["dds"] = bench_dds(args.case)
         fig["dds_reference"] = bench_dds(args.case, "single")
     lines = _lines(fig)
