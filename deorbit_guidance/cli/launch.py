@@ -23,11 +23,13 @@ import os
 import re
 import shlex
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 from deorbit_guidance.closed_loop import achieved_ei, guidance_step, verdict
 from deorbit_guidance.config import GuidanceConfig
@@ -136,6 +138,30 @@ def print_report(rep: dict, as_json: bool, out=sys.stdout):
         print(f"verdict: {'ok' if v['ok'] else 'NOT ok'}", file=out)
         for reason in v["reasons"]:
             print(f"  - {reason}", file=out)
+
+
+class StatusFields(NamedTuple):
+    t_s: float          # state_stamp: the sim time of the state answered
+    phase: int
+    reason: str
+
+
+def status_fields(data: bytes) -> StatusFields:
+    """state_stamp, phase and reason of a serialized GuidanceStatus (CDR, either byte order),
+    without deserializing the plan it carries: header (stamp, frame_id), phase, converged and
+    reason lead; state_stamp is the last field."""
+    e = "<" if data[1] & 1 else ">"
+    at = 4 + 8                                           # encapsulation, header.stamp
+    (n,) = struct.unpack_from(e + "I", data, at)
+    at += 4 + n                                          # header.frame_id
+    phase = data[at]
+    at += 2                                              # phase, converged
+    at += -(at - 4) % 4                                  # the string's length is 4-aligned
+    (n,) = struct.unpack_from(e + "I", data, at)
+    reason = bytes(data[at + 4:at + 4 + max(0, n - 1)]).decode("utf-8", "replace")
+    end = len(data) - (data[3] & 3)                      # the encapsulation's padding count
+    sec, nsec = struct.unpack_from(e + "iI", data, end - 8)
+    return StatusFields(sec + nsec * 1e-9, phase, reason)
 
 
 class Progress:
@@ -471,13 +497,15 @@ def run_dds(setup, args):
     def on_ei(msg):
         got.setdefault("ei", msg)
 
-    def on_status(msg):
-        got["status"] = msg
-        prog(msg.state_stamp.sec + msg.state_stamp.nanosec * 1e-9, msg.phase, msg.reason)
+    def on_status(data):
+        got["status"] = st = status_fields(data)
+        prog(st.t_s, st.phase, st.reason)
 
     ns = namespace_of(args)
     node.create_subscription(EntryInterfaceReport, qualified(EI_TOPIC, ns), on_ei, qos_profile(EI_QOS))
-    node.create_subscription(GuidanceStatus, qualified(STATUS_TOPIC, ns), on_status, qos_profile(STATE_QOS))
+    # raw: the launcher reads three fields of every status, not the whole plan in it
+    node.create_subscription(GuidanceStatus, qualified(STATUS_TOPIC, ns), on_status, qos_profile(STATE_QOS),
+                             raw=True)
     ros_ns = ros_args_for(ns)
     py = sys.executable
     children = []
@@ -536,7 +564,7 @@ def run_dds(setup, args):
         while "ei" not in got and not failure:
             executor.spin_once(timeout_sec=0.1)
             st = got.get("status")
-            sim_t = st.state_stamp.sec + st.state_stamp.nanosec * 1e-9 if st is not None else -1.0
+            sim_t = st.t_s if st is not None else -1.0
             while pending and sim_t >= pending[0][1] and stopped is None:
                 action, at_s, dur_s = pending.pop(0)
                 target = "recorder" if action.endswith("rec") else "guidance_node"
@@ -598,7 +626,7 @@ def run_dds(setup, args):
                 break
             if time.monotonic() > deadline:
                 st = got.get("status")
-                where = (f" (sim t {st.state_stamp.sec} s, phase {PHASE_NAMES.get(st.phase)})"
+                where = (f" (sim t {st.t_s:.0f} s, phase {PHASE_NAMES.get(st.phase)})"
                          if st is not None else " (no guidance status seen)")
                 failure = f"timeout: no EI report within {args.timeout_s:g} s{where}"
                 break

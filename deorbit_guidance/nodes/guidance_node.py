@@ -443,8 +443,8 @@ class GuidanceNode(LifecycleNode):
         c.plan_id = cmd.plan_id
         c.state_stamp = stamp
         c.valid = cmd.valid
+        self.cmd_pub.publish(c)           # first: the plant waits for it, not for the status
         st = self._status(out, reason, stamp)
-        self.cmd_pub.publish(c)
         self._publish_target(stamp)
         if warning:
             st.reason = f"{st.reason}; {warning}" if st.reason else warning

@@ -160,6 +160,10 @@ class Recorder:
         self.subscriptions = {}
         self.received = 0
         self.use_sim_time = use_sim_time
+        # the middleware's message info (receive and source stamps) only for wall-clock log
+        # times: without it the EventsExecutor takes the messages (raw with info fails on it)
+        self.with_info = not use_sim_time
+        self._counts: Dict[str, int] = {}    # messages per topic (the MCAP sequence without info)
         self.clock_topic = next((t for t in self.wanted if t == CLOCK_TOPIC or
                                  t.endswith(CLOCK_TOPIC)), CLOCK_TOPIC)
         self.sim_ns = 0                      # the recorder's clock (sim time) with use_sim_time
@@ -215,8 +219,12 @@ class Recorder:
             self._stamped[name] = leads_with_stamp(type_name)
             is_ei = type_name == EI_TYPE
 
-            def callback(data, info, _name=name, _is_ei=is_ei):
-                self._on_message(_name, data, info, _is_ei)
+            if self.with_info:
+                def callback(data, info, _name=name, _is_ei=is_ei):
+                    self._on_message(_name, data, info, _is_ei)
+            else:
+                def callback(data, _name=name, _is_ei=is_ei):
+                    self._on_message(_name, data, None, _is_ei)
 
             self.subscriptions[name] = self.node.create_subscription(
                 cls, name, callback, adapted_qos(offered), raw=True)
@@ -231,7 +239,8 @@ class Recorder:
         return self.sim_ns if self.use_sim_time else time.time_ns()
 
     def _on_message(self, name, data, info, is_ei):
-        seq = (info or {}).get("publication_sequence_number") or 0
+        n = self._counts[name] = self._counts.get(name, 0) + 1
+        seq = (info or {}).get("publication_sequence_number") or n
         if self.use_sim_time:
             stamp = cdr_stamp_ns(data) if self._stamped.get(name) else None
             if name == self.clock_topic and stamp is not None:
@@ -304,10 +313,12 @@ def run(bag: str, topics: Optional[List[str]] = None, clock: bool = False,
     node = None
     try:
         node = rclpy.create_node(f"deorbit_recorder_{os.getpid()}", context=context)
-        # raw subscriptions with message info: the SingleThreadedExecutor (rclpy's EventsExecutor
-        # fails on them in Jazzy: SystemError)
+        # raw subscriptions with message info (wall-clock log times): the SingleThreadedExecutor
+        # (rclpy's EventsExecutor fails on them in Jazzy: SystemError); without, the faster one
         from rclpy.executors import SingleThreadedExecutor
-        executor = SingleThreadedExecutor(context=context)
+
+        from deorbit_guidance.nodes.executor import make_executor
+        executor = make_executor(context) if use_sim_time else SingleThreadedExecutor(context=context)
         executor.add_node(node)
         log(f"recorder: started, bag {writer.bag_dir}")
         rec = Recorder(node, writer, wanted_topics(topics, clock), all_topics, stop_on_ei, log,
