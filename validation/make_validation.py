@@ -25,7 +25,7 @@ from deorbit_guidance.constants import PROFILES, SHUTTLE_TARGETING
 from deorbit_guidance.kepler import coast_si
 from deorbit_guidance.open_loop import fly_open_loop
 from deorbit_guidance.planning import Solver, plan_deorbit
-from deorbit_guidance.recording.runconfig import git_revision
+from deorbit_guidance.recording.runconfig import git_revision, short_revision
 from deorbit_guidance.targets import TargetSpec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -171,6 +171,7 @@ def table_high(res, t48, t49, t410):
 
 
 def main(argv=None):
+    commit = short_revision(git_revision(ROOT))          # before this run writes anything
     ap = argparse.ArgumentParser()
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", default=str(ROOT / "docs" / "validation.md"))
@@ -230,14 +231,9 @@ def main(argv=None):
                            how=("tables re-rendered from the saved runs in docs/validation.json" if a.render
                                 else f"{wall:.0f} s on {a.jobs} processes"),
                            date=time.strftime("%Y-%m-%d"), n=len(results),
-                           commit=short_revision(git_revision(ROOT)))
+                           commit=commit)
     Path(a.out).write_text(text)
     print(f"wrote {a.out} ({len(results)} runs, {wall:.0f} s)", file=sys.stderr)
-
-
-def short_revision(rev: str) -> str:
-    """'<12 hex>' or '<12 hex>-dirty' of a full revision."""
-    return rev[:12] + ("-dirty" if rev.endswith("-dirty") else "")
 
 
 TEMPLATE = """# Validation of the guidance core

@@ -33,7 +33,7 @@ from deorbit_guidance.interfaces import Phase
 from deorbit_guidance.kepler import coast_si, orbital_period_s, propagate
 from deorbit_guidance.open_loop import fly_open_loop
 from deorbit_guidance.planning import Solver, choose_target, plan_auto, plan_deorbit
-from deorbit_guidance.recording.runconfig import git_revision
+from deorbit_guidance.recording.runconfig import git_revision, short_revision
 from deorbit_guidance.targets import TargetSpec
 
 # goals of issue 17, in units of the reference (DOP853 simulations of the plan) or seconds
@@ -211,8 +211,7 @@ def bench_dds(case, executor="events", bag=False):
 
 def _machine():
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    rev = git_revision(Path(__file__).resolve().parent)
-    commit = rev[:7] + ("-dirty" if rev.endswith("-dirty") else "")
+    commit = short_revision(git_revision(Path(__file__).resolve().parent))
     return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
             "python": platform.python_version(), "commit": commit, "load_avg": [round(x, 2) for x in load]}
 

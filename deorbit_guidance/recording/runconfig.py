@@ -26,6 +26,11 @@ def git_revision(cwd: Path) -> str:
         return "unknown"
 
 
+def short_revision(rev: str) -> str:
+    """'<12 hex>' or '<12 hex>-dirty' of a git_revision (what a generated document names)."""
+    return rev[:12] + ("-dirty" if rev.endswith("-dirty") else "")
+
+
 def package_version() -> str:
     try:
         from importlib.metadata import PackageNotFoundError, version
