@@ -29,7 +29,12 @@ started as its own process by `deorbit record` / `python -m deorbit_guidance.cli
 - ``acknowledge`` = (state topic, ack topic): the recorder is part of a lockstep plant's step.
   It publishes on the ack topic (rosgraph_msgs/Clock, ``interfaces.RECORDED_QOS``) the stamp of
   the newest state it has handed to the writer, the first and then when ``RECORDED_EVERY_S``
-  of sim time past the last acknowledged, and the plant does not run more than its ``recorder_window_s`` ahead (sim_node.node).
+  of sim time past the last acknowledged; the plant does not run more than its
+  ``recorder_window_s`` ahead (sim_node.node).
+- Executor: with ``use_sim_time`` the messages are taken without message info on the
+  EventsExecutor (nodes.executor; raw subscriptions with info fail on it in Jazzy), and the
+  MCAP ``sequence`` is the recorder's count per topic; without, the SingleThreadedExecutor
+  with info (receive and source stamps, the publication sequence number).
 - Stops and closes the bag cleanly (summary, footer, metadata.yaml) on SIGINT / SIGTERM, after
   ``duration_s``, or with ``stop_on_ei`` when an EntryInterfaceReport has been recorded
   (messages already delivered are drained for up to 0.3 s first).
