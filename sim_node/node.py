@@ -18,7 +18,7 @@ pacing:
                       every HOLD_RESEND_S (unchanged, as to a new peer). With recorder_window_s
                       > 0 (`deorbit sim --bag`) the plant also does not run more than that far
                       ahead of the states the recorder acknowledges (interfaces.RECORDED_TOPIC),
-                      waiting at most command_timeout_s each time: a recorder slower than the
+                      waiting at most recorder_timeout_s each time: a recorder slower than the
                       loop slows the loop instead of losing states.
   realtime            advance step_s every step_s / speed_factor seconds of wall time with the
                       latest valid command.
@@ -173,8 +173,12 @@ class SimNode(Node):
         self.declare_parameter("recorder_window_s", 0.0, ParameterDescriptor(
             description="lockstep: run at most this much sim time ahead of the newest state the "
                         "recorder acknowledged (deorbit/recorded_state), waiting up to "
-                        "command_timeout_s; 0 = do not wait for a recorder",
+                        "recorder_timeout_s; 0 = do not wait for a recorder",
             floating_point_range=_frange(0.0, 1e6), **ro))
+        self.declare_parameter("recorder_timeout_s", 10.0, ParameterDescriptor(
+            description="lockstep, recorder_window_s > 0: wall seconds to wait for the recorder's "
+                        "acknowledgement before going on without it (logged; the bag may miss states)",
+            floating_point_range=_frange(1e-3, 3600.0), **ro))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         p = self.get_parameter
@@ -336,12 +340,12 @@ class SimNode(Node):
         self._recorded_s = max(self._recorded_s, stamp_to_s(msg.clock.sec, msg.clock.nanosec))
 
     def _wait_for_recorder(self, executor):
-        """lockstep, recorder_window_s > 0: wait (at most command_timeout_s) until the recorder
+        """lockstep, recorder_window_s > 0: wait (at most recorder_timeout_s) until the recorder
         has acknowledged a state within the window of the next one."""
         if self.plant.t_s - self._recorded_s <= self.recorder_window_s:
             return
         t0 = time.monotonic()
-        limit = self.get_parameter("command_timeout_s").value
+        limit = self.get_parameter("recorder_timeout_s").value
         while (rclpy.ok(context=self.context) and self.plant.t_s - self._recorded_s > self.recorder_window_s
                and time.monotonic() - t0 < limit):
             executor.spin_once(timeout_sec=0.05)
