@@ -498,7 +498,10 @@ def run_dds(setup, args):
         got.setdefault("ei", msg)
 
     def on_status(data):
-        got["status"] = st = status_fields(data)
+        try:
+            got["status"] = st = status_fields(data)
+        except (struct.error, IndexError):     # not a GuidanceStatus after all: keep the last
+            return
         prog(st.t_s, st.phase, st.reason)
 
     ns = namespace_of(args)
