@@ -28,7 +28,6 @@ import argparse
 import json
 import math
 import random
-import re
 import subprocess
 import sys
 import time
@@ -233,7 +232,7 @@ def dds_scenarios(b0, b1):
     ]
 
 
-def bag_check(rep, run_dir) -> str:
+def bag_check(rep) -> str:
     """What the recorder's bags hold. Killed and restarted: the first bag is repaired (`deorbit
     bag repair`) and read, the successor read. Stopped a while: the one bag's coverage and the
     plant's waits for the recorder."""
@@ -241,11 +240,12 @@ def bag_check(rep, run_dir) -> str:
     from deorbit_guidance.recording.info import bag_info
     from deorbit_guidance.recording.repair import repair, scan_counts
     bags = rep.get("bags") or []
+    cov = rep.get("recording") or {}
     if len(bags) < 2:
-        log = (Path(run_dir) / "sim_node.log").read_text(errors="replace")
-        waits = re.search(r"recorder: the plant (waited for it .*)", log)
-        return (f"{len(bags)} bag: {(rep.get('recording') or {}).get('reason', '?')}; the plant "
-                f"{waits[1] if waits else 'did not say whether it waited for the recorder'}")
+        w = cov.get("plant_waits")
+        return (f"{len(bags)} bag: {cov.get('reason', '?')}; the plant " + (
+            f"waited for it {w['waits']} times, {w['wall_s']:.3f} s in all ({w['timed_out']} without an "
+            "acknowledgement in time)" if w else "did not say whether it waited for the recorder"))
     state = "/deorbit/vehicle_state"
     try:
         before = scan_counts(bags[0]).get(state, 0)
@@ -256,7 +256,6 @@ def bag_check(rep, run_dir) -> str:
         return f"bag not readable: {exc}"
     n1 = first["topics"].get(state, {}).get("count", 0)
     n2 = second["topics"].get(state, {}).get("count", 0)
-    cov = rep.get("recording") or {}
     holds = cov.get("plant_holds") or []
     held = "; ".join(f"plant held {h['wall_s']:.1f} s at t = {h['sim_t_s']:.0f} s for the new recorder"
                      + ("" if h["released"] else " (timed out)") for h in holds) or "plant did not hold"
@@ -305,7 +304,7 @@ def dds_table(b0, b1, domain_ids=(41, 42, 43, 45, 46, 47, 48, 49)):
                      "burn_time_s": rep["burn_time_s"], "timeouts_burning": rep.get("timeouts_burning"),
                      "timeouts_coasting": rep.get("timeouts_coasting"),
                      "respawns": len(rep.get("respawns") or []),
-                     "note": bag_check(rep, run_dir) if bag else ""})
+                     "note": bag_check(rep) if bag else ""})
     return rows
 
 

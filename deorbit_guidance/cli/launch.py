@@ -260,6 +260,17 @@ def plant_holds(log_path) -> list:
             for t, w, how in re.findall(r"held at t=([\d.]+) s for ([\d.]+) s: (released|not released)", text)]
 
 
+def plant_waits(log_path):
+    """The plant's waits for the recorder's acknowledgements (sim_node log, at EI):
+    {waits, wall_s, timed_out}, or None without that line."""
+    try:
+        text = Path(log_path).read_text(errors="replace")
+    except OSError:
+        return None
+    m = re.findall(r"the plant waited for it (\d+) times, ([\d.]+) s in all \((\d+) without", text)
+    return {"waits": int(m[-1][0]), "wall_s": float(m[-1][1]), "timed_out": int(m[-1][2])} if m else None
+
+
 def plant_timeouts(log_path):
     """(during a burn, coasting) command timeouts from the sim node's EI log line, or None."""
     try:
@@ -681,6 +692,7 @@ def run_dds(setup, args):
         from deorbit_guidance.recording.coverage import coverage
         rep["recording"] = coverage(bags, qualified(STATE_TOPIC, ns), float(m.time_s), 1.0)
         rep["recording"]["plant_holds"] = plant_holds(run_dir / "sim_node.log")
+        rep["recording"]["plant_waits"] = plant_waits(run_dir / "sim_node.log")
     v = verdict(rep, setup.config)
     rep["ok"], rep["verdict"] = v["ok"], v
     print_report(rep, args.json)

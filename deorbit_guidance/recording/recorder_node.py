@@ -244,8 +244,10 @@ class Recorder:
         return self.sim_ns if self.use_sim_time else time.time_ns()
 
     def _on_message(self, name, data, info, is_ei):
-        n = self._counts[name] = self._counts.get(name, 0) + 1
-        seq = (info or {}).get("publication_sequence_number") or n
+        if info is not None:
+            seq = info.get("publication_sequence_number") or 0
+        else:
+            seq = self._counts[name] = self._counts.get(name, 0) + 1
         if self.use_sim_time:
             stamp = cdr_stamp_ns(data) if self._stamped.get(name) else None
             if name == self.clock_topic and stamp is not None:
