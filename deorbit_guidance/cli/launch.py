@@ -344,6 +344,63 @@ def ros_args_for(ns: str) -> list:
 
 RECORDER_HOLD_S = 60.0       # --respawn: the plant holds at most this long for a restarted recorder
 LIFECYCLE_RETRY_S = 5.0      # a lifecycle call unanswered this long is asked again (see drive_lifecycle)
+RESPAWN_ANSWER_S = 60.0      # --respawn: a restarted guidance answers a state within this (or 2 command timeouts)
+PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"     # Fast DDS 2.x: its default XML profile
+RESPAWN_PARTICIPANT_ID0 = 16  # a restarted node's Fast DDS participant id: 16, 17, ...
+LOCAL_PARTICIPANT_IDS = 32   # rmw_fastrtps, localhost discovery: the participant ids it probes
+
+
+def respawn_env(env: dict, run_dir: Path, n: int) -> dict:
+    """The environment of the `n`th (1, 2, ...) restarted node of a run: a Fast DDS default
+    profile that gives its participant an id no process of the run has had
+    (RESPAWN_PARTICIPANT_ID0 - 1 + n), so its ports are not a dead process's.
+
+    Without it the new process takes the lowest free id, the dead one's, and so its
+    shared-memory port (rmw_fastrtps with localhost discovery always adds the SHM transport;
+    discovery runs over UDP). It finds that port a zombie and creates it afresh, while the plant
+    keeps writing into the old segment it has mapped until its SHM watchdog declares the old
+    port broken, which it does only when the dead listener froze waiting or processing. A node
+    SIGKILLed between the two (rare; likelier on a loaded machine) leaves the old port looking
+    healthy for good: discovery matches the new node, the plant counts it as a state subscriber,
+    and no state ever reaches it (a respawned guidance active but silent, the lockstep plant
+    waiting out its command timeout at every step). A profile file the user set is kept."""
+    pid = RESPAWN_PARTICIPANT_ID0 - 1 + n
+    if PROFILES_ENV in env or pid >= LOCAL_PARTICIPANT_IDS:
+        return env
+    path = Path(run_dir) / f"fastdds_respawn_{n}.xml"
+    path.write_text(
+        '<?xml version="1.0" encoding="UTF-8" ?>\n'
+        '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+        '  <participant profile_name="deorbit_respawn" is_default_profile="true">\n'
+        f'    <rtps><participantID>{pid}</participantID></rtps>\n'
+        '  </participant>\n'
+        '</profiles>\n')
+    return dict(env, **{PROFILES_ENV: str(path)})
+
+
+class RespawnWatch:
+    """`deorbit sim --respawn`: a restarted guidance node must answer a state (a GuidanceStatus
+    for a state after the last one answered before it died) within `limit_s` of wall time, else
+    the run fails naming it instead of crawling on, the lockstep plant waiting out its command
+    timeout at every step (see respawn_env: a node that no state reaches)."""
+
+    def __init__(self, limit_s: float, clock=time.monotonic):
+        self.limit_s, self.clock = float(limit_s), clock
+        self.waiting = None             # (sim t answered before the death, give-up time)
+
+    def respawned(self, last_answered_s: float):
+        self.waiting = (last_answered_s, self.clock() + self.limit_s)
+
+    def status(self, t_s: float):
+        if self.waiting is not None and t_s > self.waiting[0]:
+            self.waiting = None
+
+    def failure(self) -> str | None:
+        """The reason to end the run, or None."""
+        if self.waiting is None or self.clock() <= self.waiting[1]:
+            return None
+        return (f"timeout: the respawned guidance_node answered no state within {self.limit_s:g} s "
+                f"(none after sim t {self.waiting[0]:.0f} s reached it, or it could not solve)")
 
 
 def drive_lifecycle(node, executor, target: str, deadline: float, children) -> str | None:
@@ -508,11 +565,14 @@ def run_dds(setup, args):
     def on_ei(msg):
         got.setdefault("ei", msg)
 
+    watch = RespawnWatch(max(RESPAWN_ANSWER_S, 2.0 * float(args.command_timeout_s)))
+
     def on_status(data):
         try:
             got["status"] = st = status_fields(data)
         except (struct.error, IndexError):     # not a GuidanceStatus after all: keep the last
             return
+        watch.status(st.t_s)
         prog(st.t_s, st.phase, st.reason)
 
     ns = namespace_of(args)
@@ -540,12 +600,12 @@ def run_dds(setup, args):
             topics = (["--clock"] if ns == "/" else
                       ["--topics", *(qualified(t, ns) for t in TOPIC_TYPES), qualified("clock", ns)])
 
-            def recorder(bag, log_name):
+            def recorder(bag, log_name, child_env=env):
                 r = _Child("recorder", [py, "-m", RECORDER_MODULE, "--bag", bag, *topics,
                                         "--stop-on-ei", "--use-sim-time", "--acknowledge",
                                         qualified(STATE_TOPIC, ns), qualified(RECORDED_TOPIC, ns),
                                         "--metadata-json", str(meta)],
-                           env, run_dir / log_name, RECORDER_GRACE_S)
+                           child_env, run_dir / log_name, RECORDER_GRACE_S)
                 r.self_stopping = True
                 return r
             rec = recorder(str(args.bag), "recorder.log")
@@ -610,8 +670,13 @@ def run_dds(setup, args):
                 # a respawned node configures and activates itself (no lifecycle driver now)
                 guidance = _Child("guidance_node", gcmd + ["--ros-args", "--params-file", str(gpath), *ros_g,
                                                            "-p", "autostart:=true"],
-                                  env, run_dir / f"guidance_node.{n_g}.log", GRACE_S)
+                                  respawn_env(env, run_dir, len(respawns)),
+                                  run_dir / f"guidance_node.{n_g}.log", GRACE_S)
                 children.append(guidance)
+                watch.respawned(sim_t)
+            if (why := watch.failure()) is not None and "ei" not in got:
+                failure = why
+                break
             if (getattr(args, "respawn", False) and rec is not None and rec.poll() is not None
                     and "ei" not in got and len(bags) <= args.max_respawns):
                 # as rosbag2 would: a new bag (a sibling directory), the old one left as it is
@@ -622,7 +687,8 @@ def run_dds(setup, args):
                     hold.hold()
                 rec.log.close()
                 children.remove(rec)
-                rec = recorder(f"{args.bag}.{len(bags)}", f"recorder.{len(bags)}.log")
+                rec = recorder(f"{args.bag}.{len(bags)}", f"recorder.{len(bags)}.log",
+                               respawn_env(env, run_dir, len(respawns)))
                 bags.append(f"{args.bag}.{len(bags)}")
                 children.append(rec)
                 if hold is not None:
