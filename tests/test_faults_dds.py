@@ -25,7 +25,7 @@ def _sim(tmp_path, domain, *extra, case=CASE, wait_s="2"):
     p = subprocess.run([sys.executable, "-m", "deorbit_guidance.cli", "sim", *case,
                         "--domain-id", str(domain_id(domain)), "--json", "--quiet",
                         "--command-timeout-s", wait_s, "--max-sim-time-s", "8000", "--run-dir", str(tmp_path),
-                        *extra], capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
+                        "--timeout-s", "600", *extra], capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
     return p, (json.loads(p.stdout) if p.stdout.strip().startswith("{") else None)
 
 
