@@ -271,7 +271,7 @@ class Guidance:
                                   solve_time_ms=plan.solve_time_ms, plan_id=self.plan_id,
                                   direction_eci=self._last_dir.copy())
         self.retry_at_s = None
-        self.committed = plan.opportunity
+        self.committed = None if plan.opportunity is None else plan.opportunity.without_seed()
         self.plan = self.first_plan = plan
         self.sequence_flown = plan.sequence
         self.plan_id = 1

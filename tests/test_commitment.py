@@ -43,7 +43,7 @@ def test_a_plan_from_scratch_stays_on_the_committed_opportunity(monkeypatch, opp
     monkeypatch.setattr(gmod, "plan_deorbit", planner)
     g = Guidance(CFG)
     g.update(0.0, R, V, M)
-    assert g.committed is opps[0] and asked == [None]
+    assert g.committed == opps[0] and g.committed.seed is None and asked == [None]     # kept as data
     g.plan = None                       # e.g. a resume that failed: the next update plans from scratch
     g.update(10.0, R, V, M)
     assert asked == [None, opps[0]] and g.retargets == []
@@ -61,7 +61,7 @@ def test_leaving_the_committed_opportunity_is_a_logged_re_target(monkeypatch, op
     g.update(0.0, R, V, M)
     g.plan = None
     g.update(10.0, R, V, M)
-    assert len(g.retargets) == 1 and g.committed is opps[1]
+    assert len(g.retargets) == 1 and g.committed == opps[1]
     assert "#0" in g.retargets[0] and "#1" in g.retargets[0] and "EI range window" in g.retargets[0]
     kept = g.kept()
     assert kept.retargets == 1 and kept.committed().index == opps[1].index

@@ -50,6 +50,50 @@ def test_policies_rank_as_documented(opps15):
     assert later and all(o.ignition_s > opps15[0].ignition_s for o in later)
 
 
+def test_the_listing_carries_a_seed_that_stays_out_of_the_data(opps15):
+    """Each opportunity's seed is its template moved to that revolution: a converged BC plan
+    whose burn starts at the listed ignition (ignoring the window shift); as_dict and a kept
+    commitment (without_seed) carry none."""
+    from deorbit_guidance.planning.opportunities import Opportunity
+    for o in opps15:
+        assert o.seed is not None and o.seed.converged and o.seed.sequence == "BC"
+        assert o.final_coast_s >= CFG.ei_constraints.min_final_coast_s and not o.final_coast_short
+        d = o.as_dict()
+        assert "seed" not in d and d["final_coast_s"] == o.final_coast_s
+        back = Opportunity.from_dict(json.loads(json.dumps(d)))
+        assert back == o and back.seed is None and o.without_seed().seed is None
+
+
+@pytest.mark.slow
+def test_a_seeded_search_finds_the_plan_the_cold_search_finds_for_fewer_residuals():
+    """Off a circle the template seeds the search's first plan (outer_loop.seeded_first_plan)
+    and the search stops at its branch's ends: the same plan as the search started by cold
+    solves (search.first_plan) over the whole revolution, for fewer shooting residuals."""
+    from deorbit_guidance.shooting import ShootingProblem
+    cfg = GuidanceConfig(targets=TargetSpec("set3"), sequence="BC")
+    r, v = get_case("elliptic-11").state(cfg.profile.mu_m3ps2)
+    opp = ranked(list_opportunities(0.0, r, v, M, cfg), cfg.opportunity_policy)[0]
+    calls = [0]
+    residual = ShootingProblem.residual
+
+    def counted(self, *a, **k):
+        calls[0] += 1
+        return residual(self, *a, **k)
+    out = {}
+    try:
+        ShootingProblem.residual = counted
+        for name, o in (("seeded", opp), ("cold", opp.without_seed())):
+            calls[0] = 0
+            out[name] = (plan_deorbit(0.0, r, v, M, cfg, opportunity=o), calls[0])
+    finally:
+        ShootingProblem.residual = residual
+    (seeded, n_seeded), (cold, n_cold) = out["seeded"], out["cold"]
+    assert seeded.usable and cold.usable
+    assert seeded.burn_time_s == pytest.approx(cold.burn_time_s, rel=1e-4)
+    assert abs(seeded.t0_s + seeded.ei.time_s - (cold.t0_s + cold.ei.time_s)) < 60.0
+    assert n_seeded < n_cold, (n_seeded, n_cold)
+
+
 @pytest.mark.parametrize("text", ["soon", "index:-1", "index:x", "not_before:nan", "cheapest:1", ""])
 def test_a_bad_policy_is_refused_with_the_choices(text):
     with pytest.raises(ConfigError, match="cheapest, earliest, index:N"):

@@ -58,4 +58,6 @@ def _print_table(name, policy, horizon_h, opps, order):
         lo, hi = o.burn_start_window_s
         w(f"{mark}{o.index:3d}  {o.point:2d}  {o.ignition_s:11.0f}  {lo:10.0f} - {hi:10.0f}  {o.ei_time_s:12.0f}"
           f"  {o.range_angle_rad:9.3f}  {o.crossrange_km:13.0f}  {o.burn_time_s:6.1f}  {o.propellant_kg:13.0f}  "
-          + ("yes" if o.usable else f"no: {o.reason}") + "\n")
+          + ("yes" if o.usable else f"no: {o.reason}")
+          + (f" (estimated final coast {o.final_coast_s:.0f} s, below the minimum: the estimate is optimistic)"
+             if o.usable and o.final_coast_short else "") + "\n")

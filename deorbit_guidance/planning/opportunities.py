@@ -20,9 +20,11 @@ import numpy as np
 from ..config import ConfigError, OpportunityPolicy
 from ..kepler import coast_si, orbital_period_s
 from ..site import plane_intersections, site_crossrange_rad, time_to_direction
+from ..solution import Plan
 from .ei_window import slide_until
 from .search import first_plan, refine_burn_start
 from .solver import Solver
+from .warm_start import shifted
 
 DEFAULT_HORIZON_S = 86400.0
 SCAN_STEP_S = 30.0            # the crossrange scan of the horizon
@@ -51,6 +53,13 @@ class Opportunity:
     propellant_kg: float
     usable: bool
     reason: str = ""
+    final_coast_s: float = math.nan  # the estimate's, from cutoff to EI
+    final_coast_short: bool = False  # below ei_constraints.min_final_coast_s: the plan must move its
+                                     # burn to lengthen it (or fly another branch), so the estimate
+                                     # is optimistic and the pass may have no usable plan
+    # the template moved to this revolution (exact in the Keplerian model): the search's first
+    # plan (outer_loop._plan_kepler); planning data of the listing's state, never serialised
+    seed: Plan | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
         return {"index": self.index, "point": self.point, "target_unit": list(self.target_unit),
@@ -58,7 +67,8 @@ class Opportunity:
                 "ignition_s": self.ignition_s, "burn_start_window_s": list(self.burn_start_window_s),
                 "ei_time_s": self.ei_time_s, "range_angle_rad": self.range_angle_rad,
                 "crossrange_km": self.crossrange_km, "burn_time_s": self.burn_time_s,
-                "propellant_kg": self.propellant_kg, "usable": self.usable, "reason": self.reason}
+                "propellant_kg": self.propellant_kg, "usable": self.usable, "reason": self.reason,
+                "final_coast_s": self.final_coast_s, "final_coast_short": self.final_coast_short}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Opportunity":
@@ -67,7 +77,13 @@ class Opportunity:
                    float(d["site_pass_s"]), float(d["ignition_s"]),
                    tuple(float(x) for x in d["burn_start_window_s"]), float(d["ei_time_s"]),
                    float(d["range_angle_rad"]), float(d["crossrange_km"]), float(d["burn_time_s"]),
-                   float(d["propellant_kg"]), bool(d["usable"]), str(d.get("reason", "")))
+                   float(d["propellant_kg"]), bool(d["usable"]), str(d.get("reason", "")),
+                   float(d.get("final_coast_s", math.nan)), bool(d.get("final_coast_short", False)))
+
+    def without_seed(self) -> "Opportunity":
+        """The opportunity as data (a commitment kept across states): no seed, since the
+        seed is the template of the listing's state."""
+        return replace(self, seed=None)
 
     def label(self) -> str:
         return f"#{self.index} (point {self.point}, EI {self.ei_time_s:.0f} s)"
@@ -155,6 +171,10 @@ def list_opportunities(t_s, r_m, v_mps, mass_kg, config, horizon_s=DEFAULT_HORIZ
             early, late = (win.ei_range_max_rad - theta) / n_mean, (theta - win.ei_range_min_rad) / n_mean
         else:
             early = late = 0.5 * period
+        short = tpl.usability is not None and tpl.usability.final_coast_s < win.min_final_coast_s
+        # a template whose EI is past the point (Θ_EI is unsigned: a mirror plan, elliptic-3,
+        # Set 3, point 0: 446 s where the pass's plans burn 824 s) seeds no search
+        ahead = tpl.usability is not None and (tpl.usability.target_ahead or not win.window_active)
         on_board = mass_kg - config.vehicle.dry_mass_kg
         why = (f"estimated burn {tpl.burn_time_s:.0f} s above limits.burn_time_max_s {lim.burn_time_max_s:.0f} s"
                if tpl.burn_time_s > lim.burn_time_max_s else
@@ -172,7 +192,9 @@ def list_opportunities(t_s, r_m, v_mps, mass_kg, config, horizon_s=DEFAULT_HORIZ
             i_j = ign + j * period
             found.append(Opportunity(-1, k, tuple(pt.unit), float(site_pass), float(i_j),
                                      (float(max(i_j - early, t_s)), float(i_j + late)), float(e_j), float(theta),
-                                     cr_j / 1e3, float(tpl.burn_time_s), float(tpl.propellant_kg), not why, why))
+                                     cr_j / 1e3, float(tpl.burn_time_s), float(tpl.propellant_kg), not why, why,
+                                     float(tpl.usability.final_coast_s) if tpl.usability else math.nan, short,
+                                     seed=shifted(tpl, j * period) if ahead else None))
     found.sort(key=lambda o: (o.ei_time_s, o.point))
     return [replace(o, index=i) for i, o in enumerate(found)]
 

@@ -171,7 +171,9 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
                     pt = plane_intersections(r, v, config.site, config.profile, t_s, mu)[opp.point]
                     c0, end = search_span(opp, t_s, P)
                 solver = Solver(config, seq, pt.unit, budget=budget)
-                first = first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
+                seed = seeded_first_plan(solver, opp, t_s, r, v, mass_kg) if opp is not None and not circular else None
+                seeded = seed is not None and seed.converged
+                first = seed if seed is not None and seeded else first_plan(solver, t_s, r, v, mass_kg, c0, P, circular)
                 total_iters += first.iterations
                 last = first
                 plans = []
@@ -183,7 +185,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
                     if circular:
                         plans = search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
                     else:
-                        plans = search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq)
+                        plans = search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, stop_at_gap=seeded)
                     total_iters += sum(p.iterations for p in plans)
                     if pinnable(config):
                         # the window's active bound: plans near it re-solved with Θ_EI held there
@@ -270,6 +272,25 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
          if pinnable(config) else "no plan meets the crossrange tolerance and burn-time bounds")
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
+
+def seeded_first_plan(solver, opp: Opportunity, t_s, r, v, mass_kg) -> Plan | None:
+    """The search's first plan from the opportunity's template (Opportunity.seed, the exact
+    Keplerian BC plan of this revolution from the listing's state): solved warm there, free,
+    for BC and CBC (whose inner part is a BC), instead of the cold solves of
+    search.first_plan. None without a seed, for other sequences or a seed before t_s.
+    Used off a circle (search_marching follows the seed's branch out from its optimum);
+    on a circle the warm chain of search_circular from a seed follows another branch than
+    from the cold first plan and found a dearer plan (circular-1, Set 3: 5,416 kg against
+    4,478.5 kg)."""
+    seed = opp.seed
+    if seed is None or solver.sequence not in ("BC", "CBC") or seed.t0_s < t_s:
+        return None
+    c = seed.t0_s - t_s
+    rc, vc = coast_si(r, v, c, solver.config.profile.mu_m3ps2)
+    plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=seed, quick=True, range_pin_rad=None, final_coast_s=None)
+    plan.manual_coast_s = c
+    return plan
+
 
 def in_opportunity(plan, opp: Opportunity | None, period_s: float) -> bool:
     """The plan's EI is in the opportunity's revolution (within half a period of its estimate)."""

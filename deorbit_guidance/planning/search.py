@@ -114,7 +114,7 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     # the first of equal burns, i.e. the earliest (a circle without a range window has many)
     return sorted(plans, key=lambda p: p.t0_s)
 
-def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=None):
+def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=None, stop_at_gap=False):
     """Plans across the grid on a non-circular orbit: continuation in the burn-start time
     outwards from the first plan in both directions (Solver.march), the leading coast of
     CBC optimised at each point, so that points a plan coasts past are the same plan and
@@ -124,7 +124,11 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
     a branch of solutions can live between two grid points (elliptic-15, Set 3, thesis
     profile: converged plans only for burn starts 24,150-24,540 s, the cheapest in the
     window, 753 s, between the grid points 23,978 and 24,710 s). Points where nothing
-    converges are left out."""
+    converges are left out. `stop_at_gap`: a direction ends at the first grid point where
+    nothing converges, its gap filled or not (the search started from an opportunity's
+    template, the optimum of its branch: beyond the branch's end a burn start has no plan to
+    this pass, and each cold solve that finds none costs 0.1-0.3 s; elliptic-4, Set 3: 31 of
+    36 solves of each search)."""
     coast_first = seq[0] == "C" and len(seq) > 1
     c_first = first.t0_s - t_s
     i0 = int(np.searchsorted(grid, c_first))
@@ -167,6 +171,8 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
                         prev, filled = q, True
                 if filled:
                     plan = at(prev, c)
+                elif stop_at_gap:
+                    break
             c_prev = c
             if plan.converged:
                 plans.append(plan)
