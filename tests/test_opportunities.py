@@ -66,7 +66,7 @@ def test_the_listing_carries_a_seed_that_stays_out_of_the_data(opps15):
 
 @pytest.mark.slow
 def test_a_seeded_search_finds_the_plan_the_cold_search_finds_for_fewer_residuals():
-    """Off a circle the template seeds the search's first plan (outer_loop.seeded_first_plan)
+    """Off a circle the template seeds the search's first plan (search.seeded_first_plan)
     and the search stops at its branch's ends: the same plan as the search started by cold
     solves (search.first_plan) over the whole revolution, for fewer shooting residuals."""
     from deorbit_guidance.shooting import ShootingProblem

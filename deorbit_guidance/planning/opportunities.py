@@ -58,7 +58,7 @@ class Opportunity:
                                      # burn to lengthen it (or fly another branch), so the estimate
                                      # is optimistic and the pass may have no usable plan
     # the template moved to this revolution (exact in the Keplerian model): the search's first
-    # plan (outer_loop._plan_kepler); planning data of the listing's state, never serialised
+    # plan (search.seeded_first_plan); planning data of the listing's state, never serialised
     seed: Plan | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:

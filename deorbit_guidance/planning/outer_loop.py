@@ -27,7 +27,14 @@ from .ei_window import (
     slide_until,
 )
 from .opportunities import Opportunity, list_opportunities, ranked, search_span
-from .search import first_plan, refine_burn_start, search_circular, search_marching, window_grid
+from .search import (
+    first_plan,
+    refine_burn_start,
+    search_circular,
+    search_marching,
+    seeded_first_plan,
+    window_grid,
+)
 from .solver import Solver
 from .validity import acceptable, usable_for_search
 
@@ -272,25 +279,6 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
          if pinnable(config) else "no plan meets the crossrange tolerance and burn-time bounds")
     last.solve_time_ms = (time.perf_counter() - t_start) * 1e3
     return last
-
-def seeded_first_plan(solver, opp: Opportunity, t_s, r, v, mass_kg) -> Plan | None:
-    """The search's first plan from the opportunity's template (Opportunity.seed, the exact
-    Keplerian BC plan of this revolution from the listing's state): solved warm there, free,
-    for BC and CBC (whose inner part is a BC), instead of the cold solves of
-    search.first_plan. None without a seed, for other sequences or a seed before t_s.
-    Used off a circle (search_marching follows the seed's branch out from its optimum);
-    on a circle the warm chain of search_circular from a seed follows another branch than
-    from the cold first plan and found a dearer plan (circular-1, Set 3: 5,416 kg against
-    4,478.5 kg)."""
-    seed = opp.seed
-    if seed is None or solver.sequence not in ("BC", "CBC") or seed.t0_s < t_s:
-        return None
-    c = seed.t0_s - t_s
-    rc, vc = coast_si(r, v, c, solver.config.profile.mu_m3ps2)
-    plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=seed, quick=True, range_pin_rad=None, final_coast_s=None)
-    plan.manual_coast_s = c
-    return plan
-
 
 def in_opportunity(plan, opp: Opportunity | None, period_s: float) -> bool:
     """The plan's EI is in the opportunity's revolution (within half a period of its estimate)."""

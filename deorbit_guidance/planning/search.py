@@ -44,6 +44,24 @@ def first_plan(solver, t_s, r, v, mass_kg, c0, period, circular):
                 return first
     return first
 
+def seeded_first_plan(solver, opp, t_s, r, v, mass_kg):
+    """The search's first plan from the opportunity's template (Opportunity.seed, the exact
+    Keplerian BC plan of this revolution from the listing's state): solved warm there, free,
+    for BC and CBC (whose inner part is a BC), instead of the cold solves of
+    first_plan. None without a seed, for other sequences or a seed before t_s.
+    Used off a circle (search_marching follows the seed's branch out from its optimum);
+    on a circle the warm chain of search_circular from a seed follows another branch than
+    from the cold first plan and found a dearer plan (circular-1, Set 3: 5,416 kg against
+    4,478.5 kg)."""
+    seed = opp.seed
+    if seed is None or solver.sequence not in ("BC", "CBC") or seed.t0_s < t_s:
+        return None
+    c = seed.t0_s - t_s
+    rc, vc = coast_si(r, v, c, solver.config.profile.mu_m3ps2)
+    plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=seed, quick=True, range_pin_rad=None, final_coast_s=None)
+    plan.manual_coast_s = c
+    return plan
+
 COLD_EVERY = 4          # the circular search's cold solves: every this many grid points
 SAME_BRANCH_RATIO = 1e-4    # a cold plan this close in burn time to the chain's is the same plan
 
