@@ -143,7 +143,7 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
     profile: converged plans only for burn starts 24,150-24,540 s, the cheapest in the
     window, 753 s, between the grid points 23,978 and 24,710 s). Points where nothing
     converges are left out. `stop_at_gap`: a direction ends at the first grid point where
-    nothing converges, its gap filled or not (the search started from an opportunity's
+    nothing converges, neither there nor in the gap before it (the search started from an opportunity's
     template, the optimum of its branch: beyond the branch's end a burn start has no plan to
     this pass, and each cold solve that finds none costs 0.1-0.3 s; elliptic-4, Set 3: 31 of
     36 solves of each search)."""
