@@ -104,3 +104,31 @@ def test_config_file_loads_and_gives_the_defaults(monkeypatch, tmp_path):
         n.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_exit_now_ignores_a_further_signal_while_it_collects_the_handles(monkeypatch):
+    """A SIGINT / SIGTERM raised inside a handle's destructor during exit_now's collection
+    ended a respawned node in std::terminate: from exit_now on, both are ignored."""
+    import os
+    import signal
+
+    from deorbit_guidance.nodes import guidance_node
+
+    seen = {}
+
+    class Exited(Exception):
+        pass
+
+    def fake_exit(rc):
+        seen.update(rc=rc, handlers=[signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)])
+        raise Exited
+
+    before = [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)]
+    monkeypatch.setattr(os, "_exit", fake_exit)
+    try:
+        with pytest.raises(Exited):
+            guidance_node.exit_now(3)
+    finally:
+        for s, h in zip((signal.SIGINT, signal.SIGTERM), before, strict=True):
+            signal.signal(s, h)
+    assert seen == {"rc": 3, "handlers": [signal.SIG_IGN, signal.SIG_IGN]}

@@ -580,9 +580,14 @@ def exit_now(rc: int):
     DDS participant leaves the graph), flush the streams, then skip the interpreter's module
     teardown, which takes about 0.6 s with numba and the ROS wheels loaded and would make the
     node miss its 1 s answer to SIGINT / SIGTERM (docs/faults.md). A solve still running on its
-    daemon thread is abandoned with the process."""
+    daemon thread is abandoned with the process. A further SIGINT / SIGTERM is ignored from
+    here: raised inside a handle's destructor during the collection it ended the process in
+    std::terminate (a respawned guidance_node, seen in a campaign run's log)."""
     import gc
     import os
+    import signal
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     gc.collect()
     for stream in (sys.stdout, sys.stderr):
         try:
