@@ -172,8 +172,9 @@ def list_opportunities(t_s, r_m, v_mps, mass_kg, config, horizon_s=DEFAULT_HORIZ
         else:
             early = late = 0.5 * period
         short = tpl.usability is not None and tpl.usability.final_coast_s < win.min_final_coast_s
-        # a template whose EI is past the point (Θ_EI is unsigned: a mirror plan, elliptic-3,
-        # Set 3, point 0: 446 s where the pass's plans burn 824 s) seeds no search
+        # a template whose EI is past the point (Θ_EI is unsigned: a mirror plan; `deorbit
+        # opportunities --case elliptic-3 --targets set3`: #0 446 s, where `deorbit solve ...
+        # --sequence BC --opportunity index:0` burns 824 s) seeds no search
         ahead = tpl.usability is not None and (tpl.usability.target_ahead or not win.window_active)
         on_board = mass_kg - config.vehicle.dry_mass_kg
         why = (f"estimated burn {tpl.burn_time_s:.0f} s above limits.burn_time_max_s {lim.burn_time_max_s:.0f} s"

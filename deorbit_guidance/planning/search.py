@@ -51,8 +51,7 @@ def seeded_first_plan(solver, opp, t_s, r, v, mass_kg):
     first_plan. None without a seed, for other sequences or a seed before t_s.
     Used off a circle (search_marching follows the seed's branch out from its optimum);
     on a circle the warm chain of search_circular from a seed follows another branch than
-    from the cold first plan and found a dearer plan (circular-1, Set 3: 5,416 kg against
-    4,478.5 kg)."""
+    from the cold first plan and found dearer plans (circular-1, Set 3; docs/opportunities.md)."""
     seed = opp.seed
     if seed is None or solver.sequence not in ("BC", "CBC") or seed.t0_s < t_s:
         return None
@@ -145,8 +144,7 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
     converges are left out. `stop_at_gap`: a direction ends at the first grid point where
     nothing converges, neither there nor in the gap before it (the search started from an opportunity's
     template, the optimum of its branch: beyond the branch's end a burn start has no plan to
-    this pass, and each cold solve that finds none costs 0.1-0.3 s; elliptic-4, Set 3: 31 of
-    36 solves of each search)."""
+    this pass, and cold solves that find none there were most of an unseeded search's cost)."""
     coast_first = seq[0] == "C" and len(seq) > 1
     c_first = first.t0_s - t_s
     i0 = int(np.searchsorted(grid, c_first))
