@@ -25,15 +25,26 @@ def test_a_budget_limited_convex_solve_exits_1_near_its_budget(monkeypatch, caps
     cfg = GuidanceConfig(targets=TargetSpec("set3"), method="convex")
     r, v = get_case("circular-15").state(cfg.profile.mu_m3ps2)
     ConvexGuidance(cfg).update(0.0, r, v, cfg.vehicle.mass_kg)     # imports, the SOCPs compiled once
+    longest = [0.0]
+    solve = socp.BurnSOCP.solve
+
+    def timed(self, *a, **k):
+        t0 = time.perf_counter()
+        try:
+            return solve(self, *a, **k)
+        finally:
+            longest[0] = max(longest[0], time.perf_counter() - t0)
+    monkeypatch.setattr(socp.BurnSOCP, "solve", timed)
     g = ConvexGuidance(cfg)
     t = time.perf_counter()
     out = g.update(0.0, r, v, cfg.vehicle.mass_kg)
     took = time.perf_counter() - t
     assert g.first_plan is None and out.reason.startswith("budget exceeded"), out.reason
-    # within 10 %, give or take the one SOCP solve the stop-early rule predicts from the last
-    # (a loaded machine makes a solve slower than the one before it)
-    one_socp = max(p.last_solve_s for p in socp._CACHE.values())
-    assert took <= 1.1 * BUDGET_S + one_socp, f"a {BUDGET_S:g}-s budget took {took:.2f} s (one SOCP {one_socp:.2f} s)"
+    # within 10 %, give or take the one SOCP solve the stop-early rule predicts from the last:
+    # on a loaded machine (CI's other worker) one solve can take far longer than the one before
+    # it (CI once: 4.53 s, the last solve 0.01 s), so the longest solve of this run bounds it
+    one_socp = longest[0]
+    assert took <= 1.1 * BUDGET_S + one_socp, f"a {BUDGET_S:g}-s budget took {took:.2f} s (longest SOCP {one_socp:.2f} s)"
     rc = main(ARGS)
     err = capsys.readouterr().err
     assert rc == 1
