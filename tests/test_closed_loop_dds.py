@@ -105,11 +105,17 @@ def _check_sim_time_order(bag):
     for rep in check_bag(bag):
         assert rep.ok, rep.summary()
     lag = {}
+    from deorbit_guidance.interfaces import EI_TOPIC, TARGET_TOPIC
+    latched = {"/" + EI_TOPIC, "/" + TARGET_TOPIC}        # interfaces.EI_QOS, TARGET_QOS: transient local
     with open(bag / f"{bag.name}_0.mcap", "rb") as f:
         for _, ch, m in make_reader(f).iter_messages():
             d = m.log_time - m.publish_time
-            # sim time, not wall time; a status answers a state some sim seconds old under load
-            assert 0 <= d <= 60 * 10**9, (ch.topic, m.log_time, m.publish_time)
+            # sim time, not wall time (an epoch would be ~1.7e18 ns); a status answers a state some
+            # sim seconds old under load; a latched message reaches the recorder when it matches
+            # the publisher, which on a loaded machine can be hundreds of sim seconds later (CI once:
+            # the target stamped 0 s, received at 448 s)
+            limit = 86400 * 10**9 if ch.topic in latched else 60 * 10**9
+            assert 0 <= d <= limit, (ch.topic, m.log_time, m.publish_time)
             lag[ch.topic] = max(lag.get(ch.topic, 0), d)
     assert lag["/clock"] == 0 and set(lag) >= {"/deorbit/vehicle_state", "/clock"}
 
