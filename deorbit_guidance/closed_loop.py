@@ -4,7 +4,7 @@ The sim node (sim_node/node.py) and the guidance node (deorbit_guidance/nodes/gu
 are thin wrappers around the helpers here, so that `fly()` - run in one process without DDS -
 takes exactly the same steps in the same order as the lockstep DDS run:
 
-    state at t  ->  guidance_step() -> command_from_output()  ->  CommandHolder.offer()
+    state at t  ->  guidance.step() -> command_from_output()  ->  CommandHolder.offer()
                 ->  step_plant(): the command while fresh (hold_s), else the safe action
 
 Every number that crosses DDS is a float64 (positions, velocities, mass, direction,
@@ -27,16 +27,6 @@ from .interfaces import FRAME_ID, HOLD_S, Command, check_state, command_from_out
 from .solution import EI_KEYS
 
 DEFAULT_MAX_TIME_S = 24.0 * 3600.0
-
-
-def guidance_step(guidance, t_s, r_m, v_mps, mass_kg):
-    """Guidance.update, with an exception turned into (None, reason)."""
-    try:
-        out = guidance.update(float(t_s), np.array(r_m, dtype=float),
-                              np.array(v_mps, dtype=float), float(mass_kg))
-    except Exception as exc:  # the loop must survive a guidance failure
-        return None, f"guidance update failed: {type(exc).__name__}: {exc}"
-    return out, (out.reason if out is not None else "no output")
 
 
 # --- achieved EI ---------------------------------------------------------------------------
@@ -220,15 +210,15 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
         reason = check_state(FRAME_ID, r, v, m)
         out = None
         if reason is None:
-            out, reason = guidance_step(guidance, t, r, v, m)
+            out, reason = guidance.step(t, r, v, m)
             if first:
                 # the achieved EI is measured against the point targeted at the first update
-                tp = getattr(guidance, "target_point", None)
+                tp = guidance.target_point
                 target_point = None if tp is None else np.array(tp, dtype=float)
                 first = False
         if progress is not None:
             progress(t, out)
-        if out is not None and getattr(out, "infeasible", False):    # no retry can change it: end the run
+        if out is not None and out.infeasible:    # no retry can change it: end the run
             infeasible = out.reason
             break
         cmd = command_from_output(out, t)
@@ -237,32 +227,13 @@ def fly(config: GuidanceConfig, r_m, v_mps, mass_kg=None, plant_gravity="kepler"
             holder.offer(c)
         step_plant(plant, holder, step_s)
     if target_point is None:
-        tp = getattr(guidance, "target_point", None)
+        tp = guidance.target_point
         target_point = None if tp is None else np.array(tp, dtype=float)
     alive = None if infeasible else bool(holder.last_step_fresh)     # ended by the guidance itself
     out = report(plant, config, target_point, holder.command_timeouts,
                  time.perf_counter() - wall0, case_name, counts=holder.counts(),
                  guidance_alive=alive, guidance_reason="" if alive is not False else (reason or holder.last_reason),
                  tolerances=tolerances, infeasible=infeasible)
-    out.update(plan_summary(guidance))
+    out.update(guidance.plan_summary())
     return out
 
-
-def plan_summary(guidance) -> dict:
-    """What the guidance planned and kept, for the run report: the first plan's EI time
-    (absolute), burn and propellant, the opportunity flown, the re-targets, the cycles flown
-    open loop on a stale plan and the cold recoveries."""
-    fp = getattr(guidance, "first_plan", None)
-    nan = float("nan")
-    ei_t = burn = prop = nan
-    if fp is not None and getattr(fp, "converged", False):
-        burn, prop = float(fp.burn_time_s), float(fp.propellant_kg)
-        if getattr(fp, "ei", None) is not None:
-            ei_t = float(fp.t0_s + fp.ei["time_s"])
-    opp = getattr(guidance, "committed", None)
-    retargets = list(getattr(guidance, "retargets", []))
-    return {"planned_ei_time_s": ei_t, "planned_burn_time_s": burn, "planned_propellant_kg": prop,
-            "opportunity": None if opp is None else opp.as_dict(),
-            "retargets": len(retargets), "retarget_log": retargets,
-            "stale_cycles": int(getattr(guidance, "stale_cycles", 0)),
-            "recoveries": int(getattr(guidance, "recoveries", 0))}

@@ -20,6 +20,7 @@ import numpy as np
 
 from .config import GuidanceConfig
 from .errors import PlanError
+from .guidance_protocol import GuidanceBase
 from .interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .kepler import orbital_period_s
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
@@ -36,35 +37,31 @@ FREE_RESOLVE_RANGE_TOL_RAD = 1e-3   # a free re-solve of a held plan must keep Î
 NEAR_BOUND_RAD = 5e-3               # a failed free re-solve of a plan this near a window bound: held there
 
 
-class Guidance:
-    """One vehicle's guidance state across cycles."""
+class Guidance(GuidanceBase):
+    """One vehicle's optimal guidance state across cycles (guidance_protocol.GuidanceBase)."""
+
+    can_resume = True
 
     def __init__(self, config: GuidanceConfig):
         if config.cold_fallback == "convex":
             from . import convex  # noqa: F401  (registers the planner's cold-start fallback)
-        self.config = config
+        super().__init__(config)
+        self.config: GuidanceConfig = config
         self.plan: Plan | None = None
         self.first_plan: Plan | None = None          # the outer-loop plan (for reports)
-        self.target_point = None
         self.manual_end_s = None
-        self.plan_id = 0
         self._solver: Solver | None = None
         self._last_dir = np.array([1.0, 0.0, 0.0])
         self.first_failures = 0                      # failed first plans so far
         self.retry_at_s = None                       # no first plan before this time
         self._first_reason = ""
         self.infeasible: str | None = None           # why no first plan can be made (not retried)
-        self.sequence_flown: str | None = None       # the outer loop's (or the kept plan's) sequence
         self._kept: KeptPlan | None = None           # to resume at the first update (restart)
         self.resume_failures = 0
         self.resumed_from: int | None = None         # plan id of the kept plan resumed
         self._held: bool | None = None               # resumed: the kept first plan's _held_range()
         self.updated_s: float | None = None          # stamp of the last state updated on
-        self.committed = None                        # the Opportunity of the first plan (kept to EI)
-        self.retargets: list[str] = []               # each re-target taken, and why
-        self.stale_cycles = 0                        # cycles flown open loop on a stale plan
         self.failed_in_row = 0                       # re-solves failed since the last converged one
-        self.recoveries = 0                          # cold re-plans of the rest after failed re-solves
 
     def resume(self, kept: KeptPlan | None):
         """Resume `kept` (a restarted guidance) at the next update instead of a first plan."""

@@ -23,7 +23,8 @@ LAYERS: dict[str, int] = {
     "deorbit_guidance.constants": 0, "deorbit_guidance.units": 0, "deorbit_guidance.errors": 0,
     "deorbit_guidance.budget": 0, "deorbit_guidance.share": 0,
     # 1 contract & models
-    "deorbit_guidance.interfaces": 1, "deorbit_guidance.kepler": 1, "deorbit_guidance.site": 1,
+    "deorbit_guidance.interfaces": 1, "deorbit_guidance.guidance_protocol": 1, "deorbit_guidance.kepler": 1,
+    "deorbit_guidance.site": 1,
     "deorbit_guidance.targets": 1, "deorbit_guidance.cases": 1, "deorbit_guidance.config": 1,
     "sim_node.gravity": 1,
     # 2 arcs & solution

@@ -14,6 +14,7 @@ from deorbit_guidance.closed_loop import fly
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.constants import Site
 from deorbit_guidance.guidance import Guidance
+from deorbit_guidance.guidance_protocol import GuidanceWrapper
 from deorbit_guidance.interfaces import GuidanceOutput, Phase
 from deorbit_guidance.kepler import coast_si
 from deorbit_guidance.restart import CheckpointError, KeptPlan, load_checkpoint, save_checkpoint
@@ -122,27 +123,28 @@ def test_resume_after_the_last_burn_coasts(first):
     assert out.valid and not out.engine_on and out.phase == Phase.FINAL_COAST
 
 
-class _Restarted:
+class _Restarted(GuidanceWrapper):
     """A guidance replaced at t >= at_s by a fresh one resumed from a checkpoint round trip
     (what a killed and respawned guidance node does)."""
 
     def __init__(self, cfg, at_s, cold=False):
-        self.g, self.cfg, self.at_s, self.out, self.cold = Guidance(cfg), cfg, at_s, None, cold
+        super().__init__(Guidance(cfg))
+        self.cfg, self.at_s, self.out, self.cold = cfg, at_s, None, cold
 
     @property
-    def target_point(self):
-        return self.g.target_point
+    def g(self):
+        return self.inner
 
     def update(self, t, r, v, m):
         if self.out is None and t >= self.at_s:
-            kept = _roundtrip(self.g.kept())
+            kept = _roundtrip(self.inner.kept())
             if self.cold:           # no solved problem: the remaining sequence solved cold
                 kept = dataclasses.replace(kept, solved=None)
-            self.g = Guidance(self.cfg)
-            self.g.resume(kept)
-            self.out = self.g.update(t, r, v, m)
+            self.inner = Guidance(self.cfg)
+            self.inner.resume(kept)
+            self.out = self.inner.update(t, r, v, m)
             return self.out
-        return self.g.update(t, r, v, m)
+        return self.inner.update(t, r, v, m)
 
 
 @pytest.fixture(scope="module")

@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 from typing import NamedTuple
 
-from deorbit_guidance.closed_loop import achieved_ei, guidance_step, verdict
+from deorbit_guidance.closed_loop import achieved_ei, verdict
 from deorbit_guidance.config import GuidanceConfig
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
@@ -115,8 +115,8 @@ def run_metadata(setup, args, domain_id) -> dict:
 def target_point_of(setup):
     """The target point the guidance picks at its first update (deterministic replay)."""
     g = make_guidance(setup.config)
-    guidance_step(g, roundtrip_s(0.0), setup.r0, setup.v0, setup.mass_kg)
-    return getattr(g, "target_point", None)
+    g.step(roundtrip_s(0.0), setup.r0, setup.v0, setup.mass_kg)
+    return g.target_point
 
 
 # --- output --------------------------------------------------------------------------------

@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from deorbit_guidance.closed_loop import achieved_ei, guidance_step, plan_summary
+from deorbit_guidance.closed_loop import achieved_ei
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.interfaces import EI_QOS, EI_TOPIC, STATE_TOPIC, Phase
@@ -61,10 +61,10 @@ def guidance_bookkeeping(config, states):
     g = make_guidance(config)
     tp = None
     for st in states:
-        guidance_step(g, st.t_s, st.r, st.v, st.mass_kg)
+        g.step(st.t_s, st.r, st.v, st.mass_kg)
         if tp is None:
-            tp = getattr(g, "target_point", None)
-    return plan_summary(g), tp
+            tp = g.target_point
+    return g.plan_summary(), tp
 
 
 def counts_from_statuses(statuses) -> dict:

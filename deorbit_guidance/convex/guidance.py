@@ -21,6 +21,7 @@ import numpy as np
 from ..budget import Budget, BudgetExceeded
 from ..config import GuidanceConfig
 from ..errors import PlanError
+from ..guidance_protocol import GuidanceBase
 from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from .solver import ConvexPlan, solve_convex
 
@@ -30,20 +31,19 @@ FIRST_BUDGET_S = 120.0
 CYCLE_BUDGET_S = 10.0
 
 
-class ConvexGuidance:
-    """One vehicle's convex guidance state across cycles (update() → GuidanceOutput)."""
+class ConvexGuidance(GuidanceBase):
+    """One vehicle's convex guidance state across cycles (guidance_protocol.GuidanceBase); it
+    does not resume across a restart."""
 
     def __init__(self, config: GuidanceConfig):
-        self.config = config
+        super().__init__(config)
+        self.config: GuidanceConfig = config
         self.plan: ConvexPlan | None = None
         self.first_plan: ConvexPlan | None = None
-        self.target_point = None
-        self.plan_id = 0
         self._ignition_abs = math.inf         # absolute ignition and cutoff of the current plan
         self._cutoff_abs = math.inf
         self._last_dir = np.array([1.0, 0.0, 0.0])
         self.cycle_times_ms: list = []
-        self.committed = None                 # the opportunity flown (planning/opportunities.py)
         self._why_none = ""                   # why the policy ranked no opportunity
 
     # ------------------------------------------------------------------------------------
@@ -147,6 +147,7 @@ class ConvexGuidance:
             return GuidanceOutput(phase=Phase.FAULT, reason=plan.reason, iterations=plan.iterations,
                                   solve_time_ms=plan.solve_time_ms)
         self.first_plan = plan
+        self.sequence_flown = plan.sequence
         self._adopt(plan)
         return self._command(t_s, plan)
 

@@ -173,7 +173,7 @@ def fly_run(settings: dict, spec_text: str, run_id: int, seed: int, progress=Non
                 counts["solves"] += 1
                 if not out.converged:
                     counts["not_converged"] += 1
-            if getattr(guidance, "plan", True) is None:
+            if not guidance.has_plan:
                 raise _NoPlan(out.reason if out is not None else "guidance update raised")
             if time.perf_counter() > deadline:
                 raise _RunTimeout()

@@ -43,7 +43,6 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.lifecycle.node import LifecycleNodeMixin
 from rclpy.parameter import Parameter
 
-from deorbit_guidance.closed_loop import guidance_step
 from deorbit_guidance.config import (
     ConfigError,
     GuidanceConfig,
@@ -191,7 +190,7 @@ class GuidanceNode(LifecycleNode):
 
     def _resume_from_checkpoint(self):
         """A kept plan in checkpoint_path (a restart): the guidance resumes it."""
-        if not self._checkpoint or not hasattr(self.guidance, "resume"):
+        if not self._checkpoint or not self.guidance.can_resume:
             return
         from deorbit_guidance.restart import CheckpointError, load_checkpoint
         try:
@@ -206,12 +205,11 @@ class GuidanceNode(LifecycleNode):
 
     def _save_checkpoint(self):
         """Keep the current plan in checkpoint_path when it changed (on the solve thread)."""
-        kept_of = getattr(self.guidance, "kept", None)
-        if not self._checkpoint or kept_of is None:
+        if not self._checkpoint or not self.guidance.can_resume:
             return
         from deorbit_guidance.restart import save_checkpoint
         with self._checkpoint_lock:
-            kept = kept_of()
+            kept = self.guidance.kept()
             if kept is None or kept.plan_id == self._saved_plan_id:
                 return
             try:
@@ -293,8 +291,8 @@ class GuidanceNode(LifecycleNode):
             self.diag_pub.publish(ad.diagnostics(status, f"{self.get_fully_qualified_name()}: "
                                                  "deorbit guidance",
                                                  self.get_fully_qualified_name(), self.faults))
-        plan = getattr(self.guidance, "plan", None)
-        if (self.path_pub is not None and plan is not None and getattr(plan, "converged", False)
+        plan = self.guidance.plan
+        if (self.path_pub is not None and plan is not None and plan.converged
                 and t_s >= self._path_due_s and status.phase != int(Phase.FAULT)):
             self._path_due_s = t_s + float(self.get_parameter("adapters.plan_path_period_s").value)
             try:
@@ -371,14 +369,11 @@ class GuidanceNode(LifecycleNode):
             self.cmd_pub.publish(c)
             self.status_pub.publish(st)
         elif self._solving.is_set() or kind == "repeat":
-            hold = getattr(self.guidance, "hold_answer", None)
-            out = hold(t) if hold is not None else None
-            reason = "a solve is running; no plan to answer from" if out is None else out.reason
+            out = self.guidance.hold_answer(t)
+            reason = out.reason
             if note:
-                reason = f"{reason}; {note}"
-                if out is not None:
-                    out.reason = reason
-            if out is None or not out.valid:
+                reason = out.reason = f"{reason}; {note}"
+            if not out.valid:
                 # no valid plan yet (the first plan is being solved): no command, so a lockstep
                 # plant keeps waiting its command timeout instead of racing ahead engine-off
                 self.status_pub.publish(self._status(out, reason, stamp))
@@ -387,8 +382,7 @@ class GuidanceNode(LifecycleNode):
             self._publish(out, reason, stamp, t, "hold", msg)
         else:
             self._solving.set()
-            will_solve = getattr(self.guidance, "will_solve", None)
-            if will_solve is not None and not will_solve(t):
+            if not self.guidance.will_solve(t):
                 self._solve_and_answer(msg, stamp, t, note)       # a held-plan answer: no solve
             else:
                 threading.Thread(target=self._solve_and_answer, args=(msg, stamp, t, note),
@@ -401,7 +395,7 @@ class GuidanceNode(LifecycleNode):
             reason = check_state(msg.header.frame_id, r, v, m)
             out = None
             if reason is None:
-                out, reason = guidance_step(self.guidance, t, r, v, m)
+                out, reason = self.guidance.step(t, r, v, m)
             if note:
                 if out is not None:
                     out.reason = f"{out.reason}; {note}" if out.reason else note
@@ -500,13 +494,11 @@ class GuidanceNode(LifecycleNode):
     def flown_sequence(self) -> str:
         """The sequence the guidance flies (the outer loop's choice for 'auto'), else the
         configured one."""
-        seq = getattr(self.guidance, "sequence_flown", None) or getattr(
-            getattr(self.guidance, "first_plan", None), "sequence", None)
-        return seq if isinstance(seq, str) and seq else self.config.sequence
+        return self.guidance.sequence_flown or self.config.sequence
 
     def _publish_target(self, stamp):
         """Publish GuidanceTarget once per guidance object as soon as it has a target point."""
-        tp = getattr(self.guidance, "target_point", None)
+        tp = self.guidance.target_point
         if tp is None:
             return
         key = (id(self.guidance), tuple(float(c) for c in tp))
@@ -514,7 +506,7 @@ class GuidanceNode(LifecycleNode):
             return
         self._published_target = key
         m = target_message(self.config, key[1], self.flown_sequence(), stamp,
-                           int(getattr(self.guidance, "plan_id", 0)))
+                           int(self.guidance.plan_id))
         self.target_pub.publish(m)
         self.get_logger().info(
             f"target fixed: sequence {m.sequence}, point ({m.target_unit_eci.x:.6f}, "

@@ -5,7 +5,7 @@ Two replays, both ROS-free (the bag is read by `loading.load_recording`; nothing
 open loop     The bag's run configuration (`deorbit_run_config` -> `guidance_params`) rebuilds
               the GuidanceConfig; each recorded VehicleState, in stamp order, is fed to a fresh
               `Guidance` exactly as the guidance node does it (`interfaces.check_state`,
-              `guidance_step`, `command_from_output`), and the command produced is compared
+              `GuidanceBase.step`, `command_from_output`), and the command produced is compared
               with the recorded ThrustCommand answering that state (same `state_stamp`):
               engine on/off, valid flag, direction (angle between the two unit vectors) and
               switch_after_s (both "no switch" or within tolerance).
@@ -49,8 +49,9 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, achieved_ei, fly, guidance_step
+from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, achieved_ei, fly
 from deorbit_guidance.guidance import make_guidance
+from deorbit_guidance.guidance_protocol import GuidanceWrapper
 from deorbit_guidance.interfaces import FRAME_ID, check_state, command_from_output
 from sim_node.gravity import GRAVITY_MODELS
 
@@ -62,23 +63,19 @@ from .tolerances import DEFAULT_TOLERANCES
 MODES = ("both", "open", "closed")
 
 
-class _Tap:
-    """Wraps a Guidance: records each update's inputs and output (for the shared pass)."""
+class _Tap(GuidanceWrapper):
+    """Wraps a guidance: records each update's inputs and output (for the shared pass)."""
 
     def __init__(self, guidance):
-        self.guidance = guidance
+        super().__init__(guidance)
         self.calls = []
         self.first_target = None           # the target point after the first update that had one
-
-    @property
-    def target_point(self):
-        return getattr(self.guidance, "target_point", None)
 
     def update(self, t_s, r_m, v_mps, mass_kg):
         entry = [float(t_s), tuple(float(c) for c in r_m), tuple(float(c) for c in v_mps),
                  float(mass_kg), None]
         self.calls.append(entry)
-        out = self.guidance.update(t_s, r_m, v_mps, mass_kg)
+        out = self.inner.update(t_s, r_m, v_mps, mass_kg)
         entry[4] = out
         if self.first_target is None and self.target_point is not None:
             self.first_target = tuple(float(c) for c in self.target_point)
@@ -93,7 +90,7 @@ def replay_open_loop(rec: Recording, config, tol, tap: Optional[_Tap] = None) ->
         reason = check_state(st.frame_id, st.r, st.v, st.mass_kg)
         out = None
         if reason is None:
-            out, _ = guidance_step(g, st.t_s, st.r, st.v, st.mass_kg)
+            out, _ = g.step(st.t_s, st.r, st.v, st.mass_kg)
         produced.append(command_from_output(out, st.t_s))
     return compare_commands(rec, produced, tol)
 
@@ -143,8 +140,8 @@ def _dispersions_of(rec: Recording) -> dict:
 def target_point(config, st: State):
     """The target point a fresh guidance picks at its first update from `st` (None: none)."""
     g = make_guidance(config)
-    guidance_step(g, st.t_s, st.r, st.v, st.mass_kg)
-    tp = getattr(g, "target_point", None)
+    g.step(st.t_s, st.r, st.v, st.mass_kg)
+    tp = g.target_point
     return None if tp is None else np.array(tp, dtype=float)
 
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..config import GuidanceConfig
 from ..errors import PlanError
+from ..guidance_protocol import GuidanceBase
 from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
 from ..kepler import coast_si
 from ..solution import Arc, EIConditions, Plan, ei_conditions
@@ -37,17 +38,18 @@ from .targeting import (
 )
 
 
-class ShuttleGuidance:
-    """One vehicle's Shuttle-style guidance state across cycles."""
+class ShuttleGuidance(GuidanceBase):
+    """One vehicle's Shuttle-style guidance state across cycles (guidance_protocol.GuidanceBase).
+    Its plan is the targeting, not a drawable Plan (`plan` stays None); it does not resume
+    across a restart (the targeting is redone from the state)."""
 
     def __init__(self, config: GuidanceConfig, settings: ShuttleSettings | None = None):
-        self.config = config
+        super().__init__(config)
+        self.config: GuidanceConfig = config
         self.settings = settings or ShuttleSettings()
         self.target: ShuttleTarget | None = None     # latest targeting (Section 2)
         self.first_target: ShuttleTarget | None = None
         self.first_plan: Plan | None = None          # the first targeting as a Plan (for reports)
-        self.target_point = None                     # site unit vector at the landing time
-        self.plan_id = 0
         self._retarget_at: list = []
         self._pred: BurnPrediction | None = None     # latest in-flight prediction
         self._pred_state = None                      # (t, r, v) it was made from
@@ -60,6 +62,10 @@ class ShuttleGuidance:
         self._offset = (0.0, 0.0)                    # J2 offset targeting (guidance gravity 'j2')
 
     # --- public ---------------------------------------------------------------------------
+    @property
+    def has_plan(self) -> bool:
+        return self.target is not None
+
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
             r, v = require_state(r_m, v_mps, mass_kg, self.config)
@@ -89,6 +95,7 @@ class ShuttleGuidance:
         self.first_target = tgt
         self.target_point = tgt.site_unit.copy()
         self.first_plan = self._plan(tgt, t_s, ms)
+        self.sequence_flown = self.first_plan.sequence
         self._retarget_at = sorted(tgt.t_ig_s - d for d in self.settings.retarget_before_ignition_s
                                    if tgt.t_ig_s - d > t_s + HOLD_S)
         out = self._coast(t_s, r, v, m, solved=(True, "", tgt.iterations, ms))
