@@ -26,6 +26,7 @@ from .kepler import orbital_period_s
 from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
 from .planning.ei_window import bound_for, pin_value, pinnable
 from .planning.outer_loop import in_opportunity
+from .planning.solver import cold_fallback
 from .restart import KeptPlan, resume_plan
 from .solution import EIConditions, Plan, ei_conditions
 
@@ -42,10 +43,11 @@ class Guidance(GuidanceBase):
 
     can_resume = True
 
-    def __init__(self, config: GuidanceConfig):
-        if config.cold_fallback == "convex":
-            from . import convex  # noqa: F401  (registers the planner's cold-start fallback)
+    def __init__(self, config: GuidanceConfig, fallback=None):
+        """`fallback`: the planner's cold-start fallback for config.cold_fallback (default
+        cold_fallback_for(config))."""
         super().__init__(config)
+        self._fallback = fallback or cold_fallback_for(config)
         self.config: GuidanceConfig = config
         self.plan: Plan | None = None
         self.first_plan: Plan | None = None          # the outer-loop plan (for reports)
@@ -83,6 +85,10 @@ class Guidance(GuidanceBase):
         return fp is not None and fp._inner is not None and fp.solved.range_pin_rad is not None
 
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
+        with cold_fallback(self._fallback):
+            return self._update(t_s, r_m, v_mps, mass_kg)
+
+    def _update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
             r, v = require_state(r_m, v_mps, mass_kg, self.config)
         except PlanError as exc:
@@ -326,7 +332,7 @@ class Guidance(GuidanceBase):
             self.manual_end_s = kept.manual_end_s
             self._held = kept.held_range
             self._solver = Solver(self.config, kept.sequence, self.target_point)
-            out = self.update(t_s, r, v, mass_kg)
+            out = self._update(t_s, r, v, mass_kg)
             note = f"resumed plan {kept.plan_id} ({kept.remaining(t_s) or 'final coast'} ahead)"
             out.reason = f"{note}; {out.reason}" if out.reason else note
             return out
@@ -433,12 +439,22 @@ def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EICondit
     return ei_conditions(r_m, v_mps, t_s, t_s, config, target_point)
 
 
-def make_guidance(config: GuidanceConfig):
-    """The guidance for config.mode: Guidance (optimal) or ShuttleGuidance (shuttle)."""
+def cold_fallback_for(config: GuidanceConfig):
+    """The planner's cold-start fallback that config.cold_fallback names, or None (imported
+    only when asked for: the convex method loads cvxpy)."""
+    if config.cold_fallback == "none":
+        return None
+    from .convex.fallback import cold_fallback_for as convex_fallback
+    return convex_fallback(config)
+
+
+def make_guidance(config: GuidanceConfig) -> GuidanceBase:
+    """The guidance for config.mode and config.method: Guidance (optimal, indirect, with the
+    cold-start fallback config.cold_fallback names), ConvexGuidance or ShuttleGuidance."""
     if config.mode == "shuttle":
         from .shuttle import ShuttleGuidance
         return ShuttleGuidance(config)
     if config.method == "convex":
         from .convex import ConvexGuidance
         return ConvexGuidance(config)
-    return Guidance(config)
+    return Guidance(config, cold_fallback_for(config))

@@ -227,21 +227,29 @@ def test_cold_fallback_starts_the_indirect_solve_from_the_convex_plan(monkeypatc
     monkeypatch.setattr(psolver, "solve_cold", lambda ctx, seq: (None, 0, "made to fail"))
     off = psolver.Solver(cfg, "BC", unit).solve(c0, rc, vc, m0)
     assert not off.converged and "made to fail" in off.reason
-    on = psolver.Solver(replace(cfg, cold_fallback="convex"), "BC", unit).solve(c0, rc, vc, m0)
+    from deorbit_guidance.convex.fallback import convex_start
+    on = psolver.Solver(replace(cfg, cold_fallback="convex"), "BC", unit, fallback=convex_start).solve(c0, rc, vc, m0)
     assert on.converged, on.reason
     assert abs(on.burn_time_s - ref.burn_time_s) < 1e-6 * ref.burn_time_s
 
 
-def test_cold_fallback_option(monkeypatch):
+def test_cold_fallback_option():
     import deorbit_guidance.planning.solver as psolver
+    from deorbit_guidance.convex.fallback import convex_start
+    from deorbit_guidance.guidance import Guidance, cold_fallback_for, make_guidance
     assert GuidanceConfig().cold_fallback == "none"        # off by default (docs/convex.md, fallback)
     cfg = GuidanceConfig.from_params({"guidance.cold_fallback": "convex"})
     assert cfg.cold_fallback == "convex" and GuidanceConfig.from_params(cfg.to_params()) == cfg
     with pytest.raises(ConfigError, match="cold_fallback"):
         GuidanceConfig(cold_fallback="direct")
-    monkeypatch.delitem(psolver.COLD_FALLBACKS, "convex")
-    with pytest.raises(PlanError, match="not loaded"):
+    # handed in, never registered by an import: a Solver without it says how to get it
+    with pytest.raises(PlanError, match="needs its fallback handed in"):
         psolver.Solver(cfg, "BC", None)
+    assert psolver.Solver(cfg, "BC", None, fallback=convex_start).cold_fallback is convex_start
+    with psolver.cold_fallback(convex_start):
+        assert psolver.Solver(cfg, "BC", None).cold_fallback is convex_start
+    assert cold_fallback_for(cfg) is convex_start and cold_fallback_for(GuidanceConfig()) is None
+    assert make_guidance(cfg)._fallback is convex_start and Guidance(cfg)._fallback is convex_start
 
 
 @pytest.mark.slow

@@ -21,8 +21,10 @@ from deorbit_guidance.config import (
 )
 from deorbit_guidance.constants import PROFILES, SITES, VEHICLES, Site, with_overrides
 from deorbit_guidance.errors import PlanError, UsageError
+from deorbit_guidance.guidance import cold_fallback_for
 from deorbit_guidance.interfaces import require_state
 from deorbit_guidance.planning import plan_auto, plan_deorbit
+from deorbit_guidance.planning.solver import cold_fallback
 from deorbit_guidance.shuttle import ShuttleGuidance
 from deorbit_guidance.targets import SET_NAMES, TargetSpec
 
@@ -130,7 +132,6 @@ def run(args):
         return _run_shuttle(args, replace(config, mode="shuttle"), r, v, mass, name)
     try:
         if getattr(args, "cold_fallback", "none") != "none":
-            import deorbit_guidance.convex  # noqa: F401  (registers the fallback with the planner)
             config = replace(config, cold_fallback=args.cold_fallback)
         if getattr(args, "method", "indirect") == "convex":
             plan, why = _convex_plan(replace(config, method="convex"), r, v, mass)
@@ -140,7 +141,8 @@ def run(args):
                 print(f"deorbit: solve did not converge: {why}", file=sys.stderr)
                 return 1
         else:
-            plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
+            with cold_fallback(cold_fallback_for(config)):
+                plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
     except PlanError as exc:
         raise UsageError(str(exc)) from None
     out = plan.as_dict()

@@ -11,8 +11,8 @@ coast by the Keplerian STM and along the burn by the exact adjoint ṗ_V = −p_
 flown thrust direction at every node; its scale makes S = 0 at the cut-off. Nondimensional
 units of the shooting problem (planning.problem.Context) inside; SI across solve_convex.
 
-Registered with the planner on import (planning.solver.register_cold_fallback), so planning
-(layer 4) never imports this layer.
+Handed to the planner by the guidance (guidance.cold_fallback_for, planning.solver.cold_fallback),
+so planning (layer 4) never imports this layer.
 """
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ from dataclasses import replace
 import numpy as np
 
 from ..kepler import propagate, time_to_radius
-from ..planning.solver import register_cold_fallback
 from ..solution import pack_z
 from .dynamics import gravity_gradient, propagate_burn
 from .solver import ConvexPlan, solve_convex
@@ -108,4 +107,6 @@ def convex_start(config, target_unit, ctx, seq, budget=None):
     return z0, ""
 
 
-register_cold_fallback("convex", convex_start)
+def cold_fallback_for(config):
+    """The planner's cold-start fallback that config.cold_fallback names (None for 'none')."""
+    return convex_start if config.cold_fallback == "convex" else None

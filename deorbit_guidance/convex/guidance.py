@@ -23,6 +23,8 @@ from ..config import GuidanceConfig
 from ..errors import PlanError
 from ..guidance_protocol import GuidanceBase
 from ..interfaces import HOLD_S, GuidanceOutput, Phase, require_state
+from ..planning.solver import cold_fallback
+from .fallback import cold_fallback_for
 from .solver import ConvexPlan, solve_convex
 
 RESOLVE_BEFORE_S = 5.0
@@ -48,6 +50,10 @@ class ConvexGuidance(GuidanceBase):
 
     # ------------------------------------------------------------------------------------
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
+        with cold_fallback(cold_fallback_for(self.config)):     # the opportunity listing's solvers
+            return self._update(t_s, r_m, v_mps, mass_kg)
+
+    def _update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         try:
             r, v = require_state(r_m, v_mps, float(mass_kg), self.config)
         except PlanError as exc:

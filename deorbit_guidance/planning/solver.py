@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
+from contextvars import ContextVar
 
 import numpy as np
 
@@ -45,20 +47,28 @@ COLD_START_ITERATIONS = 400   # with guidance.cold_fallback: a costly cold start
 COLD_FALLBACK_SHARE = 0.5     # many iterations, or this share of the request's remaining ones
                               # (the rest is the fallback's): counts, so the choice is the same anywhere
 PIN_NEWTON_RAD = 2e-3         # pin_range: Newton at the pinned Θ_EI directly when this near it
-COLD_FALLBACKS: dict = {}      # name -> fn(config, target_unit, ctx, seq, budget) -> (z0 | None, note)
+# the cold-start fallback of guidance.cold_fallback, fn(config, target_unit, ctx, seq, budget)
+# -> (z0 | None, note): handed in by the caller (the convex one lives in a higher layer)
+_COLD_FALLBACK: ContextVar = ContextVar("cold_fallback", default=None)
 
 
-def register_cold_fallback(name: str, fn) -> None:
-    """Make `guidance.cold_fallback: name` available (deorbit_guidance.convex registers
-    'convex' on import; the planner cannot import a higher layer)."""
-    COLD_FALLBACKS[name] = fn
+@contextmanager
+def cold_fallback(fn):
+    """Every Solver made inside uses `fn` as its cold-start fallback (None: none). The
+    guidance enters it around its cycles (guidance.cold_fallback_for gives the function), so
+    the outer loop's solvers get it without each call passing it on."""
+    token = _COLD_FALLBACK.set(fn)
+    try:
+        yield
+    finally:
+        _COLD_FALLBACK.reset(token)
 
 
 class Solver:
     """Solves a burn sequence from states in SI, cold or warm-started from a Plan."""
 
     def __init__(self, config: GuidanceConfig, sequence: str, target_unit, scan_coast: bool = False,
-                 budget: Budget | None = None):
+                 budget: Budget | None = None, fallback=None):
         self.config = config
         self.budget = budget                # shared by every solve of an outer-loop search
         self.sequence = sequence
@@ -66,10 +76,11 @@ class Solver:
         self.target_unit = None if target_unit is None else np.asarray(target_unit, float)
         self.cold_fallback = None
         if config.cold_fallback != "none":
-            if config.cold_fallback not in COLD_FALLBACKS:
-                raise PlanError(f"cold fallback {config.cold_fallback!r} is not loaded: "
-                                f"import deorbit_guidance.{config.cold_fallback} first")
-            self.cold_fallback = COLD_FALLBACKS[config.cold_fallback]
+            self.cold_fallback = fallback or _COLD_FALLBACK.get()
+            if self.cold_fallback is None:
+                raise PlanError(f"guidance.cold_fallback {config.cold_fallback!r} needs its fallback handed in: "
+                                "make the guidance with make_guidance(config), or plan inside "
+                                "planning.cold_fallback(guidance.cold_fallback_for(config))")
 
     def solve(self, t_s, r_m, v_mps, mass_kg, warm: Plan | None = None, sequence: str | None = None,
               quick: bool = False, coast_steps: int | None = None, cheap: bool = False,
