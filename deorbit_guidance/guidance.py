@@ -82,7 +82,7 @@ class Guidance(GuidanceBase):
         if self._held is not None:
             return self._held
         fp = self.first_plan
-        return fp is not None and fp._inner is not None and fp.solved.range_pin_rad is not None
+        return fp is not None and fp.range_pin_rad is not None
 
     def update(self, t_s, r_m, v_mps, mass_kg) -> GuidanceOutput:
         with cold_fallback(self._fallback):
@@ -121,7 +121,7 @@ class Guidance(GuidanceBase):
         # clamp would drift along its neutral family, and a free plan near the lower bound
         # can fall onto another branch)
         held = self._held_range()
-        warm_pin = self.plan._inner is not None and self.plan.solved.range_pin_rad is not None
+        warm_pin = self.plan.range_pin_rad is not None
         new = self._solver.solve(t_s, r, v, mass_kg, warm=self.plan, sequence=seq, quick=before_burn,
                                  between_burns=between, budget=self.config.resolve_budget())   # held as the warm plan is
         first_coast = before_burn and not between

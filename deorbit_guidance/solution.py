@@ -211,7 +211,6 @@ class Plan:
     _inner: SolvedProblem | None = None   # the solved problem, for warm starts
     candidates: list = field(default_factory=list)   # --sequence auto: every candidate
     note: str = ""                    # e.g. a requested sequence that degenerated
-    shuttle: dict | None = None       # the Shuttle-style mode: its targeting result
     usability: Usability | None = None   # the operational EI constraints (None: not converged)
     runners_up: list = field(default_factory=list, repr=False)   # the search's next-best plans (plan_j2)
     watchdog: bool = False            # failed because the wall-clock watchdog fired (a fault, budget.py)
@@ -227,6 +226,11 @@ class Plan:
     @property
     def valid(self) -> bool:
         return self.converged
+
+    @property
+    def range_pin_rad(self) -> float | None:
+        """Θ_EI held on an EI window bound by the solved problem (ei_window.py), or None."""
+        return None if self._inner is None else self._inner.range_pin_rad
 
     @property
     def solved(self) -> SolvedProblem:

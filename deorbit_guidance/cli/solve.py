@@ -176,7 +176,7 @@ def _run_shuttle(args, config, r, v, mass, name):
         return 1
     out = g.first_plan.as_dict()
     out["case"] = name
-    out["shuttle"] = g.first_plan.shuttle
+    out["shuttle"] = None if g.first_target is None else g.first_target.as_dict()
     if args.json:
         print(json.dumps(_clean(out)))
     else:

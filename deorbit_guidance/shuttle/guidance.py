@@ -220,6 +220,5 @@ class ShuttleGuidance(GuidanceBase):
                     target_unit=tgt.site_unit.copy(), mass_kg=tgt.mass_kg)
         plan.delta_v_mps = veh.delta_v_mps(tgt.mass_kg, tgt.mass_kg - plan.propellant_kg)
         plan.ei = None if self._ei_abs is None else self._ei_abs.shifted(t_s)
-        plan.shuttle = tgt.as_dict()
         return plan
 
