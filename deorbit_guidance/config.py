@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import attrgetter
 
 from .budget import Budget
 from .constants import (
@@ -16,18 +17,20 @@ from .constants import (
     VEHICLES,
     EIConstraints,
     GuidanceLimits,
+    ParamSpec,
     Profile,
     Site,
     TargetingFunctions,
     Vehicle,
 )
-from .targets import TargetSpec
+from .targets import SET_NAMES, TargetSpec
 
 SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
 GRAVITY_CHOICES = ("kepler", "j2")
 MODE_CHOICES = ("optimal", "shuttle")     # optimal guidance | Shuttle-style targeting (Tempelman 1973)
 METHOD_CHOICES = ("indirect", "convex")   # optimal solver: multiple shooting | SOCP (deorbit_guidance/convex)
 COLD_FALLBACK_CHOICES = ("none", "convex")  # the indirect cold start's fallback (docs/convex.md, fallback)
+CROSSRANGE_CHOICES = ("plane", "target")  # profile.crossrange (constants.Profile)
 
 
 class ConfigError(ValueError):
@@ -188,7 +191,7 @@ class GuidanceConfig:
             val = getattr(lim, name)
             if not (isinstance(val, (int, float)) and val > 0 and not math.isnan(val)):
                 raise ConfigError(f"limits.{name} must be > 0, got {val!r}")
-        if self.profile.crossrange not in ("plane", "target"):
+        if self.profile.crossrange not in CROSSRANGE_CHOICES:
             raise ConfigError("profile.crossrange must be 'plane' or 'target'")
         if not (self.profile.mu_m3ps2 > 0):
             raise ConfigError("profile.mu_m3ps2 must be positive")
@@ -207,41 +210,8 @@ class GuidanceConfig:
 
     # --- flat parameters (ROS / CLI / bag metadata) ----------------------------------------
     def to_params(self) -> dict:
-        v, s, p, t, lim, tf = self.vehicle, self.site, self.profile, self.targets, self.limits, self.targets.functions
-        ec = self.ei_constraints
-        assert ec is not None          # set by __post_init__
-        return {
-            "vehicle.name": v.name, "vehicle.thrust_n": v.thrust_n, "vehicle.mass_flow_kgps": v.mass_flow_kgps,
-            "vehicle.mass_kg": v.mass_kg, "vehicle.isp_s": v.isp_s, "vehicle.dry_mass_kg": v.dry_mass_kg,
-            "site.name": s.name, "site.lat_deg": s.lat_deg, "site.lon_deg": s.lon_deg,
-            "profile.name": p.name, "profile.mu_m3ps2": p.mu_m3ps2, "profile.earth_angle_deg": p.earth_angle_deg,
-            "profile.crossrange": p.crossrange,
-            "targets.set": t.name, "targets.ei_altitude_m": t.ei_altitude_m, "targets.speed_mps": t.speed_mps,
-            "targets.fpa_deg": t.fpa_deg, "targets.range_angle_rad": t.range_angle_rad,
-            "targets.gamma_slope_deg_per_rad": tf.gamma_slope_deg_per_rad,
-            "targets.gamma_offset_deg": tf.gamma_offset_deg,
-            "targets.speed_slope_ftps_per_rad": tf.speed_slope_ftps_per_rad,
-            "targets.speed_offset_ftps": tf.speed_offset_ftps,
-            "targets.theta_lo_rad": tf.theta_lo_rad, "targets.theta_hi_rad": tf.theta_hi_rad,
-            "targets.smooth_rad": tf.smooth_rad,
-            "targets.relation_slope_mps_per_deg": t.relation_slope_mps_per_deg,
-            "targets.relation_offset_mps": t.relation_offset_mps,
-            "targets.line_c1_mps": t.line_c1_mps, "targets.line_c2": t.line_c2,
-            "guidance.sequence": self.sequence, "guidance.gravity": self.gravity,
-            "guidance.mode": self.mode, "guidance.method": self.method, "guidance.cold_fallback": self.cold_fallback,
-            "guidance.opportunity": self.opportunity,
-            "limits.crossrange_tol_m": lim.crossrange_tol_m, "limits.burn_time_min_s": lim.burn_time_min_s,
-            "limits.burn_time_max_s": lim.burn_time_max_s, "limits.search_step_s": lim.search_step_s,
-            "limits.max_apoapsis_altitude_m": lim.max_apoapsis_altitude_m,
-            "limits.first_plan_wall_s": lim.first_plan_wall_s,
-            "limits.first_plan_max_iterations": lim.first_plan_max_iterations,
-            "limits.resolve_wall_s": lim.resolve_wall_s,
-            "limits.resolve_max_iterations": lim.resolve_max_iterations,
-            "ei_constraints.ei_range_min_rad": ec.ei_range_min_rad,
-            "ei_constraints.ei_range_max_rad": ec.ei_range_max_rad,
-            "ei_constraints.min_final_coast_s": ec.min_final_coast_s,
-            "ei_constraints.floor_altitude_m": ec.floor_altitude_m,
-        }
+        """The flat parameters of this configuration, one per PARAMETERS row, in that order."""
+        return {spec.name: get(self) for spec, get in _GETTERS}
 
     @classmethod
     def from_params(cls, params: dict, base: "GuidanceConfig | None" = None) -> "GuidanceConfig":
@@ -253,6 +223,10 @@ class GuidanceConfig:
             raise ConfigError(f"unknown parameter(s): {', '.join(unknown)}")
         p = dict(known)
         p.update(params)
+        for name, value in params.items():
+            problem = SPECS[name].problem(value)
+            if problem:
+                raise ConfigError(problem)
         try:
             if "vehicle.name" in params and params["vehicle.name"] in VEHICLES and not any(
                     k.startswith("vehicle.") and k != "vehicle.name" for k in params):
@@ -305,3 +279,105 @@ class GuidanceConfig:
             raise
         except (TypeError, ValueError) as exc:
             raise ConfigError(str(exc)) from None
+
+
+_BIG = 1e9
+# One row per GuidanceConfig parameter: (name, attribute of GuidanceConfig, unit, description,
+# choices, (low, high) inclusive or None). The default is the attribute of GuidanceConfig() (the
+# presets of constants.py); the row order is to_params', the yaml's and the doc table's.
+_ROWS: tuple = (
+    ("vehicle.name", "vehicle.name", "", f"vehicle preset ({', '.join(VEHICLES)}) or a custom name; "
+     "alone it selects the preset", (), None),
+    ("vehicle.thrust_n", "vehicle.thrust_n", "N", "engine thrust", (), (1e-6, _BIG)),
+    ("vehicle.mass_flow_kgps", "vehicle.mass_flow_kgps", "kg/s",
+     "engine mass flow: the mass model (m = m0 - mass_flow x burn time)", (), (1e-9, 1e6)),
+    ("vehicle.mass_kg", "vehicle.mass_kg", "kg", "initial (largest accepted) mass", (), (1e-6, _BIG)),
+    ("vehicle.isp_s", "vehicle.isp_s", "s", "specific impulse: reported delta-V only, not the mass model",
+     (), (1e-6, 1e5)),
+    ("vehicle.dry_mass_kg", "vehicle.dry_mass_kg", "kg", "dry mass: burning stops there", (), (0.0, _BIG)),
+    ("site.name", "site.name", "", f"landing site ({', '.join(SITES)}); an unknown name needs "
+     "lat_deg and lon_deg", (), None),
+    ("site.lat_deg", "site.lat_deg", "deg", "landing site geodetic latitude", (), (-90.0, 90.0)),
+    ("site.lon_deg", "site.lon_deg", "deg", "landing site east longitude", (), (-180.0, 360.0)),
+    ("profile.name", "profile.name", "", f"conventions preset ({', '.join(PROFILES)}); alone it "
+     "selects the preset", (), None),
+    ("profile.mu_m3ps2", "profile.mu_m3ps2", "m^3/s^2", "gravitational parameter of the guidance",
+     (), (1e13, 1e15)),
+    ("profile.earth_angle_deg", "profile.earth_angle_deg", "deg", "Greenwich sidereal angle at stamp 0",
+     (), (-360.0, 360.0)),
+    ("profile.crossrange", "profile.crossrange", "", "crossrange definition at EI (docs/conventions.md)",
+     CROSSRANGE_CHOICES, None),
+    ("targets.set", "targets.name", "", "EI target set (docs/targets.md)", SET_NAMES, None),
+    ("targets.ei_altitude_m", "targets.ei_altitude_m", "m", "EI altitude above R_ref", (), (1.0, 1e6)),
+    ("targets.speed_mps", "targets.speed_mps", "m/s", "set5: EI inertial speed", (), (1000.0, 12000.0)),
+    ("targets.fpa_deg", "targets.fpa_deg", "deg", "set5: EI flight-path angle", (), (-90.0, 90.0)),
+    ("targets.range_angle_rad", "targets.range_angle_rad", "rad", "set2/set4: EI range angle", (),
+     (0.0, 2 * math.pi)),
+    ("targets.gamma_slope_deg_per_rad", "targets.functions.gamma_slope_deg_per_rad", "deg/rad",
+     "targeting function: flight-path-angle slope", (), None),
+    ("targets.gamma_offset_deg", "targets.functions.gamma_offset_deg", "deg",
+     "targeting function: flight-path-angle offset", (), None),
+    ("targets.speed_slope_ftps_per_rad", "targets.functions.speed_slope_ftps_per_rad", "ft/s/rad",
+     "targeting function: speed slope", (), None),
+    ("targets.speed_offset_ftps", "targets.functions.speed_offset_ftps", "ft/s",
+     "targeting function: speed offset", (), None),
+    ("targets.theta_lo_rad", "targets.functions.theta_lo_rad", "rad",
+     "targeting functions: constant below this range angle", (), None),
+    ("targets.theta_hi_rad", "targets.functions.theta_hi_rad", "rad",
+     "targeting functions: constant above this range angle", (), None),
+    ("targets.smooth_rad", "targets.functions.smooth_rad", "rad",
+     "targeting functions: half-width of the blended kinks (0 = sharp)", (), None),
+    ("targets.relation_slope_mps_per_deg", "targets.relation_slope_mps_per_deg", "m/s/deg",
+     "set2/set3: speed-FPA relation slope", (), None),
+    ("targets.relation_offset_mps", "targets.relation_offset_mps", "m/s",
+     "set2/set3: speed-FPA relation offset", (), None),
+    ("targets.line_c1_mps", "targets.line_c1_mps", "m/s", "line: EI target line constant", (), None),
+    ("targets.line_c2", "targets.line_c2", "", "line: EI target line slope", (), None),
+    ("guidance.sequence", "sequence", "", "burn/coast arc sequence (auto: the outer loop chooses)",
+     SEQUENCE_CHOICES, None),
+    ("guidance.gravity", "gravity", "", "gravity model the guidance plans with", GRAVITY_CHOICES, None),
+    ("guidance.mode", "mode", "", "optimal guidance or Shuttle-style targeting", MODE_CHOICES, None),
+    ("guidance.method", "method", "", "optimal solver: multiple shooting or SOCP (docs/convex.md)",
+     METHOD_CHOICES, None),
+    ("guidance.cold_fallback", "cold_fallback", "", "fallback of a failed indirect cold start (docs/convex.md)",
+     COLD_FALLBACK_CHOICES, None),
+    ("guidance.opportunity", "opportunity", "", "which pass over the site is flown (docs/opportunities.md); "
+     "default the profile's (cheapest standard, thesis thesis)", (), None),
+    ("limits.crossrange_tol_m", "limits.crossrange_tol_m", "m", "acceptable crossrange at EI", (), (1e-3, 1e8)),
+    ("limits.burn_time_min_s", "limits.burn_time_min_s", "s",
+     "shortest admissible burn: a first plan with a shorter one is refused (FAULT)", (), (1e-6, 1e5)),
+    ("limits.burn_time_max_s", "limits.burn_time_max_s", "s", "longest admissible burn", (), (1e-6, 1e5)),
+    ("limits.search_step_s", "limits.search_step_s", "s", "manual-coast search step", (), (1e-3, 1e5)),
+    ("limits.max_apoapsis_altitude_m", "limits.max_apoapsis_altitude_m", "m",
+     "a state whose apoapsis altitude is above this is refused (FAULT)", (), (1.0, _BIG)),
+    ("limits.first_plan_wall_s", "limits.first_plan_wall_s", "s",
+     "wall-clock budget of the first plan (outer loop)", (), (1e-3, 1e6)),
+    ("limits.first_plan_max_iterations", "limits.first_plan_max_iterations", "",
+     "iteration (Jacobian evaluation) budget of the first plan", (), (1.0, _BIG)),
+    ("limits.resolve_wall_s", "limits.resolve_wall_s", "s", "wall-clock budget of one re-solve", (),
+     (1e-3, 1e6)),
+    ("limits.resolve_max_iterations", "limits.resolve_max_iterations", "",
+     "iteration budget of one re-solve", (), (1.0, _BIG)),
+    ("ei_constraints.ei_range_min_rad", "ei_constraints.ei_range_min_rad", "rad",
+     "EI range window, lower bound (docs/usable_ei.md)", (), (0.0, math.pi)),
+    ("ei_constraints.ei_range_max_rad", "ei_constraints.ei_range_max_rad", "rad",
+     "EI range window, upper bound", (), (0.0, math.pi)),
+    ("ei_constraints.min_final_coast_s", "ei_constraints.min_final_coast_s", "s",
+     "engine off at least this long before EI", (), (0.0, 1e5)),
+    ("ei_constraints.floor_altitude_m", "ei_constraints.floor_altitude_m", "m",
+     "no arc below this altitude before EI", (), (0.0, 1e6)),
+)
+
+
+def _spec(row, defaults: "GuidanceConfig") -> ParamSpec:
+    name, attr, unit, text, choices, bounds = row
+    lo, hi = bounds if bounds is not None else (None, None)
+    extra = OPPORTUNITY_CHOICES if name == "guidance.opportunity" else ""
+    return ParamSpec(name, attrgetter(attr)(defaults), unit, text, tuple(choices), lo, hi,
+                     choices_text=extra)
+
+
+_DEFAULTS = GuidanceConfig()
+PARAMETERS: tuple[ParamSpec, ...] = tuple(_spec(row, _DEFAULTS) for row in _ROWS)
+SPECS: dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
+_GETTERS = tuple((spec, attrgetter(row[1])) for spec, row in zip(PARAMETERS, _ROWS, strict=True))

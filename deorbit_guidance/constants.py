@@ -191,3 +191,37 @@ PROFILE_EI_CONSTRAINTS = {"standard": EIConstraints(), "thesis": EI_CONSTRAINTS_
 def with_overrides(obj, **kw):
     """dataclasses.replace that ignores None values (CLI/ROS parameter plumbing)."""
     return replace(obj, **{k: v for k, v in kw.items() if v is not None})
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter, declared once (ROS-free): the config round trip, the node's declaration
+    (nodes.params.descriptor), config/*.yaml and the tables of docs/interfaces.md come from it.
+
+    `low`/`high` bound a number inclusively (as rclpy checks a range); `choices` list the
+    allowed texts; `choices_text` describes allowed texts that a list cannot (patterns).
+    """
+    name: str
+    default: bool | int | float | str | tuple
+    unit: str
+    description: str
+    choices: tuple[str, ...] = ()
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+    choices_text: str = ""
+
+    @property
+    def kind(self) -> type:
+        """The parameter's type as rclpy declares it (a tuple default: a list parameter)."""
+        return list if isinstance(self.default, tuple) else type(self.default)
+
+    def problem(self, value) -> str | None:
+        """Why `value` is outside the declared range or choices, or None (types are the
+        caller's: rclpy types node parameters, from_params converts)."""
+        if self.choices and value not in self.choices:
+            return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+        if self.low is not None and self.high is not None and isinstance(value, (int, float)) \
+                and not isinstance(value, bool) and not self.low <= value <= self.high:
+            return f"{self.name} must be in [{self.low:g}, {self.high:g}] {self.unit}, got {value!r}".replace("  ", " ")
+        return None

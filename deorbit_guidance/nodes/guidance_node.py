@@ -35,7 +35,7 @@ import time
 
 import rclpy
 from deorbit_msgs.msg import GuidanceStatus, GuidanceTarget, PlannedArc, ThrustCommand, VehicleState
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -45,6 +45,8 @@ from rclpy.parameter import Parameter
 
 from deorbit_guidance.closed_loop import guidance_step
 from deorbit_guidance.config import (
+    PARAMETERS,
+    SPECS,
     ConfigError,
     GuidanceConfig,
     merge_params,
@@ -67,7 +69,7 @@ from deorbit_guidance.interfaces import (
 )
 from deorbit_guidance.nodes.executor import spin_until_shutdown
 from deorbit_guidance.nodes.messages import blank_status, target_message
-from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, descriptor
+from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, NODE_PARAMETERS, descriptor, type_problem
 from deorbit_guidance.nodes.qos import qos_profile
 
 QOS = qos_profile(STATE_QOS)  # states in (and the adapters' topics)
@@ -93,12 +95,9 @@ class GuidanceNode(LifecycleNode):
     def __init__(self, guidance_factory=None, **kwargs):
         super().__init__("guidance_node", **kwargs)
         self._defaults = GuidanceConfig().to_params()
-        self._float_overrides()
         # explicit = given in a parameter file, on the command line or by a set-parameters call,
         # whatever the value (a value equal to the default still beats a preset)
-        self._explicit = {n for n in self._defaults if n in self._parameter_overrides}
-        for name, value in self._defaults.items():
-            self.declare_parameter(name, value, descriptor(name, value))
+        self._explicit = self._declare_config()
         self.config = GuidanceConfig.from_params(self._explicit_values(self._current()))
         if guidance_factory is None:
             # imported here: a node run with a test double does not load the planner
@@ -119,16 +118,11 @@ class GuidanceNode(LifecycleNode):
         self._solving = threading.Event()  # a solve runs off the executor thread
         self.answered_from_plan = 0        # states answered from the current plan meanwhile
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._declare_adapters()
-        self.declare_parameter("checkpoint_path", "", ParameterDescriptor(
-            description="file that keeps the current plan for a restarted node to resume ('' = none)",
-            read_only=True))
+        for spec in NODE_PARAMETERS:           # autostart, checkpoint_path, adapters.* (read-only)
+            self.declare_parameter(spec.name, spec.default, descriptor(spec))
         self._checkpoint = str(self.get_parameter("checkpoint_path").value)
         self._saved_plan_id = None
         self._checkpoint_lock = threading.Lock()   # two solve threads can reach the save at once
-        self.declare_parameter("autostart", True, ParameterDescriptor(
-            description="configure and activate at start (false: wait for lifecycle transitions)",
-            read_only=True))
         if self.get_parameter("autostart").value:
             self.trigger_configure()
             self.trigger_activate()
@@ -242,15 +236,6 @@ class GuidanceNode(LifecycleNode):
         return False
 
     # --- standard-message views (nodes.adapters) --------------------------------------------
-    def _declare_adapters(self):
-        ro = dict(read_only=True)
-        for name, text in ADAPTER_SWITCHES.items():
-            self.declare_parameter(name, False, ParameterDescriptor(description=text, **ro))
-        self.declare_parameter("adapters.plan_path_period_s", 10.0, ParameterDescriptor(
-            description="nav_msgs/Path: at most one per this much simulation time [s]",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e5, step=0.0)],
-            **ro))
-
     def _create_adapters(self):
         from deorbit_guidance.nodes import adapters as ad
         self._ad = ad
@@ -306,15 +291,31 @@ class GuidanceNode(LifecycleNode):
     def _current(self) -> dict:
         return {n: self.get_parameter(n).value for n in self._defaults}
 
-    def _float_overrides(self):
-        """Integer values given for float parameters (site.lat_deg:=35) become floats, so
-        rclpy's static typing does not refuse them at declaration."""
-        for name, default in self._defaults.items():
-            prm = self._parameter_overrides.get(name)
-            if (isinstance(default, float) and prm is not None
-                    and prm.type_ == Parameter.Type.INTEGER):
-                self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE,
-                                                            float(prm.value))
+    def _declare_config(self) -> set:
+        """Declare the GuidanceConfig parameters (config.PARAMETERS); the names given explicitly.
+
+        Each is declared without a value and with dynamic typing (public rclpy API), so that a
+        value given (parameter file, command line, parameter_overrides) is told from one not
+        given: those not given (PARAMETER_NOT_SET) are then set to their default. The node
+        checks the types itself: a value of the wrong type is refused (ConfigError: exit
+        code 2 at start, a reason at run time), and an integer given for a float parameter
+        (site.lat_deg:=35) is taken as that float.
+        """
+        explicit, fix = set(), []
+        for spec in PARAMETERS:
+            value = self.declare_parameter(spec.name, None, descriptor(spec, dynamic_typing=True)).value
+            if value is None:
+                fix.append(Parameter(spec.name, value=spec.default))
+                continue
+            problem = type_problem(spec, value) or spec.problem(value)
+            if problem:
+                raise ConfigError(problem)
+            explicit.add(spec.name)
+            if spec.kind is float and isinstance(value, int):
+                fix.append(Parameter(spec.name, Parameter.Type.DOUBLE, float(value)))
+        if fix:
+            self.set_parameters(fix)           # before the on-set callback exists
+        return explicit
 
     def _explicit_values(self, values: dict, names=None) -> dict:
         """The explicitly given parameters (from_params applies named presets to the rest)."""
@@ -327,6 +328,12 @@ class GuidanceNode(LifecycleNode):
         for prm in params:
             if prm.name not in values:
                 continue            # e.g. use_sim_time
+            spec = SPECS[prm.name]
+            problem = type_problem(spec, prm.value)
+            if problem or (spec.kind is float and not isinstance(prm.value, float)):
+                # at run time as rclpy's static typing would: a float parameter needs 35.0
+                return SetParametersResult(successful=False, reason=problem or f"{prm.name} must be a float, "
+                                           f"got {prm.value!r} (write {prm.value}.0)")
             if isinstance(prm.value, float) and not math.isfinite(prm.value):
                 return SetParametersResult(successful=False, reason=f"{prm.name} must be finite")
             changes[prm.name] = prm.value

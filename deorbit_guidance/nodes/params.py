@@ -1,70 +1,192 @@
-"""The guidance node's parameter descriptors: ranges, choices and descriptions (rclpy).
+"""The guidance node's parameters, from their one declaration (constants.ParamSpec).
 
-The flat GuidanceConfig keys get a ParameterDescriptor each (ranges inclusive, as rclpy
-checks them; the finer consistency checks are GuidanceConfig.from_params'); the node's own
-switches (`adapters.*`, deorbit_guidance.nodes.adapters) are listed here too.
+config.PARAMETERS declares the flat GuidanceConfig keys; NODE_PARAMETERS the node's own
+switches (lifecycle, restart, the standard-message views of nodes.adapters). From these rows
+come the node's ParameterDescriptors (ranges inclusive, as rclpy checks them; choices in the
+description and additional_constraints; the finer consistency checks are
+GuidanceConfig.from_params'), config/guidance.yaml and the parameter tables of
+docs/interfaces.md. Regenerate the last two after changing a row (a test compares them):
+
+    python -m deorbit_guidance.nodes.params          # --check: exit 1 when they differ
+
+ROS-free at import (rcl_interfaces is imported by `descriptor` only): the docs and the yaml
+are made without a ROS install.
 """
 from __future__ import annotations
 
-import math
+import argparse
+import sys
+from pathlib import Path
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from deorbit_guidance.config import PARAMETERS
+from deorbit_guidance.constants import ParamSpec
 
-from deorbit_guidance.config import GRAVITY_CHOICES, MODE_CHOICES, OPPORTUNITY_CHOICES, SEQUENCE_CHOICES
-from deorbit_guidance.targets import SET_NAMES
-
-CROSSRANGE_CHOICES = ("plane", "target")   # profile.crossrange (checked by GuidanceConfig)
-
-_BIG = 1e9
 # standard-message views (deorbit_guidance.nodes.adapters), off by default
 ADAPTER_SWITCHES = {
     "adapters.odometry_in": "accept nav_msgs/Odometry (ECI) on deorbit/odometry as the state",
-    "adapters.thrust_vector_out": "publish the thrust [N, ECI] as geometry_msgs/Vector3Stamped",
-    "adapters.plan_path": "publish the predicted trajectory to EI as nav_msgs/Path (latched)",
+    "adapters.thrust_vector_out": "publish the thrust [N, ECI] as geometry_msgs/Vector3Stamped on "
+                                  "deorbit/thrust_vector",
+    "adapters.plan_path": "publish the predicted trajectory to EI as nav_msgs/Path on deorbit/plan_path "
+                          "(latched)",
     "adapters.diagnostics": "publish diagnostic_msgs/DiagnosticArray on /diagnostics",
 }
-# name -> (low, high, description); ranges are inclusive (rclpy), finer checks in from_params
-_RANGES = {
-    "vehicle.thrust_n": (1e-6, _BIG, "engine thrust [N]"),
-    "vehicle.mass_flow_kgps": (1e-9, 1e6, "engine mass flow [kg/s]"),
-    "vehicle.mass_kg": (1e-6, _BIG, "nominal initial mass [kg]"),
-    "vehicle.isp_s": (1e-6, 1e5, "specific impulse [s] (reported delta-V only)"),
-    "vehicle.dry_mass_kg": (0.0, _BIG, "dry mass [kg]: burning stops there"),
-    "site.lat_deg": (-90.0, 90.0, "landing site geodetic latitude [deg]"),
-    "site.lon_deg": (-180.0, 360.0, "landing site east longitude [deg]"),
-    "profile.mu_m3ps2": (1e13, 1e15, "gravitational parameter [m^3/s^2]"),
-    "profile.earth_angle_deg": (-360.0, 360.0, "Greenwich sidereal angle at t=0 [deg]"),
-    "targets.ei_altitude_m": (1.0, 1e6, "EI altitude above R_ref [m]"),
-    "targets.speed_mps": (1000.0, 12000.0, "set5: EI inertial speed [m/s]"),
-    "targets.fpa_deg": (-90.0, 90.0, "set5: EI flight-path angle [deg]"),
-    "targets.range_angle_rad": (0.0, 2 * math.pi, "set2/set4: EI range angle [rad]"),
-    "limits.crossrange_tol_m": (1e-3, 1e8, "acceptable crossrange at EI [m]"),
-    "limits.burn_time_min_s": (1e-6, 1e5, "shortest admissible burn [s]"),
-    "limits.burn_time_max_s": (1e-6, 1e5, "longest admissible burn [s]"),
-    "limits.search_step_s": (1e-3, 1e5, "manual-coast search step [s]"),
-    "ei_constraints.ei_range_min_rad": (0.0, math.pi, "EI range window, lower bound [rad]"),
-    "ei_constraints.ei_range_max_rad": (0.0, math.pi, "EI range window, upper bound [rad]"),
-    "ei_constraints.min_final_coast_s": (0.0, 1e5, "engine off at least this long before EI [s]"),
-    "ei_constraints.floor_altitude_m": (0.0, 1e6, "no arc below this altitude before EI [m]"),
-}
-_CHOICES = {
-    "guidance.sequence": SEQUENCE_CHOICES,
-    "guidance.gravity": GRAVITY_CHOICES,
-    "guidance.mode": MODE_CHOICES,
-    "targets.set": SET_NAMES,
-    "profile.crossrange": CROSSRANGE_CHOICES,
-}
+NODE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("autostart", True, "", "configure and activate at start (false: a lifecycle manager "
+              "does, e.g. `deorbit sim`)", read_only=True),
+    ParamSpec("checkpoint_path", "", "", "file that keeps the current plan for a restarted node to "
+              "resume ('' = none)", read_only=True),
+    *(ParamSpec(name, False, "", text, read_only=True) for name, text in ADAPTER_SWITCHES.items()),
+    ParamSpec("adapters.plan_path_period_s", 10.0, "s", "nav_msgs/Path: at most one per this much "
+              "simulation time", low=0.0, high=1e5, read_only=True),
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+DOC = ROOT / "docs" / "interfaces.md"
+YAML = ROOT / "config" / "guidance.yaml"
+BEGIN = "<!-- parameter tables: generated by `python -m deorbit_guidance.nodes.params`; edit the rows there -->"
+END = "<!-- end of the generated parameter tables -->"
 
 
-_TEXT = {"guidance.opportunity": f"which pass over the site (planning/opportunities.py): {OPPORTUNITY_CHOICES}"}
+def describe(spec: ParamSpec) -> str:
+    """The one-line description: text, unit, range and choices."""
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    return f"{spec.description}{unit}{'; ' + allowed(spec) if allowed(spec) else ''}"
 
 
-def descriptor(name: str, value) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=_TEXT.get(name, name))
-    if name in _RANGES:
-        lo, hi, text = _RANGES[name]
-        d.description = text
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    elif name in _CHOICES:
-        d.description = f"one of {', '.join(_CHOICES[name])}"
+def allowed(spec: ParamSpec) -> str:
+    """What values are allowed, in words ('' when any value of the type is)."""
+    if spec.choices:
+        return "one of " + ", ".join(spec.choices)
+    if spec.choices_text:
+        return "one of " + spec.choices_text
+    if spec.low is not None and spec.high is not None:
+        return f"in [{spec.low:.10g}, {spec.high:.10g}]"
+    return ""
+
+
+def descriptor(spec: ParamSpec, dynamic_typing: bool = False):
+    """The rclpy ParameterDescriptor of one declared parameter (range, choices, read-only).
+
+    dynamic_typing: declared without a type (GuidanceNode: so that a parameter given is
+    told from one not given, and an integer given for a float parameter is taken; the node
+    checks the type itself)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    d = ParameterDescriptor(description=describe(spec), read_only=spec.read_only,
+                            dynamic_typing=dynamic_typing)
+    if spec.choices or spec.choices_text:
+        d.additional_constraints = allowed(spec)
+    if spec.low is not None and spec.high is not None:
+        if spec.kind is float:
+            d.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high),
+                                                         step=0.0)]
+        elif spec.kind is int:
+            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
     return d
+
+
+def type_problem(spec: ParamSpec, value) -> str | None:
+    """Why `value` is not of the declared type (an integer is a float's), or None."""
+    kind = spec.kind
+    ok = (isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float
+          else isinstance(value, kind) and (kind is bool or not isinstance(value, bool)))
+    return None if ok else f"{spec.name} must be a {kind.__name__}, got {value!r}"
+
+
+# --- generated text -------------------------------------------------------------------------
+def _md_value(value) -> str:
+    if isinstance(value, str):
+        return f'`"{value}"`' if value == "" else f"`{value}`"
+    if isinstance(value, bool):
+        return f"`{str(value).lower()}`"
+    return f"`{value:.10g}`" if isinstance(value, float) else f"`{value}`"
+
+
+def _table(specs) -> list[str]:
+    rows = ["| parameter | default | unit | allowed | description |", "|---|---|---|---|---|"]
+    for s in specs:
+        rows.append(f"| `{s.name}` | {_md_value(s.default)} | {s.unit} | {allowed(s)} | "
+                    f"{s.description}{' (read-only)' if s.read_only else ''} |")
+    return rows
+
+
+def doc_tables() -> str:
+    """The generated part of docs/interfaces.md: the configuration's and the node's own tables."""
+    lines = [BEGIN, "", "Guidance configuration (`GuidanceConfig`, deorbit_guidance/config.py):", ""]
+    lines += _table(PARAMETERS)
+    lines += ["", "The node's own parameters (deorbit_guidance/nodes/params.py):", ""]
+    lines += _table(NODE_PARAMETERS)
+    lines += ["", END]
+    return "\n".join(lines)
+
+
+def doc_text(current: str) -> str:
+    """docs/interfaces.md with its generated block replaced by doc_tables()."""
+    if BEGIN not in current or END not in current:
+        raise ValueError(f"{DOC.name} lacks the markers of the generated parameter tables")
+    head, rest = current.split(BEGIN, 1)
+    return head + doc_tables() + rest.split(END, 1)[1]
+
+
+def _yaml_value(value) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    text = repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, float) and "e" in text:       # YAML 1.1 reads 1e-09 as text
+        mant, _, exp = text.partition("e")
+        text = f"{float(mant):.1f}e{exp}" if "." not in mant else f"{mant}e{exp}"
+    return text
+
+
+YAML_HEAD = """\
+# Guidance node parameters (rclpy parameter-file format), generated from their declarations
+# (config.PARAMETERS, nodes/params.py NODE_PARAMETERS) by `python -m deorbit_guidance.nodes.params`.
+#   python -m deorbit_guidance.nodes.guidance_node --ros-args --params-file config/guidance.yaml
+# Nested here, e.g. targets: {set: ...} is the parameter `targets.set`. Integer values are
+# accepted for float parameters (lat_deg: 35). The contract and every parameter: docs/interfaces.md.
+# Every key given here is explicit and wins over a preset, whatever its value: to fly a
+# named profile/vehicle/site preset, copy this file, give its `name` and delete its other keys
+# (e.g. profile: {name: "thesis"} alone gives the thesis mu, 351.06 deg and 'target'; delete
+# ei_constraints and guidance.opportunity too for the thesis's presets of those).
+# A site name that is not a known site needs lat_deg and lon_deg.
+guidance_node:
+  ros__parameters:
+    use_sim_time: true
+"""
+
+
+def yaml_text() -> str:
+    """config/guidance.yaml: every declared parameter at its default, described."""
+    out = [YAML_HEAD.rstrip("\n")]
+    group = None
+    for s in (*NODE_PARAMETERS, *PARAMETERS):
+        prefix, _, leaf = s.name.rpartition(".")
+        if prefix != group:
+            if prefix:
+                out.append(f"    {prefix}:")
+            group = prefix
+        indent = "      " if prefix else "    "
+        out.append(f"{indent}{leaf}: {_yaml_value(s.default)}  # {describe(s)}")
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m deorbit_guidance.nodes.params",
+                                 description="write (or --check) config/guidance.yaml and the parameter "
+                                             "tables of docs/interfaces.md from the declarations")
+    ap.add_argument("--check", action="store_true", help="exit 1 when a file differs, write nothing")
+    args = ap.parse_args(argv)
+    stale = []
+    for path, text in ((DOC, doc_text(DOC.read_text(encoding="utf-8"))), (YAML, yaml_text())):
+        if path.read_text(encoding="utf-8") != text:
+            stale.append(path)
+            if not args.check:
+                path.write_text(text, encoding="utf-8")
+    for path in stale:
+        print(f"{path.relative_to(ROOT)}: {'differs from the declarations' if args.check else 'written'}")
+    return 1 if stale and args.check else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
