@@ -44,7 +44,7 @@ import time
 
 import rclpy
 from deorbit_msgs.msg import EntryInterfaceReport, GuidanceTarget, ThrustCommand, VehicleState
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -53,7 +53,7 @@ from deorbit_guidance import interfaces
 from deorbit_guidance.cases import get_case
 from deorbit_guidance.closed_loop import report
 from deorbit_guidance.config import ConfigError, GuidanceConfig
-from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES, Site
+from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES, ParamSpec, Site
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     EI_TOPIC,
@@ -65,10 +65,11 @@ from deorbit_guidance.interfaces import (
     s_to_stamp,
     stamp_to_s,
 )
+from deorbit_guidance.nodes.descriptors import descriptor
 from deorbit_guidance.nodes.executor import make_executor
 from deorbit_guidance.nodes.qos import qos_profile
 
-from .engine import CommandHolder, step_plant
+from .engine import SAFE_ACTIONS, CommandHolder, step_plant
 from .gravity import GRAVITY_MODELS
 from .plant import Plant
 
@@ -100,10 +101,6 @@ def report_config(msg: GuidanceTarget) -> tuple:
     return cfg, (float(t.x), float(t.y), float(t.z))
 
 
-def _frange(lo, hi):
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-
-
 SENT_KEPT = 64          # publish times of unanswered states kept for the latency figure
 
 
@@ -118,82 +115,67 @@ def latency_summary(ms: list) -> dict:
     return {"count": len(xs), "median": q(0.5), "p99": q(0.99), "max": xs[-1]}
 
 
+_READ_ONLY = dict(read_only=True)
+# the sim node's parameters, declared once (constants.ParamSpec): its declarations and
+# descriptors, and config/sim.yaml's check (tests/test_parameters.py)
+SIM_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("case", "circular-15", "", "case name (deorbit_guidance.cases); used unless initial_state is set",
+              **_READ_ONLY),
+    ParamSpec("initial_state", (0.0,), "m, m/s", "ECI x, y, z, vx, vy, vz at t = 0; [0.0] = use the case",
+              **_READ_ONLY),
+    ParamSpec("mass_kg", 0.0, "kg", "initial mass; 0 = the vehicle's", low=0.0, high=1e7, **_READ_ONLY),
+    ParamSpec("vehicle", "shuttle-oms", "", "vehicle preset", choices=tuple(VEHICLES), **_READ_ONLY),
+    ParamSpec("plant.gravity", "kepler", "", "plant gravity model", choices=tuple(GRAVITY_MODELS),
+              **_READ_ONLY),
+    ParamSpec("plant.mu_m3ps2", MU_WGS84_M3PS2, "m^3/s^2", "gravitational parameter of the plant and case",
+              low=1e13, high=1e15, **_READ_ONLY),
+    ParamSpec("pacing", "lockstep", "", "lockstep: wait for each state's command; realtime: wall-clock paced",
+              choices=PACINGS, **_READ_ONLY),
+    ParamSpec("speed_factor", 1.0, "", "realtime pacing: simulated seconds per wall second", low=1e-3, high=1e4),
+    ParamSpec("command_timeout_s", 10.0, "s", "lockstep: wall seconds to wait for the command answering a state",
+              low=1e-3, high=3600.0),
+    ParamSpec("step_s", 1.0, "s", "simulation step = state period", low=1e-3, high=60.0, **_READ_ONLY),
+    ParamSpec("max_time_s", 24.0 * 3600.0, "s", "stop (EI not reached) after this much simulated time",
+              low=1.0, high=1e7, **_READ_ONLY),
+    ParamSpec("startup_timeout_s", 60.0, "s", "wall seconds to wait for the guidance (and recorder) to match",
+              low=0.0, high=3600.0, **_READ_ONLY),
+    ParamSpec("min_state_subscribers", 1, "", "subscribers of the state topic to wait for before the first "
+              "state (2 when a recorder must see it)", low=0, high=100, **_READ_ONLY),
+    ParamSpec("safe_action", "engine_off", "", "what the engine does without a fresh valid command (a command "
+              "is good for its hold_s from the state it answers); hold_last is unsafe, the old behaviour",
+              choices=SAFE_ACTIONS, **_READ_ONLY),
+    ParamSpec("dispersions.file", "", "", "Monte Carlo: dispersion YAML; '' = the nominal engine", **_READ_ONLY),
+    ParamSpec("dispersions.seed", "", "", "Monte Carlo: the run's seed (decimal string, 64 bits) for the draws",
+              **_READ_ONLY),
+    ParamSpec("hold_for_recorder", False, "", "lockstep: true (set by the launcher when it restarts a dead "
+              "recorder) and the plant does not advance until it is false again, at most startup_timeout_s, "
+              "sending its last state again meanwhile (a recorder is part of the step)"),
+    ParamSpec("recorder_window_s", 0.0, "s", "lockstep: run at most this much sim time ahead of the newest "
+              "state the recorder acknowledged (deorbit/recorded_state), waiting up to recorder_timeout_s; "
+              "0 = do not wait for a recorder", low=0.0, high=1e6, **_READ_ONLY),
+    ParamSpec("recorder_timeout_s", 10.0, "s", "lockstep, recorder_window_s > 0: wall seconds to wait for the "
+              "recorder's acknowledgement before going on without it (logged; the bag may miss states)",
+              low=1e-3, high=3600.0, **_READ_ONLY),
+)
+
+
 class SimNode(Node):
     """Plant + lockstep/realtime stepping. Construct, then call run(executor)."""
 
     def __init__(self, **kwargs):
         super().__init__("sim_node", **kwargs)
-        ro = dict(read_only=True)
-        self.declare_parameter("case", "circular-15", ParameterDescriptor(
-            description="case name (deorbit_guidance.cases); used unless initial_state is set", **ro))
-        self.declare_parameter("initial_state", [0.0], ParameterDescriptor(
-            description="ECI x,y,z [m], vx,vy,vz [m/s] at t=0; [0.0] = use the case", **ro))
-        self.declare_parameter("mass_kg", 0.0, ParameterDescriptor(
-            description="initial mass [kg]; 0 = vehicle default",
-            floating_point_range=_frange(0.0, 1e7), **ro))
-        self.declare_parameter("vehicle", "shuttle-oms", ParameterDescriptor(
-            description=f"vehicle: {', '.join(VEHICLES)}", **ro))
-        self.declare_parameter("plant.gravity", "kepler", ParameterDescriptor(
-            description=f"plant gravity model: {', '.join(GRAVITY_MODELS)}", **ro))
-        self.declare_parameter("plant.mu_m3ps2", MU_WGS84_M3PS2, ParameterDescriptor(
-            description="gravitational parameter of the plant and case [m^3/s^2]",
-            floating_point_range=_frange(1e13, 1e15), **ro))
-        self.declare_parameter("pacing", "lockstep", ParameterDescriptor(
-            description="lockstep | realtime", **ro))
-        self.declare_parameter("speed_factor", 1.0, ParameterDescriptor(
-            description="realtime pacing: simulated seconds per wall second",
-            floating_point_range=_frange(1e-3, 1e4)))
-        self.declare_parameter("command_timeout_s", 10.0, ParameterDescriptor(
-            description="lockstep: wall seconds to wait for the command answering a state",
-            floating_point_range=_frange(1e-3, 3600.0)))
-        self.declare_parameter("step_s", 1.0, ParameterDescriptor(
-            description="simulation step = state period [s]",
-            floating_point_range=_frange(1e-3, 60.0), **ro))
-        self.declare_parameter("max_time_s", 24.0 * 3600.0, ParameterDescriptor(
-            description="stop (EI not reached) after this much simulated time [s]",
-            floating_point_range=_frange(1.0, 1e7), **ro))
-        self.declare_parameter("startup_timeout_s", 60.0, ParameterDescriptor(
-            description="wall seconds to wait for the guidance (and recorder) to match",
-            floating_point_range=_frange(0.0, 3600.0), **ro))
-        self.declare_parameter("min_state_subscribers", 1, ParameterDescriptor(
-            description="subscribers of the state topic to wait for before the first state",
-            integer_range=[IntegerRange(from_value=0, to_value=100, step=1)], **ro))
-        self.declare_parameter("safe_action", "engine_off", ParameterDescriptor(
-            description="what the engine does without a fresh valid command (a command is good for "
-                        "its hold_s from the state it answers): engine_off | hold_last (unsafe, "
-                        "the old behaviour)", **ro))
-        self.declare_parameter("dispersions.file", "", ParameterDescriptor(
-            description="Monte Carlo: dispersion YAML; '' = the nominal engine", **ro))
-        self.declare_parameter("dispersions.seed", "", ParameterDescriptor(
-            description="Monte Carlo: the run's seed (decimal string, 64 bits) for the draws", **ro))
-        self.declare_parameter("hold_for_recorder", False, ParameterDescriptor(
-            description="lockstep: true (set by the launcher when it restarts a dead recorder) and the "
-                        "plant does not advance until it is false again, at most startup_timeout_s, "
-                        "sending its last state again meanwhile (a recorder is part of the step)"))
-        self.declare_parameter("recorder_window_s", 0.0, ParameterDescriptor(
-            description="lockstep: run at most this much sim time ahead of the newest state the "
-                        "recorder acknowledged (deorbit/recorded_state), waiting up to "
-                        "recorder_timeout_s; 0 = do not wait for a recorder",
-            floating_point_range=_frange(0.0, 1e6), **ro))
-        self.declare_parameter("recorder_timeout_s", 10.0, ParameterDescriptor(
-            description="lockstep, recorder_window_s > 0: wall seconds to wait for the recorder's "
-                        "acknowledgement before going on without it (logged; the bag may miss states)",
-            floating_point_range=_frange(1e-3, 3600.0), **ro))
+        for spec in SIM_PARAMETERS:
+            value = self.declare_parameter(spec.name, list(spec.default) if spec.kind is list else spec.default,
+                                           descriptor(spec)).value
+            if spec.problem(value):
+                raise ConfigError(spec.problem(value))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         p = self.get_parameter
         self.case_name = p("case").value
         self.pacing = p("pacing").value
-        if self.pacing not in PACINGS:
-            raise ConfigError(f"pacing must be one of {', '.join(PACINGS)}, got {self.pacing!r}")
         gravity = p("plant.gravity").value
-        if gravity not in GRAVITY_MODELS:
-            raise ConfigError(f"plant.gravity must be one of {', '.join(GRAVITY_MODELS)}, "
-                              f"got {gravity!r}")
-        vname = p("vehicle").value
-        if vname not in VEHICLES:
-            raise ConfigError(f"unknown vehicle {vname!r}; known: {', '.join(VEHICLES)}")
-        vehicle = VEHICLES[vname]
+        vehicle = VEHICLES[p("vehicle").value]       # pacing, gravity, vehicle: checked choices
         mu = p("plant.mu_m3ps2").value
         x0 = list(p("initial_state").value)
         if len(x0) == 6:

@@ -8,6 +8,7 @@ import math
 import pytest
 
 from deorbit_guidance.config import PARAMETERS, SPECS, ConfigError, GuidanceConfig
+from deorbit_guidance.nodes import descriptors as D
 from deorbit_guidance.nodes import params as P
 
 
@@ -18,7 +19,7 @@ def test_the_declarations_are_the_round_trip():
     assert GuidanceConfig.from_params({s.name: s.default for s in PARAMETERS}) == cfg
     for s in PARAMETERS:
         assert s.problem(s.default) is None, s.name
-        assert P.type_problem(s, s.default) is None, s.name
+        assert D.type_problem(s, s.default) is None, s.name
 
 
 def test_every_choice_is_accepted_and_others_refused():
@@ -89,10 +90,28 @@ def test_a_changed_declaration_makes_the_check_fail(monkeypatch, tmp_path):
 @pytest.mark.ros
 def test_descriptors_carry_ranges_choices_and_read_only():
     pytest.importorskip("rcl_interfaces")
-    d = P.descriptor(SPECS["guidance.method"])
+    d = D.descriptor(SPECS["guidance.method"])
     assert d.additional_constraints == "one of indirect, convex" and "indirect, convex" in d.description
-    d = P.descriptor(SPECS["limits.max_apoapsis_altitude_m"])
+    d = D.descriptor(SPECS["limits.max_apoapsis_altitude_m"])
     assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (1.0, 1e9)
     assert "[m]" in d.description
     autostart = next(s for s in P.NODE_PARAMETERS if s.name == "autostart")
-    assert P.descriptor(autostart).read_only
+    assert D.descriptor(autostart).read_only
+
+
+@pytest.mark.ros
+def test_sim_yaml_holds_declared_sim_parameters_at_their_defaults():
+    yaml = pytest.importorskip("yaml")
+    from sim_node.node import SIM_PARAMETERS
+    root = yaml.safe_load((P.ROOT / "config" / "sim.yaml").read_text(encoding="utf-8"))["sim_node"]["ros__parameters"]
+    flat = {}
+    for k, v in root.items():
+        flat.update({f"{k}.{kk}": vv for kk, vv in v.items()} if isinstance(v, dict) else {k: v})
+    specs = {s.name: s for s in SIM_PARAMETERS}
+    assert set(flat) <= set(specs), set(flat) - set(specs)
+    for name, value in flat.items():
+        want = list(specs[name].default) if specs[name].kind is list else specs[name].default
+        assert value == want and type(value) is type(want), name
+        assert specs[name].problem(value) is None, name
+    for s in SIM_PARAMETERS:
+        assert s.problem(s.default) is None, s.name

@@ -67,9 +67,10 @@ from deorbit_guidance.interfaces import (
     command_from_output,
     stamp_to_s,
 )
+from deorbit_guidance.nodes.descriptors import descriptor, type_problem
 from deorbit_guidance.nodes.executor import spin_until_shutdown
 from deorbit_guidance.nodes.messages import blank_status, target_message
-from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, NODE_PARAMETERS, descriptor, type_problem
+from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, NODE_PARAMETERS
 from deorbit_guidance.nodes.qos import qos_profile
 
 QOS = qos_profile(STATE_QOS)  # states in (and the adapters' topics)
