@@ -38,9 +38,7 @@ from deorbit_msgs.msg import GuidanceStatus, GuidanceTarget, PlannedArc, ThrustC
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
-from rclpy.lifecycle.node import LifecycleNodeMixin
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
 from deorbit_guidance.closed_loop import guidance_step
@@ -69,6 +67,7 @@ from deorbit_guidance.interfaces import (
 )
 from deorbit_guidance.nodes.descriptors import descriptor, type_problem
 from deorbit_guidance.nodes.executor import spin_until_shutdown
+from deorbit_guidance.nodes.lifecycle import ManagedNode
 from deorbit_guidance.nodes.messages import blank_status, target_message
 from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, NODE_PARAMETERS
 from deorbit_guidance.nodes.qos import qos_profile
@@ -83,13 +82,14 @@ def _vec(v):
     return [float(v.x), float(v.y), float(v.z)]
 
 
-class GuidanceNode(LifecycleNode):
+class GuidanceNode(ManagedNode):
     """Answers every VehicleState with a ThrustCommand and a GuidanceStatus.
 
-    A managed (lifecycle) node, as ros2/demos lifecycle_py: parameters are validated at
-    construction (bad ones stop the node, exit code 2); configure builds the guidance and its
-    topics; activate answers states; deactivate answers them with engine-off commands;
-    cleanup drops the guidance and the topics. With `autostart` (default true) the node
+    A managed (lifecycle) node, as ros2/demos lifecycle_py, on rclpy's public API
+    (nodes.lifecycle.ManagedNode: a transition the current state lacks is refused, success
+    false): parameters are validated at construction (bad ones stop the node, exit code 2);
+    configure builds the guidance and its topics; activate answers states; deactivate answers
+    them with engine-off commands; cleanup drops the guidance and the topics. With `autostart` (default true) the node
     configures and activates itself, so `guidance_node` alone answers states.
     """
 
@@ -171,18 +171,6 @@ class GuidanceNode(LifecycleNode):
         self._active = False
         self._destroy_topics()
         return TransitionCallbackReturn.SUCCESS
-
-    def _LifecycleNodeMixin__on_change_state(self, req, resp):
-        """change_state service: a transition the current state does not have (configure
-        while active, ...) is refused with success false; rclpy would raise out of the
-        service callback and stop the node."""
-        try:
-            return LifecycleNodeMixin._LifecycleNodeMixin__on_change_state(self, req, resp)
-        except _rclpy.RCLError as exc:
-            self.get_logger().warn(f"lifecycle transition {req.transition.id} refused: "
-                                   f"{' '.join(str(exc).split())[:120]}")
-            resp.success = False
-            return resp
 
     def _resume_from_checkpoint(self):
         """A kept plan in checkpoint_path (a restart): the guidance resumes it."""
