@@ -115,3 +115,41 @@ def test_sim_yaml_holds_declared_sim_parameters_at_their_defaults():
         assert specs[name].problem(value) is None, name
     for s in SIM_PARAMETERS:
         assert s.problem(s.default) is None, s.name
+
+
+@pytest.mark.ros
+def test_the_node_checks_the_declared_types_itself(monkeypatch, tmp_path):
+    """Declared with dynamic typing (to tell a given parameter from one not given), the node
+    refuses a value of the wrong type itself: at start-up and at run time."""
+    import sys
+    from pathlib import Path
+
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from deorbit_guidance.nodes.guidance_node import GuidanceNode
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
+    from domains import domain_id
+    from fake_guidance import FakeGuidance
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id(74))
+    try:
+        with pytest.raises(ConfigError, match="site.name must be a str"):
+            GuidanceNode(guidance_factory=FakeGuidance, context=ctx,
+                         parameter_overrides=[Parameter("site.name", value=5)])
+        n = GuidanceNode(guidance_factory=FakeGuidance, context=ctx,
+                         parameter_overrides=[Parameter("targets.set", value="set5")])
+        assert n.config.targets.name == "set5" and n.get_parameter("site.lat_deg").value == 28.615
+        desc = n.describe_parameter("guidance.cold_fallback")
+        assert desc.additional_constraints == "one of none, convex"
+        res = n.set_parameters([Parameter("site.lat_deg", value=35)])[0]
+        assert not res.successful and "float" in res.reason
+        res = n.set_parameters([Parameter("guidance.method", value=1.0)])[0]
+        assert not res.successful and "guidance.method must be a str" in res.reason
+        assert n.set_parameters([Parameter("targets.fpa_deg", value=-1.5)])[0].successful
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
