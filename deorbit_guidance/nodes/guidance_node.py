@@ -1,8 +1,9 @@
 """ROS 2 guidance node: a managed (lifecycle) rclpy wrapper around deorbit_guidance.guidance.
 
 The contract (topics, QoS, timing, phases, parameters) is docs/interfaces.md. Parameters: the
-flat GuidanceConfig keys (descriptors in nodes.params), validated by GuidanceConfig.from_params
-from the parameters given explicitly (a given value equal to a default still beats a preset);
+flat GuidanceConfig keys (declared once in config.PARAMETERS, descriptors by nodes.descriptors),
+validated by GuidanceConfig.from_params from the parameters given explicitly (a given value
+equal to a default still beats a preset);
 runtime changes are validated by an on-set-parameters callback and take effect at the next
 state (the guidance is rebuilt and replans from there). `autostart` (default true) configures
 and activates the node by itself; otherwise a lifecycle manager (`deorbit sim`) does.
@@ -89,8 +90,9 @@ class GuidanceNode(ManagedNode):
     (nodes.lifecycle.ManagedNode: a transition the current state lacks is refused, success
     false): parameters are validated at construction (bad ones stop the node, exit code 2);
     configure builds the guidance and its topics; activate answers states; deactivate answers
-    them with engine-off commands; cleanup drops the guidance and the topics. With `autostart` (default true) the node
-    configures and activates itself, so `guidance_node` alone answers states.
+    them with engine-off commands; cleanup drops the guidance and the topics. With `autostart`
+    (default true) the node configures and activates itself, so `guidance_node` alone answers
+    states.
     """
 
     def __init__(self, guidance_factory=None, **kwargs):
