@@ -29,6 +29,8 @@ class Probe(ManagedNode):
 
     def on_configure(self, state):
         self.calls.append(("configure", state.label))
+        self.during = (self._on_get_state(GetState.Request(), GetState.Response()).current_state.label,
+                       change(self, Transition.TRANSITION_CONFIGURE))     # a request meanwhile
         if self.configure_returns == "raise":
             raise RuntimeError("boom")
         return self.configure_returns
@@ -66,6 +68,7 @@ def test_services_drive_the_callbacks_and_refuse_what_the_state_lacks(node):
     assert change(n, Transition.TRANSITION_CONFIGURE)
     assert change(n, label="activate")
     assert n.calls == [("configure", "unconfigured"), ("activate", "inactive")]
+    assert n.during == ("configuring", False)          # a request while configuring: refused
     assert not change(n, Transition.TRANSITION_CONFIGURE)             # configure while active
     assert not change(n, 99)
     got = n._on_get_state(GetState.Request(), GetState.Response()).current_state

@@ -19,22 +19,35 @@ go through ManagedNode (trigger_* or the service), which both do.
 """
 from __future__ import annotations
 
+import threading
+
 from lifecycle_msgs.msg import State, Transition, TransitionDescription, TransitionEvent
 from lifecycle_msgs.srv import ChangeState, GetAvailableStates, GetAvailableTransitions, GetState
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 T, S = Transition, State
 LABELS = {S.PRIMARY_STATE_UNCONFIGURED: "unconfigured", S.PRIMARY_STATE_INACTIVE: "inactive",
-          S.PRIMARY_STATE_ACTIVE: "active", S.PRIMARY_STATE_FINALIZED: "finalized"}
-# transition id -> (label, start state, goal state), as rcl_lifecycle's default state machine
+          S.PRIMARY_STATE_ACTIVE: "active", S.PRIMARY_STATE_FINALIZED: "finalized",
+          S.TRANSITION_STATE_CONFIGURING: "configuring", S.TRANSITION_STATE_CLEANINGUP: "cleaningup",
+          S.TRANSITION_STATE_SHUTTINGDOWN: "shuttingdown", S.TRANSITION_STATE_ACTIVATING: "activating",
+          S.TRANSITION_STATE_DEACTIVATING: "deactivating"}
+# transition id -> (label, start state, goal state, the state while its callback runs), as
+# rcl_lifecycle's default state machine
 TRANSITIONS = {
-    T.TRANSITION_CONFIGURE: ("configure", S.PRIMARY_STATE_UNCONFIGURED, S.PRIMARY_STATE_INACTIVE),
-    T.TRANSITION_CLEANUP: ("cleanup", S.PRIMARY_STATE_INACTIVE, S.PRIMARY_STATE_UNCONFIGURED),
-    T.TRANSITION_ACTIVATE: ("activate", S.PRIMARY_STATE_INACTIVE, S.PRIMARY_STATE_ACTIVE),
-    T.TRANSITION_DEACTIVATE: ("deactivate", S.PRIMARY_STATE_ACTIVE, S.PRIMARY_STATE_INACTIVE),
-    T.TRANSITION_UNCONFIGURED_SHUTDOWN: ("shutdown", S.PRIMARY_STATE_UNCONFIGURED, S.PRIMARY_STATE_FINALIZED),
-    T.TRANSITION_INACTIVE_SHUTDOWN: ("shutdown", S.PRIMARY_STATE_INACTIVE, S.PRIMARY_STATE_FINALIZED),
-    T.TRANSITION_ACTIVE_SHUTDOWN: ("shutdown", S.PRIMARY_STATE_ACTIVE, S.PRIMARY_STATE_FINALIZED),
+    T.TRANSITION_CONFIGURE: ("configure", S.PRIMARY_STATE_UNCONFIGURED, S.PRIMARY_STATE_INACTIVE,
+                             S.TRANSITION_STATE_CONFIGURING),
+    T.TRANSITION_CLEANUP: ("cleanup", S.PRIMARY_STATE_INACTIVE, S.PRIMARY_STATE_UNCONFIGURED,
+                           S.TRANSITION_STATE_CLEANINGUP),
+    T.TRANSITION_ACTIVATE: ("activate", S.PRIMARY_STATE_INACTIVE, S.PRIMARY_STATE_ACTIVE,
+                            S.TRANSITION_STATE_ACTIVATING),
+    T.TRANSITION_DEACTIVATE: ("deactivate", S.PRIMARY_STATE_ACTIVE, S.PRIMARY_STATE_INACTIVE,
+                              S.TRANSITION_STATE_DEACTIVATING),
+    T.TRANSITION_UNCONFIGURED_SHUTDOWN: ("shutdown", S.PRIMARY_STATE_UNCONFIGURED, S.PRIMARY_STATE_FINALIZED,
+                                         S.TRANSITION_STATE_SHUTTINGDOWN),
+    T.TRANSITION_INACTIVE_SHUTDOWN: ("shutdown", S.PRIMARY_STATE_INACTIVE, S.PRIMARY_STATE_FINALIZED,
+                                     S.TRANSITION_STATE_SHUTTINGDOWN),
+    T.TRANSITION_ACTIVE_SHUTDOWN: ("shutdown", S.PRIMARY_STATE_ACTIVE, S.PRIMARY_STATE_FINALIZED,
+                                   S.TRANSITION_STATE_SHUTTINGDOWN),
 }
 
 
@@ -47,7 +60,7 @@ def _state(state_id: int) -> State:
 
 
 def _description(tid: int) -> TransitionDescription:
-    label, start, goal = TRANSITIONS[tid]
+    label, start, goal, _ = TRANSITIONS[tid]
     return TransitionDescription(transition=Transition(id=tid, label=label), start_state=_state(start),
                                  goal_state=_state(goal))
 
@@ -59,6 +72,7 @@ class ManagedNode(LifecycleNode):
     def __init__(self, node_name: str, **kwargs):
         super().__init__(node_name, enable_communication_interface=False, **kwargs)
         self._lifecycle_state = S.PRIMARY_STATE_UNCONFIGURED
+        self._lifecycle_lock = threading.Lock()     # a multi-threaded executor's two requests
         self._transition_pub = self.create_publisher(TransitionEvent, "~/transition_event", 10)
         self.create_service(ChangeState, "~/change_state", self._on_change_state)
         self.create_service(GetState, "~/get_state", self._on_get_state)
@@ -86,7 +100,7 @@ class ManagedNode(LifecycleNode):
         return self._transition(T.TRANSITION_DEACTIVATE, super().trigger_deactivate)
 
     def trigger_shutdown(self):
-        tid = next((t for t, (label, start, _) in TRANSITIONS.items()
+        tid = next((t for t, (label, start, _, _) in TRANSITIONS.items()
                     if label == "shutdown" and start == self._lifecycle_state), None)
         if tid is None:
             raise TransitionRefused(f"no shutdown from {LABELS[self._lifecycle_state]}")
@@ -96,11 +110,19 @@ class ManagedNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS          # to unconfigured (see the module docstring)
 
     def _transition(self, tid: int, trigger) -> TransitionCallbackReturn:
-        label, start, goal = TRANSITIONS[tid]
-        if start != self._lifecycle_state:
-            raise TransitionRefused(f"transition {label} ({tid}) does not start from "
-                                    f"{LABELS[self._lifecycle_state]}")
-        ret = trigger()
+        """Run one transition from the state it starts at (TransitionRefused otherwise; while it
+        runs the state is its transition state, so a request meanwhile is refused too)."""
+        label, start, goal, during = TRANSITIONS[tid]
+        with self._lifecycle_lock:
+            if start != self._lifecycle_state:
+                raise TransitionRefused(f"transition {label} ({tid}) does not start from "
+                                        f"{LABELS[self._lifecycle_state]}")
+            self._lifecycle_state = during
+        try:
+            ret = trigger()
+        except BaseException:
+            self._lifecycle_state = start        # rclpy refused it before any callback ran
+            raise
         self._lifecycle_state = {TransitionCallbackReturn.SUCCESS: goal,
                                  TransitionCallbackReturn.FAILURE: start}.get(ret, S.PRIMARY_STATE_UNCONFIGURED)
         self._transition_pub.publish(TransitionEvent(
@@ -111,7 +133,7 @@ class ManagedNode(LifecycleNode):
     def _by_request(self, transition: Transition) -> int | None:
         """The transition id a request names (by id, or by label from the current state)."""
         if transition.label:
-            return next((t for t, (label, start, _) in TRANSITIONS.items()
+            return next((t for t, (label, start, _, _) in TRANSITIONS.items()
                          if label == transition.label and start == self._lifecycle_state), None)
         return transition.id if transition.id in TRANSITIONS else None
 
@@ -125,7 +147,12 @@ class ManagedNode(LifecycleNode):
                                    f"not available in state {LABELS[self._lifecycle_state]}")
             resp.success = False
             return resp
-        ret = triggers.get(tid, self.trigger_shutdown)()
+        try:
+            ret = triggers.get(tid, self.trigger_shutdown)()
+        except TransitionRefused as exc:             # another request got there first
+            self.get_logger().warn(f"lifecycle transition refused: {exc}")
+            resp.success = False
+            return resp
         resp.success = ret == TransitionCallbackReturn.SUCCESS
         return resp
 
@@ -134,11 +161,11 @@ class ManagedNode(LifecycleNode):
         return resp
 
     def _on_get_available_states(self, req, resp):
-        resp.available_states = [_state(s) for s in LABELS]
+        resp.available_states = [_state(s) for s in LABELS]       # primary and transition states
         return resp
 
     def _on_get_available_transitions(self, req, resp):
-        resp.available_transitions = [_description(t) for t, (_, start, _) in TRANSITIONS.items()
+        resp.available_transitions = [_description(t) for t, (_, start, _, _) in TRANSITIONS.items()
                                       if start == self._lifecycle_state]
         return resp
 
