@@ -58,9 +58,9 @@ def _md_value(value) -> str:
 
 
 def _table(specs) -> list[str]:
-    rows = ["| parameter | default | unit | allowed | description |", "|---|---|---|---|---|"]
+    rows = ["| parameter | type | default | unit | allowed | description |", "|---|---|---|---|---|---|"]
     for s in specs:
-        rows.append(f"| `{s.name}` | {_md_value(s.default)} | {s.unit} | {allowed(s)} | "
+        rows.append(f"| `{s.name}` | {s.kind.__name__} | {_md_value(s.default)} | {s.unit} | {allowed(s)} | "
                     f"{s.description}{' (read-only)' if s.read_only else ''} |")
     return rows
 
