@@ -1,8 +1,9 @@
 """ROS 2 guidance node: a managed (lifecycle) rclpy wrapper around deorbit_guidance.guidance.
 
 The contract (topics, QoS, timing, phases, parameters) is docs/interfaces.md. Parameters: the
-flat GuidanceConfig keys (descriptors in nodes.params), validated by GuidanceConfig.from_params
-from the parameters given explicitly (a given value equal to a default still beats a preset);
+flat GuidanceConfig keys (declared once in config.PARAMETERS, descriptors by nodes.descriptors),
+validated by GuidanceConfig.from_params from the parameters given explicitly (a given value
+equal to a default still beats a preset);
 runtime changes are validated by an on-set-parameters callback and take effect at the next
 state (the guidance is rebuilt and replans from there). `autostart` (default true) configures
 and activates the node by itself; otherwise a lifecycle manager (`deorbit sim`) does.
@@ -35,15 +36,15 @@ import time
 
 import rclpy
 from deorbit_msgs.msg import GuidanceStatus, GuidanceTarget, PlannedArc, ThrustCommand, VehicleState
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
-from rclpy.lifecycle.node import LifecycleNodeMixin
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
 from deorbit_guidance.config import (
+    PARAMETERS,
+    SPECS,
     ConfigError,
     GuidanceConfig,
     merge_params,
@@ -64,9 +65,11 @@ from deorbit_guidance.interfaces import (
     command_from_output,
     stamp_to_s,
 )
+from deorbit_guidance.nodes.descriptors import descriptor, type_problem
 from deorbit_guidance.nodes.executor import spin_until_shutdown
+from deorbit_guidance.nodes.lifecycle import ManagedNode
 from deorbit_guidance.nodes.messages import blank_status, target_message
-from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, descriptor
+from deorbit_guidance.nodes.params import ADAPTER_SWITCHES, NODE_PARAMETERS
 from deorbit_guidance.nodes.qos import qos_profile
 
 QOS = qos_profile(STATE_QOS)  # states in (and the adapters' topics)
@@ -79,25 +82,24 @@ def _vec(v):
     return [float(v.x), float(v.y), float(v.z)]
 
 
-class GuidanceNode(LifecycleNode):
+class GuidanceNode(ManagedNode):
     """Answers every VehicleState with a ThrustCommand and a GuidanceStatus.
 
-    A managed (lifecycle) node, as ros2/demos lifecycle_py: parameters are validated at
-    construction (bad ones stop the node, exit code 2); configure builds the guidance and its
-    topics; activate answers states; deactivate answers them with engine-off commands;
-    cleanup drops the guidance and the topics. With `autostart` (default true) the node
-    configures and activates itself, so `guidance_node` alone answers states.
+    A managed (lifecycle) node, as ros2/demos lifecycle_py, on rclpy's public API
+    (nodes.lifecycle.ManagedNode: a transition the current state lacks is refused, success
+    false): parameters are validated at construction (bad ones stop the node, exit code 2);
+    configure builds the guidance and its topics; activate answers states; deactivate answers
+    them with engine-off commands; cleanup drops the guidance and the topics. With `autostart`
+    (default true) the node configures and activates itself, so `guidance_node` alone answers
+    states.
     """
 
     def __init__(self, guidance_factory=None, **kwargs):
         super().__init__("guidance_node", **kwargs)
         self._defaults = GuidanceConfig().to_params()
-        self._float_overrides()
         # explicit = given in a parameter file, on the command line or by a set-parameters call,
         # whatever the value (a value equal to the default still beats a preset)
-        self._explicit = {n for n in self._defaults if n in self._parameter_overrides}
-        for name, value in self._defaults.items():
-            self.declare_parameter(name, value, descriptor(name, value))
+        self._explicit = self._declare_config()
         self.config = GuidanceConfig.from_params(self._explicit_values(self._current()))
         if guidance_factory is None:
             # imported here: a node run with a test double does not load the planner
@@ -118,16 +120,11 @@ class GuidanceNode(LifecycleNode):
         self._solving = threading.Event()  # a solve runs off the executor thread
         self.answered_from_plan = 0        # states answered from the current plan meanwhile
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._declare_adapters()
-        self.declare_parameter("checkpoint_path", "", ParameterDescriptor(
-            description="file that keeps the current plan for a restarted node to resume ('' = none)",
-            read_only=True))
+        for spec in NODE_PARAMETERS:           # autostart, checkpoint_path, adapters.* (read-only)
+            self.declare_parameter(spec.name, spec.default, descriptor(spec))
         self._checkpoint = str(self.get_parameter("checkpoint_path").value)
         self._saved_plan_id = None
         self._checkpoint_lock = threading.Lock()   # two solve threads can reach the save at once
-        self.declare_parameter("autostart", True, ParameterDescriptor(
-            description="configure and activate at start (false: wait for lifecycle transitions)",
-            read_only=True))
         if self.get_parameter("autostart").value:
             self.trigger_configure()
             self.trigger_activate()
@@ -175,18 +172,6 @@ class GuidanceNode(LifecycleNode):
         self._active = False
         self._destroy_topics()
         return TransitionCallbackReturn.SUCCESS
-
-    def _LifecycleNodeMixin__on_change_state(self, req, resp):
-        """change_state service: a transition the current state does not have (configure
-        while active, ...) is refused with success false; rclpy would raise out of the
-        service callback and stop the node."""
-        try:
-            return LifecycleNodeMixin._LifecycleNodeMixin__on_change_state(self, req, resp)
-        except _rclpy.RCLError as exc:
-            self.get_logger().warn(f"lifecycle transition {req.transition.id} refused: "
-                                   f"{' '.join(str(exc).split())[:120]}")
-            resp.success = False
-            return resp
 
     def _resume_from_checkpoint(self):
         """A kept plan in checkpoint_path (a restart): the guidance resumes it."""
@@ -240,15 +225,6 @@ class GuidanceNode(LifecycleNode):
         return False
 
     # --- standard-message views (nodes.adapters) --------------------------------------------
-    def _declare_adapters(self):
-        ro = dict(read_only=True)
-        for name, text in ADAPTER_SWITCHES.items():
-            self.declare_parameter(name, False, ParameterDescriptor(description=text, **ro))
-        self.declare_parameter("adapters.plan_path_period_s", 10.0, ParameterDescriptor(
-            description="nav_msgs/Path: at most one per this much simulation time [s]",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e5, step=0.0)],
-            **ro))
-
     def _create_adapters(self):
         from deorbit_guidance.nodes import adapters as ad
         self._ad = ad
@@ -304,15 +280,31 @@ class GuidanceNode(LifecycleNode):
     def _current(self) -> dict:
         return {n: self.get_parameter(n).value for n in self._defaults}
 
-    def _float_overrides(self):
-        """Integer values given for float parameters (site.lat_deg:=35) become floats, so
-        rclpy's static typing does not refuse them at declaration."""
-        for name, default in self._defaults.items():
-            prm = self._parameter_overrides.get(name)
-            if (isinstance(default, float) and prm is not None
-                    and prm.type_ == Parameter.Type.INTEGER):
-                self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE,
-                                                            float(prm.value))
+    def _declare_config(self) -> set:
+        """Declare the GuidanceConfig parameters (config.PARAMETERS); the names given explicitly.
+
+        Each is declared without a value and with dynamic typing (public rclpy API), so that a
+        value given (parameter file, command line, parameter_overrides) is told from one not
+        given: those not given (PARAMETER_NOT_SET) are then set to their default. The node
+        checks the types itself: a value of the wrong type is refused (ConfigError: exit
+        code 2 at start, a reason at run time), and an integer given for a float parameter
+        (site.lat_deg:=35) is taken as that float.
+        """
+        explicit, fix = set(), []
+        for spec in PARAMETERS:
+            value = self.declare_parameter(spec.name, None, descriptor(spec, dynamic_typing=True)).value
+            if value is None:
+                fix.append(Parameter(spec.name, value=spec.default))
+                continue
+            problem = type_problem(spec, value) or spec.problem(value)
+            if problem:
+                raise ConfigError(problem)
+            explicit.add(spec.name)
+            if spec.kind is float and isinstance(value, int):
+                fix.append(Parameter(spec.name, Parameter.Type.DOUBLE, float(value)))
+        if fix:
+            self.set_parameters(fix)           # before the on-set callback exists
+        return explicit
 
     def _explicit_values(self, values: dict, names=None) -> dict:
         """The explicitly given parameters (from_params applies named presets to the rest)."""
@@ -325,6 +317,12 @@ class GuidanceNode(LifecycleNode):
         for prm in params:
             if prm.name not in values:
                 continue            # e.g. use_sim_time
+            spec = SPECS[prm.name]
+            problem = type_problem(spec, prm.value)
+            if problem or (spec.kind is float and not isinstance(prm.value, float)):
+                # at run time as rclpy's static typing would: a float parameter needs 35.0
+                return SetParametersResult(successful=False, reason=problem or f"{prm.name} must be a float, "
+                                           f"got {prm.value!r} (write {prm.value}.0)")
             if isinstance(prm.value, float) and not math.isfinite(prm.value):
                 return SetParametersResult(successful=False, reason=f"{prm.name} must be finite")
             changes[prm.name] = prm.value
