@@ -49,6 +49,7 @@ from deorbit_guidance.config import (
     GuidanceConfig,
     merge_params,
 )
+from deorbit_guidance.guidance_protocol import GuidanceBase
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     FRAME_ID,
@@ -134,7 +135,7 @@ class GuidanceNode(ManagedNode):
         """Parameters (pending changes applied), the guidance (target fixed at the first
         state) and the topics."""
         self._apply_pending()
-        self.guidance = self._factory(self.config)
+        self.guidance = self._new_guidance()
         self._resume_from_checkpoint()
         self._published_target = None
         self._last_state_s = None
@@ -203,6 +204,15 @@ class GuidanceNode(ManagedNode):
             except OSError as exc:
                 self.get_logger().warn(f"checkpoint {self._checkpoint} not written: {exc}",
                                        throttle_duration_sec=30.0)
+
+    def _new_guidance(self) -> GuidanceBase:
+        """A guidance for the current config from the factory: one that implements the
+        contract (guidance_protocol.GuidanceBase), which is all the node calls."""
+        g = self._factory(self.config)
+        if not isinstance(g, GuidanceBase):
+            raise TypeError(f"the guidance factory gave a {type(g).__name__}, not a "
+                            "deorbit_guidance.guidance_protocol.GuidanceBase")
+        return g
 
     def _destroy_topics(self):
         for name in ("state_sub", "odom_sub"):
@@ -412,7 +422,7 @@ class GuidanceNode(ManagedNode):
         if self.cmd_pub is None:
             return True
         if not self._solving.is_set() and self._apply_pending():      # never under a running solve
-            self.guidance = self._factory(self.config)
+            self.guidance = self._new_guidance()
             self._published_target = None
         if not self._active:
             self._answer_inactive(msg, t_s)
