@@ -21,9 +21,9 @@ from .constants import (
     TargetingFunctions,
     Vehicle,
 )
+from .sequences import CHOICES as SEQUENCE_CHOICES
 from .targets import TargetSpec
 
-SEQUENCE_CHOICES = ("BC", "CBC", "BCB", "BCBC", "auto")
 GRAVITY_CHOICES = ("kepler", "j2")
 MODE_CHOICES = ("optimal", "shuttle")     # optimal guidance | Shuttle-style targeting (Tempelman 1973)
 METHOD_CHOICES = ("indirect", "convex")   # optimal solver: multiple shooting | SOCP (deorbit_guidance/convex)

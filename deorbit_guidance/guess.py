@@ -18,6 +18,8 @@ import numpy as np
 
 from .arcs import burn_arc, segments_for
 from .kepler import propagate, time_to_periapsis_s, time_to_radius
+from .sequences import sequence as sequence_of
+from .target_sets import Condition
 
 
 def _unit(a):
@@ -69,9 +71,9 @@ class ReducedTrajectory:
         nodes, dirs, omegas = [], [], []
         d = list(durations)
         ib = 0
-        for a, kind in enumerate(self.seq):
+        for a, burn in enumerate(sequence_of(self.seq).burns):
             nodes.append((r, v, m))
-            if kind == "C":
+            if not burn:
                 if a == len(self.seq) - 1:
                     d[a] = time_to_radius(r, v, self.r_ei, descending=True)
                     if not np.isfinite(d[a]):
@@ -120,7 +122,7 @@ def _conditions(traj, terminal, xv, nd):
     r, v, _ = out["end"]
     psi = np.real(terminal.psi_grad(r[None], v[None])[0][0])
     rows = [i for i in range(terminal.k) if not (terminal.k == 4 and i == 1)]  # no crossrange in-plane
-    if traj.seq[-1] == "C":
+    if sequence_of(traj.seq).ends_with_coast:
         rows = rows[1:]                                   # radius met by construction
     return psi[rows], out
 
@@ -226,8 +228,12 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=Fals
     tu = engine.time_unit_s
     e_t, h_t = _target_orbit(terminal, r, v)
     best = None
-    if sequence in ("BC", "CBC"):
-        lead = [coast_s / tu] if sequence == "CBC" else []
+    entry = sequence_of(sequence)
+    data = entry.guess
+    if data is None:
+        raise ValueError(f"no reduced guess for sequence {sequence!r}")
+    if not data.perigees:
+        lead = [coast_s / tu] if data.lead_coast else []
         rb, vb = (propagate(r, v, lead[0], want_stm=False)[:2]) if lead else (r, v)
         d0, p0, exists = impulsive_burn(rb, vb, m, engine, e_t, h_t)
         traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei, budget)
@@ -242,45 +248,42 @@ def reduced_plan(r, v, m, engine, sequence, terminal, coast_s=0.0, fpa_only=Fals
             res = duration_for_fpa(traj, terminal, dur, [pitch if fpa_only else p0], ib)
             return None if res is None else (res[0], res[2])
         return best
-    if sequence in ("BCBC", "BCB"):
-        rn = np.linalg.norm(r)
-        traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei, budget)
-        perigees = (1.035, 1.027, 1.02, 1.012) if sequence == "BCBC" else (1.012, 1.006, 1.0)
-        for rp in perigees:
-            a_new = 0.5 * (rn + rp)
-            dv = np.linalg.norm(v) - math.sqrt(max(2 / rn - 1 / a_new, 1e-9))
-            if dv <= 0:
+    rn = np.linalg.norm(r)
+    traj = ReducedTrajectory(r, v, m, engine, sequence, terminal.r_ei, budget)
+    for rp in data.perigees:
+        a_new = 0.5 * (rn + rp)
+        dv = np.linalg.norm(v) - math.sqrt(max(2 / rn - 1 / a_new, 1e-9))
+        if dv <= 0:
+            continue
+        d1 = m / engine.q * (1 - math.exp(-dv * engine.q / engine.thrust))
+        r1, v1, m1 = _after_burn(r, v, m, engine, d1)
+        tp = _time_to_perigee(r1, v1)
+        if entry.ends_with_coast:
+            dc = 0.8 * tp
+            rc, vc = propagate(r1, v1, dc, want_stm=False)[:2]
+            d2, p2, ok = impulsive_burn(rc, vc, m1, engine, *_target_orbit(terminal, rc, vc))
+            res = solve_reduced(traj, terminal, [d1, dc, d2, 0.0], [0.0, p2], free=[2, 5]) if ok else None
+            if res is None:
+                res = duration_for_fpa(traj, terminal, [d1, dc, d2, 0.0], [0.0, p2], 2)
+                res = None if res is None else (res[0], res[2])
+            if res and (best is None or _burn_total(res, sequence) < _burn_total(best, sequence)):
+                best = res
+        else:
+            t_ei = time_to_radius(r1, v1, terminal.r_ei, descending=True)
+            if not np.isfinite(t_ei):
                 continue
-            d1 = m / engine.q * (1 - math.exp(-dv * engine.q / engine.thrust))
-            r1, v1, m1 = _after_burn(r, v, m, engine, d1)
-            tp = _time_to_perigee(r1, v1)
-            if sequence == "BCBC":
-                dc = 0.8 * tp
-                rc, vc = propagate(r1, v1, dc, want_stm=False)[:2]
-                d2, p2, ok = impulsive_burn(rc, vc, m1, engine, *_target_orbit(terminal, rc, vc))
-                res = solve_reduced(traj, terminal, [d1, dc, d2, 0.0], [0.0, p2], free=[2, 5]) if ok else None
-                if res is None:
-                    res = duration_for_fpa(traj, terminal, [d1, dc, d2, 0.0], [0.0, p2], 2)
-                    res = None if res is None else (res[0], res[2])
+            for frac in (0.05, 0.1):
+                d2 = max(frac * d1, 60.0 / tu)
+                dc = max(t_ei - d2, 0.05)
+                res = solve_reduced(traj, terminal, [d1, dc, d2], [0.0, 0.0], free=[1, 2, 4])
                 if res and (best is None or _burn_total(res, sequence) < _burn_total(best, sequence)):
                     best = res
-            else:
-                t_ei = time_to_radius(r1, v1, terminal.r_ei, descending=True)
-                if not np.isfinite(t_ei):
-                    continue
-                for frac in (0.05, 0.1):
-                    d2 = max(frac * d1, 60.0 / tu)
-                    dc = max(t_ei - d2, 0.05)
-                    res = solve_reduced(traj, terminal, [d1, dc, d2], [0.0, 0.0], free=[1, 2, 4])
-                    if res and (best is None or _burn_total(res, sequence) < _burn_total(best, sequence)):
-                        best = res
-                        break
-        return best
-    raise ValueError(f"no reduced guess for sequence {sequence!r}")
+                    break
+    return best
 
 
 def _burn_total(res, seq):
-    return sum(d for d, c in zip(res[1]["durations"], seq, strict=True) if c == "B")
+    return sum(d for d, b in zip(res[1]["durations"], sequence_of(seq).burns, strict=True) if b)
 
 
 def _after_burn(r, v, m, engine, d):
@@ -299,12 +302,12 @@ def _time_to_perigee(r, v):
 def _target_orbit(terminal, r, v):
     """(energy, angular momentum) of the EI targets, with Θ estimated one third of an
     orbit ahead for the range-dependent sets."""
-    name = terminal.spec.name
-    if name == "set5":
+    tset = terminal.spec.set
+    if tset.condition is Condition.FIXED:
         V = terminal.spec.speed_mps / terminal.vu
         g = math.radians(terminal.spec.fpa_deg)
     else:
-        if name in ("set1", "set3"):
+        if tset.targeting_functions:
             ahead = propagate(r, v, 0.33 * 2 * math.pi * np.linalg.norm(r) ** 1.5, want_stm=False)[0]
             th = float(np.real(terminal.theta(ahead[None]))[0])
             gs, _, vs, _ = terminal.functions(np.array(th))
@@ -329,7 +332,7 @@ def fit_costate(out, seq, engine, terminal, grid=720):
     last_w = None
     for a in range(len(seq) - 1, -1, -1):
         r, v, m = out["nodes"][a]
-        if seq[a] == "C":
+        if not sequence_of(seq).is_burn(a):
             _, _, stm = propagate(r, v, d[a])
             lam = stm.T @ lam                              # λ(t0) = Φᵀ λ(t)
         else:
@@ -350,7 +353,7 @@ def fit_costate(out, seq, engine, terminal, grid=720):
             lam = np.vstack([pr, pv])
         starts[a] = lam.copy()
     # candidate ν directions
-    if seq[-1] == "C":
+    if sequence_of(seq).ends_with_coast:
         hrow = v_f @ G0[:3] - (r_f / rn ** 3) @ G0[3:]
         basis = np.linalg.svd(hrow[None, :])[2][1:].T     # (k, k-1): H0 = 0 exactly
     else:
@@ -358,8 +361,8 @@ def fit_costate(out, seq, engine, terminal, grid=720):
     cand = _sphere(basis.shape[1], grid)                  # (C, k-1 or k)
     nus = cand @ basis.T                                  # (C, k)
     # scale per candidate
-    if seq[-1] == "C":
-        lb = max(i for i, c in enumerate(seq) if c == "B")
+    if sequence_of(seq).ends_with_coast:
+        lb = max(i for i, b in enumerate(sequence_of(seq).burns) if b)
         pv_end, m_end = bounds[("end", lb)]
         mag = np.linalg.norm(nus @ pv_end.T, axis=1)
         scale = m_end * engine.q / (engine.thrust * np.maximum(mag, 1e-300))
@@ -377,7 +380,7 @@ def fit_costate(out, seq, engine, terminal, grid=720):
     # switching conditions at every burn boundary (p_m from the trapezoid of T|p_V|/m²)
     jsum = np.zeros(len(nus))
     for a in range(len(seq) - 1, -1, -1):
-        if seq[a] != "B":
+        if not sequence_of(seq).is_burn(a):
             continue
         seg = [s for s in samples if s[4] == a]
         vals = [(scale * np.linalg.norm(nus @ s[0].T, axis=1), s[2], s[3]) for s in seg]

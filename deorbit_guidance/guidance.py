@@ -26,6 +26,7 @@ from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
 from .planning.ei_window import bound_for, pin_value, pinnable
 from .planning.outer_loop import in_opportunity
 from .restart import KeptPlan, resume_plan
+from .sequences import is_auto, sequence
 from .solution import EIConditions, Plan, ei_conditions
 
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
@@ -108,7 +109,7 @@ class Guidance:
         # leading coast of CBC is optimised one step per cycle; a coast between burns is an
         # arc of the shooting problem, ended by the switching condition.
         assert self._solver is not None and self.first_plan is not None     # set with the first plan
-        before_burn = seq[0] == "C" and len(seq) > 1
+        before_burn = sequence(seq).coast_first
         between = before_burn and len(seq) < len(self.sequence_flown or self.first_plan.sequence)
         # Θ_EI held inside the window bound (planning/ei_window.py) stays held. Where the held
         # system fails (at a shallow EI the J2 offset iteration does not converge with Θ_EI
@@ -285,7 +286,7 @@ class Guidance:
         """The outer loop: for the committed opportunity once there is one (a plan from scratch
         after a restart stays on it); when that one has no usable plan any more, a re-target
         to the policy's choice from here, recorded in `retargets`."""
-        fn = plan_auto if self.config.sequence == "auto" else plan_deorbit
+        fn = plan_auto if is_auto(self.config.sequence) else plan_deorbit
         if self.committed is None:
             return fn(t_s, r, v, mass_kg, self.config)
         plan = fn(t_s, r, v, mass_kg, self.config, opportunity=self.committed)

@@ -32,6 +32,7 @@ from .config import GuidanceConfig
 from .planning import Solver
 from .planning.opportunities import Opportunity
 from .planning.problem import engine_for
+from .sequences import BURN, COAST, from_kinds, is_sequence, sequence
 from .solution import EI_KEYS, EIConditions, Plan, SolvedProblem
 from .units import Scales
 
@@ -127,8 +128,7 @@ class KeptPlan:
     def remaining(self, t_s: float) -> str:
         """The part of the sequence still ahead at t_s ('' once the last burn is over), as
         planning.remaining_sequence."""
-        seq = "".join("B" if k == "burn" else "C" for k, s, d in self.arcs if s + d > t_s + 1e-9)
-        return seq if "B" in seq else ""
+        return from_kinds((k for k, s, d in self.arcs if s + d > t_s + 1e-9), need_burn=True)
 
     def burn_started(self, t_s: float) -> bool:
         """A burn of the plan has started by t_s (the leading coast is over)."""
@@ -169,10 +169,9 @@ class KeptPlan:
         n = float(np.linalg.norm(tu)) if len(tu) == 3 and all(map(math.isfinite, tu)) else math.nan
         if not abs(n - 1.0) < 1e-6:
             raise CheckpointError("checkpoint target point is not a finite unit vector")
-        kinds = "".join("B" if k == "burn" else "C" for k, _, _ in arcs)
-        if not kept.sequence or set(kept.sequence) - {"B", "C"} or not kept.sequence.endswith(kinds) or any(
-                k not in ("burn", "coast") or not (math.isfinite(s) and math.isfinite(du) and du >= 0)
-                for k, s, du in arcs):
+        if not is_sequence(kept.sequence) or any(
+                k not in (BURN, COAST) or not (math.isfinite(s) and math.isfinite(du) and du >= 0)
+                for k, s, du in arcs) or not kept.sequence.endswith(from_kinds(k for k, _, _ in arcs)):
             raise CheckpointError("checkpoint arcs are not the end of its sequence")
         return kept
 
@@ -237,7 +236,7 @@ def resume_plan(config: GuidanceConfig, kept: KeptPlan, t_s, r_m, v_mps, mass_kg
     seq = kept.remaining(t_s)
     if not seq:
         return None, solver
-    between = seq[0] == "C" and len(seq) > 1 and kept.burn_started(t_s)
+    between = sequence(seq).coast_first and kept.burn_started(t_s)
     plan = solver.solve(t_s, r_m, v_mps, mass_kg, sequence=seq, between_burns=between,
                         budget=budget if budget is not None else config.first_plan_budget(),
                         range_pin_rad=kept.range_pin_rad, final_coast_s=kept.final_coast_s(config))

@@ -18,9 +18,9 @@ from scipy.optimize import root
 
 from .arcs import burn_arc, coast_arc
 from .budget import Budget
+from .sequences import sequence as sequence_entry
 from .solution import pack_z, unpack_z, z_size
 
-SEQUENCES = ("BC", "CBC", "BCB", "BCBC")
 _CSTEP = 1e-30
 
 
@@ -51,8 +51,7 @@ class ShootingProblem:
 
     def __init__(self, r0, v0, m0, engine, sequence, terminal, n_seg, cache: ArcCache | None = None,
                  budget: Budget | None = None):
-        if any(c not in "BC" for c in sequence) or not sequence:
-            raise ValueError(f"bad sequence {sequence!r}")
+        self.arcs_of = sequence_entry(sequence)       # ValueError for no pattern of B and C
         self.r0, self.v0, self.m0 = np.asarray(r0), np.asarray(v0), float(m0)
         self.engine, self.seq, self.terminal = engine, sequence, terminal
         self.N = len(sequence)
@@ -94,12 +93,12 @@ class ShootingProblem:
         pr, pv = p0[..., :3], p0[..., 3:]
         m = np.full(shape, self.m0) + 0 * d[..., 0]
         starts, ends, js = [], [], []
-        for a, kind in enumerate(self.seq):
+        for a, burn in enumerate(self.arcs_of.burns):
             if a > 0:
                 x, lam = nodes[a - 1]
                 r, v, pr, pv = x[..., :3], x[..., 3:], lam[..., :3], lam[..., 3:]
             starts.append(ArcEnd(r, v, m, pr, pv))
-            if kind == "C":
+            if not burn:
                 r1, v1, pr1, pv1 = coast_arc(r, v, pr, pv, d[..., a])
                 m1, j = m, 0.0 * m
             else:
@@ -124,16 +123,16 @@ class ShootingProblem:
         out.append(self.terminal.residual(f.r, f.v, f.pr, f.pv))
         rn = _norm(f.r)
         h = np.sum(f.pr * f.v, -1) - np.sum(f.pv * f.r, -1) / rn ** 3
-        if self.seq[-1] == "B":       # burn ends at EI: H includes the thrust term, p_m(τf) = 0
+        if self.arcs_of.ends_with_burn:       # burn ends at EI: H includes the thrust term, p_m(τf) = 0
             h = h + eng.thrust * _norm(f.pv) / f.m - eng.q
         # switching conditions at the start of arcs 1..N-1: S/q = T|p_V|/(m q) - (1 + p_m)
         sw = []
         for i in range(1, self.N):
-            pm = -sum(js[a] for a in range(i, self.N) if self.seq[a] == "B")
+            pm = -sum(js[a] for a in range(i, self.N) if self.arcs_of.is_burn(a))
             s = starts[i]
             sw.append((eng.thrust * _norm(s.pv) / (s.m * eng.q) - (1.0 + pm))[..., None])
         hold = getattr(self.terminal, "final_coast_pin", None)
-        if hold is not None and self.seq[-1] == "C" and self.N >= 2:
+        if hold is not None and self.arcs_of.ends_with_coast and self.N >= 2:
             # final coast held (the minimum final coast, active): the last cutoff and EI move
             # together, so only dJ/dt_cut + dJ/dt_f = 0 remains: H just before the cutoff,
             # H(τf) + S(t_cut), is zero instead of H(τf) and S(t_cut) each (H jumps by S at

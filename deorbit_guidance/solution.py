@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .arcs import burn_segment
+from .sequences import sequence
 from .site import crossrange_rad, range_angle_rad
 from .units import Engine, Scales
 
@@ -261,11 +262,11 @@ class Plan:
         p0, nodes, d = unpack_z(inner.z, len(inner.seq))
         cum = np.concatenate([[0.0], np.cumsum(d)])
         k = int(np.searchsorted(cum, tau, side="right") - 1)
-        if tau < 0 or k >= len(inner.seq) or inner.seq[k] != "B":
+        if tau < 0 or not sequence(inner.seq).is_burn(k):
             return None
         lam = p0 if k == 0 else nodes[k - 1][1]
         x = np.r_[inner.r0, inner.v0] if k == 0 else nodes[k - 1][0]
-        m = inner.m0 - inner.eng_q * sum(d[a] for a in range(k) if inner.seq[a] == "B")
+        m = inner.m0 - inner.eng_q * sum(d[a] for a in range(k) if sequence(inner.seq).is_burn(a))
         r, v, pr, pv = x[:3], x[3:], lam[:3], lam[3:]
         h = d[k] / inner.n_seg[k]
         left = tau - cum[k]

@@ -17,8 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .constants import EI_ALTITUDE_M, FT_M, R_REF_M, SHUTTLE_TARGETING, TargetingFunctions
+from .target_sets import NAMES as SET_NAMES
+from .target_sets import Condition, TargetSet, target_set
 
-SET_NAMES = ("set1", "set2", "set3", "set4", "set5", "line")
+__all__ = ["SET_NAMES", "TargetSpec", "TerminalConditions"]
 # Shuttle-like deorbit target line (DMP local fit at V_EI = 25,700 ft/s; shuttle-targeting-
 # baseline.md Sec. 3): v_r = c1 + c2·v_h with c1 = 14,896 ft/s, c2 = -0.6001.
 LINE_C1_MPS = 14896.0 * FT_M
@@ -49,17 +51,16 @@ class TargetSpec:
     line_c2: float = LINE_C2
 
     def __post_init__(self):
-        if self.name not in SET_NAMES:
-            raise ValueError(f"unknown target set {self.name!r}; use one of {', '.join(SET_NAMES)}")
+        kind = target_set(self.name).condition
         if not (0.0 < self.ei_altitude_m < 1.0e6):
             raise ValueError("ei_altitude_m must be in (0, 1000 km)")
-        if self.name == "set5" and not (1000.0 < self.speed_mps < 12000.0 and -30.0 < self.fpa_deg < 0.0):
-            raise ValueError("set5 needs 1000 < speed_mps < 12000 and -30 < fpa_deg < 0")
+        if kind is Condition.FIXED and not (1000.0 < self.speed_mps < 12000.0 and -30.0 < self.fpa_deg < 0.0):
+            raise ValueError(f"{self.name} needs 1000 < speed_mps < 12000 and -30 < fpa_deg < 0")
         if not (math.isfinite(self.line_c1_mps) and math.isfinite(self.line_c2)
                 and abs(self.line_c1_mps) < 1.0e5 and abs(self.line_c2) < 100.0):
             raise ValueError(f"target line needs finite |line_c1_mps| < 1e5 and |line_c2| < 100, got "
                              f"{self.line_c1_mps!r}, {self.line_c2!r}")
-        if self.name == "line":
+        if kind is Condition.LINE:
             g = self.line_fpa_deg(7800.0)
             if not (-30.0 < g < 0.0):
                 raise ValueError(f"target line v_r = {self.line_c1_mps:g} m/s + {self.line_c2:g}·v_h gives "
@@ -67,8 +68,13 @@ class TargetSpec:
                                  f"(got {g:.3f} deg)")
 
     @property
+    def set(self) -> TargetSet:
+        """The registry entry of this set: what it constrains and can do."""
+        return target_set(self.name)
+
+    @property
     def uses_site(self) -> bool:
-        return self.name not in ("set5", "line")
+        return self.set.uses_site
 
     def line_residual_mps(self, v_r_mps: float, v_h_mps: float) -> float:
         """v_r - c1 - c2·v_h (m/s): zero on the target line."""
@@ -85,10 +91,11 @@ class TargetSpec:
 
     def ideal(self, theta_rad: float):
         """(γ deg, V m/s) the set asks for at range angle Θ (for reports)."""
-        if self.name in ("set1", "set3"):
+        kind = self.set.condition
+        if kind is Condition.FUNCTIONS:
             g, _, v, _ = self.functions.evaluate(theta_rad)
             return math.degrees(g), v
-        if self.name == "set5":
+        if kind is Condition.FIXED:
             return self.fpa_deg, self.speed_mps
         return None, None
 
@@ -102,14 +109,15 @@ class TargetSpec:
         error γ - (V - b)/a; line: γ - line_fpa_deg(V) and the radial-velocity residual
         v_r - c1 - c2·v_h (given v_r, v_h; else computed from V and γ)."""
         g, v = float(fpa_deg), float(speed_mps)
-        if self.name in ("set1", "set3"):
+        kind = self.set.condition
+        if kind is Condition.FUNCTIONS:
             if not math.isfinite(range_angle_rad):
                 return None, None
             g_i, v_i = self.ideal(range_angle_rad)
             return g - g_i, v - v_i
-        if self.name == "set5":
+        if kind is Condition.FIXED:
             return g - self.fpa_deg, v - self.speed_mps
-        if self.name in ("set2", "set4"):
+        if kind is Condition.RELATION:
             a, b = self.relation_slope_mps_per_deg, self.relation_offset_mps
             return g - (v - b) / a, v - a * g - b
         if v_r_mps is None or v_h_mps is None:
@@ -152,7 +160,7 @@ class TerminalConditions:
 
     def __init__(self, spec: TargetSpec, velocity_unit_mps: float, u_hac=None, length_unit_m=R_REF_M):
         self.spec = spec
-        self.k = {"set1": 4, "set2": 4, "line": 2}.get(spec.name, 3)
+        self.k = spec.set.n_constraints
         self.r_ei = (length_unit_m + spec.ei_altitude_m) / length_unit_m
         self.vu = velocity_unit_mps
         if spec.uses_site and u_hac is None:
@@ -189,13 +197,13 @@ class TerminalConditions:
     @range_pin.setter
     def range_pin(self, value):
         if value is not None:
-            if self.spec.name in ("set2", "set4"):
+            if not self.spec.set.pinnable:
                 raise ValueError(f"{self.spec.name} fixes the EI range already")
             if self.u is None:
                 raise ValueError("a range pin needs the targeted point")
         if (value is None) != (self._pin is None):
             self.idx = None             # the kept transversality rows depend on k
-        base = {"set1": 4, "set2": 4, "line": 2}.get(self.spec.name, 3)
+        base = self.spec.set.n_constraints
         self._pin = None if value is None else float(value)
         self.k = base + (value is not None)
 
@@ -227,23 +235,26 @@ class TerminalConditions:
     # --- constraints --------------------------------------------------------------------
     def psi_grad(self, r, v):
         """ψ (..., k) and G = ∇ψ (..., 6, k) with respect to (r, V)."""
-        name = self.spec.name
+        tset = self.spec.set
+        kind = tset.condition
         zero = np.zeros_like(r)
         rn = np.sqrt(_dot(r, r))
         vn = np.sqrt(_dot(v, v))
         e = lambda a: a[..., None]
         psis = [0.5 * (_dot(r, r) - self.r_ei ** 2)]
         grads = [np.concatenate([r, zero], -1)]
-        if name in ("set1", "set2"):
+        if tset.zero_crossrange:
             rh = _cross(r, self.u)
             psis.append(_dot(v, rh))
             grads.append(np.concatenate([_cross(self.u, v), rh], -1))
-        if name in ("set1", "set3", "set4", "set2"):
+        if tset.fixes_range:
+            psis.append(_dot(r, self.u) - self.r_ei * math.cos(self.spec.range_angle_rad))
+            grads.append(np.concatenate([np.broadcast_to(self.u, r.shape), zero], -1))
+        if kind is Condition.FUNCTIONS:
             cth = _dot(r, self.u) / rn
             th = np.arccos(cth)
             sth = np.sqrt(1 - cth * cth)
             dth_dr = -(self.u - e(cth) * r / e(rn)) / e(rn * sth)
-        if name in ("set1", "set3"):
             g, gp, vs, vp = self.functions(th)
             vs = vs + self.speed_offset
             psis.append(_dot(r, v) - vn * self.r_ei * np.sin(g))
@@ -251,9 +262,7 @@ class TerminalConditions:
                                          r - v / e(vn) * e(self.r_ei * np.sin(g))], -1))
             psis.append(0.5 * (_dot(v, v) - vs * vs))
             grads.append(np.concatenate([-e(vs * vp) * dth_dr, v], -1))
-        elif name in ("set2", "set4"):
-            psis.append(_dot(r, self.u) - self.r_ei * math.cos(self.spec.range_angle_rad))
-            grads.append(np.concatenate([np.broadcast_to(self.u, r.shape), zero], -1))
+        elif kind is Condition.RELATION:
             # f = V - a γ - b, γ = asin(r·V / (|r||V|))
             a, b = self._rel
             sg = _dot(r, v) / (rn * vn)
@@ -263,7 +272,7 @@ class TerminalConditions:
             dg_dv = (r / e(rn) - e(sg) * v / e(vn)) / e(vn * cg)
             psis.append(vn - a * gam - b - self.speed_offset)
             grads.append(np.concatenate([-a * dg_dr, v / e(vn) - a * dg_dv], -1))
-        elif name == "line":
+        elif kind is Condition.LINE:
             # v_r - c1 - c2 v_h with v_r = r·V/|r|, v_h = sqrt(V·V - v_r²) (docs/targets.md)
             c1, c2 = self._line
             vr = _dot(r, v) / rn
@@ -274,7 +283,7 @@ class TerminalConditions:
             dvh_dv = (v - e(vr) * dvr_dv) / e(vh)
             psis.append(vr - c1 - c2 * vh - self.speed_offset)
             grads.append(np.concatenate([dvr_dr - c2 * dvh_dr, dvr_dv - c2 * dvh_dv], -1))
-        elif name == "set5":
+        elif kind is Condition.FIXED:
             V = self.spec.speed_mps / self.vu
             psis.append(_dot(r, v) - V * self.r_ei * math.sin(math.radians(self.spec.fpa_deg)))
             grads.append(np.concatenate([v, r], -1))
@@ -291,13 +300,13 @@ class TerminalConditions:
         r = np.asarray(np.real(r), float)
         v = np.asarray(np.real(v), float)
         vn = float(np.linalg.norm(v))
-        name = self.spec.name
-        if name == "set5":
+        kind = self.spec.set.condition
+        if kind is Condition.FIXED:
             return vn - self.spec.speed_mps / self.vu
-        if name in ("set1", "set3"):
+        if kind is Condition.FUNCTIONS:
             _, _, vs, _ = self.functions(np.array(float(self.theta(r[None])[0])))
             return vn - float(vs)
-        if name == "line":
+        if kind is Condition.LINE:
             c1, c2 = self._line
             vr = float(r @ v) / float(np.linalg.norm(r))
             return vr - c1 - c2 * math.sqrt(max(vn * vn - vr * vr, 0.0))

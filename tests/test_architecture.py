@@ -21,7 +21,8 @@ PACKAGES = ("deorbit_guidance", "sim_node")
 LAYERS: dict[str, int] = {
     # 0 foundation
     "deorbit_guidance.constants": 0, "deorbit_guidance.units": 0, "deorbit_guidance.errors": 0,
-    "deorbit_guidance.budget": 0, "deorbit_guidance.share": 0,
+    "deorbit_guidance.budget": 0, "deorbit_guidance.share": 0, "deorbit_guidance.target_sets": 0,
+    "deorbit_guidance.sequences": 0,
     # 1 contract & models
     "deorbit_guidance.interfaces": 1, "deorbit_guidance.kepler": 1, "deorbit_guidance.site": 1,
     "deorbit_guidance.targets": 1, "deorbit_guidance.cases": 1, "deorbit_guidance.config": 1,

@@ -53,6 +53,8 @@ from .compare_case import ROW_VERSION, clean, derive, make_row, run_case
 from .compare_md import fmt, render_json, render_md
 from .fanout import Job, fan_out
 
+DEFAULT_SEQUENCE = "CBC"                 # --sequence when not given (left out of the command line)
+
 DEFAULT_CASES = "circular-1..28,elliptic-1..30"
 DEFAULT_TIMEOUT_S = 900.0
 
@@ -134,7 +136,7 @@ def register(sub):
     p = sub.add_parser("compare", help="optimal vs Shuttle-style vs impulsive, side by side (Markdown + JSON)")
     p.add_argument("--cases", default=DEFAULT_CASES, help=f"case list (default {DEFAULT_CASES}; or all)")
     p.add_argument("--profile", default="standard", help="conventions: " + ", ".join(PROFILES))
-    p.add_argument("--sequence", default="CBC", help="optimal burn sequence: " + ", ".join(SEQUENCE_CHOICES))
+    p.add_argument("--sequence", default=DEFAULT_SEQUENCE, help="optimal burn sequence: " + ", ".join(SEQUENCE_CHOICES))
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--json", action="store_true", help="print the JSON document on stdout")
     p.add_argument("--out-md", default="docs/compare.md", help="Markdown output (default docs/compare.md)")
@@ -153,7 +155,7 @@ def _command_line(args, names):
         parts.append(f"--cases {args.cases}")
     if args.profile != "standard":
         parts.append(f"--profile {args.profile}")
-    if args.sequence != "CBC":
+    if args.sequence != DEFAULT_SEQUENCE:
         parts.append(f"--sequence {args.sequence}")
     if args.out_md != "docs/compare.md":
         parts.append(f"--out-md {args.out_md}")

@@ -19,6 +19,7 @@ from deorbit_guidance.constants import PROFILES
 from deorbit_guidance.errors import PlanError
 from deorbit_guidance.kepler import coast_si, orbital_period_s
 from deorbit_guidance.planning import Solver, plan_auto, plan_deorbit
+from deorbit_guidance.sequences import is_auto
 from deorbit_guidance.shuttle import ShuttleGuidance
 from deorbit_guidance.targets import TargetSpec
 
@@ -122,7 +123,7 @@ def _shuttle(case_name, r, v, m, config):
 def _optimal(r, v, m, config):
     t = time.perf_counter()
     try:
-        plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, m, config)
+        plan = (plan_auto if is_auto(config.sequence) else plan_deorbit)(0.0, r, v, m, config)
     except PlanError as exc:
         return {"valid": False, "reason": str(exc), "wall_s": time.perf_counter() - t}
     d = _plan_summary(plan, config, plan.manual_coast_s)

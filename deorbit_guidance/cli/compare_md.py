@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import platform
 
+from deorbit_guidance.sequences import is_auto
+
 from .compare_case import SAME_OPP_MARGIN_S, TIE_TOL_KG, case_config, clean
 
 KINDS = {"circular": 28, "elliptic": 30}
@@ -171,7 +173,7 @@ def render_md(rows, names, settings, meta) -> str:
           "Its opportunity is accepted by **Tempelman's crossrange: the site at the landing time "
           f"(EI + 1,900 s) against the orbit plane, |d_CR| ≤ {cfg.limits.crossrange_tol_m / 1e3:g} km** "
           "(column CR land); CR EI is the project's EI report of the same plan (site at the EI time vs the orbit plane).",
-          f"- **Optimal**: `plan_{'auto' if settings['sequence'] == 'auto' else 'deorbit'}` with target set `line` "
+          f"- **Optimal**: `plan_{'auto' if is_auto(settings['sequence']) else 'deorbit'}` with target set `line` "
           f"(`deorbit solve --targets line --sequence {settings['sequence']}`): its own target point and burn-start "
           "window, accepted by **the crossrange at EI: site at the EI time vs the orbit plane ≤ "
           f"{cfg.limits.crossrange_tol_m / 1e3:g} km** (column CR EI). The two methods may so pick different "

@@ -23,6 +23,7 @@ from deorbit_guidance.constants import PROFILES, SITES, VEHICLES, Site, with_ove
 from deorbit_guidance.errors import PlanError, UsageError
 from deorbit_guidance.interfaces import require_state
 from deorbit_guidance.planning import plan_auto, plan_deorbit
+from deorbit_guidance.sequences import is_auto
 from deorbit_guidance.shuttle import ShuttleGuidance
 from deorbit_guidance.targets import SET_NAMES, TargetSpec
 
@@ -140,7 +141,7 @@ def run(args):
                 print(f"deorbit: solve did not converge: {why}", file=sys.stderr)
                 return 1
         else:
-            plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
+            plan = (plan_auto if is_auto(config.sequence) else plan_deorbit)(0.0, r, v, mass, config)
     except PlanError as exc:
         raise UsageError(str(exc)) from None
     out = plan.as_dict()

@@ -37,6 +37,7 @@ from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S
 from deorbit_guidance.config import GRAVITY_CHOICES, SEQUENCE_CHOICES
 from deorbit_guidance.constants import PROFILES, SITES, VEHICLES
 from deorbit_guidance.errors import UsageError
+from deorbit_guidance.target_sets import TARGET_SETS
 from sim_node.gravity import GRAVITY_MODELS
 
 from .fanout import Job, fan_out
@@ -49,7 +50,7 @@ DEFAULT_OUT_JSON = "docs/validation_closed_loop.json"
 DEFAULT_CASE_TIMEOUT_S = 1800.0
 KILL_GRACE_S = 60.0                # after the in-worker timeout, the parent kills the worker
 STATUS_EVERY_S = 60.0              # parent: a line listing the running jobs
-IDEAL_SETS = ("set1", "set3", "set5")   # sets with a γ*, V* to compare against
+IDEAL_SETS = tuple(n for n, s in TARGET_SETS.items() if s.has_ideal)   # sets with a γ*, V* to compare against
 
 
 def register(subparsers):

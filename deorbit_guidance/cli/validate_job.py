@@ -158,7 +158,7 @@ def fill_errors(row, spec):
     g_ideal = v_ideal = None
     if th is not None and math.isfinite(th):
         g_ideal, v_ideal = spec.ideal(th)
-    elif spec.name == "set5":
+    elif spec.set.has_ideal and not spec.set.ideal_needs_range:
         g_ideal, v_ideal = spec.ideal(0.0)
     row["ideal_fpa_deg"], row["ideal_speed_mps"] = g_ideal, v_ideal
     row["fpa_err_deg"] = fpa - g_ideal if None not in (fpa, g_ideal) else None

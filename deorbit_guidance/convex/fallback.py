@@ -23,6 +23,7 @@ import numpy as np
 
 from ..kepler import propagate, time_to_radius
 from ..planning.solver import register_cold_fallback
+from ..sequences import sequence
 from ..solution import pack_z
 from .dynamics import gravity_gradient, propagate_burn
 from .solver import ConvexPlan, solve_convex
@@ -90,7 +91,7 @@ def shooting_start(ctx, plan: ConvexPlan):
 def convex_start(config, target_unit, ctx, seq, budget=None):
     """The planner's cold-start fallback: (z0, note). z0 is None (note says why) when the
     sequence is not BC or the convex solve does not converge within its budget."""
-    if seq != "BC":
+    if not sequence(seq).cold_fallback:
         return None, f"the convex fallback starts BC only, not {seq}"
     sc = ctx.sc
     wall = FALLBACK_BUDGET_S if budget is None else min(FALLBACK_BUDGET_S, budget.remaining_s())

@@ -26,6 +26,8 @@ from ..config import GuidanceConfig
 from ..constants import J2, R_EQ_J2_M
 from ..errors import PlanError
 from ..interfaces import require_state
+from ..sequences import SEQUENCES
+from ..sequences import sequence as sequence_of
 from ..solution import EIConditions, ei_conditions
 from ..targets import TerminalConditions
 from ..units import Scales
@@ -448,7 +450,7 @@ def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     plan.polish_step_m = float(stats.get("polish_step_m", float("nan")))
     plan.burns = 1
     plan.intermediate_nodes = int(np.sum(plan.thrust_fraction < 0.999))
-    arcs = [ConvexArc("coast", 0.0, lead_s)] if seq.startswith("C") else []
+    arcs = [ConvexArc("coast", 0.0, lead_s)] if sequence_of(seq).coast_first else []
     arcs.append(ConvexArc("burn", lead_s, plan.burn_time_s))
     arcs.append(ConvexArc("coast", plan.cutoff_s, t_ei_s - plan.burn_time_s))
     plan.arcs = arcs
@@ -487,8 +489,10 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
     """
     t_start = time.perf_counter()
     deadline = t_start + budget_s
-    if sequence not in ("BC", "CBC"):
-        raise PlanError(f"the convex method plans BC and CBC, not {sequence!r}")
+    if sequence not in SEQUENCES or not SEQUENCES[sequence].convex:
+        raise PlanError(f"the convex method plans {' and '.join(n for n, s in SEQUENCES.items() if s.convex)}, "
+                        f"not {sequence!r}")
+    coast_first = SEQUENCES[sequence].coast_first
     r, v = require_state(r_m, v_mps, mass_kg, config)
     if config.gravity == "j2" and warm is None:
         # J2 is a perturbation: start from the Keplerian plan (a cold J2 start can settle on
@@ -499,7 +503,7 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
                            gravity_form=gravity_form)
         if kep.converged:
             warm = kep
-            if sequence == "CBC" and coast_s is None:
+            if coast_first and coast_s is None:
                 coast_s = kep.ignition_s
         budget_s = max(budget_s - (time.perf_counter() - t_start), 1.0)
         deadline = time.perf_counter() + budget_s
@@ -509,10 +513,10 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
     r0, v0 = r / sc.length_m, v / sc.velocity_mps
     stats = {"iterations": 0, "socp": 0}
     try:
-        if sequence == "BC" or coast_s is not None:
-            lead = float(coast_s) if sequence != "BC" and coast_s is not None else 0.0
+        if not coast_first or coast_s is not None:
+            lead = float(coast_s) if coast_first and coast_s is not None else 0.0
             rc, vc = coast(r0, v0, lead / sc.time_s, ctx.j2, sc)
-            mode = "time" if (warm is not None and sequence == "BC" and warm.t0_s + warm.ignition_s <= t_s + 1e-6
+            mode = "time" if (warm is not None and not coast_first and warm.t0_s + warm.ignition_s <= t_s + 1e-6
                               and t_s < warm.t0_s + warm.cutoff_s) else "rotate"
             status, ref, prob, hist = _solve_bc(ctx, t_s + lead, rc, vc, warm, deadline, stats, mode)
             return _finish(ctx, t_s, lead, sequence, status, ref, prob, hist, stats, t_start)
@@ -530,7 +534,7 @@ def _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, bounds):
     sc = ctx.sc
     period = 2 * math.pi / math.sqrt((2.0 / np.linalg.norm(r0) - v0 @ v0) ** 3)     # nondim
     if bounds is None:
-        if warm is not None and warm.sequence == "CBC" and warm.times_s is not None:
+        if warm is not None and sequence_of(warm.sequence).coast_first and warm.times_s is not None:
             c0 = warm.t0_s + warm.ignition_s - t_s
             bounds = (max(0.0, c0 - 0.25 * period * sc.time_s), c0 + 0.25 * period * sc.time_s)
         else:

@@ -10,6 +10,7 @@ import numpy as np
 from ..budget import Budget, BudgetExceeded
 from ..config import GuidanceConfig
 from ..interfaces import require_state
+from ..sequences import AUTO_CANDIDATES, sequence
 from ..solution import Plan
 from .opportunities import Opportunity
 from .outer_loop import (
@@ -19,8 +20,6 @@ from .outer_loop import (
     reachable_site,
     watchdog_fault,
 )
-
-AUTO_CANDIDATES = ("CBC", "BC", "BCB", "BCBC")
 
 
 def plan_auto(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, budget: Budget | None = None,
@@ -68,14 +67,15 @@ def _auto_at(t_s, r_m, v_mps, mass_kg, config, budget, opp) -> Plan:
     plans: dict[str, Plan] = {}
     for seq in AUTO_CANDIDATES:
         p = None
-        if seq.endswith("B") and config.ei_constraints.min_final_coast_s > 0:
+        bound = sequence(seq).bound
+        if sequence(seq).ends_with_burn and config.ei_constraints.min_final_coast_s > 0:
             # its last burn ends at EI, which the minimum final coast forbids: never usable
             p = Plan(False, f"{seq} ends its last burn at EI: engine off less than "
                      f"{config.ei_constraints.min_final_coast_s:.0f} s before EI (not planned)",
                      seq, config.targets.name, t_s, mass_kg=mass_kg)
-        elif seq == "BCBC" and plans.get("BCB") is not None and plans["BCB"].converged:
+        elif bound is not None and plans.get(bound) is not None and plans[bound].converged:
             # skip the costly BCBC search when the BCB optimum already rules out a final coast
-            p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans["BCB"]),
+            p = degenerate_final_coast(t_s, r_m, v_mps, mass_kg, config, seq, shorter=replace(plans[bound]),
                                        budget=budget)
         if p is None:
             p = plan_deorbit(t_s, r_m, v_mps, mass_kg, config, sequence=seq, budget=budget, opportunity=opp,

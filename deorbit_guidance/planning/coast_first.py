@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..kepler import propagate
+from ..sequences import sequence
 from ..shooting import ShootingProblem
 from ..shooting import solve as lm_solve
 from ..solution import rotate_z
@@ -36,7 +37,7 @@ def solve_coast_first(ctx, inner_seq, start, solve_direct, scan=False, quick=Fal
     iters += it
     if z is None:
         return None, f"{inner_seq} after the coast did not converge: {reason}", iters, 0.0
-    burns = np.array([ch == "B" for ch in inner_seq])
+    burns = np.array(sequence(inner_seq).burns)
     hc = 1.0 / sc.time_s
     if start is None and scan:
         c, z = scan_coast(ctx, inner_seq, c, z, burns)

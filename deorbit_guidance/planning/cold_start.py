@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import guess
+from ..sequences import sequence
 from ..shooting import solve as lm_solve
 from .continuation import continue_path
 
@@ -20,7 +21,7 @@ def solve_cold(ctx, seq):
     reaches and is continued (pseudo-arclength) to the target speed. Near the limit,
     where the full reduced solution sits at a fork, the continuation is the fallback."""
     z, iters, reason = solve_cold_once(ctx, seq, False)
-    for pitch in ((0.0, 0.15, -0.15) if seq == "BC" and not ctx.cheap else ()):
+    for pitch in (sequence(seq).cold_pitches if not ctx.cheap else ()):
         if z is not None:
             break
         z, it2, _ = solve_cold_once(ctx, seq, True, pitch)
@@ -50,9 +51,10 @@ def solve_cold_once(ctx, seq, fpa_only, pitch=0.0):
         return None, iters, f"shooting did not converge ({res.reason}, |F| = {res.residual_norm:.1e})"
     z = res.z
     if delta != 0.0:
-        z, seq = continue_speed(ctx, seq, z, delta)
-        if z is not None and seq == "B":
-            ctx.solved_seq = seq
+        z, ended = continue_speed(ctx, seq, z, delta)
+        if z is not None and ended != seq:       # went on as its cold end (BC as B)
+            ctx.solved_seq = ended
+        seq = ended
     term.speed_offset = 0.0
     if z is None:
         return None, iters, "the EI-speed continuation did not reach the target speed"
@@ -77,14 +79,15 @@ def continue_speed(ctx, seq, z, delta):
         term.speed_offset = d
     z1 = continue_path(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0,
                        max_steps=25 if ctx.cheap else 150, restarts=0 if ctx.cheap else 2)
-    if z1 is not None or ctx.cheap or seq != "BC" or term.kink_blend_rad != 0.0:
+    end = sequence(seq).cold_end
+    if z1 is not None or ctx.cheap or end is None or term.kink_blend_rad != 0.0:
         return z1, seq
     term.kink_blend_rad = KINK_BLEND_RAD
     try:
         last = {}
         z1 = continue_path(lambda zz: ctx.problem(seq, zz), set_param, z, delta, 0.0, last=last)
         if z1 is None and ctx.may_end_as_b and last and last["z"][-1] * ctx.sc.time_s < 1.0:
-            seq = "B"
+            seq = end
             zb = np.r_[last["z"][:6], last["z"][-2]]
             z1 = continue_path(lambda zz: ctx.problem(seq, zz), set_param, zb, last["p"], 0.0)
     finally:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from ..kepler import coast_si
+from ..sequences import sequence
 from ..solution import Plan
 from .validity import usable_for_search
 
@@ -22,7 +23,7 @@ def pin_value(bound: float, constraints) -> float:
 
 
 def pinnable(config) -> bool:
-    return config.ei_constraints.window_active and config.targets.name not in ("set2", "set4")
+    return config.ei_constraints.window_active and config.targets.set.pinnable
 
 
 def bound_for(theta_rad: float, constraints) -> float | None:
@@ -143,7 +144,7 @@ def pinned_plans(solver, plans, t_s, r, v, mu):
     cheapest = min(out_of, key=lambda p: p.burn_time_s)
     if cheapest not in picks:
         picks.append(cheapest)
-    coast_first = solver.sequence[0] == "C" and len(solver.sequence) > 1
+    coast_first = sequence(solver.sequence).coast_first
     found = []
     for p in picks:
         bound = bound_for(p.ei.range_angle_rad, c)
@@ -231,14 +232,14 @@ def lengthen_final_coast(solver, plans, ok, t_s, r, v, mu, n=2):
     constrained optimum when that bound is active. From the n cheapest such plans; returns
     those that `ok` accepts."""
     c = solver.config.ei_constraints
-    if c.min_final_coast_s <= 0 or solver.sequence.endswith("B"):
+    if c.min_final_coast_s <= 0 or sequence(solver.sequence).ends_with_burn:
         return []
     short = [p for p in plans if p.converged and p.usability is not None and not ok(p)
              and p.usability.final_coast_s < c.min_final_coast_s and ok(_with_coast(p, c.min_final_coast_s))]
     found = []
     for p in sorted(short, key=lambda p: p.burn_time_s)[:n]:
         if p.solved.range_pin_rad is None and solver.target_unit is not None and \
-                solver.config.targets.name not in ("set2", "set4"):
+                solver.config.targets.set.pinnable:
             # with Θ_EI free, moving the burn start of a symmetric problem (a circle, fixed EI
             # conditions) moves the whole plan and keeps its coast: hold Θ_EI where it is first
             rc, vc = coast_si(r, v, p.t0_s - t_s, mu)

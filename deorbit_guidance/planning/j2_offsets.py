@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..perturbed import coast_to_radius_j2
+from ..sequences import sequence
 from ..shooting import solve as lm_solve
 
 
@@ -13,8 +14,8 @@ def j2_offsets(ctx, seq, z, lead, max_iter=12, tol=1e-8):
     Keplerian one (radial/along/normal frame) shifts the terminal conditions, and the
     plan is re-solved from the warm solution until the offset stops changing. The burns
     carry J2 in their perturbation term (Engine.j2)."""
-    inner_seq = seq[1:] if (seq[0] == "C" and len(seq) > 1) else seq
-    if inner_seq[-1] != "C":
+    inner_seq = sequence(seq).inner
+    if not sequence(inner_seq).ends_with_coast:
         return z, 0
     sc, term = ctx.sc, ctx.term
     sub = ctx.coasted(lead)

@@ -13,6 +13,7 @@ from ..errors import PlanError
 from ..interfaces import require_state
 from ..kepler import coast_si, eccentricity, orbital_period_s
 from ..perturbed import coast_j2
+from ..sequences import sequence
 from ..site import closest_crossrange, plane_intersections
 from ..solution import Plan
 from .ei_window import (
@@ -219,14 +220,14 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
                         best is None or plan.burn_time_s < best.burn_time_s - 1e-6):
                     best = plan
             pinned_best = best is not None and best._inner is not None and best._inner.range_pin_rad is not None
-            if best is not None and (not circular or pinned_best) and seq[0] == "B":
+            if best is not None and (not circular or pinned_best) and sequence(seq).starts_with_burn:
                 # (a pinned EI breaks a circle's symmetry: the burn start matters again)
                 ref = refine_burn_start(solver, best, t_s, r, v, mass_kg, mu)
                 total_iters += ref.iterations
                 if acceptable(ref, lim, bmax) and usable_for_search(ref, config) and ref.burn_time_s < best.burn_time_s \
                         and in_opportunity(ref, opp, P):
                     best = ref
-            if best is not None and seq[0] == "C" and len(seq) > 1:
+            if best is not None and sequence(seq).coast_first:
                 # the grid took one coast step per point: finish the coast optimisation
                 rc, vc = coast_si(r, v, best.manual_coast_s, mu)
                 pol = solver.solve(best.t0_s, rc, vc, mass_kg, warm=best, coast_steps=15)
@@ -253,7 +254,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
                 return best
         if held is not None:
             return held
-    if seq.endswith("BCBC") and degenerate:
+    if sequence(seq).bound is not None and degenerate:
         deg = degenerate_final_coast(t_s, r, v, mass_kg, config, seq, budget=budget, opportunity=opp)
         if deg is not None:
             deg.solve_time_ms = (time.perf_counter() - t_start) * 1e3
@@ -390,7 +391,7 @@ def j2_sequence(seq: str) -> str:
     the manual coast, so that the plan starts at ignition with its J2 offset and predicts
     the burn that is flown (a CBC plan whose leading coast was a Keplerian arc got its J2
     correction only at ignition: circular-14, J2-J4 plant, 148.9 s planned, 194.5 s flown)."""
-    return seq[1:] if seq[0] == "C" and len(seq) > 1 else seq
+    return sequence(seq).inner
 
 
 def _j2_rank(plan, config):
@@ -477,7 +478,7 @@ def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan
     the bound of a zero final coast, i.e. it is the plan without that coast (BCB), if the
     switching function there says the engine should still be on at EI. Returns that plan
     with a note, or None."""
-    short = seq[:-1]
+    short = sequence(seq).bound or seq[:-1]
     if shorter is None:
         shorter = plan_deorbit(t_s, r, v, mass_kg, config, short, budget=budget, opportunity=opportunity)
     if not shorter.converged:

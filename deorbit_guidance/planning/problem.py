@@ -10,6 +10,7 @@ from ..arcs import peak_turn_rate, segments_for
 from ..config import GuidanceConfig
 from ..constants import J2, R_EQ_J2_M
 from ..kepler import propagate
+from ..sequences import sequence
 from ..shooting import ArcCache, ShootingProblem
 from ..solution import z_size
 from ..units import Engine, Scales
@@ -48,8 +49,8 @@ class Context:
         d = z[-len(seq):]
         full = z.size == z_size(len(seq))
         nseg = []
-        for a, (di, c) in enumerate(zip(d, seq, strict=True)):
-            if c != "B":
+        for a, (di, burn) in enumerate(zip(d, sequence(seq).burns, strict=True)):
+            if not burn:
                 nseg.append(1)
                 continue
             turn_dps = 0.0

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ..kepler import coast_si, time_to_periapsis_s
+from ..sequences import sequence
 from ..site import site_crossrange_rad
 from .warm_start import shifted
 
@@ -53,7 +54,7 @@ def seeded_first_plan(solver, opp, t_s, r, v, mass_kg):
     on a circle the warm chain of search_circular from a seed follows another branch than
     from the cold first plan and found dearer plans (circular-1, Set 3; docs/opportunities.md)."""
     seed = opp.seed
-    if seed is None or solver.sequence not in ("BC", "CBC") or seed.t0_s < t_s:
+    if seed is None or not sequence(solver.sequence).seeded or seed.t0_s < t_s:
         return None
     c = seed.t0_s - t_s
     rc, vc = coast_si(r, v, c, solver.config.profile.mu_m3ps2)
@@ -77,7 +78,7 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     followed back (warm) to the previous cold point, so its cheap stretch between the
     samples is not missed; so is a cold plan where the chain broke (a new regime). (Only
     sets 1 and 3 have EI conditions that depend on the range angle.)"""
-    two_branches = solver.config.targets.name in ("set1", "set3")
+    two_branches = solver.config.targets.set.two_branches
     plans, prev = [], first
     last_cold = -1
 
@@ -145,7 +146,7 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
     nothing converges, neither there nor in the gap before it (the search started from an opportunity's
     template, the optimum of its branch: beyond the branch's end a burn start has no plan to
     this pass, and cold solves that find none there were most of an unseeded search's cost)."""
-    coast_first = seq[0] == "C" and len(seq) > 1
+    coast_first = sequence(seq).coast_first
     c_first = first.t0_s - t_s
     i0 = int(np.searchsorted(grid, c_first))
     if fill_s is None:

@@ -18,6 +18,7 @@ from ..config import GuidanceConfig
 from ..errors import PlanError
 from ..interfaces import FRAME_ID, check_state
 from ..kepler import propagate
+from ..sequences import sequence
 from ..shooting import ShootingProblem
 from ..shooting import solve as lm_solve
 from ..solution import (
@@ -122,8 +123,9 @@ class Solver:
                        TerminalConditions(cfg.targets, sc.velocity_mps, self.target_unit, sc.length_m), sc,
                        budget=budget)
         ctx.cheap = cheap
-        ctx.may_end_as_b = seq == "BC"
-        direct = between_burns and seq[0] == "C" and len(seq) > 1
+        entry = sequence(seq)
+        ctx.may_end_as_b = entry.cold_end is not None
+        direct = between_burns and entry.coast_first
         start = translate(warm, t_s, seq, direct) if warm is not None else None
         warm_inner = None if warm is None else warm._inner
         if range_pin_rad == "warm":
@@ -140,7 +142,7 @@ class Solver:
             with np.errstate(all="ignore"):          # trial points may overflow; judged by |F|
                 if quick and start is None:
                     z, reason, iters, lead = None, "no warm start", 0, 0.0
-                elif seq[0] == "C" and len(seq) > 1 and not direct:
+                elif entry.coast_first and not direct:
                     z, reason, iters, lead = solve_coast_first(
                         ctx, seq[1:], start, self._solve_direct, scan=self.scan_coast, quick=quick,
                         coast_steps=coast_steps,
@@ -150,7 +152,7 @@ class Solver:
                     # conditions (pitch and duration act alike, the costate grows without
                     # bound and Newton fails): a short one keeps the last plan, made while its
                     # ignition time was still free, instead of the costly fallbacks
-                    short_last = (start is not None and seq in ("B", "BC")
+                    short_last = (start is not None and entry.starts_with_burn and entry.n_burns == 1
                                   and start[1][-len(seq)] * sc.time_s < LAST_BURN_RETARGET_S)
                     z, reason, iters = self._solve_direct(ctx, seq, None if start is None else start[1],
                                                           quick or short_last)
@@ -160,7 +162,7 @@ class Solver:
         except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
             z, reason, iters, lead = None, f"numerical failure: {exc}", 0, 0.0
         fresh = start is None or ctx.term.state_offset is None       # no offset to start from
-        if z is not None and cfg.gravity == "j2" and (start is None or seq[0] == "B"):
+        if z is not None and cfg.gravity == "j2" and (start is None or entry.starts_with_burn):
             # (during a leading coast the offset of the last plan is held; it is updated
             # from the first burn on, when the final coast it describes is near; a plan warm
             # from a Keplerian one gets its whole offset, outer_loop.j2_aware)
@@ -289,8 +291,8 @@ class Solver:
         shooting.residual), then a re-solve from the plan's state. The minimum final coast's
         constrained optimum at the plan's burn start. Plan not converged on failure."""
         inner = plan._inner
-        seq = plan.sequence if plan.sequence.endswith("C") else plan.sequence + "C"
-        if inner is None or not plan.converged or inner.lead > 0 or inner.seq[0] != "B":
+        seq = sequence(plan.sequence).with_final_coast
+        if inner is None or not plan.converged or inner.lead > 0 or not sequence(inner.seq).starts_with_burn:
             return Plan(False, "no converged burn-first plan", seq, plan.targets, plan.t0_s)
         sc = inner.scales
         term = TerminalConditions(self.config.targets, sc.velocity_mps, self.target_unit, sc.length_m)
@@ -301,7 +303,7 @@ class Solver:
         ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc,
                       budget=watch_only(self.budget))    # watchdog only: not counted
         p0, nodes, d = unpack_z(inner.z, len(inner.seq))
-        if inner.seq.endswith("C"):
+        if sequence(inner.seq).ends_with_coast:
             z0, c0, n_seg = inner.z, float(d[-1]), list(inner.n_seg)
         else:
             end = ShootingProblem(inner.r0, inner.v0, inner.m0, inner.eng, inner.seq, term,
@@ -357,7 +359,7 @@ class Solver:
         term.final_coast_pin = inner.final_coast_pin
         ctx = Context(inner.r0, inner.v0, inner.m0, inner.eng, term, sc,
                       budget=watch_only(self.budget))    # watchdog only: not counted
-        burns = np.array([c == "B" for c in inner.seq])
+        burns = np.array(sequence(inner.seq).burns)
         with np.errstate(all="ignore"):
             dz = burn_start_tangent(ctx, inner.seq, inner.z)
         return float(dz[-len(inner.seq):][burns].sum())
@@ -369,7 +371,7 @@ class Solver:
             iters += res.iterations
             if res.converged or quick:
                 return (res.z if res.converged else None), res.reason, iters
-        if self.cold_fallback is None or ctx.cheap or seq != "BC":
+        if self.cold_fallback is None or ctx.cheap or not sequence(seq).cold_fallback:
             z, it, reason = solve_cold(ctx, seq)
             return z, reason, iters + it
         z, it, reason = self._cold_limited(ctx, seq)
@@ -407,17 +409,18 @@ class Solver:
 
     def _finish(self, plan, ctx, z, lead, seq, direct=False):
         cfg, sc = self.config, ctx.sc
-        inner_seq = seq[1:] if (seq[0] == "C" and len(seq) > 1 and not direct) else seq
+        lead_arc = sequence(seq).coast_first and not direct      # a leading coast outside the shooting
+        inner_seq = sequence(seq).inner if lead_arc else seq
         sub = ctx.coasted(lead)
         prob = sub.problem(inner_seq, z)
         starts, ends, js = prob.arcs(z)
         d = z[-len(inner_seq):]
         arcs, t = [], 0.0
-        if inner_seq is not seq:
+        if lead_arc:
             arcs.append(Arc("coast", 0.0, lead * sc.time_s))
             t = lead * sc.time_s
-        for di, c in zip(d, inner_seq, strict=True):
-            arcs.append(Arc("burn" if c == "B" else "coast", t, di * sc.time_s))
+        for di, kind in zip(d, sequence(inner_seq).kinds, strict=True):
+            arcs.append(Arc(kind, t, di * sc.time_s))
             t += di * sc.time_s
         plan.arcs = arcs
         plan._inner = SolvedProblem(inner_seq, z, lead, sub.r, sub.v, sub.m0, sc, prob.n_seg,

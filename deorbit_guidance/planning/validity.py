@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kepler import propagate, time_to_radius
+from ..sequences import sequence
 
 
 def plan_validity(plan, prob, starts, ends, d, term, cfg, lead, r, v):
@@ -21,9 +22,9 @@ def plan_validity(plan, prob, starts, ends, d, term, cfg, lead, r, v):
     # final coast ends at the first descending EI crossing
     r_floor = floor_radius(cfg, term)
     seq = prob.seq
-    for a, c in enumerate(seq):
+    for a, burn in enumerate(sequence(seq).burns):
         s, e = starts[a], ends[a]
-        if c == "C":
+        if not burn:
             if a == len(seq) - 1:
                 tof = time_to_radius(np.real(s.r), np.real(s.v), r_ei, descending=True)
                 if not np.isfinite(tof) or abs(tof - d[a]) > 1e-6:
@@ -49,12 +50,12 @@ def min_radius_before_ei(prob, starts, ends, d, lead, r, v):
     out = float(np.linalg.norm(np.real(r)))
     if lead > 0:
         out = min(out, min_radius(np.real(r), np.real(v), lead))
-    for a, c in enumerate(prob.seq):
+    for a, burn in enumerate(sequence(prob.seq).burns):
         s, e = starts[a], ends[a]
         out = min(out, float(np.linalg.norm(np.real(s.r))))
         if a == len(prob.seq) - 1:
             break
-        if c == "C":
+        if not burn:
             out = min(out, min_radius(np.real(s.r), np.real(s.v), float(np.real(d[a]))))
         else:
             out = min(out, float(np.linalg.norm(np.real(e.r))))
@@ -79,6 +80,6 @@ def usable_for_search(plan, cfg, tol_rad=1e-6) -> bool:
         return False
     c = cfg.ei_constraints
     th = plan.ei.range_angle_rad
-    coast_ok = plan.sequence.endswith("B") or c.min_final_coast_s <= 0 or u.final_coast_s >= c.min_final_coast_s
+    coast_ok = sequence(plan.sequence).ends_with_burn or c.min_final_coast_s <= 0 or u.final_coast_s >= c.min_final_coast_s
     return (not c.window_active or not np.isfinite(th) or c.in_window(th, tol_rad)) and coast_ok and \
         (u.target_ahead or not c.window_active) and not (u.min_altitude_before_ei_m < c.floor_altitude_m - 1.0)

@@ -7,16 +7,14 @@ import math
 import numpy as np
 
 from ..arcs import coast_arc
+from ..sequences import from_kinds, sequence
 from ..solution import Plan, SolvedProblem, pack_z, rotate_z, unpack_z
 
 
 def remaining_sequence(plan: Plan, t_s: float) -> str:
     """The part of the plan's sequence still ahead at t_s ('' once the last burn is over)."""
-    seq = ""
-    for a in plan.arcs:
-        if plan.t0_s + a.start_s + a.duration_s > t_s + 1e-9:
-            seq += "B" if a.kind == "burn" else "C"
-    return seq if "B" in seq else ""
+    return from_kinds((a.kind for a in plan.arcs if plan.t0_s + a.start_s + a.duration_s > t_s + 1e-9),
+                      need_burn=True)
 
 def translate(warm: Plan, t_s, seq, direct=False):
     """Warm start for `seq` at t_s from a previous plan: (lead coast, z) or None.
@@ -32,7 +30,7 @@ def translate(warm: Plan, t_s, seq, direct=False):
     e = (t_s - inner.t0_s) / sc.time_s
     iseq, z = inner.seq, inner.z
     N = len(iseq)
-    coast_first = seq[0] == "C" and len(seq) > 1
+    coast_first = sequence(seq).coast_first
     if e <= 1e-12:
         if coast_first and not direct and seq[1:] == iseq:
             return max(-e, 0.0), z.copy()
@@ -46,13 +44,13 @@ def translate(warm: Plan, t_s, seq, direct=False):
     lam_k = p0 if k == 0 else nodes[k - 1][1]
     x_k = np.r_[inner.r0, inner.v0] if k == 0 else nodes[k - 1][0]
     if direct:
-        if seq != iseq[k:] or iseq[k] != "C":
+        if seq != iseq[k:] or sequence(iseq).is_burn(k):
             return None
         _, _, pr, pv = coast_arc(x_k[:3], x_k[3:], lam_k[:3], lam_k[3:], into)
         dd = d[k:].copy()
         dd[0] -= into
         return 0.0, pack_z(np.r_[pr, pv], nodes[k:], dd)
-    if iseq[k] == "C":
+    if not sequence(iseq).is_burn(k):
         # inside a coast: a coast-first problem whose inner part starts at arc k+1
         if not coast_first or k + 1 >= N or seq[1:] != iseq[k + 1:]:
             return None

@@ -28,6 +28,7 @@ from deorbit_guidance.interfaces import (
     qualified,
     stamp_to_s,
 )
+from deorbit_guidance.sequences import is_auto, sequence
 
 from .bagdir import RUN_CONFIG_RECORD
 from .errors import BagError, ReplayError
@@ -94,7 +95,7 @@ class Target:
         # the flown sequence: the configured one ("auto": any), or without its leading coast
         # when that is flown as part of the manual coast (J2-aware guidance: CBC -> BC)
         seq = config.sequence
-        if seq != "auto" and self.sequence not in (seq, seq[1:] if seq.startswith("C") else seq):
+        if not is_auto(seq) and self.sequence not in (seq, sequence(seq).inner):
             out.append(f"guidance.sequence {self.sequence!r} != {seq!r}")
         return out
 

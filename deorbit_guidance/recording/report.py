@@ -38,6 +38,8 @@ from typing import Dict, List
 
 import numpy as np
 
+from deorbit_guidance.target_sets import Condition
+
 from .errors import ReplayError, ReportError
 from .loading import build_config, load_recording
 from .replay import angle_rad, recorded_ei, recorded_target, target_point
@@ -285,7 +287,7 @@ def make_report(bag_dir, out_dir) -> Dict[str, Path]:
     if ei is not None and math.isfinite(ei["range_angle_rad"]):
         a1.plot([ei["range_angle_rad"]], [ei["fpa_deg"]], "o", color="C3", label="achieved")
         a2.plot([ei["range_angle_rad"]], [ei["speed_mps"]], "o", color="C3", label="achieved")
-    if cfg.targets.name != "set3":
+    if cfg.targets.set.condition is Condition.FIXED:     # the set's fixed γ and V
         a1.axhline(cfg.targets.fpa_deg, color="C2", ls="--", lw=0.8,
                    label=f"{cfg.targets.name} target")
         a2.axhline(cfg.targets.speed_mps, color="C2", ls="--", lw=0.8,
