@@ -478,7 +478,9 @@ def degenerate_final_coast(t_s, r, v, mass_kg, config, seq="BCBC", shorter: Plan
     the bound of a zero final coast, i.e. it is the plan without that coast (BCB), if the
     switching function there says the engine should still be on at EI. Returns that plan
     with a note, or None."""
-    short = sequence(seq).bound or seq[:-1]
+    short = sequence(seq).bound
+    if short is None:
+        raise ValueError(f"{seq} has no zero-final-coast bound")
     if shorter is None:
         shorter = plan_deorbit(t_s, r, v, mass_kg, config, short, budget=budget, opportunity=opportunity)
     if not shorter.converged:

@@ -144,7 +144,7 @@ class Solver:
                     z, reason, iters, lead = None, "no warm start", 0, 0.0
                 elif entry.coast_first and not direct:
                     z, reason, iters, lead = solve_coast_first(
-                        ctx, seq[1:], start, self._solve_direct, scan=self.scan_coast, quick=quick,
+                        ctx, entry.inner, start, self._solve_direct, scan=self.scan_coast, quick=quick,
                         coast_steps=coast_steps,
                         warm_gradient=None if warm_inner is None else warm_inner.coast_gradient)
                 else:

@@ -30,9 +30,9 @@ def translate(warm: Plan, t_s, seq, direct=False):
     e = (t_s - inner.t0_s) / sc.time_s
     iseq, z = inner.seq, inner.z
     N = len(iseq)
-    coast_first = sequence(seq).coast_first
+    coast_first, inner_seq = sequence(seq).coast_first, sequence(seq).inner
     if e <= 1e-12:
-        if coast_first and not direct and seq[1:] == iseq:
+        if coast_first and not direct and inner_seq == iseq:
             return max(-e, 0.0), z.copy()
         return (0.0, z.copy()) if e > -1e-12 and seq == iseq else None
     p0, nodes, d = unpack_z(z, N)
@@ -52,7 +52,7 @@ def translate(warm: Plan, t_s, seq, direct=False):
         return 0.0, pack_z(np.r_[pr, pv], nodes[k:], dd)
     if not sequence(iseq).is_burn(k):
         # inside a coast: a coast-first problem whose inner part starts at arc k+1
-        if not coast_first or k + 1 >= N or seq[1:] != iseq[k + 1:]:
+        if not coast_first or k + 1 >= N or inner_seq != iseq[k + 1:]:
             return None
         return d[k] - into, pack_z(nodes[k][1], nodes[k + 1:], d[k + 1:])
     if coast_first or seq != iseq[k:]:
