@@ -25,6 +25,7 @@ from deorbit_guidance.guidance import cold_fallback_for
 from deorbit_guidance.interfaces import require_state
 from deorbit_guidance.planning import plan_auto, plan_deorbit
 from deorbit_guidance.planning.solver import cold_fallback
+from deorbit_guidance.sequences import is_auto
 from deorbit_guidance.shuttle import ShuttleGuidance
 from deorbit_guidance.targets import SET_NAMES, TargetSpec
 
@@ -142,7 +143,7 @@ def run(args):
                 return 1
         else:
             with cold_fallback(cold_fallback_for(config)):
-                plan = (plan_auto if config.sequence == "auto" else plan_deorbit)(0.0, r, v, mass, config)
+                plan = (plan_auto if is_auto(config.sequence) else plan_deorbit)(0.0, r, v, mass, config)
     except PlanError as exc:
         raise UsageError(str(exc)) from None
     out = plan.as_dict()
