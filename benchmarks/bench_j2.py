@@ -34,8 +34,9 @@ sys.path.insert(0, str(ROOT))
 import numpy as np
 
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.closed_loop import achieved_ei, make_plant
+from deorbit_guidance.closed_loop import make_plant
 from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.ei import achieved_ei
 from deorbit_guidance.guidance import Guidance
 from deorbit_guidance.interfaces import Phase
 from deorbit_guidance.kepler import coast_si, orbital_period_s
@@ -100,7 +101,7 @@ def bench_case(case, seq, targets, repeat, plant_gravity, log):
     fly_wall = time.perf_counter() - wall0
     fp = g.first_plan
     st = plant.ei_state if plant.ei_state is not None else plant.state
-    ei = achieved_ei(st.r_m, st.v_mps, st.t_s, cfg, g.target_point)
+    ei = achieved_ei(st.r_m, st.v_mps, st.t_s, cfg.site, cfg.profile, g.target_point)
     gi, vi = cfg.targets.ideal(ei["range_angle_rad"])
     out.update(outer_loop_ms=first_ms, plan_sequence=fp.sequence, plan_burn_time_s=fp.burn_time_s,
                manual_coast_s=fp.manual_coast_s, flown_burn_time_s=plant.total_burn_time_s,

@@ -22,9 +22,8 @@ import numpy as np
 from sim_node.engine import CommandHolder, step_plant
 
 from .config import GuidanceConfig
-from .constants import R_REF_M
+from .ei import achieved_ei, achieved_usability
 from .interfaces import FRAME_ID, HOLD_S, Command, check_state, command_from_output, roundtrip_s
-from .solution import EI_KEYS
 
 DEFAULT_MAX_TIME_S = 24.0 * 3600.0
 
@@ -37,45 +36,6 @@ def guidance_step(guidance, t_s, r_m, v_mps, mass_kg):
     except Exception as exc:  # the loop must survive a guidance failure
         return None, f"guidance update failed: {type(exc).__name__}: {exc}"
     return out, (out.reason if out is not None else "no output")
-
-
-# --- achieved EI ---------------------------------------------------------------------------
-def _geometric_ei(r, v, t_s, r_ref_m=R_REF_M):
-    r, v = np.asarray(r, float), np.asarray(v, float)
-    rn, vn = float(np.linalg.norm(r)), float(np.linalg.norm(v))
-    fpa = math.degrees(math.asin(max(-1.0, min(1.0, float(r @ v) / (rn * vn)))))
-    return {"time_s": float(t_s), "altitude_m": rn - r_ref_m, "speed_mps": vn, "fpa_deg": fpa,
-            "range_angle_rad": float("nan"), "crossrange_km": float("nan")}
-
-
-def achieved_ei(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> dict:
-    """EI report for the state reached: the guidance core's ei_report (same keys as solve)."""
-    try:
-        from .guidance import ei_report
-    except ModuleNotFoundError:      # guidance core not installed: geometry only
-        return _geometric_ei(r_m, v_mps, t_s, config.profile.r_ref_m)
-    tp = None if target_point is None else np.asarray(target_point, float)
-    ei = ei_report(np.asarray(r_m, float), np.asarray(v_mps, float), float(t_s), config, tp)
-    return {k: float(ei[k]) for k in EI_KEYS}
-
-
-ACHIEVED_RANGE_TOL_RAD = 1e-3   # achieved Θ_EI judged against the window to 6.4 km (a plan on a bound)
-
-
-def achieved_usability(ei: dict, plant, config):
-    """Usability of the EI the plant reached (solution.assess_usability): the final coast
-    from the plant's last engine cutoff, the lowest altitude at its 1-s segment ends (the
-    plant stops at the first descending EI crossing, so a dip below EI ends the run there),
-    the window with ACHIEVED_RANGE_TOL_RAD."""
-    from .solution import EIConditions, assess_usability
-    t_ei = float(ei["time_s"])
-    cut = getattr(plant, "last_cutoff_s", None)
-    final_coast = float("nan") if cut is None else t_ei - cut
-    r_min = getattr(plant, "min_radius_m", float("nan"))
-    e = EIConditions(*(float(ei[k]) for k in EI_KEYS))
-    return assess_usability(e, final_coast if cut is not None else float("inf"), r_min - config.profile.r_ref_m,
-                            config.ei_constraints, config.limits.crossrange_tol_m, ACHIEVED_RANGE_TOL_RAD), \
-        final_coast
 
 
 # --- the verdict -------------------------------------------------------------------------------
@@ -149,8 +109,9 @@ def report(plant, config, target_point, command_timeouts, wall_time_s, case_name
     carries the timeouts by phase and the run's verdict (`ok`, `verdict`). `infeasible`: why
     the run was ended at a first plan no retry can make (GuidanceOutput.infeasible)."""
     st = plant.ei_state if plant.ei_state is not None else plant.state
-    out = achieved_ei(st.r_m, st.v_mps, st.t_s, config, target_point)
-    u, final_coast = achieved_usability(out, plant, config)
+    out = achieved_ei(st.r_m, st.v_mps, st.t_s, config.site, config.profile, target_point)
+    u, final_coast = achieved_usability(out, plant.last_cutoff_s, plant.min_radius_m, config.profile.r_ref_m,
+                                        config.ei_constraints, config.limits.crossrange_tol_m)
     out.update(burn_time_s=float(plant.total_burn_time_s),
                propellant_kg=float(plant.propellant_used_kg),
                sim_time_s=float(st.t_s), wall_time_s=float(wall_time_s),

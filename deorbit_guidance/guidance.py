@@ -26,7 +26,7 @@ from .planning import Solver, plan_auto, plan_deorbit, remaining_sequence
 from .planning.ei_window import bound_for, pin_value, pinnable
 from .planning.outer_loop import in_opportunity
 from .restart import KeptPlan, resume_plan
-from .solution import EIConditions, Plan, ei_conditions
+from .solution import Plan
 
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
 MAX_RETRY_S = 4096.0          # doubling up to this (most of an orbit): not the cold outer loop every cycle
@@ -429,11 +429,6 @@ def propellant_shortfall(r_m, v_mps, mass_kg, config: GuidanceConfig) -> str:
         return ""
     return (f"reaching the EI altitude at all needs at least {need:.0f} kg of propellant "
             f"({dv:.1f} m/s at apoapsis), only {on_board:.0f} kg on board")
-
-
-def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EIConditions:
-    """Achieved EI conditions in the same keys as the plan's `ei` (time is absolute)."""
-    return ei_conditions(r_m, v_mps, t_s, t_s, config, target_point)
 
 
 def make_guidance(config: GuidanceConfig):

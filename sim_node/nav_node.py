@@ -23,12 +23,12 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from deorbit_guidance import interfaces
-from deorbit_guidance.config import ConfigError
 from deorbit_guidance.interfaces import STATE_TOPIC, stamp_to_s
 from deorbit_guidance.nodes.executor import spin_until_shutdown
 from deorbit_guidance.nodes.qos import qos_profile
 
 from .dispersions import DispersionError, draw, load_spec
+from .errors import ParameterError
 from .navigation import Navigation
 
 TRUE_STATE_TOPIC = "deorbit/true_state"
@@ -53,15 +53,15 @@ class NavNode(Node):
         p = self.get_parameter
         path, seed = p("dispersions.file").value, p("dispersions.seed").value
         if not path:
-            raise ConfigError("dispersions.file is required")
+            raise ParameterError("dispersions.file is required")
         try:
             seed = int(seed)
         except ValueError:
-            raise ConfigError(f"dispersions.seed must be a decimal integer, got {seed!r}") from None
+            raise ParameterError(f"dispersions.seed must be a decimal integer, got {seed!r}") from None
         try:
             spec = load_spec(path)
         except DispersionError as exc:
-            raise ConfigError(str(exc)) from None
+            raise ParameterError(str(exc)) from None
         self.nav = Navigation.from_draws(spec.nav_process, draw(spec, seed), seed)
         self.min_subscribers = int(p("min_subscribers").value)
         self.pending: deque = deque()
@@ -107,7 +107,7 @@ def main(args=None):
     try:
         try:
             node = NavNode()
-        except ConfigError as exc:
+        except ParameterError as exc:
             rclpy.logging.get_logger("nav_node").fatal(f"bad parameters: {exc}")
             return 2
         spin_until_shutdown(node)

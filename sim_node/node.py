@@ -37,7 +37,6 @@ answer-latency figure share the plant and the command holder.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import time
@@ -51,9 +50,8 @@ from rosgraph_msgs.msg import Clock
 
 from deorbit_guidance import interfaces
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.closed_loop import report
-from deorbit_guidance.config import ConfigError, GuidanceConfig
-from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES, Site
+from deorbit_guidance.constants import MU_WGS84_M3PS2, VEHICLES, Profile, Site
+from deorbit_guidance.ei import DEFAULT_PROFILE, achieved_ei
 from deorbit_guidance.interfaces import (
     COMMAND_TOPIC,
     EI_TOPIC,
@@ -69,6 +67,7 @@ from deorbit_guidance.nodes.executor import make_executor
 from deorbit_guidance.nodes.qos import qos_profile
 
 from .engine import CommandHolder, step_plant
+from .errors import ParameterError
 from .gravity import GRAVITY_MODELS
 from .plant import Plant
 
@@ -84,20 +83,16 @@ RECORDED_QOS = qos_profile(interfaces.RECORDED_QOS)
 TARGET_QOS = qos_profile(interfaces.TARGET_QOS)
 
 
-def report_config(msg: GuidanceTarget) -> tuple:
-    """(GuidanceConfig, target unit vector) that measure EI as the guidance that sent `msg`."""
-    base = GuidanceConfig()
-    profile = dataclasses.replace(base.profile, name=msg.profile or base.profile.name,
-                                  mu_m3ps2=float(msg.mu_m3ps2),
-                                  earth_angle_deg=float(msg.earth_angle_deg),
-                                  crossrange=msg.crossrange, r_ref_m=float(msg.r_ref_m),
-                                  omega_earth_radps=float(msg.omega_earth_radps))
-    targets = dataclasses.replace(base.targets, ei_altitude_m=float(msg.ei_altitude_m))
-    cfg = dataclasses.replace(base, site=Site(msg.site_name, float(msg.site_lat_deg),
-                                              float(msg.site_lon_deg)),
-                              profile=profile, targets=targets)
+def report_geometry(msg: GuidanceTarget) -> tuple:
+    """(Site, Profile, target unit vector) that measure EI as the guidance that sent `msg`:
+    the plant takes the EI definition from the message, never from the guidance's config."""
+    if msg.crossrange not in ("plane", "target"):
+        raise ValueError(f"crossrange must be 'plane' or 'target', got {msg.crossrange!r}")
+    profile = Profile(msg.profile or DEFAULT_PROFILE.name, float(msg.mu_m3ps2), float(msg.earth_angle_deg),
+                      msg.crossrange, float(msg.r_ref_m), float(msg.omega_earth_radps))
+    site = Site(msg.site_name, float(msg.site_lat_deg), float(msg.site_lon_deg))
     t = msg.target_unit_eci
-    return cfg, (float(t.x), float(t.y), float(t.z))
+    return site, profile, (float(t.x), float(t.y), float(t.z))
 
 
 def _frange(lo, hi):
@@ -185,14 +180,14 @@ class SimNode(Node):
         self.case_name = p("case").value
         self.pacing = p("pacing").value
         if self.pacing not in PACINGS:
-            raise ConfigError(f"pacing must be one of {', '.join(PACINGS)}, got {self.pacing!r}")
+            raise ParameterError(f"pacing must be one of {', '.join(PACINGS)}, got {self.pacing!r}")
         gravity = p("plant.gravity").value
         if gravity not in GRAVITY_MODELS:
-            raise ConfigError(f"plant.gravity must be one of {', '.join(GRAVITY_MODELS)}, "
+            raise ParameterError(f"plant.gravity must be one of {', '.join(GRAVITY_MODELS)}, "
                               f"got {gravity!r}")
         vname = p("vehicle").value
         if vname not in VEHICLES:
-            raise ConfigError(f"unknown vehicle {vname!r}; known: {', '.join(VEHICLES)}")
+            raise ParameterError(f"unknown vehicle {vname!r}; known: {', '.join(VEHICLES)}")
         vehicle = VEHICLES[vname]
         mu = p("plant.mu_m3ps2").value
         x0 = list(p("initial_state").value)
@@ -203,21 +198,21 @@ class SimNode(Node):
             try:
                 r0, v0 = get_case(self.case_name).state(mu)
             except ValueError as exc:
-                raise ConfigError(str(exc)) from None
+                raise ParameterError(str(exc)) from None
         else:
-            raise ConfigError(f"initial_state needs 6 values (x,y,z,vx,vy,vz), got {len(x0)}")
+            raise ParameterError(f"initial_state needs 6 values (x,y,z,vx,vy,vz), got {len(x0)}")
         mass = p("mass_kg").value or None
         try:
             self.plant = self._make_plant(r0, v0, dict(t_s=0.0, mass_kg=mass, vehicle=vehicle,
                                                        gravity_model=gravity, mu_m3ps2=mu))
         except ValueError as exc:
-            raise ConfigError(str(exc)) from None
+            raise ParameterError(str(exc)) from None
         self.step_s = p("step_s").value
         self.t_end = p("max_time_s").value
         try:
             self.holder = CommandHolder(p("safe_action").value)
         except ValueError as exc:
-            raise ConfigError(str(exc)) from None
+            raise ParameterError(str(exc)) from None
         self.stale_commands = 0
         self.republished = 0              # lockstep: awaited states sent again to a new peer
         self._last_state = None
@@ -237,7 +232,8 @@ class SimNode(Node):
         self.recorder_waits = [0, 0.0, 0]   # waits, wall seconds waited, waits timed out
         # EI report fields that need the guidance's target (range angle, crossrange): from the
         # guidance's latched GuidanceTarget; without one they stay NaN
-        self._report_config = GuidanceConfig()
+        self._report_site: Site | None = None
+        self._report_profile = DEFAULT_PROFILE
         self._target = None
         self.flown_sequence = ""
 
@@ -267,7 +263,7 @@ class SimNode(Node):
         try:
             seed = int(seed)
         except ValueError:
-            raise ConfigError(f"dispersions.seed must be a decimal integer, got {seed!r}") from None
+            raise ParameterError(f"dispersions.seed must be a decimal integer, got {seed!r}") from None
         draws = draw(load_spec(path), seed)
         self.get_logger().info(f"dispersed engine from {path}, seed {seed}")
         return DispersedPlant(r0, v0, errors=EngineErrors.from_draws(draws), **kw)
@@ -406,21 +402,20 @@ class SimNode(Node):
     def _on_target(self, msg: GuidanceTarget):
         """The guidance fixed (or re-fixed) its target: measure EI against it."""
         try:
-            cfg, tp = report_config(msg)
+            site, profile, tp = report_geometry(msg)
         except (ValueError, TypeError) as exc:
             self.get_logger().warn(f"ignored GuidanceTarget: {exc}")
             return
         if not all(math.isfinite(c) for c in tp):
             self.get_logger().warn("ignored GuidanceTarget: non-finite target point")
             return
-        self._report_config, self._target = cfg, tp
+        self._report_site, self._report_profile, self._target = site, profile, tp
         self.flown_sequence = msg.sequence
 
     def _publish_ei(self):
         pl = self.plant
-        rep = report(pl, self._report_config, self._target, self.command_timeouts, 0.0,
-                     self.case_name)
         st = pl.ei_state if pl.ei_state is not None else pl.state
+        rep = achieved_ei(st.r_m, st.v_mps, st.t_s, self._report_site, self._report_profile, self._target)
         m = EntryInterfaceReport()
         m.header.stamp.sec, m.header.stamp.nanosec = s_to_stamp(st.t_s)
         m.header.frame_id = FRAME_ID
@@ -581,7 +576,7 @@ def main(args=None):
     try:
         try:
             node = SimNode()
-        except ConfigError as exc:
+        except ParameterError as exc:
             rclpy.logging.get_logger("sim_node").fatal(f"bad parameters: {exc}")
             return 2
         executor = make_executor()

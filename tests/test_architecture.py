@@ -25,7 +25,7 @@ LAYERS: dict[str, int] = {
     # 1 contract & models
     "deorbit_guidance.interfaces": 1, "deorbit_guidance.kepler": 1, "deorbit_guidance.site": 1,
     "deorbit_guidance.targets": 1, "deorbit_guidance.cases": 1, "deorbit_guidance.config": 1,
-    "sim_node.gravity": 1,
+    "deorbit_guidance.ei": 1, "sim_node.gravity": 1, "sim_node.errors": 1,
     # 2 arcs & solution
     "deorbit_guidance.arc_kernels": 2, "deorbit_guidance.arcs": 2, "deorbit_guidance.perturbed": 2,
     "deorbit_guidance.solution": 2,

@@ -17,8 +17,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.closed_loop import EI_KEYS, fly
+from deorbit_guidance.closed_loop import fly
 from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.ei import EI_KEYS
 from fake_guidance import FakeGuidance
 from ros_harness import PY, REPO, domain_id, ros_env
 

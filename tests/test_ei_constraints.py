@@ -250,18 +250,16 @@ def test_plant_tracks_the_last_cutoff_and_the_lowest_altitude():
 
 
 def test_run_report_judges_the_achieved_ei():
-    from types import SimpleNamespace
-
-    from deorbit_guidance.closed_loop import achieved_usability
+    from deorbit_guidance.ei import achieved_usability
     cfg = GuidanceConfig()
+    lim = (cfg.profile.r_ref_m, cfg.ei_constraints, cfg.limits.crossrange_tol_m)
     ei = {"time_s": 5000.0, "altitude_m": 120e3, "speed_mps": 7880.0, "fpa_deg": -1.2,
           "range_angle_rad": 1.4005, "crossrange_km": 300.0}
-    ok, coast = achieved_usability(ei, SimpleNamespace(last_cutoff_s=4000.0, min_radius_m=6378e3 + 150e3), cfg)
+    ok, coast = achieved_usability(ei, 4000.0, 6378e3 + 150e3, *lim)
     assert ok.usable and coast == 1000.0          # 0.5 mrad past the bound: inside the 1 mrad tolerance
-    late, _ = achieved_usability(ei, SimpleNamespace(last_cutoff_s=4800.0, min_radius_m=6378e3 + 150e3), cfg)
+    late, _ = achieved_usability(ei, 4800.0, 6378e3 + 150e3, *lim)
     assert not late.usable and "engine off less than 600 s" in late.reasons[0]
-    far, _ = achieved_usability(dict(ei, range_angle_rad=1.45), SimpleNamespace(last_cutoff_s=4000.0,
-                                                                                 min_radius_m=6528e3), cfg)
+    far, _ = achieved_usability(dict(ei, range_angle_rad=1.45), 4000.0, 6528e3, *lim)
     assert not far.usable and "window" in far.reasons[0]
 
 

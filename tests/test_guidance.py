@@ -4,7 +4,8 @@ import pytest
 
 from deorbit_guidance.cases import CASES
 from deorbit_guidance.config import GuidanceConfig
-from deorbit_guidance.guidance import Guidance, ei_report
+from deorbit_guidance.ei import achieved_ei
+from deorbit_guidance.guidance import Guidance
 from deorbit_guidance.interfaces import Phase
 from deorbit_guidance.targets import TargetSpec
 from sim_node.plant import Plant
@@ -32,7 +33,7 @@ def _fly(case, targets, seq="CBC"):
             break
     e = plant.ei_state
     assert 0 < solving < len(phases) / 10      # the first plan and the re-solves in the burn
-    return cfg, g, plant, ei_report(e.r_m, e.v_mps, e.t_s, cfg, g.target_point), phases, iters
+    return cfg, g, plant, achieved_ei(e.r_m, e.v_mps, e.t_s, cfg.site, cfg.profile, g.target_point), phases, iters
 
 
 def test_closed_loop_set3_reaches_the_targeting_functions():

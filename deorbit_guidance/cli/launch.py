@@ -31,8 +31,9 @@ import time
 from pathlib import Path
 from typing import NamedTuple
 
-from deorbit_guidance.closed_loop import achieved_ei, guidance_step, verdict
+from deorbit_guidance.closed_loop import guidance_step, verdict
 from deorbit_guidance.config import GuidanceConfig
+from deorbit_guidance.ei import achieved_ei
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.interfaces import (
@@ -728,7 +729,7 @@ def run_dds(setup, args):
     m = got["ei"]
     pos = [m.position_m.x, m.position_m.y, m.position_m.z]
     vel = [m.velocity_mps.x, m.velocity_mps.y, m.velocity_mps.z]
-    rep = achieved_ei(pos, vel, m.time_s, setup.config, None)
+    rep = achieved_ei(pos, vel, m.time_s, setup.config.site, setup.config.profile, None)
     if math.isfinite(m.range_angle_rad) and math.isfinite(m.crossrange_km):
         # measured by the plant against the guidance's published target (GuidanceTarget)
         rep.update(range_angle_rad=float(m.range_angle_rad), crossrange_km=float(m.crossrange_km))
@@ -737,7 +738,7 @@ def run_dds(setup, args):
             tp = target_point_of(setup) if not args.guidance_node_cmd else None
         except ModuleNotFoundError:
             tp = None
-        rep = achieved_ei(pos, vel, m.time_s, setup.config, tp)
+        rep = achieved_ei(pos, vel, m.time_s, setup.config.site, setup.config.profile, tp)
     rep.update(burn_time_s=m.burn_time_s, propellant_kg=m.propellant_used_kg, sim_time_s=m.time_s,
                wall_time_s=wall, command_timeouts=int(m.command_timeouts), reached=bool(m.reached),
                mass_kg=m.mass_kg, case=m.case_name, bag=str(args.bag) if want_bag else None, bags=bags,

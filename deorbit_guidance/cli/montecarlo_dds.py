@@ -26,7 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from deorbit_guidance.closed_loop import achieved_ei, guidance_step, plan_summary
+from deorbit_guidance.closed_loop import guidance_step, plan_summary
+from deorbit_guidance.ei import achieved_ei
 from deorbit_guidance.errors import UsageError
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.interfaces import EI_QOS, EI_TOPIC, STATE_TOPIC, Phase
@@ -178,7 +179,7 @@ def rerun_dds(settings, spec, run_id, seed, args, log) -> dict:
     from deorbit_guidance.recording.loading import load_recording
     rec_ = load_recording(bag)
     summary, tp = guidance_bookkeeping(config, rec_.states)
-    rep = achieved_ei(pos, vel, m.time_s, config, tp)
+    rep = achieved_ei(pos, vel, m.time_s, config.site, config.profile, tp)
     rep.update(burn_time_s=m.burn_time_s, propellant_kg=m.propellant_used_kg, sim_time_s=m.time_s,
                reached=bool(m.reached))
     rep.update(summary)

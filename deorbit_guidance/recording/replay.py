@@ -49,7 +49,8 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, achieved_ei, fly, guidance_step
+from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, fly, guidance_step
+from deorbit_guidance.ei import achieved_ei
 from deorbit_guidance.guidance import make_guidance
 from deorbit_guidance.interfaces import FRAME_ID, check_state, command_from_output
 from sim_node.gravity import GRAVITY_MODELS
@@ -201,7 +202,7 @@ def recorded_ei(rec: Recording, config, target_point) -> dict:
            "propellant_kg": m.propellant_used_kg, "mass_kg": m.mass_kg,
            "reached": bool(m.reached), "command_timeouts": int(m.command_timeouts)}
     if not (math.isfinite(out["range_angle_rad"]) and math.isfinite(out["crossrange_km"])):
-        geo = achieved_ei(pos, vel, m.time_s, config, target_point)
+        geo = achieved_ei(pos, vel, m.time_s, config.site, config.profile, target_point)
         for k in ("range_angle_rad", "crossrange_km"):
             if not math.isfinite(out[k]):
                 out[k] = geo[k]

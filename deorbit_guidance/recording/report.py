@@ -102,11 +102,10 @@ def _burns(times, on) -> List[tuple]:
 
 
 def _usability(ei: dict, t, alt_km, burns, cfg):
-    """The recorded EI judged by the operational constraints (solution.assess_usability): the
+    """The recorded EI judged by the operational constraints (ei.assess_usability): the
     final coast from the end of the last commanded burn (1-s resolution), the lowest recorded
     altitude before EI, the window with the closed loop's 1 mrad tolerance."""
-    from deorbit_guidance.closed_loop import ACHIEVED_RANGE_TOL_RAD
-    from deorbit_guidance.solution import EI_KEYS, EIConditions, assess_usability
+    from deorbit_guidance.ei import ACHIEVED_RANGE_TOL_RAD, EI_KEYS, EIConditions, assess_usability
     t_ei = float(ei["time_s"])
     final_coast = t_ei - burns[-1][1] if burns else float("inf")
     before = [a for tt, a in zip(t, alt_km, strict=True) if tt < t_ei]
