@@ -17,12 +17,16 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from deorbit_msgs.msg import GuidanceStatus, VehicleState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from deorbit_guidance.interfaces import FRAME_ID, HOLD_S, PHASE_NAMES, Phase, s_to_stamp
+from deorbit_guidance.kepler import coast_si
 
 ODOMETRY_TOPIC = "deorbit/odometry"
 THRUST_VECTOR_TOPIC = "deorbit/thrust_vector"
@@ -76,20 +80,16 @@ def thrust_vector(engine_on: bool, valid: bool, direction, thrust_n: float,
     return m
 
 
-def plan_path(plan, t_s: float, r_m, v_mps, mass_kg: float, config, max_time_s=86400.0) -> Path:
-    """The plan's predicted trajectory from the state (t_s, r, v, m) to EI, as a Path.
-
-    Flown with the project's plant (guidance gravity model: Kepler, μ of the profile) and the
-    plan's thrust direction at the middle of each step of PATH_STEP_S (a picture, not the
-    guidance's own propagation: it ends within metres of the plan's EI)."""
-    from sim_node.plant import Plant
-
-    path = Path()
-    path.header.frame_id = FRAME_ID
-    sec, nsec = s_to_stamp(max(0.0, t_s))
-    path.header.stamp.sec, path.header.stamp.nanosec = sec, nsec
-    plant = Plant(r_m, v_mps, t_s=t_s, mass_kg=mass_kg, vehicle=config.vehicle,
-                  gravity_model="kepler", mu_m3ps2=config.profile.mu_m3ps2)
+def predicted_points(plan, t_s: float, r_m, v_mps, mass_kg: float, config, max_time_s=86400.0) -> list:
+    """[(t_s, r_m)] of the plan's predicted trajectory from the state (t_s, r, v, m) to EI, at
+    the arc edges and every PATH_STEP_S between: the guidance's own models (Kepler coasts by
+    kepler.coast_si, burns by DOP853 on the point-mass equations with the plan's thrust
+    direction at the middle of each step, EI at the profile's EI radius). A picture, not the
+    guidance's own propagation: it ends within metres of the plan's EI. No plant code runs."""
+    mu = config.profile.mu_m3ps2
+    thrust, mdot = config.vehicle.thrust_n, config.vehicle.mass_flow_kgps
+    r_ei = config.profile.r_ref_m + config.targets.ei_altitude_m
+    r, v, m, t = np.asarray(r_m, float), np.asarray(v_mps, float), float(mass_kg), float(t_s)
     dt0 = t_s - plan.t0_s
     edges = sorted({a.start_s - dt0 for a in plan.arcs} | {a.start_s + a.duration_s - dt0
                                                            for a in plan.arcs})
@@ -98,25 +98,56 @@ def plan_path(plan, t_s: float, r_m, v_mps, mass_kg: float, config, max_time_s=8
         return any(a.kind == "burn" and a.start_s - dt0 <= rel < a.start_s + a.duration_s - dt0
                    for a in plan.arcs)
 
-    def pose():
-        p = PoseStamped()
-        p.header.frame_id = FRAME_ID
-        p.header.stamp.sec, p.header.stamp.nanosec = s_to_stamp(max(0.0, plant.t_s))
-        p.pose.position.x, p.pose.position.y, p.pose.position.z = (float(c) for c in plant.r_m)
-        p.pose.orientation.w = 1.0
-        return p
+    def burn(r, v, m, dt, d):
+        def rhs(_, y):
+            a = -mu * y[:3] / (y[:3] @ y[:3]) ** 1.5 + thrust / y[6] * d
+            return np.r_[y[3:6], a, -mdot]
 
-    path.poses.append(pose())
-    while not plant.done and plant.t_s - t_s < max_time_s:
-        rel = plant.t_s - t_s
+        def ei(_, y):
+            return np.linalg.norm(y[:3]) - r_ei
+        ei.terminal, ei.direction = True, -1
+        sol = solve_ivp(rhs, (0.0, dt), np.r_[r, v, m], method="DOP853", rtol=1e-11, atol=1e-6, events=ei)
+        y, tau = (sol.y_events[0][0], sol.t_events[0][0]) if sol.t_events[0].size else (sol.y[:, -1], dt)
+        return y[:3], y[3:6], float(y[6]), float(tau), bool(sol.t_events[0].size)
+
+    def coast(r, v, dt):
+        r1, v1 = coast_si(r, v, dt, mu)
+        if np.linalg.norm(r1) - r_ei > 0.0:
+            return r1, v1, dt, False
+        tau = brentq(lambda x: float(np.linalg.norm(coast_si(r, v, x, mu)[0])) - r_ei, 0.0, dt, xtol=1e-9)
+        r1, v1 = coast_si(r, v, tau, mu)
+        return r1, v1, float(tau), True
+
+    points = [(t, r)]
+    done = np.linalg.norm(r) <= r_ei
+    while not done and t - t_s < max_time_s:
+        rel = t - t_s
         nxt = min([e for e in edges if e > rel + 1e-9] + [rel + PATH_STEP_S])
         dt = min(PATH_STEP_S, nxt - rel)
-        on = burning(rel + 0.5 * dt)
-        d = plan.direction_at(dt0 + rel + 0.5 * dt) if on else None
-        if on and d is None:
-            on = False
-        plant.advance(dt, on, None if d is None else tuple(float(c) for c in d))
-        path.poses.append(pose())
+        d = plan.direction_at(dt0 + rel + 0.5 * dt) if burning(rel + 0.5 * dt) else None
+        if d is not None and m > config.vehicle.dry_mass_kg:
+            r, v, m, tau, done = burn(r, v, m, dt, np.asarray(d, float) / np.linalg.norm(d))
+        else:
+            r, v, tau, done = coast(r, v, dt)
+        t += tau
+        points.append((t, r))
+    return points
+
+
+def plan_path(plan, t_s: float, r_m, v_mps, mass_kg: float, config, max_time_s=86400.0) -> Path:
+    """The plan's predicted trajectory from the state (t_s, r, v, m) to EI, as a Path
+    (predicted_points: the guidance's models, not the plant)."""
+    path = Path()
+    path.header.frame_id = FRAME_ID
+    sec, nsec = s_to_stamp(max(0.0, t_s))
+    path.header.stamp.sec, path.header.stamp.nanosec = sec, nsec
+    for t, r in predicted_points(plan, t_s, r_m, v_mps, mass_kg, config, max_time_s):
+        p = PoseStamped()
+        p.header.frame_id = FRAME_ID
+        p.header.stamp.sec, p.header.stamp.nanosec = s_to_stamp(max(0.0, t))
+        p.pose.position.x, p.pose.position.y, p.pose.position.z = (float(c) for c in r)
+        p.pose.orientation.w = 1.0
+        path.poses.append(p)
     return path
 
 
