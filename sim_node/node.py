@@ -433,6 +433,17 @@ class SimNode(Node):
         m.case_name = self.case_name
         m.command_timeouts = self.command_timeouts
         m.reached = bool(pl.done)
+        m.timeouts_burning = self.holder.timeouts_burning
+        m.timeouts_coasting = self.holder.timeouts_coasting
+        lat = latency_summary(self.latency_ms)
+        m.answer_count = lat["count"]
+        m.answer_latency_median_ms, m.answer_latency_p99_ms, m.answer_latency_max_ms = (
+            float(lat.get(k, math.nan)) for k in ("median", "p99", "max"))
+        m.hold_sim_time_s = [float(t) for t, _, _ in self.holds]
+        m.hold_wall_s = [float(w) for _, w, _ in self.holds]
+        m.hold_released = [bool(r) for _, _, r in self.holds]
+        m.recorder_waits, m.recorder_wait_s, m.recorder_waits_late = (
+            int(self.recorder_waits[0]), float(self.recorder_waits[1]), int(self.recorder_waits[2]))
         self.get_logger().info(
             f"{'EI reached' if pl.done else 'stopped before EI'} at t={st.t_s:.3f} s: "
             f"h={rep['altitude_m']:.1f} m V={rep['speed_mps']:.3f} m/s "
@@ -440,7 +451,6 @@ class SimNode(Node):
             f"{m.propellant_used_kg:.3f} kg, command timeouts {self.command_timeouts} "
             f"({self.holder.timeouts_burning} during a burn, {self.holder.timeouts_coasting} coasting; "
             f"engine {self.holder.safe_action}), rejected commands {self.holder.rejected}")
-        lat = latency_summary(self.latency_ms)
         if lat["count"]:
             self.get_logger().info(
                 f"answer latency: {lat['count']} answers, median {lat['median']:.4f} ms, "

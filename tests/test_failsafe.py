@@ -448,8 +448,7 @@ def test_hold_answer_flies_the_current_plan_or_says_there_is_none():
     assert out.valid and not out.engine_on and "current plan 3" in out.reason
 
 
-def test_fault_options_and_the_plant_log_split(tmp_path):
-    from deorbit_guidance.cli.launch import plant_timeouts
+def test_fault_options():
     from deorbit_guidance.cli.sim import parse_fault
     from deorbit_guidance.errors import UsageError
     assert parse_fault("stop@2080:5") == ("stop", 2080.0, 5.0)
@@ -457,10 +456,6 @@ def test_fault_options_and_the_plant_log_split(tmp_path):
     for bad in ("bogus", "kill@x", "stop@-1:2", "boom@1"):
         with pytest.raises(UsageError):
             parse_fault(bad)
-    log = tmp_path / "sim_node.log"
-    log.write_text("EI reached ... command timeouts 12 (10 during a burn, 2 coasting; engine engine_off)\n")
-    assert plant_timeouts(log) == (10, 2)
-    assert plant_timeouts("/no/such/log") is None
 
 
 @pytest.mark.parametrize("extra, words", [(["--mass", "1e7"], "full mass"),

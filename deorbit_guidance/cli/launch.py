@@ -20,7 +20,6 @@ import importlib.util
 import json
 import math
 import os
-import re
 import shlex
 import signal
 import struct
@@ -237,49 +236,21 @@ def _stop_children(children):
     return {c.name: c.poll() for c in children}
 
 
-def plant_latency(log_path) -> dict:
-    """The answer latency (a state published to its command taken, as the plant measures it)
-    from the sim node's log line at EI: {count, median, p99, max} in ms, or {count: 0}."""
-    try:
-        text = Path(log_path).read_text(errors="replace")
-    except OSError:
-        return {"count": 0}
-    m = re.findall(r"answer latency: (\d+) answers, median ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms", text)
-    if not m:
-        return {"count": 0}
-    n, med, p99, mx = m[-1]
-    return {"count": int(n), "median": float(med), "p99": float(p99), "max": float(mx)}
-
-
-def plant_holds(log_path) -> list:
-    """The plant's holds for a new recorder (sim_node log): [{sim_t_s, wall_s, released}]."""
-    try:
-        text = Path(log_path).read_text(errors="replace")
-    except OSError:
-        return []
-    return [{"sim_t_s": float(t), "wall_s": float(w), "released": how == "released"}
-            for t, w, how in re.findall(r"held at t=([\d.]+) s for ([\d.]+) s: (released|not released)", text)]
-
-
-def plant_waits(log_path):
-    """The plant's waits for the recorder's acknowledgements (sim_node log, at EI):
-    {waits, wall_s, timed_out}, or None without that line."""
-    try:
-        text = Path(log_path).read_text(errors="replace")
-    except OSError:
-        return None
-    m = re.findall(r"the plant waited for it (\d+) times, ([\d.]+) s in all \((\d+) without", text)
-    return {"waits": int(m[-1][0]), "wall_s": float(m[-1][1]), "timed_out": int(m[-1][2])} if m else None
-
-
-def plant_timeouts(log_path):
-    """(during a burn, coasting) command timeouts from the sim node's EI log line, or None."""
-    try:
-        text = Path(log_path).read_text(errors="replace")
-    except OSError:
-        return None
-    m = re.findall(r"\((\d+) during a burn, (\d+) coasting", text)
-    return (int(m[-1][0]), int(m[-1][1])) if m else None
+def plant_figures(m) -> dict:
+    """What the plant counted and measured, from its EntryInterfaceReport (never its log): the
+    command timeouts by phase, the answer latency {count, median, p99, max} ms (a state
+    published to its command taken), its holds for a new recorder [{sim_t_s, wall_s, released}]
+    and its waits for the recorder's acknowledgements {waits, wall_s, timed_out}."""
+    n = int(m.answer_count)
+    latency = {"count": n} if not n else {"count": n, "median": float(m.answer_latency_median_ms),
+                                          "p99": float(m.answer_latency_p99_ms),
+                                          "max": float(m.answer_latency_max_ms)}
+    holds = [{"sim_t_s": float(t), "wall_s": float(w), "released": bool(r)}
+             for t, w, r in zip(m.hold_sim_time_s, m.hold_wall_s, m.hold_released, strict=True)]
+    return {"timeouts_burning": int(m.timeouts_burning), "timeouts_coasting": int(m.timeouts_coasting),
+            "answer_latency_ms": latency, "plant_holds": holds,
+            "plant_waits": {"waits": int(m.recorder_waits), "wall_s": float(m.recorder_wait_s),
+                            "timed_out": int(m.recorder_waits_late)}}
 
 
 def _raise_interrupt(signum, frame):
@@ -746,20 +717,19 @@ def run_dds(setup, args):
     bad = {n: rc for n, rc in codes.items() if rc not in (0, -signal.SIGINT)}
     if bad:
         print(f"deorbit sim: warning: child exit codes {bad} (logs in {run_dir})", file=sys.stderr)
-    # the EI report carries the total of command timeouts; the plant's log line at EI splits
-    # it by phase (else every one counts against the verdict as if during a burn)
-    split = plant_timeouts(run_dir / "sim_node.log")
-    rep["timeouts_burning"], rep["timeouts_coasting"] = split if split else (rep["command_timeouts"], 0)
+    # the EI report carries the command timeouts by phase and the answer latency
+    figures = plant_figures(m)
+    rep["timeouts_burning"], rep["timeouts_coasting"] = figures["timeouts_burning"], figures["timeouts_coasting"]
     rep["respawns"], rep["faults"] = respawns, faults_done
-    rep["answer_latency_ms"] = plant_latency(run_dir / "sim_node.log")
+    rep["answer_latency_ms"] = figures["answer_latency_ms"]
     rep["guidance_alive"] = guidance_alive
     rep["guidance_reason"] = "" if guidance_alive else "the guidance node had exited before EI"
     if want_bag:
         # no silent gaps: which states the bags (the first and any respawned recorder's) hold
         from deorbit_guidance.recording.coverage import coverage
         rep["recording"] = coverage(bags, qualified(STATE_TOPIC, ns), float(m.time_s), 1.0)
-        rep["recording"]["plant_holds"] = plant_holds(run_dir / "sim_node.log")
-        rep["recording"]["plant_waits"] = plant_waits(run_dir / "sim_node.log")
+        rep["recording"]["plant_holds"] = figures["plant_holds"]
+        rep["recording"]["plant_waits"] = figures["plant_waits"]
     v = verdict(rep, setup.config)
     rep["ok"], rep["verdict"] = v["ok"], v
     print_report(rep, args.json)

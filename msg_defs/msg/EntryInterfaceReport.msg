@@ -32,3 +32,23 @@ string case_name
 uint32 command_timeouts
 # True if EI was reached (false: run ended otherwise).
 bool reached
+
+# The command timeouts split by what the engine was doing (they sum to command_timeouts).
+uint32 timeouts_burning
+uint32 timeouts_coasting
+# Answer latency as the plant measures it (a state published to its command taken), over
+# answer_count answers; the latencies are NaN when answer_count is 0. Milliseconds of wall time.
+uint32 answer_count
+float64 answer_latency_median_ms
+float64 answer_latency_p99_ms
+float64 answer_latency_max_ms
+# Lockstep holds for a restarted recorder, one entry each: simulation time held at (s), wall
+# seconds held, released by the launcher (false: the hold ran out).
+float64[] hold_sim_time_s
+float64[] hold_wall_s
+bool[] hold_released
+# Waits for the recorder's acknowledgements (recorder_window_s > 0): how many, wall seconds in
+# all, how many ran out without an acknowledgement.
+uint32 recorder_waits
+float64 recorder_wait_s
+uint32 recorder_waits_late
