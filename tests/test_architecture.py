@@ -9,9 +9,12 @@ unless the importer lives inside `a.b` itself.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
+
+from ros_imports import is_ros, marked_ros, module_level_ros
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("deorbit_guidance", "sim_node")
@@ -255,12 +258,11 @@ def test_no_import_cycle():
     assert not cycles, f"{len(cycles)} import cycles:\n" + "\n".join(lines)
 
 
-ROS_PACKAGES = {"rclpy", "deorbit_msgs", "rcl_interfaces", "rosgraph_msgs", "builtin_interfaces",
-                "std_msgs", "geometry_msgs", "rosidl_runtime_py", "launch", "launch_ros"}
 ROS_FREE_BELOW = 8          # layers 0-7 (core, cycle, plant, loop) import no ROS
 
 
 def test_core_imports_no_ros():
+    """ament_index_python (the share-file lookup of deorbit_guidance.share) is optional and not ROS's API."""
     bad = []
     for module, path in sorted(MODULES.items()):
         if (layer_of(module) or 0) >= ROS_FREE_BELOW:
@@ -269,8 +271,126 @@ def test_core_imports_no_ros():
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
                 [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
             bad += [f"{path.relative_to(ROOT)}:{node.lineno}: {n}" for n in names
-                    if n.split(".")[0] in ROS_PACKAGES]
+                    if is_ros(n) and n.split(".")[0] != "ament_index_python"]
     assert not bad, "ROS imports below the adapters:\n" + "\n".join(bad)
+
+
+def test_ros_packages_are_known_by_pattern():
+    """Every message package and the rcl / launch / rosidl families count as ROS, nothing else."""
+    for name in ("rclpy", "rclpy.qos", "rcl_interfaces.msg", "nav_msgs.msg", "diagnostic_msgs.msg",
+                 "lifecycle_msgs.srv", "deorbit_msgs", "launch", "launch_ros.actions", "rosidl_runtime_py"):
+        assert is_ros(name), name
+    for name in ("numpy", "scipy.integrate", "deorbit_guidance.nodes", "yaml", "mcap_ros2"):
+        assert not is_ros(name), name
+
+
+# ----------------------------------------------------------------------------- package rules
+# The plant is independent of the guidance (issue 27): sim_node uses only the contract, the
+# constants, the case catalogue (a case is how the plant is told its initial state: a name and
+# a conic, data rather than guidance), the EI formulas, the share-file lookup (its dispersion
+# spec) and the shared ROS helpers, besides its own modules.
+SIM_NODE_MAY_IMPORT = {"deorbit_guidance", "deorbit_guidance.interfaces", "deorbit_guidance.constants",
+                       "deorbit_guidance.cases", "deorbit_guidance.ei", "deorbit_guidance.share",
+                       "deorbit_guidance.nodes", "deorbit_guidance.nodes.executor", "deorbit_guidance.nodes.qos"}
+# ... and nothing the plant loads, directly or not, is guidance configuration, planner or cycle
+PLANT_NEVER_LOADS = ("deorbit_guidance.guidance", "deorbit_guidance.closed_loop", "deorbit_guidance.config",
+                     "deorbit_guidance.planning", "deorbit_guidance.solution")
+# Only what flies our plant imports sim_node: the in-process loop, the open-loop reference (in
+# the plant's gravity), Monte Carlo, the CLI and the replay of a recorded run.
+MAY_IMPORT_SIM_NODE = ("deorbit_guidance.closed_loop", "deorbit_guidance.open_loop", "deorbit_guidance.montecarlo",
+                       "deorbit_guidance.cli", "deorbit_guidance.recording.replay")
+
+
+def _under(module: str, prefixes) -> bool:
+    return any(module == p or module.startswith(p + ".") for p in prefixes)
+
+
+def test_sim_node_imports_only_the_contract_constants_ei_and_ros_helpers():
+    bad = [f"{MODULES[m].relative_to(ROOT)}:{line}: {m} imports {t}"
+           for m, ts in sorted(GRAPH.items()) if _under(m, ("sim_node",))
+           for t, line in sorted(ts) if not _under(t, ("sim_node",)) and t not in SIM_NODE_MAY_IMPORT]
+    assert not bad, "sim_node imports outside its allowed modules:\n" + "\n".join(bad)
+
+
+def test_the_plant_loads_no_guidance_configuration_or_cycle():
+    edges = {m: {t for t, _ in ts} for m, ts in GRAPH.items()}
+    for start in sorted(m for m in MODULES if _under(m, ("sim_node",))):
+        seen: set[str] = set()
+        todo = [start]
+        while todo:
+            for t in edges.get(todo.pop(), ()):
+                if t not in seen:
+                    seen.add(t)
+                    todo.append(t)
+        loaded = sorted(t for t in seen if _under(t, PLANT_NEVER_LOADS))
+        assert not loaded, f"{start} loads {', '.join(loaded)}"
+
+
+def test_the_guidance_side_imports_nothing_from_sim_node():
+    bad = [f"{MODULES[m].relative_to(ROOT)}:{line}: {m} imports {t}"
+           for m, ts in sorted(GRAPH.items()) if _under(m, ("deorbit_guidance",)) and not _under(m, MAY_IMPORT_SIM_NODE)
+           for t, line in sorted(ts) if _under(t, ("sim_node",))]
+    assert not bad, "guidance-side imports of the plant:\n" + "\n".join(bad)
+
+
+def test_the_package_rules_see_a_violation():
+    """Guards the rules: today's loop does import the plant, and neither list lets the cycle in."""
+    assert any(_under(t, ("sim_node",)) for t, _ in GRAPH["deorbit_guidance.closed_loop"])
+    assert not _under("deorbit_guidance.guidance", MAY_IMPORT_SIM_NODE)
+    assert not _under("deorbit_guidance.nodes.guidance_node", MAY_IMPORT_SIM_NODE)
+    assert "deorbit_guidance.config" not in SIM_NODE_MAY_IMPORT
+
+
+# ----------------------------------------------------------------------------- the doc's table
+
+def _doc_layers() -> tuple[dict[str, int], dict[str, int]]:
+    """(LAYERS, ROOT_LAYERS) as docs/architecture.md's table states them: its module column,
+    `.x` short for the package of the name before it, "the package `p` itself" a root row."""
+    table: dict[str, int] = {}
+    roots: dict[str, int] = {}
+    for line in (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 3 or not cells[0][:1].isdigit():
+            continue
+        layer = int(cells[0].split()[0])
+        base = ""
+        for m in re.finditer(r"(the package )?`([\w.]+)`", cells[1]):
+            name = m.group(2)
+            if name.startswith("."):
+                name = base + name
+            base = name.split(".")[0]
+            (roots if m.group(1) else table)[name] = layer
+    return table, roots
+
+
+def test_the_doc_table_is_layers():
+    table, roots = _doc_layers()
+    assert roots == ROOT_LAYERS
+    missing = sorted(set(LAYERS) - set(table))
+    extra = sorted(set(table) - set(LAYERS))
+    moved = sorted(f"{m}: doc {table[m]}, LAYERS {LAYERS[m]}" for m in set(table) & set(LAYERS)
+                   if table[m] != LAYERS[m])
+    assert not (missing or extra or moved), (f"docs/architecture.md vs LAYERS: not in the doc {missing}, "
+                                             f"not in LAYERS {extra}, other layer {moved}")
+
+
+# ----------------------------------------------------------------------------- the ros marker
+
+@pytest.mark.parametrize("path", sorted((ROOT / "tests").glob("test_*.py")), ids=lambda p: p.name)
+def test_a_test_file_that_imports_ros_at_its_top_is_marked_ros(path):
+    """So that `-m "not ros"` does not collect it at all (tests/conftest.py), without the wheels too."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    ros = module_level_ros(tree)
+    assert not ros or marked_ros(tree), (f"{path.name} imports {', '.join(sorted(set(ros)))} at module level: "
+                                         "give it `pytestmark = pytest.mark.ros`")
+
+
+def test_the_marker_check_sees_an_unmarked_file():
+    bare = ast.parse("import rclpy\nfrom nav_msgs.msg import Path\n")
+    assert module_level_ros(bare) == ["rclpy", "nav_msgs.msg"] and not marked_ros(bare)
+    guarded = ast.parse("import pytest\nmsgs = pytest.importorskip('deorbit_msgs.msg')\n"
+                        "pytestmark = [pytest.mark.slow, pytest.mark.ros]\ndef f():\n    import rclpy\n")
+    assert module_level_ros(guarded) == ["deorbit_msgs.msg"] and marked_ros(guarded)
 
 
 # ----------------------------------------------------------------------------- module length

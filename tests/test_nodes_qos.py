@@ -1,4 +1,5 @@
 """nodes.qos: the contract's QosSpec as rclpy profiles (the same the nodes used to spell out)."""
+import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from deorbit_guidance.interfaces import (
@@ -10,6 +11,8 @@ from deorbit_guidance.interfaces import (
     QosSpec,
 )
 from deorbit_guidance.nodes.qos import qos_profile
+
+pytestmark = pytest.mark.ros
 
 
 def test_contract_profiles():
