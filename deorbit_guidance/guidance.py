@@ -29,7 +29,7 @@ from .planning.outer_loop import in_opportunity
 from .planning.solver import cold_fallback
 from .restart import KeptPlan, resume_plan
 from .sequences import is_auto, sequence
-from .solution import EIConditions, Plan, ei_conditions
+from .solution import Plan
 
 FIRST_RETRY_S = 8.0           # a failed first plan is retried after this (simulated) time,
 MAX_RETRY_S = 4096.0          # doubling up to this (most of an orbit): not the cold outer loop every cycle
@@ -433,11 +433,6 @@ def propellant_shortfall(r_m, v_mps, mass_kg, config: GuidanceConfig) -> str:
         return ""
     return (f"reaching the EI altitude at all needs at least {need:.0f} kg of propellant "
             f"({dv:.1f} m/s at apoapsis), only {on_board:.0f} kg on board")
-
-
-def ei_report(r_m, v_mps, t_s, config: GuidanceConfig, target_point) -> EIConditions:
-    """Achieved EI conditions in the same keys as the plan's `ei` (time is absolute)."""
-    return ei_conditions(r_m, v_mps, t_s, t_s, config, target_point)
 
 
 def cold_fallback_for(config: GuidanceConfig):
