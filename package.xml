@@ -9,6 +9,8 @@
 
   <!-- what the code imports; the pinned PyPI versions are in requirements.txt -->
   <exec_depend>rclpy</exec_depend>
+  <!-- share.py: the share files (config/, bags/) of a colcon or ROS install -->
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
@@ -25,6 +27,14 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- run reports (PyPI: matplotlib) -->
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- the convex (SOCP) method, deorbit_guidance/convex (PyPI: cvxpy, clarabel) -->
+  <exec_depend>python3-cvxpy</exec_depend>
+  <exec_depend>python3-clarabel</exec_depend>
+  <!-- Monte Carlo campaigns and the validate/compare fan-out on dask.distributed (PyPI: dask,
+       distributed), their rows as Parquet (PyPI: pyarrow) -->
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- independent bag readers in the tests (PyPI: mcap-ros2-support, rosbags) -->
