@@ -29,23 +29,14 @@ from dataclasses import dataclass
 
 from deorbit_guidance.cases import MAX_START_S, get_case, later_start
 from deorbit_guidance.closed_loop import DEFAULT_MAX_TIME_S, fly
-from deorbit_guidance.config import (
-    GRAVITY_CHOICES,
-    METHOD_CHOICES,
-    MODE_CHOICES,
-    OPPORTUNITY_CHOICES,
-    SEQUENCE_CHOICES,
-    ConfigError,
-    GuidanceConfig,
-)
-from deorbit_guidance.constants import PROFILES, SITES, VEHICLES
+from deorbit_guidance.config import ConfigError, GuidanceConfig
 from deorbit_guidance.errors import PlanError, UsageError
 from deorbit_guidance.guidance import propellant_shortfall
 from deorbit_guidance.interfaces import FRAME_ID, Phase, check_state
 from deorbit_guidance.planning.outer_loop import reachable_site
-from deorbit_guidance.targets import SET_NAMES
 from sim_node.gravity import GRAVITY_MODELS
 
+from .guidance_options import add_guidance_options, site_of
 from .launch import PACINGS, Progress, print_report, run_dds
 from .options import parse_floats
 
@@ -63,20 +54,8 @@ def register(subparsers):
     p.add_argument("--state", metavar="x,y,z,vx,vy,vz",
                    help="initial ECI state instead of a case (m, m/s)")
     p.add_argument("--mass", type=float, metavar="KG", help="initial mass (default: vehicle's)")
-    p.add_argument("--vehicle", default="shuttle-oms", choices=sorted(VEHICLES))
-    p.add_argument("--site", metavar="LAT,LON",
-                   help=f"landing site, degrees, or a name ({', '.join(SITES)}; default ksc)")
-    p.add_argument("--targets", default="set3", choices=SET_NAMES)
-    p.add_argument("--sequence", default="CBC", choices=SEQUENCE_CHOICES)
+    add_guidance_options(p)            # the ones `deorbit solve` takes
     p.add_argument("--plant-gravity", default="kepler", choices=GRAVITY_MODELS)
-    p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES)
-    p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
-                   help="guidance: optimal (default) or shuttle (Tempelman 1973 targeting, target line)")
-    p.add_argument("--method", default="indirect", choices=METHOD_CHOICES,
-                   help="optimal guidance's solver: indirect shooting (default) or convex (SOCP, Pinson 2016)")
-    p.add_argument("--profile", default="standard", choices=sorted(PROFILES))
-    p.add_argument("--opportunity", metavar="POLICY",
-                   help="which pass over the site (guidance.opportunity): " + OPPORTUNITY_CHOICES)
     p.add_argument("--bag", metavar="DIR", help="record the run (recorder node) into DIR")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--in-process", action="store_true",
@@ -129,12 +108,8 @@ def build_setup(args) -> Setup:
     if args.opportunity:
         params["guidance.opportunity"] = args.opportunity
     if args.site:
-        if args.site in SITES:
-            s = SITES[args.site]
-            params.update({"site.name": s.name, "site.lat_deg": s.lat_deg, "site.lon_deg": s.lon_deg})
-        else:
-            lat, lon = parse_floats(args.site, 2, "--site")
-            params.update({"site.name": "custom", "site.lat_deg": lat, "site.lon_deg": lon})
+        s = site_of(args.site)
+        params.update({"site.name": s.name, "site.lat_deg": s.lat_deg, "site.lon_deg": s.lon_deg})
     try:
         config = GuidanceConfig.from_params(params)
     except ConfigError as exc:

@@ -9,66 +9,43 @@ from dataclasses import replace
 import numpy as np
 
 from deorbit_guidance.cases import get_case
-from deorbit_guidance.config import (
-    COLD_FALLBACK_CHOICES,
-    GRAVITY_CHOICES,
-    METHOD_CHOICES,
-    MODE_CHOICES,
-    OPPORTUNITY_CHOICES,
-    SEQUENCE_CHOICES,
-    ConfigError,
-    GuidanceConfig,
-)
-from deorbit_guidance.constants import PROFILES, SITES, VEHICLES, Site, with_overrides
+from deorbit_guidance.config import COLD_FALLBACK_CHOICES, ConfigError, GuidanceConfig
+from deorbit_guidance.constants import PROFILES, VEHICLES, with_overrides
 from deorbit_guidance.errors import PlanError, UsageError
 from deorbit_guidance.interfaces import require_state
 from deorbit_guidance.planning import plan_auto, plan_deorbit
 from deorbit_guidance.shuttle import ShuttleGuidance
-from deorbit_guidance.targets import SET_NAMES, TargetSpec
+from deorbit_guidance.targets import TargetSpec
 
+from .guidance_options import add_guidance_options, site_of
 from .options import parse_floats
 
 
-def add_common_options(p):
-    """Options shared by solve and sim."""
+def add_common_options(p, *, solver: bool = False):
+    """Options shared by solve and opportunities: the state, the mass, the guidance's options
+    (guidance_options, the ones `deorbit sim` takes; with `solver` also --mode and --method),
+    set5's EI point and the crossrange tolerance."""
     src = p.add_mutually_exclusive_group()
     src.add_argument("--case", help="catalogue case: circular-1..28, elliptic-1..30")
     src.add_argument("--state", help="ECI state x,y,z,vx,vy,vz in m and m/s")
     p.add_argument("--mass", type=float, help="mass in kg (default: the vehicle's)")
-    p.add_argument("--vehicle", default="shuttle-oms", help="vehicle name (shuttle-oms)")
-    p.add_argument("--site", help="landing site LAT,LON in degrees (default KSC)")
-    p.add_argument("--targets", default="set3", help="EI target set: " + ", ".join(SET_NAMES))
-    p.add_argument("--sequence", default="CBC", help="burn sequence: " + ", ".join(SEQUENCE_CHOICES))
-    p.add_argument("--profile", default="standard", help="conventions: " + ", ".join(PROFILES))
+    add_guidance_options(p, solver=solver)
     p.add_argument("--ei-speed", type=float, help="set5 EI speed in m/s (default 7879.5)")
     p.add_argument("--ei-fpa", type=float, help="set5 EI flight-path angle in deg (default -1)")
     p.add_argument("--crossrange-tol-km", type=float, help="crossrange tolerance (default 1000 km)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--opportunity", metavar="POLICY",
-                   help="which pass over the site: " + OPPORTUNITY_CHOICES + " (default: the profile's, "
-                        "cheapest in standard, thesis in thesis; `deorbit opportunities` lists them)")
-    p.add_argument("--guidance-gravity", default="kepler", choices=GRAVITY_CHOICES,
-                   help="the guidance's gravity model: kepler (default) or j2 (J2-aware plans)")
 
 
 def config_from_args(args) -> GuidanceConfig:
-    """GuidanceConfig from parsed options; raises UsageError on bad input."""
+    """GuidanceConfig from parsed options; raises UsageError on bad input (the names are
+    argparse choices already)."""
     try:
-        if args.vehicle not in VEHICLES:
-            raise UsageError(f"unknown vehicle {args.vehicle!r}; known: {', '.join(VEHICLES)}")
-        if args.profile not in PROFILES:
-            raise UsageError(f"unknown profile {args.profile!r}; known: {', '.join(PROFILES)}")
-        site = SITES["ksc"]
-        if args.site:
-            lat, lon = parse_floats(args.site, 2, "--site")
-            site = Site("custom", lat, lon)
+        site = site_of(args.site)
         kw = {}
         if args.ei_speed is not None:
             kw["speed_mps"] = args.ei_speed
         if args.ei_fpa is not None:
             kw["fpa_deg"] = args.ei_fpa
-        if args.targets not in SET_NAMES:
-            raise UsageError(f"unknown target set {args.targets!r}; use one of {', '.join(SET_NAMES)}")
         targets = TargetSpec(args.targets, **kw)
         base = GuidanceConfig()
         limits = with_overrides(base.limits, crossrange_tol_m=None if args.crossrange_tol_km is None
@@ -113,11 +90,7 @@ def _convex_plan(config, r, v, mass):
 
 def register(sub):
     p = sub.add_parser("solve", help="plan the optimal deorbit burn(s) from a state")
-    add_common_options(p)
-    p.add_argument("--mode", default="optimal", choices=MODE_CHOICES,
-                   help="optimal guidance (default) or the Shuttle-style targeting (Tempelman 1973)")
-    p.add_argument("--method", default="indirect", choices=METHOD_CHOICES,
-                   help="the optimal guidance's solver: indirect shooting (default) or convex (SOCP, Pinson 2016)")
+    add_common_options(p, solver=True)
     p.add_argument("--cold-fallback", default="none", choices=COLD_FALLBACK_CHOICES,
                    help="indirect method: start a failed cold start from the convex plan (docs/convex.md)")
     p.set_defaults(func=run)
@@ -145,6 +118,7 @@ def run(args):
         raise UsageError(str(exc)) from None
     out = plan.as_dict()
     out["case"] = name
+    out["guidance_gravity"] = config.gravity    # the model the plan was solved with
     # arc start times from the input state (an indirect plan starts after its manual coast; a
     # convex plan's arcs are from the input state already, its first coast includes it)
     shift = 0.0 if getattr(args, "method", "indirect") == "convex" else plan.manual_coast_s
