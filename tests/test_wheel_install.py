@@ -96,6 +96,39 @@ def test_the_cli_builds_without_ros():
     assert p.stdout.strip() == "[]"
 
 
+# a `deorbit` command run with some modules made unimportable (as if not installed)
+WITHOUT = ("import sys\n"
+           "for m in sys.argv[1].split(','):\n"
+           "    sys.modules[m] = None   # importing it raises ImportError\n"
+           "from deorbit_guidance.cli import main\n"
+           "sys.exit(main(sys.argv[2:]))\n")
+
+
+@pytest.mark.parametrize("missing,argv,needle", [
+    ("cvxpy", ["solve", "--case", "circular-15", "--method", "convex"], "pip install cvxpy clarabel"),
+    ("clarabel", ["solve", "--case", "circular-15", "--method", "convex"], "pip install cvxpy clarabel"),
+    ("dask,dask.distributed,distributed", ["montecarlo", "--runs", "1", "--out", "{tmp}/mc"],
+     "pip install dask distributed"),
+])
+def test_a_missing_dependency_is_one_line_naming_what_to_install(missing, argv, needle, tmp_path):
+    """A ROS (rosdep) install or a hand-made venv may lack a feature's package: the feature ends
+    with exit 2 and one line saying what to install, and the rest of the package still imports."""
+    p = subprocess.run([sys.executable, "-c", WITHOUT, missing, *(a.format(tmp=tmp_path) for a in argv)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    err = [line for line in p.stderr.splitlines() if line.startswith("deorbit: error:")]
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-3000:]
+    assert len(err) == 1 and needle in err[0] and missing.split(",")[0] in err[0], p.stderr
+
+
+def test_require_imports_or_names_the_feature():
+    from deorbit_guidance.errors import MissingDependency, UsageError, require
+    assert require("json", "x", "y") is json
+    with pytest.raises(MissingDependency, match=r"^the feature needs no_such_module_27, which is not installed "
+                                                r"\(.*\): pip install no-such-dist") as exc:
+        require("no_such_module_27", "the feature", "no-such-dist")
+    assert isinstance(exc.value, UsageError)          # the CLI's one line and exit 2
+
+
 # --- the wheel in a fresh venv ---------------------------------------------------------------
 # what a source copy leaves out: VCS, venvs, build outputs (a stale build/lib would be packed
 # into the wheel), caches, run outputs

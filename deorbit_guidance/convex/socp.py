@@ -27,17 +27,27 @@ from __future__ import annotations
 import time
 import warnings
 
-import cvxpy as cp
 import numpy as np
+
+from deorbit_guidance.errors import require
 
 VIRTUAL_CONTROL_WEIGHT = 1.0e3
 TIME_LIMIT = "time limit"      # BurnSOCP.solve: the deadline came before a solution
+FEATURE = "the convex method (--method convex, --cold-fallback convex)"
+
+
+def _cvxpy():
+    """cvxpy, imported when a problem is first built (so the rest of the guidance imports without
+    it), with Clarabel checked too: cvxpy would otherwise report a missing solver as a failed solve."""
+    require("clarabel", FEATURE, "cvxpy clarabel")
+    return require("cvxpy", FEATURE, "cvxpy clarabel")
 
 
 class BurnSOCP:
     """One compiled problem; `solve(**values)` sets the parameters and solves with Clarabel."""
 
     def __init__(self, n_nodes: int, n_terminal: int):
+        cp = _cvxpy()
         N, k = int(n_nodes), int(n_terminal)
         self.N, self.k = N, k
         self.last_solve_s = 0.0          # wall time of the last solve: one more fits a deadline?
@@ -87,13 +97,14 @@ class BurnSOCP:
                  cp.norm(cp.vec(u - self.ubar, order="F"), 2) <= self.delta_u,
                  ds >= self.ds_min]
         self.problem = cp.Problem(cp.Minimize(ds + VIRTUAL_CONTROL_WEIGHT * cp.norm1(self.nu)), cons)
-        assert self.problem.is_dcp(dpp=True)  # type: ignore[call-arg]
+        assert self.problem.is_dcp(dpp=True)
 
     def solve(self, deadline: float | None = None, **values):
         """Set the parameters (keyword = attribute name) and solve; returns cvxpy's status, or
         TIME_LIMIT when the deadline (time.perf_counter()) came first, passed to Clarabel as
         its own time limit so a solve does not run past it. cvxpy's warnings are not let
         through: the status says what they say."""
+        cp = _cvxpy()
         hG = values.pop("hG")
         for i in range(3):
             for m in range(3):

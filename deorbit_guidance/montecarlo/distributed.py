@@ -16,12 +16,15 @@ import contextlib
 import logging
 import os
 
+from deorbit_guidance.errors import require
+
 
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None):
     """A dask.distributed Client: on `scheduler` if given, else on a LocalCluster of `workers`
     single-threaded worker processes (default: the machine's cores)."""
-    from dask.distributed import Client, LocalCluster
+    dd = require("dask.distributed", "the Monte Carlo and validate/compare workers", "dask distributed")
+    Client, LocalCluster = dd.Client, dd.LocalCluster
     if scheduler:
         client = Client(scheduler, timeout="30s")
         try:

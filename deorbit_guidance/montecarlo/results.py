@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from deorbit_guidance.errors import require
 from sim_node.dispersions import QUANTITIES
 
 from .run import draw_column
@@ -24,7 +25,7 @@ PERCENTILES = (1, 5, 50, 95, 99)
 
 def write_parquet(path: Path, rows: list):
     """rows -> Parquet (atomic replace), columns in the rows' key order."""
-    import pyarrow as pa
+    pa = require("pyarrow", "a campaign's Parquet rows (runs.parquet)", "pyarrow")
     import pyarrow.parquet as pq
     keys = list(dict.fromkeys(k for r in rows for k in r))
     types = {k: pa.uint64() if k == "seed" else _arrow_type(pa, [r.get(k) for r in rows]) for k in keys}
