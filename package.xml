@@ -18,6 +18,9 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>deorbit_msgs</exec_depend>
+  <!-- the installed launch file, share/deorbit_guidance/launch/deorbit_sim.launch.py (ros2 launch) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <!-- compiled arc kernels (PyPI: numba) -->
@@ -40,6 +43,8 @@
   <!-- independent bag readers in the tests (PyPI: mcap-ros2-support, rosbags) -->
   <test_depend>python3-mcap-ros2-support</test_depend>
   <test_depend>python3-rosbags</test_depend>
+  <!-- property-based fuzzing (validation/fuzz.py, tests/test_fuzz.py; PyPI: hypothesis) -->
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>std_msgs</test_depend>
   <test_depend>rosidl_runtime_py</test_depend>

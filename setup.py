@@ -30,7 +30,8 @@ setup(
                       "cvxpy", "clarabel",                     # convex/socp.py: the SOCP method (Clarabel)
                       "dask", "distributed",                   # montecarlo/distributed.py, cli/fanout.py
                       "pyarrow"],                              # montecarlo/results.py: Parquet rows
-    extras_require={"test": ["pytest", "mcap-ros2-support", "rosbags"],   # independent bag readers
+    extras_require={"test": ["pytest", "mcap-ros2-support", "rosbags",   # independent bag readers
+                             "hypothesis"],                             # validation/fuzz.py
                     "lint": ["ruff", "mypy"]},
     data_files=[
         # ament index marker and manifest, so a ROS install (colcon / ros2 run) finds the package
