@@ -99,13 +99,13 @@ def register(sub):
 def run(args):
     config = config_from_args(args)
     r, v, mass, name = state_from_args(args, config)
-    if getattr(args, "mode", "optimal") == "shuttle":
+    if args.mode == "shuttle":
         return _run_shuttle(args, replace(config, mode="shuttle"), r, v, mass, name)
     try:
-        if getattr(args, "cold_fallback", "none") != "none":
+        if args.cold_fallback != "none":
             import deorbit_guidance.convex  # noqa: F401  (registers the fallback with the planner)
             config = replace(config, cold_fallback=args.cold_fallback)
-        if getattr(args, "method", "indirect") == "convex":
+        if args.method == "convex":
             plan, why = _convex_plan(replace(config, method="convex"), r, v, mass)
             if plan is None:
                 if args.json:
@@ -121,7 +121,7 @@ def run(args):
     out["guidance_gravity"] = config.gravity    # the model the plan was solved with
     # arc start times from the input state (an indirect plan starts after its manual coast; a
     # convex plan's arcs are from the input state already, its first coast includes it)
-    shift = 0.0 if getattr(args, "method", "indirect") == "convex" else plan.manual_coast_s
+    shift = 0.0 if args.method == "convex" else plan.manual_coast_s
     for a in out["arcs"]:
         a["start_s"] += shift
     if out["ei"]:
