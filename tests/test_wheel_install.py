@@ -117,7 +117,7 @@ def test_a_missing_dependency_is_one_line_naming_what_to_install(missing, argv, 
                        capture_output=True, text=True, timeout=300, cwd=ROOT)
     err = [line for line in p.stderr.splitlines() if line.startswith("deorbit: error:")]
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-3000:]
-    assert len(err) == 1 and needle in err[0] and missing.split(",")[0] in err[0], p.stderr
+    assert len(err) == 1 and needle in err[0] and f"needs {missing.split(',')[0]}" in err[0], p.stderr
 
 
 def test_require_imports_or_names_the_feature():
