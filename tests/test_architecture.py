@@ -293,7 +293,8 @@ def test_ros_packages_are_known_by_pattern():
 # spec) and the shared ROS helpers, besides its own modules.
 SIM_NODE_MAY_IMPORT = {"deorbit_guidance", "deorbit_guidance.interfaces", "deorbit_guidance.constants",
                        "deorbit_guidance.cases", "deorbit_guidance.ei", "deorbit_guidance.share",
-                       "deorbit_guidance.nodes", "deorbit_guidance.nodes.executor", "deorbit_guidance.nodes.qos"}
+                       "deorbit_guidance.nodes", "deorbit_guidance.nodes.executor", "deorbit_guidance.nodes.qos",
+                       "deorbit_guidance.nodes.descriptors"}
 # ... and nothing the plant loads, directly or not, is guidance configuration, planner or cycle
 PLANT_NEVER_LOADS = ("deorbit_guidance.guidance", "deorbit_guidance.closed_loop", "deorbit_guidance.config",
                      "deorbit_guidance.planning", "deorbit_guidance.solution")

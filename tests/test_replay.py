@@ -207,6 +207,21 @@ def test_bag_without_run_config_exits_2(tmp_path, capsys):
 
 # --- topics matched by relative name ---------------------------------------------------------
 
+def _reencoder():
+    """(schema, data) -> the message's bytes under the installed definition (a golden bag may be
+    older than a message's newest fields: its bytes are re-serialized when copied)."""
+    from rclpy.serialization import serialize_message
+
+    from deorbit_guidance.recording.reader import _decoder, message_class
+    decoders = {}
+
+    def reencode(schema, data):
+        if schema.name not in decoders:
+            decoders[schema.name] = _decoder(schema, message_class(schema.name))
+        return serialize_message(decoders[schema.name](data))
+    return reencode
+
+
 def _renamespaced(src, dst, namespaces):
     """A copy of bag `src` with every contract topic recorded once per namespace in `namespaces`
     ('/' = as recorded; 'sat1' -> /sat1/deorbit/...)."""
@@ -216,8 +231,10 @@ def _renamespaced(src, dst, namespaces):
     from deorbit_guidance.recording.qos import parse_qos
     from deorbit_guidance.recording.reader import read_metadata
     w = BagWriter(dst, run_config=read_metadata(src)[RUN_CONFIG_RECORD])
+    reencode = _reencoder()
     with open(src / f"{src.name}_0.mcap", "rb") as f:
         for schema, channel, msg in make_reader(f).iter_messages(log_time_order=True):
+            data = reencode(schema, msg.data)
             for ns in namespaces:
                 name = channel.topic if ns == "/" or channel.topic == "/clock" \
                     else f"/{ns}{channel.topic}"
@@ -225,7 +242,7 @@ def _renamespaced(src, dst, namespaces):
                     w.add_topic(name, schema.name,
                                 parse_qos(channel.metadata.get("offered_qos_profiles", "")),
                                 channel.metadata.get("topic_type_hash", ""))
-                w.write(name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
+                w.write(name, data, msg.log_time, msg.publish_time, msg.sequence)
     w.close()
     return dst
 
@@ -258,13 +275,14 @@ def _with_target_changed(src, dst, change):
     from deorbit_guidance.recording.qos import parse_qos
     from deorbit_guidance.recording.reader import message_class, read_metadata
     w = BagWriter(dst, run_config=read_metadata(src)[RUN_CONFIG_RECORD])
+    reencode = _reencoder()
     with open(src / f"{src.name}_0.mcap", "rb") as f:
         for schema, channel, msg in make_reader(f).iter_messages(log_time_order=True):
             if channel.topic not in w.topics:
                 w.add_topic(channel.topic, schema.name,
                             parse_qos(channel.metadata.get("offered_qos_profiles", "")),
                             channel.metadata.get("topic_type_hash", ""))
-            data = msg.data
+            data = reencode(schema, msg.data)
             if schema.name == "deorbit_msgs/msg/GuidanceTarget":
                 m = deserialize_message(data, message_class(schema.name))
                 change(m)

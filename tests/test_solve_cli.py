@@ -84,7 +84,7 @@ def test_the_guidance_options_reach_the_config():
     (["--guidance-gravity", "j9"], "--guidance-gravity"),
     (["--site", "nowhere"], "site name (ksc)"),
     (["--site", "1,2,3"], "LAT,LON"),
-    (["--site", "95,0"], "latitude"),
+    (["--site", "95,0"], "lat"),             # "latitude" (solve) or "site.lat_deg must be in" (sim)
     (["--opportunity", "bogus"], "guidance.opportunity"),
     (["--method", "simplex"], "--method"),
     (["--mode", "manual"], "--mode"),
