@@ -27,6 +27,8 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- recording: MCAP bags (PyPI: mcap) and their metadata.yaml (PyPI: pyyaml) -->
   <exec_depend>python3-mcap</exec_depend>
+  <!-- reading a bag recorded under an older message definition (PyPI: mcap-ros2-support) -->
+  <exec_depend>python3-mcap-ros2-support</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- run reports (PyPI: matplotlib) -->
   <exec_depend>python3-matplotlib</exec_depend>
@@ -40,8 +42,7 @@
   <exec_depend>python3-pyarrow</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <!-- independent bag readers in the tests (PyPI: mcap-ros2-support, rosbags) -->
-  <test_depend>python3-mcap-ros2-support</test_depend>
+  <!-- an independent bag reader in the tests (PyPI: rosbags; mcap-ros2-support is a run dependency) -->
   <test_depend>python3-rosbags</test_depend>
   <!-- property-based fuzzing (validation/fuzz.py, tests/test_fuzz.py; PyPI: hypothesis) -->
   <test_depend>python3-hypothesis</test_depend>

@@ -26,11 +26,12 @@ setup(
     # come from the ROS install (package.xml), deorbit_msgs from msg_defs/.
     install_requires=["numpy", "scipy", "numba",              # core; numba: the compiled arc kernels
                       "mcap", "pyyaml",                        # recording: MCAP bags, rosbag2 metadata.yaml
+                      "mcap-ros2-support",                     # reading a bag older than a message's definition
                       "matplotlib",                            # recording/report.py: run reports (Agg)
                       "cvxpy", "clarabel",                     # convex/socp.py: the SOCP method (Clarabel)
                       "dask", "distributed",                   # montecarlo/distributed.py, cli/fanout.py
                       "pyarrow"],                              # montecarlo/results.py: Parquet rows
-    extras_require={"test": ["pytest", "mcap-ros2-support", "rosbags",   # independent bag readers
+    extras_require={"test": ["pytest", "rosbags",                    # an independent bag reader
                              "hypothesis"],                             # validation/fuzz.py
                     "lint": ["ruff", "mypy"]},
     data_files=[

@@ -24,7 +24,7 @@ ROS_MODULE = re.compile(r"^(rclpy|rcl_\w+|ament_index_python|\w+_msgs)$")
 # reference Kepler step when the library happens to be installed)
 OPTIONAL = {"hapsira"}
 # import name -> distribution name (PyPI), where they differ
-DIST_OF = {"yaml": "pyyaml"}
+DIST_OF = {"yaml": "pyyaml", "mcap_ros2": "mcap-ros2-support"}
 # distribution -> rosdep key, where it is not python3-<distribution>
 ROSDEP_OF = {"pyyaml": "python3-yaml"}
 # what the clean venv must not have: the commands below run without them

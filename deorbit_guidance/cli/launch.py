@@ -39,6 +39,7 @@ from deorbit_guidance.interfaces import (
     EI_QOS,
     EI_TOPIC,
     PHASE_NAMES,
+    RECORDED_QOS,
     RECORDED_TOPIC,
     RECORDER_WINDOW_S,
     STATE_QOS,
@@ -446,18 +447,25 @@ def drive_lifecycle(node, executor, target: str, deadline: float, children) -> s
 class PlantHold:
     """`deorbit sim --respawn` with a bag, lockstep: the recorder is part of the step. When the
     recorder dies the launcher sets the plant's hold_for_recorder (sim_node.node): the plant
-    does not advance, sending its last state again meanwhile, until the new recorder says it
-    has recorded a state (its log line "first message on <state topic>"), the new recorder
-    exits, or RECORDER_HOLD_S. What the dead recorder had not yet written (its open chunk and
-    reorder window) is lost all the same: recording.coverage measures it and the verdict
-    names those seconds."""
+    does not advance, sending its last state again meanwhile, until the new recorder
+    acknowledges a recorded state (on the ack topic, interfaces.RECORDED_TOPIC: the dead one
+    acknowledges nothing more), the new recorder exits, or RECORDER_HOLD_S. What the dead
+    recorder had not yet written (its open chunk and reorder window) is lost all the same:
+    recording.coverage measures it and the verdict names those seconds."""
 
-    def __init__(self, node, sim_node: str, state_topic: str):
+    def __init__(self, node, sim_node: str, ack_topic: str):
         from rcl_interfaces.srv import SetParameters
+        from rosgraph_msgs.msg import Clock
+
+        from deorbit_guidance.nodes.qos import qos_profile
         self.client = node.create_client(SetParameters, f"{sim_node}/set_parameters")
-        self.line = f"recorder: first message on {state_topic}"
-        self.waiting = None             # (recorder child, give-up monotonic time)
+        self.acks = 0                   # acknowledgements heard, from any recorder
+        node.create_subscription(Clock, ack_topic, self._on_ack, qos_profile(RECORDED_QOS))
+        self.waiting = None             # (recorder child, acks heard before it, give-up monotonic time)
         self.held = False
+
+    def _on_ack(self, _msg):
+        self.acks += 1
 
     def _set(self, value: bool) -> bool:
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -477,17 +485,13 @@ class PlantHold:
     def wait_for(self, rec):
         """Release the plant once `rec`, the new recorder, records (see poll)."""
         if self.held:
-            self.waiting = (rec, time.monotonic() + RECORDER_HOLD_S)
+            self.waiting = (rec, self.acks, time.monotonic() + RECORDER_HOLD_S)
 
     def poll(self):
         if self.waiting is None:
             return
-        rec, give_up = self.waiting
-        try:
-            recording = self.line in Path(rec.log_path).read_text(errors="replace")
-        except OSError:
-            recording = False
-        if recording or rec.poll() is not None or time.monotonic() > give_up:
+        rec, before, give_up = self.waiting
+        if self.acks > before or rec.poll() is not None or time.monotonic() > give_up:
             self.waiting = None
             self._set(False)
 
@@ -600,7 +604,7 @@ def run_dds(setup, args):
                                             str(spath), *ros_ns], env, run_dir / "sim_node.log",
                                GRACE_S))
         # a recorder is part of the step: the plant holds while a respawned recorder starts
-        hold = (PlantHold(node, qualified("sim_node", ns), qualified(STATE_TOPIC, ns))
+        hold = (PlantHold(node, qualified("sim_node", ns), qualified(RECORDED_TOPIC, ns))
                 if have_recorder and getattr(args, "respawn", False) and args.pacing == "lockstep" else None)
         deadline = wall0 + args.timeout_s
         pending = sorted(getattr(args, "faults", []), key=lambda f: f[1])
