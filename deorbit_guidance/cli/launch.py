@@ -49,6 +49,7 @@ from deorbit_guidance.interfaces import (
     Phase,
     qualified,
     roundtrip_s,
+    stamp_to_s,
 )
 
 RECORDER_NODE_MODULE = "deorbit_guidance.recording.recorder_node"
@@ -444,12 +445,16 @@ def drive_lifecycle(node, executor, target: str, deadline: float, children) -> s
         node.destroy_client(getter)
 
 
+HOLD_SERVICE_WAIT_S = 10.0     # PlantHold.discover: the plant's parameter service found by then
+
+
 class PlantHold:
     """`deorbit sim --respawn` with a bag, lockstep: the recorder is part of the step. When the
     recorder dies the launcher sets the plant's hold_for_recorder (sim_node.node): the plant
     does not advance, sending its last state again meanwhile, until the new recorder
-    acknowledges a recorded state (on the ack topic, interfaces.RECORDED_TOPIC: the dead one
-    acknowledges nothing more), the new recorder exits, or RECORDER_HOLD_S. What the dead
+    acknowledges a state at or after the one the plant was held at (on the ack topic,
+    interfaces.RECORDED_TOPIC: the dead recorder acknowledged only earlier states, some perhaps
+    still queued), the new recorder exits, or RECORDER_HOLD_S. What the dead
     recorder had not yet written (its open chunk and reorder window) is lost all the same:
     recording.coverage measures it and the verdict names those seconds."""
 
@@ -459,13 +464,20 @@ class PlantHold:
 
         from deorbit_guidance.nodes.qos import qos_profile
         self.client = node.create_client(SetParameters, f"{sim_node}/set_parameters")
-        self.acks = 0                   # acknowledgements heard, from any recorder
+        self.acked_s = -math.inf        # the newest state time acknowledged, by any recorder
         node.create_subscription(Clock, ack_topic, self._on_ack, qos_profile(RECORDED_QOS))
-        self.waiting = None             # (recorder child, acks heard before it, give-up monotonic time)
+        self.waiting = None             # (recorder child, give-up monotonic time)
+        self.held_at_s = math.inf       # the newest state time seen when the plant was held
         self.held = False
 
-    def _on_ack(self, _msg):
-        self.acks += 1
+    def discover(self) -> bool:
+        """Wait (at most HOLD_SERVICE_WAIT_S) until the plant's parameter service is discovered,
+        before the flight starts: a recorder can die in the first seconds of a fast lockstep
+        flight, before the service would be found otherwise."""
+        return self.client.wait_for_service(timeout_sec=HOLD_SERVICE_WAIT_S)
+
+    def _on_ack(self, msg):
+        self.acked_s = max(self.acked_s, stamp_to_s(msg.clock.sec, msg.clock.nanosec))
 
     def _set(self, value: bool) -> bool:
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -478,20 +490,22 @@ class PlantHold:
         self.client.call_async(SetParameters.Request(parameters=[Parameter(name="hold_for_recorder", value=v)]))
         return True
 
-    def hold(self):
-        """The recorder died: hold the plant (before the new recorder starts)."""
+    def hold(self, sim_t_s: float):
+        """The recorder died: hold the plant (before the new recorder starts); `sim_t_s` is the
+        newest state time seen."""
+        self.held_at_s = sim_t_s
         self.held = self._set(True)
 
     def wait_for(self, rec):
         """Release the plant once `rec`, the new recorder, records (see poll)."""
         if self.held:
-            self.waiting = (rec, self.acks, time.monotonic() + RECORDER_HOLD_S)
+            self.waiting = (rec, time.monotonic() + RECORDER_HOLD_S)
 
     def poll(self):
         if self.waiting is None:
             return
-        rec, before, give_up = self.waiting
-        if self.acks > before or rec.poll() is not None or time.monotonic() > give_up:
+        rec, give_up = self.waiting
+        if self.acked_s >= self.held_at_s - 1e-6 or rec.poll() is not None or time.monotonic() > give_up:
             self.waiting = None
             self._set(False)
 
@@ -606,6 +620,9 @@ def run_dds(setup, args):
         # a recorder is part of the step: the plant holds while a respawned recorder starts
         hold = (PlantHold(node, qualified("sim_node", ns), qualified(RECORDED_TOPIC, ns))
                 if have_recorder and getattr(args, "respawn", False) and args.pacing == "lockstep" else None)
+        if hold is not None and not hold.discover():
+            print("[deorbit sim] warning: the plant's parameter service was not found: it will not hold for a "
+                  "restarted recorder", file=sys.stderr)
         deadline = wall0 + args.timeout_s
         pending = sorted(getattr(args, "faults", []), key=lambda f: f[1])
         if managed:
@@ -660,7 +677,7 @@ def run_dds(setup, args):
                 print(f"[deorbit sim] recorder exited ({rec.poll()}) at sim t {sim_t:.0f} s: new bag "
                       f"{args.bag}.{len(bags)}", file=sys.stderr)
                 if hold is not None:
-                    hold.hold()
+                    hold.hold(sim_t)
                 rec.log.close()
                 children.remove(rec)
                 rec = recorder(f"{args.bag}.{len(bags)}", f"recorder.{len(bags)}.log",
