@@ -117,12 +117,17 @@ def test_convex_method_over_dds_reaches_ei_on_target(tmp_path):
 
 
 def test_recorder_sigstopped_3_s_the_plant_waits_and_the_bag_holds_every_message(tmp_path):
-    """The recorder is part of the step: stopped 3 s at t = 100 s (the loop runs ~1,000 steps a
-    second, more than the ~1,060 left to EI), the plant waits for its acknowledgement instead of
-    running on, and the bag holds every state, command and status: the verdict is ok."""
+    """The recorder is part of the step: stopped 3 s at t = 100 s, the plant waits for its
+    acknowledgement instead of running on, and the bag holds every state, command and status:
+    the verdict is ok. circular-15 to 28.615 N 120 W, about 2,500 s of flight after the stop
+    (the loop runs some hundred to a thousand steps a second): the launcher, which sends the
+    stop when it sees t = 100 s, may lag the plant by seconds on a loaded machine (CI once: the
+    elliptic-1 flight, 1,060 s after the stop, ended before the plant was 200 s ahead of the
+    stopped recorder, no wait), and the stop must still come well before EI."""
     from deorbit_guidance.recording.loading import load_recording
     bag = tmp_path / "bag"
-    p, rep = _sim(tmp_path, 67, ELLIPTIC, "--fault", "stoprec@100:3", "--bag", str(bag), wait_s="30")
+    p, rep = _sim(tmp_path, 67, ["--case", "circular-15", "--site", "28.615,-120"], "--fault", "stoprec@100:3",
+                  "--bag", str(bag), wait_s="30")
     assert p.returncode == 0, p.stderr[-2000:]
     _assert_on_target(rep)
     (fault,) = rep["faults"]

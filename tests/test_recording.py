@@ -9,6 +9,7 @@ Bags are read back with three independent readers: rosbags.highlevel.AnyReader (
 mcap + mcap_ros2.decoder (the .mcap) and our reader (rclpy deserialization). Messages are
 compared field by field after deserialization, never as bytes (CDR padding is not zeroed).
 """
+import array
 import importlib
 import json
 import os
@@ -115,7 +116,7 @@ def _same(expected, got, path="msg"):
     if hasattr(expected, "get_fields_and_field_types"):
         for name in expected.get_fields_and_field_types():
             _same(getattr(expected, name), getattr(got, name), f"{path}.{name}")
-    elif isinstance(expected, (list, tuple)):
+    elif isinstance(expected, (list, tuple, array.array)):     # rclpy: float64[] is an array('d')
         assert len(expected) == len(got), path
         for i, (e, g) in enumerate(zip(expected, got, strict=True)):
             _same(e, g, f"{path}[{i}]")
