@@ -124,7 +124,7 @@ def render(res, args, total_wall) -> str:
         "driven to 0 by the secant on t_ig); error = γ_EI − γ_line(V_EI), with γ_line the root of "
         "V sin γ = c1 + c2 V cos γ; CR at landing = Tempelman's d_CR (site at the landing time vs the orbit "
         "plane, signed, the acceptance test); CR at EI and Θ_f = the project's EI report "
-        "(`closed_loop.achieved_ei`: site at the EI time vs the EI orbit plane; angle EI → site at the "
+        "(`ei.achieved_ei`: site at the EI time vs the EI orbit plane; angle EI → site at the "
         "landing time); optimal `line` = `plan_deorbit` with target set `line` (Θ free, CBC), its own "
         "target point and window (different opportunity, same EI condition); wall s = closed-loop flight "
         "wall time of one case.",
