@@ -2,7 +2,8 @@
 
 Burn arcs: linear ("Schuler") gravity g = -ω² r (thesis 3.4) with the closed-form costate
 (3.15) and state (3.18)-(3.20, with x = (r; +V/ω), digest §20), the thrust integrals by
-Boole's 5-point rule (3.21). Long burns are split into equal segments, each with its own
+Boole's 5-point rule (3.21); J2 (Engine.j2) by the guidance's one J2 model,
+`perturbed.j2_perturbation`. Long burns are split into equal segments, each with its own
 ω taken at the predicted mid-segment radius, so 2,000 s burns stay accurate.
 Coast arcs: exact Kepler state with the exact adjoint costate (conserves H0).
 """
@@ -13,6 +14,7 @@ import math
 import numpy as np
 
 from .arc_kernels import burn_arc_kernel, coast_arc_kernel
+from .perturbed import j2_acceleration
 
 _BOOLE = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0
 _NODES = np.linspace(0.0, 1.0, 5)
@@ -67,15 +69,6 @@ def burn_segment(r, v, m, pr, pv, h, engine):
     pv1 = c3 * pv - s3 * pr / w3
     pr1 = w3 * s3 * pv + c3 * pr
     return r1, v1, m - engine.q * h, pr1, pv1, j
-
-
-def j2_acceleration(r, j2):
-    """J2 acceleration (nondimensional, μ = 1; j2 = J2·(R_eq/R0)²), batched."""
-    rn2 = (r * r).sum(-1)
-    z2 = r[..., 2] ** 2 / rn2
-    k = -1.5 * j2 / (rn2 * rn2 * np.sqrt(rn2))
-    f = np.stack([1 - 5 * z2, 1 - 5 * z2, 3 - 5 * z2], -1)
-    return k[..., None] * f * r
 
 
 def _rows(vecs, scalars):

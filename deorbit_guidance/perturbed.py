@@ -1,11 +1,21 @@
-"""Zonal-gravity coasts for the J2-aware guidance (independent of the plant's code).
+"""The guidance's J2 model and its zonal-gravity coasts (independent of the plant's code).
 
-J2 only (the thesis's model, eqs. 3.22-3.24), in SI units. The coast to EI runs every
-guidance cycle, so it is a fixed-step classical Runge-Kutta on scalars, compiled with numba
-(cached on disk, as arc_kernels): at the 5-s step its EI state differs from a tight DOP853 by millimetres
-(tests/test_perturbed.py), far below the J2 offset iteration's tolerance, at about a
-tenth of the cost of scipy's adaptive DOP853 on these short arcs. The EI crossing is
-found by Newton on the length of the last step.
+J2 only (the thesis's model, eqs. 3.22-3.24). `j2_perturbation` is the one definition of the
+J2 acceleration on the guidance side: a compiled scalar function on float64 or complex128
+(complex-step Jacobians) in any units, through μ·J2·R_eq² (`J2_MU_REQ2_SI`, or
+`j2_nondimensional` with μ = 1). The J2 coasts here, the burn kernel
+(`arc_kernels.burn_arc_kernel`: numba inlines the call), the batched `j2_acceleration` (the
+numpy burn segment, the convex method's gravity) and the convex method's RK4 call it. The plant
+keeps its own model on purpose (`sim_node.gravity`, docs/architecture.md rule 7). Numba checks
+only the caller's file for a stale cache: after editing `j2_perturbation`, clear the
+`__pycache__` numba files of `arc_kernels` too (tests/test_arcs.py compares the kernel with the
+numpy segment, which fails on a stale kernel).
+
+The coast to EI runs every guidance cycle, so it is a fixed-step classical Runge-Kutta on
+scalars, compiled with numba (cached on disk, as arc_kernels): at the 5-s step its EI state
+differs from a tight DOP853 by millimetres (tests/test_perturbed.py), far below the J2 offset
+iteration's tolerance, at about a tenth of the cost of scipy's adaptive DOP853 on these short
+arcs. The EI crossing is found by Newton on the length of the last step.
 """
 from __future__ import annotations
 
@@ -18,18 +28,54 @@ from .constants import J2, R_EQ_J2_M
 
 STEP_S = 5.0                   # coast to EI
 MANUAL_STEP_S = 10.0           # manual coast (once per plan; decimetres over 8 h)
-_K = 1.5 * J2 * R_EQ_J2_M ** 2
+J2_REQ2_M2 = J2 * R_EQ_J2_M ** 2       # J2·R_eq² (m²): times μ, the SI coefficient of j2_perturbation
+
+
+def j2_nondimensional(length_m: float) -> float:
+    """The J2 coefficient of j2_perturbation in solver units (μ = 1, lengths in length_m):
+    J2·(R_eq/R0)², `Engine.j2`."""
+    if not (math.isfinite(length_m) and length_m > 0.0):
+        raise ValueError(f"length unit must be finite and positive, got {length_m!r}")
+    return J2 * (R_EQ_J2_M / length_m) ** 2
+
+
+@njit(cache=True, error_model="numpy")
+def j2_perturbation(x, y, z, mu_j2_req2):
+    """J2 part of the gravity acceleration at (x, y, z) (3.22-3.24), mu_j2_req2 = μ·J2·R_eq²
+    in the caller's units; float64 or complex128. The caller keeps r ≠ 0 (numba raises on a
+    complex division by zero)."""
+    r2 = x * x + y * y + z * z
+    z2 = z * z / r2
+    k = -1.5 * mu_j2_req2 / (r2 * r2 * np.sqrt(r2))
+    kxy = k * (1 - 5 * z2)
+    return kxy * x, kxy * y, k * (3 - 5 * z2) * z
+
+
+@njit(cache=True, error_model="numpy")
+def _j2_rows(r, mu_j2_req2, out):
+    for b in range(r.shape[0]):
+        out[b, 0], out[b, 1], out[b, 2] = j2_perturbation(r[b, 0], r[b, 1], r[b, 2], mu_j2_req2)
+    return out
+
+
+def j2_acceleration(r, j2):
+    """J2 acceleration at positions r (..., 3), batched (float or complex): j2_perturbation
+    row by row (compiled), j2 = μ·J2·R_eq² in r's units (solver units: j2_nondimensional)."""
+    r = np.asarray(r)
+    if r.shape[-1:] != (3,):
+        raise ValueError(f"positions must have a last axis of 3, got shape {r.shape}")
+    rows = np.ascontiguousarray(r.reshape(-1, 3), dtype=np.result_type(r, float))
+    out = _j2_rows(rows, float(j2), np.empty_like(rows))
+    return out.reshape(r.shape)
 
 
 @njit(cache=True, error_model="numpy")
 def _acc(x, y, z, mu):
-    """J2 gravity acceleration (3.22-3.24) at (x, y, z)."""
+    """Gravity acceleration (point mass + J2) at (x, y, z), SI."""
     r2 = x * x + y * y + z * z
-    k = _K / r2
-    q = 5.0 * z * z / r2
     f = -mu / (r2 * math.sqrt(r2))
-    a = f * (1.0 - k * (q - 1.0))
-    return a * x, a * y, f * (1.0 - k * (q - 3.0)) * z
+    jx, jy, jz = j2_perturbation(x, y, z, mu * J2_REQ2_M2)
+    return f * x + jx, f * y + jy, f * z + jz
 
 
 @njit(cache=True, error_model="numpy")
@@ -113,5 +159,7 @@ def coast_to_radius_j2(r_m, v_mps, radius_m, mu, t_guess_s, step_s=STEP_S):
 
 def compile_all():
     """Compile (or load from the cache) the kernels."""
+    for dtype in (np.float64, np.complex128):
+        j2_acceleration(np.ones((1, 3), dtype), 1e-3)
     coast_to_radius_j2(np.array([7e6, 0.0, 0.0]), np.array([0.0, -100.0, 7.5e3]), 6.9e6, 3.986e14, 60.0)
     coast_j2(np.array([7e6, 0.0, 0.0]), np.array([0.0, 0.0, 7.5e3]), 20.0, 3.986e14)

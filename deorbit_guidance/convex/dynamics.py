@@ -1,5 +1,6 @@
 """Nondimensional dynamics of the convex method: gravity (Kepler + optional J2), the exact
 propagation of a discretised thrust history, and the exact coast map to EI with its Jacobian.
+J2 is the guidance's one J2 model (`perturbed.j2_perturbation`, with j2 = J2·(R_eq/R0)²).
 
 Units are those of `deorbit_guidance.units.Scales` (R0, √(R0³/μ), √(μ/R0); μ = 1) with the
 mass unit the mass at the start of the solve, so z = ln m starts at 0. The thrust history is
@@ -12,13 +13,12 @@ import math
 
 import numpy as np
 
-from ..arcs import j2_acceleration
 from ..kepler import propagate, time_to_radius
-from ..perturbed import coast_to_radius_j2
+from ..perturbed import coast_to_radius_j2, j2_acceleration, j2_perturbation
 
 
 def gravity(r, j2):
-    """Gravity acceleration at r (batched): −r/|r|³ plus J2 when j2 > 0."""
+    """Gravity acceleration at r (batched): −r/|r|³ plus J2 (perturbed.j2_acceleration) when j2 > 0."""
     rn = np.sqrt((r * r).sum(-1))[..., None]
     g = -r / rn ** 3
     if j2:
@@ -68,15 +68,15 @@ def propagate_burn(r0, v0, times, u, sigma, c, j2, substeps=2):
 
 
 def _acc(r, j2):
+    """Gravity at one position r (Kepler, plus perturbed.j2_perturbation when j2 > 0)."""
     x, y, z = r
     r2 = x * x + y * y + z * z
     rn = math.sqrt(r2)
     f = -1.0 / (r2 * rn)
     if not j2:
         return np.array([f * x, f * y, f * z])
-    k = 1.5 * j2 / r2
-    q = 5.0 * z * z / r2
-    return np.array([f * x * (1.0 - k * (q - 1.0)), f * y * (1.0 - k * (q - 1.0)), f * z * (1.0 - k * (q - 3.0))])
+    gx, gy, gz = j2_perturbation(float(x), float(y), float(z), j2)
+    return np.array([f * x + gx, f * y + gy, f * z + gz])
 
 
 def coast(r, v, dt, j2, scales=None):

@@ -23,9 +23,9 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ..config import GuidanceConfig
-from ..constants import J2, R_EQ_J2_M
 from ..errors import PlanError
 from ..interfaces import require_state
+from ..perturbed import j2_nondimensional
 from ..sequences import SEQUENCES
 from ..sequences import sequence as sequence_of
 from ..solution import EIConditions, ei_conditions
@@ -145,7 +145,7 @@ class _Context:
         self.sc = Scales(config.profile.mu_m3ps2, mass_kg, config.profile.r_ref_m)
         self.T = veh.thrust_n / (mass_kg * self.sc.accel_mps2)             # T/m0 (nondim)
         self.c = (veh.thrust_n / veh.mass_flow_kgps) / self.sc.velocity_mps  # T/ṁ: ż = −σ/c
-        self.j2 = J2 * (R_EQ_J2_M / self.sc.length_m) ** 2 if config.gravity == "j2" else 0.0
+        self.j2 = j2_nondimensional(self.sc.length_m) if config.gravity == "j2" else 0.0
         self.zdry = math.log(max(veh.dry_mass_kg, 1e-9) / mass_kg) if veh.dry_mass_kg > 0 else -50.0
         self.term = TerminalConditions(config.targets, self.sc.velocity_mps,
                                        target_unit if config.targets.uses_site else None,

@@ -8,8 +8,8 @@ import numpy as np
 
 from ..arcs import peak_turn_rate, segments_for
 from ..config import GuidanceConfig
-from ..constants import J2, R_EQ_J2_M
 from ..kepler import propagate
+from ..perturbed import j2_nondimensional
 from ..sequences import sequence
 from ..shooting import ArcCache, ShootingProblem
 from ..solution import z_size
@@ -18,7 +18,7 @@ from ..units import Engine, Scales
 
 def engine_for(config: GuidanceConfig, scales: Scales) -> Engine:
     """The vehicle's engine in solver units (with J2 on burns for J2-aware guidance)."""
-    j2 = J2 * (R_EQ_J2_M / scales.length_m) ** 2 if config.gravity == "j2" else 0.0
+    j2 = j2_nondimensional(scales.length_m) if config.gravity == "j2" else 0.0
     return Engine.from_vehicle(config.vehicle, scales, j2)
 
 
