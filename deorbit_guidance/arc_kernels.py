@@ -1,7 +1,7 @@
 """Compiled (numba) kernels of the burn and coast arcs, the solver's hot loop.
 
 `burn_arc_kernel` is `arcs.burn_segment` (thesis 3.14-3.21 with the digest's errata and the
-first-order gravity correction, J2 by `perturbed.j2_perturbation`, the guidance's one J2
+first-order gravity correction, J2 by `perturbed.j2_perturbation_r`, the guidance's one J2
 model) repeated over the segments of a burn; `coast_arc_kernel`
 is `kepler.propagate` with its STM and `kepler.adjoint_costate`. Both are written out per
 batch row on scalars, so one call replaces hundreds of numpy operations on tiny arrays.
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .perturbed import j2_perturbation
+from .perturbed import j2_perturbation_r
 
 _BOOLE = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) / 90.0
 _NODES = np.linspace(0.0, 1.0, 5)
@@ -93,7 +93,7 @@ def burn_arc_kernel(r, v, m, pr, pv, dur, n_seg, thrust, q, j2):
                 gg = w * w - 1.0 / (yn2 * yn)
                 d0 = y0 * gg; d1 = y1 * gg; d2 = y2 * gg
                 if j2 != 0.0:
-                    g0, g1, g2 = j2_perturbation(y0, y1, y2, j2)
+                    g0, g1, g2 = j2_perturbation_r(y0, y1, y2, yn2, yn, j2)
                     d0 += g0; d1 += g1; d2 += g2
                 f0 = acc * q0 / pvn + d0; f1 = acc * q1 / pvn + d1; f2 = acc * q2 / pvn + d2
                 ic[0] += wt * cz * f0; ic[1] += wt * cz * f1; ic[2] += wt * cz * f2

@@ -1,15 +1,15 @@
 """The guidance's J2 model and its zonal-gravity coasts (independent of the plant's code).
 
-J2 only (the thesis's model, eqs. 3.22-3.24). `j2_perturbation` is the one definition of the
-J2 acceleration on the guidance side: a compiled scalar function on float64 or complex128
-(complex-step Jacobians) in any units, through μ·J2·R_eq² (`J2_MU_REQ2_SI`, or
-`j2_nondimensional` with μ = 1). The J2 coasts here, the burn kernel
-(`arc_kernels.burn_arc_kernel`: numba inlines the call), the batched `j2_acceleration` (the
-numpy burn segment, the convex method's gravity) and the convex method's RK4 call it. The plant
-keeps its own model on purpose (`sim_node.gravity`, docs/architecture.md rule 7). Numba checks
-only the caller's file for a stale cache: after editing `j2_perturbation`, clear the
-`__pycache__` numba files of `arc_kernels` too (tests/test_arcs.py compares the kernel with the
-numpy segment, which fails on a stale kernel).
+J2 only (the thesis's model, eqs. 3.22-3.24). `j2_perturbation_r` is the one definition of
+the J2 acceleration on the guidance side (`j2_perturbation`: the same from a position alone):
+compiled scalar code on float64 or complex128 (complex-step Jacobians), in any units through
+μ·J2·R_eq² (SI: μ·`J2_REQ2_M2`; solver units, μ = 1: `j2_nondimensional`). The J2 coasts
+here, the burn kernel (`arc_kernels.burn_arc_kernel`: numba inlines the call), the batched
+`j2_acceleration` (the numpy burn segment, the convex method's gravity) and the convex
+method's RK4 call it. The plant keeps its own model on purpose (`sim_node.gravity`,
+docs/architecture.md rule 7). Numba checks only the caller's file for a stale cache: after
+editing `j2_perturbation_r`, clear the numba files of `arc_kernels` in `__pycache__` too
+(tests/test_arcs.py compares the kernel with the numpy segment and fails on a stale kernel).
 
 The coast to EI runs every guidance cycle, so it is a fixed-step classical Runge-Kutta on
 scalars, compiled with numba (cached on disk, as arc_kernels): at the 5-s step its EI state
@@ -40,15 +40,22 @@ def j2_nondimensional(length_m: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def j2_perturbation(x, y, z, mu_j2_req2):
-    """J2 part of the gravity acceleration at (x, y, z) (3.22-3.24), mu_j2_req2 = μ·J2·R_eq²
-    in the caller's units; float64 or complex128. The caller keeps r ≠ 0 (numba raises on a
-    complex division by zero)."""
-    r2 = x * x + y * y + z * z
+def j2_perturbation_r(x, y, z, r2, rn, mu_j2_req2):
+    """J2 part of the gravity acceleration at (x, y, z) (3.22-3.24), with r2 = x² + y² + z² and
+    rn = √r2 that the caller has already (a hot loop: one complex square root less);
+    mu_j2_req2 = μ·J2·R_eq² in the caller's units; float64 or complex128. The caller keeps
+    r ≠ 0 (numba raises on a complex division by zero)."""
     z2 = z * z / r2
-    k = -1.5 * mu_j2_req2 / (r2 * r2 * np.sqrt(r2))
+    k = -1.5 * mu_j2_req2 / (r2 * r2 * rn)
     kxy = k * (1 - 5 * z2)
     return kxy * x, kxy * y, k * (3 - 5 * z2) * z
+
+
+@njit(cache=True, error_model="numpy")
+def j2_perturbation(x, y, z, mu_j2_req2):
+    """J2 part of the gravity acceleration at (x, y, z): j2_perturbation_r with r² and |r|."""
+    r2 = x * x + y * y + z * z
+    return j2_perturbation_r(x, y, z, r2, np.sqrt(r2), mu_j2_req2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -73,8 +80,9 @@ def j2_acceleration(r, j2):
 def _acc(x, y, z, mu):
     """Gravity acceleration (point mass + J2) at (x, y, z), SI."""
     r2 = x * x + y * y + z * z
-    f = -mu / (r2 * math.sqrt(r2))
-    jx, jy, jz = j2_perturbation(x, y, z, mu * J2_REQ2_M2)
+    rn = math.sqrt(r2)
+    f = -mu / (r2 * rn)
+    jx, jy, jz = j2_perturbation_r(x, y, z, r2, rn, mu * J2_REQ2_M2)
     return f * x + jx, f * y + jy, f * z + jz
 
 
