@@ -272,9 +272,13 @@ class Recorder:
 
     def _acknowledge(self, data):
         """The stamp of the state just written: the first, then RECORDED_EVERY_S past the last
-        acknowledged (by time, not count: after a gap the next state is acknowledged at once)."""
+        acknowledged (by time, not count: after a gap the next state is acknowledged at once),
+        and again for the same state sent again (a plant held for this recorder resends its
+        last state: a first acknowledgement published before its reader was discovered is
+        not lost for good)."""
         ns = cdr_stamp_ns(data)
-        if ns is not None and (self._acked_ns is None or ns - self._acked_ns >= RECORDED_EVERY_S * 1e9):
+        if ns is not None and (self._acked_ns is None or ns == self._acked_ns
+                               or ns - self._acked_ns >= RECORDED_EVERY_S * 1e9):
             self._acked_ns = ns
             self._ack_msg.clock.sec, self._ack_msg.clock.nanosec = divmod(ns, 10**9)
             self._ack_pub.publish(self._ack_msg)
