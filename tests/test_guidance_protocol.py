@@ -1,6 +1,7 @@
 """One contract for every guidance kind (guidance_protocol.GuidanceBase): the optimal, convex and
 Shuttle-style guidance and the test double answer the same members with the same meaning, so
 the loops, nodes, replay and Monte Carlo never probe for them."""
+import json
 import math
 import subprocess
 import sys
@@ -122,6 +123,21 @@ def test_after_the_first_plan_every_kind_reports_it_alike(planned, kind):
     else:
         assert hold.valid and hold.plan_id == g.plan_id and g.plan is not None and g.plan.converged
     assert (g.kept() is not None) == g.can_resume
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_plan_handed_out_is_not_changed_by_later_cycles(planned, kind):
+    """What a guidance keeps between cycles is its own state: the first plan it handed out reads
+    the same after three more cycles (on circular-15's leading coast: no re-solve runs there)."""
+    from deorbit_guidance.kepler import coast_si
+    g, _, _ = planned[kind]
+    before = json.dumps(g.first_plan.as_dict(), sort_keys=True, default=str)
+    r, v, m = _state(g.config)
+    for t in (1.0, 2.0, 3.0):
+        rt, vt = coast_si(r, v, t, g.config.profile.mu_m3ps2)
+        g.step(t, rt, vt, m)
+    assert json.dumps(g.first_plan.as_dict(), sort_keys=True, default=str) == before
 
 
 def test_no_module_probes_a_guidance_or_a_plan():
