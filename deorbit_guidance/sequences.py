@@ -45,20 +45,17 @@ class Sequence:
     convex: bool = False               # the convex (SOCP) solver plans it
     cold_fallback: bool = False        # a failed indirect cold start may fall back to the convex plan
     kinds: tuple[str, ...] = field(init=False)
+    burns: tuple[bool, ...] = field(init=False)     # per arc: a burn (True) or a coast
 
     def __post_init__(self):
         if not self.name or any(c not in _KIND for c in self.name):
             raise ValueError(f"bad sequence {self.name!r}: a non-empty string of B (burn) and C (coast)")
         object.__setattr__(self, "kinds", tuple(_KIND[c] for c in self.name))
+        object.__setattr__(self, "burns", tuple(k == BURN for k in self.kinds))
 
     @property
     def n_arcs(self) -> int:
         return len(self.kinds)
-
-    @property
-    def burns(self) -> tuple[bool, ...]:
-        """Per arc: a burn (True) or a coast."""
-        return tuple(k == BURN for k in self.kinds)
 
     @property
     def n_burns(self) -> int:
@@ -98,7 +95,7 @@ class Sequence:
 
     def is_burn(self, arc: int) -> bool:
         """Arc `arc` (0-based; False past the end) is a burn."""
-        return 0 <= arc < self.n_arcs and self.kinds[arc] == BURN
+        return 0 <= arc < self.n_arcs and self.burns[arc]
 
     def is_tail_of(self, name: str) -> bool:
         """This sequence is what is left of `name` once some of its leading arcs are flown."""

@@ -161,11 +161,12 @@ class Plan:
         p0, nodes, d = unpack_z(inner.z, len(inner.seq))
         cum = np.concatenate([[0.0], np.cumsum(d)])
         k = int(np.searchsorted(cum, tau, side="right") - 1)
-        if tau < 0 or not sequence(inner.seq).is_burn(k):
+        arcs = sequence(inner.seq)
+        if tau < 0 or not arcs.is_burn(k):
             return None
         lam = p0 if k == 0 else nodes[k - 1][1]
         x = np.r_[inner.r0, inner.v0] if k == 0 else nodes[k - 1][0]
-        m = inner.m0 - inner.eng_q * sum(d[a] for a in range(k) if sequence(inner.seq).is_burn(a))
+        m = inner.m0 - inner.eng_q * sum(d[a] for a in range(k) if arcs.burns[a])
         r, v, pr, pv = x[:3], x[3:], lam[:3], lam[3:]
         h = d[k] / inner.n_seg[k]
         left = tau - cum[k]
