@@ -2,14 +2,15 @@
 closed loop with ConvexGuidance and the plant.
 
     nice -n 10 .venv/bin/python benchmarks/bench_convex.py [--case circular-15] [--targets set3]
-        [--repeat 5] [--closed-loop] [--json out.json]
+        [--repeat 5] [--warm-cycles 50] [--closed-loop] [--json out.json]
 
 compile: the first solve_convex in the process (cvxpy builds and compiles the DPP problem once
          per node count; later solves only update its Parameters)
 cold:    solve_convex from the indirect plan's ignition state, no warm start (fitted steered-burn
          guess, then successive convexification)
-warm:    the re-solve one guidance cycle (1 s) later from the state the plan flies to, warm-
-         started from the plan (what ConvexGuidance does every second of the burn)
+warm:    the re-solves of the burn's first --warm-cycles guidance cycles (1 s apart), each from
+         the state the last plan flies to, warm-started from that plan (what ConvexGuidance
+         does every second of the burn): median, p99 (the cli bench's rank rule) and max
 closed loop: ConvexGuidance + sim_node.plant.Plant via closed_loop.fly; the EI miss and the
          guidance cycle times (first update = target point + ignition search)
 dds:     `deorbit sim --method convex` over real DDS (sim and guidance nodes as processes, the
@@ -36,7 +37,8 @@ from deorbit_guidance.units import Scales
 
 def stats(xs):
     xs = sorted(xs)
-    return {"n": len(xs), "median_ms": statistics.median(xs), "max_ms": xs[-1], "min_ms": xs[0]}
+    return {"n": len(xs), "median_ms": statistics.median(xs), "p99_ms": xs[min(len(xs) - 1, int(0.99 * len(xs)))],
+            "max_ms": xs[-1], "min_ms": xs[0]}
 
 
 def main(argv=None):
@@ -44,6 +46,7 @@ def main(argv=None):
     ap.add_argument("--case", default="circular-15")
     ap.add_argument("--targets", default="set3")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--warm-cycles", type=int, default=50, help="warm re-solves along the burn, 1 s apart")
     ap.add_argument("--closed-loop", action="store_true")
     ap.add_argument("--dds", action="store_true", help="also `deorbit sim --method convex` over DDS")
     ap.add_argument("--domain-id", type=int, default=53, help="ROS_DOMAIN_ID of the --dds run")
@@ -72,25 +75,31 @@ def main(argv=None):
     out["cold_socp_solves"] = p.socp_solves
     out["propellant_kg"] = {"convex": p.propellant_kg, "indirect": ind.propellant_kg,
                             "diff_pct": 100 * (p.propellant_kg / ind.propellant_kg - 1)}
-    # the state 1 s into the burn, flown exactly along the plan
-    r0, v0 = rc / sc.length_m, vc / sc.velocity_mps
-    tt = np.linspace(0.0, 1.0, 3)
-    acc = cfg.vehicle.thrust_n / (m0 - cfg.vehicle.mass_flow_kgps * tt) / sc.accel_mps2
-    u = np.array([p.direction_at(x) for x in tt]) * acc[:, None]
+    # the burn's guidance cycles: fly 1 s exactly along the last plan, re-solve from there warm
     c_nd = cfg.vehicle.thrust_n / cfg.vehicle.mass_flow_kgps / sc.velocity_mps
-    r1, v1, _ = propagate_burn(r0, v0, tt / sc.time_s, u, np.linalg.norm(u, axis=1), c_nd, 0.0)
-    m1 = m0 - cfg.vehicle.mass_flow_kgps
-    warm, socps = [], []
-    for _ in range(a.repeat):
+    x = (rc / sc.length_m, vc / sc.velocity_mps)
+    plan, t_k, m_k = p, t_ig, m0
+    warm, socps, props = [], [], []
+    for _ in range(min(a.warm_cycles, int(p.burn_time_s) - 4)):
+        tt = np.linspace(0.0, 1.0, 3)
+        acc = cfg.vehicle.thrust_n / (m_k - cfg.vehicle.mass_flow_kgps * tt) / sc.accel_mps2
+        u = np.array([plan.direction_at(t_k - plan.t0_s + dt) for dt in tt]) * acc[:, None]
+        r1, v1, _ = propagate_burn(x[0], x[1], tt / sc.time_s, u, np.linalg.norm(u, axis=1), c_nd, 0.0)
+        x, t_k, m_k = (r1[-1], v1[-1]), t_k + 1.0, m_k - cfg.vehicle.mass_flow_kgps
         t = time.perf_counter()
-        w = solve_convex(t_ig + 1.0, r1[-1] * sc.length_m, v1[-1] * sc.velocity_mps, m1, cfg, ind.target_unit,
-                         "BC", warm=p)
+        w = solve_convex(t_k, x[0] * sc.length_m, x[1] * sc.velocity_mps, m_k, cfg, ind.target_unit, "BC", warm=plan)
         warm.append((time.perf_counter() - t) * 1e3)
         socps.append(w.socp_solves)
+        if not w.converged:
+            break
+        plan = w
+        props.append(m0 - m_k + w.propellant_kg)
     out["warm"] = stats(warm)
-    out["warm_socp_solves"] = max(socps)
+    out["warm_socp_solves"] = {"median": statistics.median(socps), "max": max(socps)}
     out["warm_converged"] = bool(w.converged)
-    out["warm_cutoff_change_s"] = (t_ig + 1.0 + w.burn_time_s) - (t_ig + p.burn_time_s)
+    out["warm_cutoff_change_s"] = (plan.t0_s + plan.burn_time_s) - (t_ig + p.burn_time_s)
+    out["warm_propellant_kg"] = {"first": props[0], "last": props[-1], "max_diff_pct": 100 * max(
+        abs(q / p.propellant_kg - 1) for q in props)}
     assert first.converged and p.converged
     if a.closed_loop:
         from deorbit_guidance.closed_loop import fly

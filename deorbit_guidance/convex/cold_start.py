@@ -5,38 +5,70 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from ..errors import PlanError
-from .dynamics import full_thrust, gravity
+from ..perturbed import j2_perturbation
+from .dynamics import full_thrust
 
 
 def steer(r, v, alpha, beta):
     """Unit thrust direction: against the velocity, pitched by alpha toward the radial
     direction (in plane) and yawed by beta out of plane."""
-    vh = v / np.linalg.norm(v)
-    n = np.cross(r, v)
-    n /= np.linalg.norm(n)
-    up = np.cross(vh, n)                 # in-plane, perpendicular to v, away from the centre
-    return -math.cos(alpha) * math.cos(beta) * vh + math.sin(alpha) * up + math.cos(alpha) * math.sin(beta) * n
+    return np.array(_steer(float(r[0]), float(r[1]), float(r[2]), float(v[0]), float(v[1]), float(v[2]),
+                           math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)))
+
+
+@njit(cache=True, error_model="numpy")
+def _steer(x, y, z, vx, vy, vz, ca, sa, cb, sb):
+    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+    hx, hy, hz = vx / vn, vy / vn, vz / vn
+    nx, ny, nz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / nn, ny / nn, nz / nn
+    ux, uy, uz = hy * nz - hz * ny, hz * nx - hx * nz, hx * ny - hy * nx   # in-plane, ⊥ v, outward
+    return (-ca * cb * hx + sa * ux + ca * sb * nx, -ca * cb * hy + sa * uy + ca * sb * ny,
+            -ca * cb * hz + sa * uz + ca * sb * nz)
+
+
+@njit(cache=True, error_model="numpy")
+def _guess_acc(x, y, z, vx, vy, vz, zz, T, j2, ca, sa, cb, sb):
+    r2 = x * x + y * y + z * z
+    f = -1.0 / (r2 * math.sqrt(r2))
+    gx, gy, gz = f * x, f * y, f * z
+    if j2 != 0.0:
+        px, py, pz = j2_perturbation(x, y, z, j2)
+        gx, gy, gz = gx + px, gy + py, gz + pz
+    a = T * math.exp(-zz)
+    dx, dy, dz = _steer(x, y, z, vx, vy, vz, ca, sa, cb, sb)
+    return gx + a * dx, gy + a * dy, gz + a * dz
+
+
+@njit(cache=True, error_model="numpy")
+def _burn_guess(r0, v0, tb, dt, z0, T, c, j2, ca, sa, cb, sb):
+    n = max(1, int(math.ceil(tb / dt - 1e-9)))
+    h = tb / n
+    x, y, z = r0[0], r0[1], r0[2]
+    vx, vy, vz = v0[0], v0[1], v0[2]
+    zz = z0
+    for _ in range(n):
+        k1 = _guess_acc(x, y, z, vx, vy, vz, zz, T, j2, ca, sa, cb, sb)
+        xm, ym, zm_ = x + 0.5 * h * vx, y + 0.5 * h * vy, z + 0.5 * h * vz
+        vxm, vym, vzm = vx + 0.5 * h * k1[0], vy + 0.5 * h * k1[1], vz + 0.5 * h * k1[2]
+        zm = zz - 0.5 * h * T * math.exp(-zz) / c
+        k2 = _guess_acc(xm, ym, zm_, vxm, vym, vzm, zm, T, j2, ca, sa, cb, sb)
+        x, y, z = x + h * vxm, y + h * vym, z + h * vzm
+        vx, vy, vz = vx + h * k2[0], vy + h * k2[1], vz + h * k2[2]
+        zz -= h * T * math.exp(-zm) / c
+    return np.array([x, y, z]), np.array([vx, vy, vz])
 
 
 def burn_guess(ctx, r0, v0, tb, alpha, beta, dt, z0=0.0):
-    """Full-thrust burn of length tb with the fixed steering angles (RK2, a guess only)."""
-    T, c = ctx.T, ctx.c
-    n = max(1, int(math.ceil(tb / dt - 1e-9)))
-    h = tb / n
-    r, v, z = np.array(r0, float), np.array(v0, float), z0
-
-    def acc(rr, vv, zz):
-        return gravity(rr, ctx.j2) + T * math.exp(-zz) * steer(rr, vv, alpha, beta)
-
-    for _ in range(n):
-        k1 = acc(r, v, z)
-        rm, vm, zm = r + 0.5 * h * v, v + 0.5 * h * k1, z - 0.5 * h * T * math.exp(-z) / c
-        k2 = acc(rm, vm, zm)
-        r, v = r + h * vm, v + h * k2
-        z -= h * T * math.exp(-zm) / c
-    return r, v
+    """Full-thrust burn of length tb with the fixed steering angles (RK2, a guess only;
+    compiled: the pitch scan runs it a thousand times)."""
+    return _burn_guess(np.asarray(r0, float), np.asarray(v0, float), float(tb), float(dt), float(z0),
+                       float(ctx.T), float(ctx.c), float(ctx.j2), math.cos(alpha), math.sin(alpha),
+                       math.cos(beta), math.sin(beta))
 
 
 def guess_residual(ctx, r, v):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from ..kepler import propagate, time_to_radius
 from ..perturbed import coast_to_radius_j2, j2_acceleration, j2_perturbation
@@ -35,48 +36,128 @@ def gravity_gradient(r):
 
 def propagate_burn(r0, v0, times, u, sigma, c, j2, substeps=2):
     """Exact (RK4) propagation of r, v under u(t) + g(r), u linear between the nodes, and
-    z(t) = −∫σ/c (exact for linear σ). Returns r (N, 3), v (N, 3), z (N) at the nodes."""
+    z(t) = −∫σ/c (exact for linear σ). Returns r (N, 3), v (N, 3), z (N) at the nodes.
+    Compiled (numba, `_propagate_burn_kernel`): it runs once per successive iteration."""
+    times = np.ascontiguousarray(times, dtype=float)
     n = len(times)
     rs = np.empty((n, 3))
     vs = np.empty((n, 3))
     zs = np.zeros(n)
-    r = np.array(r0, float)
-    v = np.array(v0, float)
-    rs[0], vs[0] = r, v
+    _propagate_burn_kernel(np.asarray(r0, float), np.asarray(v0, float), times,
+                           np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(sigma, dtype=float),
+                           float(c), float(j2), int(substeps), rs, vs, zs)
+    return rs, vs, zs
+
+
+@njit(cache=True, error_model="numpy")
+def _acc3(x, y, z, j2):
+    """Gravity at one position (Kepler, plus perturbed.j2_perturbation when j2 > 0)."""
+    r2 = x * x + y * y + z * z
+    f = -1.0 / (r2 * math.sqrt(r2))
+    if j2 == 0.0:
+        return f * x, f * y, f * z
+    gx, gy, gz = j2_perturbation(x, y, z, j2)
+    return f * x + gx, f * y + gy, f * z + gz
+
+
+@njit(cache=True, error_model="numpy")
+def _propagate_burn_kernel(r0, v0, times, u, sigma, c, j2, substeps, rs, vs, zs):
+    n = times.shape[0]
+    r = np.empty(3)
+    v = np.empty(3)
+    for i in range(3):
+        r[i] = r0[i]
+        v[i] = v0[i]
+        rs[0, i] = r[i]
+        vs[0, i] = v[i]
+    zs[0] = 0.0
+    r2 = np.empty(3)
+    v2 = np.empty(3)
+    r3 = np.empty(3)
+    v3 = np.empty(3)
+    r4 = np.empty(3)
+    v4 = np.empty(3)
+    a1 = np.empty(3)
+    a2 = np.empty(3)
+    a3 = np.empty(3)
+    a4 = np.empty(3)
     for j in range(1, n):
         h = (times[j] - times[j - 1]) / substeps
-        ua, ub = u[j - 1], u[j]
         for k in range(substeps):
             f0 = k / substeps
             fm = (k + 0.5) / substeps
             f1 = (k + 1) / substeps
-            u0 = ua + (ub - ua) * f0
-            um = ua + (ub - ua) * fm
-            u1 = ua + (ub - ua) * f1
-            a1 = _acc(r, j2) + u0
-            r2, v2 = r + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = _acc(r2, j2) + um
-            r3, v3 = r + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = _acc(r3, j2) + um
-            r4, v4 = r + h * v3, v + h * a3
-            a4 = _acc(r4, j2) + u1
-            r = r + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
-            v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        rs[j], vs[j] = r, v
+            g = _acc3(r[0], r[1], r[2], j2)
+            for i in range(3):
+                ua, ub = u[j - 1, i], u[j, i]
+                a1[i] = g[i] + ua + (ub - ua) * f0
+                r2[i] = r[i] + 0.5 * h * v[i]
+                v2[i] = v[i] + 0.5 * h * a1[i]
+            g = _acc3(r2[0], r2[1], r2[2], j2)
+            for i in range(3):
+                ua, ub = u[j - 1, i], u[j, i]
+                a2[i] = g[i] + ua + (ub - ua) * fm
+                r3[i] = r[i] + 0.5 * h * v2[i]
+                v3[i] = v[i] + 0.5 * h * a2[i]
+            g = _acc3(r3[0], r3[1], r3[2], j2)
+            for i in range(3):
+                ua, ub = u[j - 1, i], u[j, i]
+                a3[i] = g[i] + ua + (ub - ua) * fm
+                r4[i] = r[i] + h * v3[i]
+                v4[i] = v[i] + h * a3[i]
+            g = _acc3(r4[0], r4[1], r4[2], j2)
+            for i in range(3):
+                ua, ub = u[j - 1, i], u[j, i]
+                a4[i] = g[i] + ua + (ub - ua) * f1
+                r[i] = r[i] + h / 6.0 * (v[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i])
+                v[i] = v[i] + h / 6.0 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
+        for i in range(3):
+            rs[j, i] = r[i]
+            vs[j, i] = v[i]
         zs[j] = zs[j - 1] - 0.5 * (times[j] - times[j - 1]) * (sigma[j] + sigma[j - 1]) / c
-    return rs, vs, zs
 
 
-def _acc(r, j2):
-    """Gravity at one position r (Kepler, plus perturbed.j2_perturbation when j2 > 0)."""
-    x, y, z = r
-    r2 = x * x + y * y + z * z
-    rn = math.sqrt(r2)
-    f = -1.0 / (r2 * rn)
-    if not j2:
-        return np.array([f * x, f * y, f * z])
-    gx, gy, gz = j2_perturbation(float(x), float(y), float(z), j2)
-    return np.array([f * x + gx, f * y + gy, f * z + gz])
+@njit(cache=True, error_model="numpy")
+def trapezoid_end(r0, v0, times, u, G, c):
+    """The SOCP's own (trapezoidal, linear-gravity g ≈ G r + c) propagation of the controls u
+    at the nodes: the burn-end state (r, v), (6,). Each step solves
+    (I − h A_j) x_j = (I + h A_{j−1}) x_{j−1} + h (0, u_j + u_{j−1} + c_j + c_{j−1}),
+    A = [[0, I], [G, 0]], by its block structure: (I − h² G_j) r_j = ρ_r + h ρ_v and
+    v_j = ρ_v + h G_j r_j (ρ the right-hand side), the 3×3 system by Cramer's rule."""
+    n = times.shape[0]
+    x = np.empty(6)
+    for i in range(3):
+        x[i] = r0[i]
+        x[3 + i] = v0[i]
+    M = np.empty((3, 3))
+    rhs_r = np.empty(3)
+    rhs_v = np.empty(3)
+    for j in range(1, n):
+        h = 0.5 * (times[j] - times[j - 1])
+        # (I + h A_{j−1}) x + h (0, w): r' = r + h v, v' = v + h (G_{j−1} r + w)
+        for i in range(3):
+            gr = G[j - 1, i, 0] * x[0] + G[j - 1, i, 1] * x[1] + G[j - 1, i, 2] * x[2]
+            rhs_r[i] = x[i] + h * x[3 + i]
+            rhs_v[i] = x[3 + i] + h * (gr + u[j, i] + u[j - 1, i] + c[j, i] + c[j - 1, i])
+        # (I − h A_j) (r, v) = (rhs_r, rhs_v):  r − h v = rhs_r, v − h G_j r = rhs_v
+        # → (I − h² G_j) r = rhs_r + h rhs_v, v = rhs_v + h G_j r
+        for i in range(3):
+            for m in range(3):
+                M[i, m] = (1.0 if i == m else 0.0) - h * h * G[j, i, m]
+            rhs_r[i] = rhs_r[i] + h * rhs_v[i]
+        det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+               - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+               + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+        b0, b1, b2 = rhs_r[0], rhs_r[1], rhs_r[2]
+        x[0] = (b0 * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]) - M[0, 1] * (b1 * M[2, 2] - M[1, 2] * b2)
+                + M[0, 2] * (b1 * M[2, 1] - M[1, 1] * b2)) / det
+        x[1] = (M[0, 0] * (b1 * M[2, 2] - M[1, 2] * b2) - b0 * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+                + M[0, 2] * (M[1, 0] * b2 - b1 * M[2, 0])) / det
+        x[2] = (M[0, 0] * (M[1, 1] * b2 - b1 * M[2, 1]) - M[0, 1] * (M[1, 0] * b2 - b1 * M[2, 0])
+                + b0 * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])) / det
+        for i in range(3):
+            x[3 + i] = rhs_v[i] + h * (G[j, i, 0] * x[0] + G[j, i, 1] * x[1] + G[j, i, 2] * x[2])
+    return x
 
 
 def coast(r, v, dt, j2, scales=None):

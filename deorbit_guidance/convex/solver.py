@@ -32,7 +32,16 @@ from ..solution import EIConditions, ei_conditions
 from ..targets import TerminalConditions
 from ..units import Scales
 from .cold_start import cold_burn, cold_controls
-from .dynamics import CoastMap, coast, full_thrust, gravity, gravity_gradient, propagate_burn, rtn_frame
+from .dynamics import (
+    CoastMap,
+    coast,
+    full_thrust,
+    gravity,
+    gravity_gradient,
+    propagate_burn,
+    rtn_frame,
+    trapezoid_end,
+)
 from .socp import TIME_LIMIT, VIRTUAL_CONTROL_WEIGHT, get_problem
 
 DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
@@ -44,6 +53,8 @@ FLOOR_PSI_TOL = 1e-6          # ... accepted when no better step is found (trust
 PSI_TOL = 1e-7               # EI conditions (row-normalised, nondimensional state units: 0.6 m, 0.8 mm/s)
 COST_TOL = 1.2e-7             # change of the burn length between iterates (1e-4 s)
 TRUST0, TRUST_MIN = 0.1, 1e-9
+TRUST0_RESUME = 0.025         # first trust scale of a later guidance cycle's re-solve (near its optimum)
+RESUME_SOCPS = 3             # ... and its SOCPs before the polish once it meets the EI conditions
 POLISH_KAPPA = 1e3            # trust scale of the final (dual) solve
 STOP_KAPPA = 1e-2            # a feasible iterate whose steps keep failing below this trust is final  # trust-region scale κ (≤ 1), shrunk ×¼ on a rejected step
 TRUST_X = 0.02               # κ·TRUST_X bounds the burn-end state change (nondim, ~128 km)
@@ -208,32 +219,33 @@ def _linear_model(ctx, ref):
 
 def _trapezoid(r0, v0, times, u, G, c):
     """The SOCP's own (trapezoidal, linear-gravity) propagation of u: its burn-end state."""
-    x = np.r_[r0, v0]
-    I6 = np.eye(6)
-    Aj = np.zeros((6, 6))
-    Aj[:3, 3:] = np.eye(3)
-    Ap = Aj.copy()
-    for j in range(1, len(times)):
-        h = 0.5 * (times[j] - times[j - 1])
-        Aj[3:, :3], Ap[3:, :3] = G[j], G[j - 1]
-        rhs = (I6 + h * Ap) @ x + h * np.r_[np.zeros(3), u[j] + u[j - 1] + c[j] + c[j - 1]]
-        x = np.linalg.solve(I6 - h * Aj, rhs)
-    return x
+    return trapezoid_end(np.asarray(r0, float), np.asarray(v0, float), np.ascontiguousarray(times, dtype=float),
+                         np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(G, dtype=float),
+                         np.ascontiguousarray(c, dtype=float))
 
 
-def _inner(ctx, r0, v0, sbar, u, deadline, stats):
+def _inner(ctx, r0, v0, sbar, u, deadline, stats, resume=False):
     """Successive convexification of one full-thrust burn from (r0, v0) (nondim), burn length
-    by time dilation. Returns (status, ref, socp, history of max position change in m)."""
+    by time dilation. Returns (status, ref, socp, history of max position change in m).
+    resume: u is a converged plan's thrust history carried to a later guidance cycle (the
+    same burn from a state it flew to): the trust region starts at TRUST0_RESUME, and a
+    reference that already meets the EI conditions and that no step improves is final
+    without an accepted step first (a cold start needs one), and after RESUME_SOCPS SOCPs
+    a reference that meets them is final (the re-solve corrects a one-cycle deviation; the
+    steps after that trade noise at Clarabel's accuracy floor, 1e-3 s of burn)."""
     n = len(u)
     ref = _evaluate(ctx, r0, v0, sbar, u)
     if ref is None:
         return "reference coast does not reach the EI radius", None, None, []
     prob = get_problem(n, len(ref.psi))
-    kappa = TRUST0
+    kappa = TRUST0_RESUME if resume else TRUST0
     hist = []
+    feasible_start = resume and np.max(np.abs(ref.psi)) < PSI_TOL
     for it in range(MAX_ITER):
         if time.perf_counter() > deadline:
             raise _Budget()
+        if resume and it >= RESUME_SOCPS and np.max(np.abs(ref.psi)) < PSI_TOL:
+            return _polish(ctx, r0, v0, ref, prob, hist, stats)     # a cycle's re-solve: its best so far
         sb = ref.sbar
         status = prob.solve(deadline, **_params(ctx, r0, v0, ref, kappa))
         stats["socp"] += 1
@@ -242,7 +254,7 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
         if status not in ("optimal", "optimal_inaccurate"):
             if _DEBUG:
                 print(f"  it {it} kappa {kappa:.2e} SOCP status {status}")
-            if hist and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
+            if (hist or feasible_start) and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
                 return _polish(ctx, r0, v0, ref, prob, hist, stats)
             kappa *= 0.25
             if kappa < TRUST_MIN:
@@ -255,7 +267,7 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats):
                   f"psi_ref {np.max(np.abs(ref.psi)):.2e} psi_new {np.max(np.abs(cand.psi)) if cand else float('nan'):.2e} "
                   f"dmerit {(cand.merit - ref.merit) if cand else float('nan'):+.3e}")
         if cand is None or cand.merit > ref.merit + 1e-13:
-            if hist and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
+            if (hist or feasible_start) and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
                 return _polish(ctx, r0, v0, ref, prob, hist, stats)   # feasible, and no step improves it
             kappa *= 0.25
             if kappa < TRUST_MIN:
@@ -350,7 +362,7 @@ def _solve_bc(ctx, t_s, r0, v0, warm, deadline, stats, warm_mode="rotate"):
             n = _nodes_for(ctx, sbar)
         sbar = max(sbar, 1.0 / ctx.sc.time_s)
         u = _warm_controls(ctx, warm, t_s, r0, v0, sbar, n, warm_mode)
-        res = _inner(ctx, r0, v0, sbar, u, deadline, stats)
+        res = _inner(ctx, r0, v0, sbar, u, deadline, stats, resume=warm_mode == "time")
         if not res[0]:
             return res
     sbar, alpha, beta = cold_burn(ctx, r0, v0)
