@@ -164,6 +164,69 @@ def test_j2_set5_needs_the_longer_burn_at_the_transfer_apogee_limit():
     assert abs(gk - cfg.targets.fpa_deg) > 0.02 or abs(Vk - cfg.targets.speed_mps) > 1.0
 
 
+@pytest.fixture(scope="module")
+def set3_state():
+    """circular-15 Set 3 after the indirect plan's manual coast, and its leading coast."""
+    cfg, ind, rc, vc = _setup("set3")
+    return cfg, ind, rc, vc, [a for a in ind.arcs if a.kind == "burn"][0].start_s
+
+
+def test_a_failing_solve_says_why_in_our_words_without_a_library_warning(set3_state, capfd):
+    """800 kg of propellant where the deorbit needs about 2,450: a not-converged plan whose
+    reason names it, with the last SOCP status, the SOCP solves and the time; nothing on stderr."""
+    import warnings
+    cfg, ind, rc, vc, lead = set3_state
+    capfd.readouterr()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        p = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.dry_mass_kg + 800.0, cfg, ind.target_unit, "CBC", coast_s=lead)
+    assert not p.converged
+    assert p.reason.startswith("the convex CBC solve did not converge: not enough propellant"), p.reason
+    assert "800 kg on board" in p.reason and "last SOCP status" in p.reason and "SOCP solves" in p.reason
+    assert p.reason.endswith(" s)")
+    assert not caught and capfd.readouterr().err == ""
+
+
+def test_the_socp_count_is_the_budget_that_decides(set3_state):
+    """max_socp_solves stops the same request at the same point every time (the wall clock only
+    watches): a not-converged plan, its reason the budget's."""
+    cfg, ind, rc, vc, lead = set3_state
+    runs = [solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit, "CBC", coast_s=lead,
+                         max_socp_solves=3) for _ in range(2)]
+    for p in runs:
+        assert not p.converged and p.socp_solves == 3
+        assert p.reason.startswith("budget exceeded: the convex CBC solve stopped at its budget of 3 SOCP solves"), \
+            p.reason
+    assert runs[0].iterations == runs[1].iterations
+
+
+def test_a_budget_limited_solve_ends_within_10_percent_of_its_budget(set3_state):
+    """The ignition search over a whole orbit takes about 15 s (~400 SOCPs); with 1.5 s it stops
+    at its watchdog, checked between and inside the SOCPs (Clarabel's own time limit) and in the
+    cold start's scan: ended within 1.1 x the budget by the plan's own clock."""
+    cfg, ind, rc, vc, _ = set3_state
+    budget = 1.5
+    p = solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit, "CBC", budget_s=budget)
+    assert not p.converged
+    assert p.reason.startswith("budget exceeded: the convex CBC solve stopped at its 1.5-s wall-clock budget "
+                               "(watchdog)"), p.reason
+    assert "SOCP solves" in p.reason and "last SOCP status" in p.reason
+    assert p.solve_time_ms <= 1.1 * budget * 1e3, p.solve_time_ms
+
+
+def test_a_convex_solve_out_of_budget_exits_1_with_the_reason(monkeypatch, capsys):
+    """`deorbit solve --method convex` (the thesis's pass: the convex ignition search alone) with
+    a first-plan budget of 1.5 s: exit 1, one stderr line with the reason, no library warning."""
+    import deorbit_guidance.convex.guidance as convex_guidance
+    from deorbit_guidance.cli.main import main
+    monkeypatch.setattr(convex_guidance, "FIRST_BUDGET_S", 1.5)
+    rc = main(["solve", "--method", "convex", "--case", "circular-15", "--targets", "set3", "--opportunity", "thesis"])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("deorbit: solve did not converge: budget exceeded"), err
+
+
 def test_bad_input_is_rejected():
     cfg = GuidanceConfig(targets=TargetSpec(name="set5"))
     r, v = get_case("circular-15").state(cfg.profile.mu_m3ps2)

@@ -87,11 +87,13 @@ def guess_residual(ctx, r, v):
     return psi[0, 1:] / np.linalg.norm(J, axis=1)
 
 
-def cold_burn(ctx, r0, v0):
+def cold_burn(ctx, r0, v0, check=None):
     """k = 0 reference: a full-thrust burn steered at fixed angles to the local velocity
     (pitch, and yaw when the set has a crossrange condition), its length and angles fitted
     to the EI conditions by least squares (a scan over the length against the velocity
-    first). Returns (s̄, alpha, beta)."""
+    first). Returns (s̄, alpha, beta). check(), if given, is called at every step of the scan
+    and every residual of the fit (the solve's watchdog: it raises to stop the solve)."""
+    check = check or (lambda: None)
     from scipy.optimize import least_squares
     dt = 4.0 / ctx.sc.time_s
     t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
@@ -104,6 +106,7 @@ def cold_burn(ctx, r0, v0):
         while t < t_max:
             r, v = burn_guess(ctx, r, v, h, alpha, 0.0, h, z0=full_thrust(ctx, np.array([t]))[1][0])
             t += h
+            check()
             err = float(np.linalg.norm(guess_residual(ctx, r, v)))
             if err < best_a[0]:
                 best_a, worse = (err, t), 0
@@ -120,6 +123,7 @@ def cold_burn(ctx, r0, v0):
             continue
 
         def fun(x, tb0=tb0):
+            check()
             return guess_residual(ctx, *burn_guess(ctx, r0, v0, x[0] * tb0, x[1], x[2] if n_ang == 2 else 0.0, dt))
 
         x0 = np.array([1.0, a0] + ([0.0] if n_ang == 2 else []))

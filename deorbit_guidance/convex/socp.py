@@ -50,7 +50,8 @@ class BurnSOCP:
         cp = _cvxpy()
         N, k = int(n_nodes), int(n_terminal)
         self.N, self.k = N, k
-        self.last_solve_s = 0.0          # wall time of the last solve: one more fits a deadline?
+        self.last_solve_s = 0.5          # wall time of the last solve: one more fits a deadline?
+        #                                  (the first solve compiles the DPP problem: ~0.3 s)
         h1 = 0.5 / (N - 1)
         P = cp.Parameter
         self.r0 = P(3, name="r0")
@@ -139,11 +140,18 @@ class BurnSOCP:
 
 
 _CACHE: dict = {}
+_BUILD_S = [0.5]         # wall time of the last build (and first solve's compile): one more fits?
 
 
-def get_problem(n_nodes: int, n_terminal: int) -> BurnSOCP:
-    """The compiled problem for this size (built on first use, then reused)."""
+def get_problem(n_nodes: int, n_terminal: int, deadline: float | None = None) -> BurnSOCP | None:
+    """The compiled problem for this size (built on first use, then reused); None when it is
+    not built yet and less time is left before the deadline (time.perf_counter()) than the
+    last build took (a build is not interruptible)."""
     key = (int(n_nodes), int(n_terminal))
     if key not in _CACHE:
+        t0 = time.perf_counter()
+        if deadline is not None and deadline - t0 <= _BUILD_S[0]:
+            return None
         _CACHE[key] = BurnSOCP(*key)
+        _BUILD_S[0] = time.perf_counter() - t0
     return _CACHE[key]

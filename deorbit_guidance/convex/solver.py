@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,7 @@ from .socp import TIME_LIMIT, VIRTUAL_CONTROL_WEIGHT, get_problem
 DT_TARGET_S = 2.0            # node spacing aimed at (Pinson's nominal 2 s step)
 MIN_NODES, MAX_NODES = 41, 301
 MAX_ITER = 60
+MAX_SOCP_SOLVES = 2000        # solve_convex's default SOCP budget (the CBC search's ~20 burns included)
 CONTINUE_PSI = 3e-4          # a cold guess missing EI by more starts with the speed homotopy
 POS_TOL_M = 0.5              # Pinson's convergence test: max position change between iterates
 FLOOR_PSI_TOL = 1e-6          # ... accepted when no better step is found (trust-region floor)
@@ -141,7 +143,32 @@ class ConvexPlan:
 
 
 class _Budget(Exception):
-    pass
+    """The solve's budget ran out: 'watchdog' (its wall-clock limit) or 'socp' (its SOCP count)."""
+
+    def __init__(self, kind="watchdog"):
+        super().__init__(kind)
+        self.kind = kind
+
+
+def _watch(deadline):
+    """Raise _Budget past the wall-clock deadline (time.perf_counter())."""
+    if time.perf_counter() > deadline:
+        raise _Budget()
+
+
+def _socp(ctx, prob, deadline, stats, kappa, r0, v0, ref):
+    """One SOCP of the successive iterations, within both limits of the solve: the SOCP count
+    (the budget that decides, the same on any machine) is checked before it, the watchdog
+    before it and inside it (Clarabel's own time_limit, BurnSOCP.solve). Returns the status."""
+    if stats["socp"] >= stats["max_socp"]:
+        raise _Budget("socp")
+    _watch(deadline)
+    status = prob.solve(deadline, **_params(ctx, r0, v0, ref, kappa))
+    stats["socp"] += 1
+    stats["status"] = status
+    if status == TIME_LIMIT:
+        raise _Budget()
+    return status
 
 
 class _Context:
@@ -236,21 +263,23 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats, resume=False):
     n = len(u)
     ref = _evaluate(ctx, r0, v0, sbar, u)
     if ref is None:
-        return "reference coast does not reach the EI radius", None, None, []
-    prob = get_problem(n, len(ref.psi))
+        if 1.0 - ctx.T / ctx.c * sbar <= math.exp(ctx.zdry):
+            need = ctx.mass_kg * (ctx.T / ctx.c * sbar)
+            return (f"not enough propellant: the {sbar * ctx.sc.time_s:.0f}-s start burn needs {need:.0f} kg, "
+                    f"{ctx.mass_kg * (1.0 - math.exp(ctx.zdry)):.0f} kg on board"), None, None, []
+        return "the reference burn's coast does not reach the EI radius", None, None, []
+    prob = get_problem(n, len(ref.psi), deadline)
+    if prob is None:
+        raise _Budget()             # not enough time left to build the problem for this size
     kappa = TRUST0_RESUME if resume else TRUST0
     hist = []
     feasible_start = resume and np.max(np.abs(ref.psi)) < PSI_TOL
     for it in range(MAX_ITER):
-        if time.perf_counter() > deadline:
-            raise _Budget()
+        _watch(deadline)
         if resume and it >= RESUME_SOCPS and np.max(np.abs(ref.psi)) < PSI_TOL:
             return _polish(ctx, r0, v0, ref, prob, hist, stats)     # a cycle's re-solve: its best so far
         sb = ref.sbar
-        status = prob.solve(deadline, **_params(ctx, r0, v0, ref, kappa))
-        stats["socp"] += 1
-        if status == TIME_LIMIT:
-            raise _Budget()
+        status = _socp(ctx, prob, deadline, stats, kappa, r0, v0, ref)
         if status not in ("optimal", "optimal_inaccurate"):
             if _DEBUG:
                 print(f"  it {it} kappa {kappa:.2e} SOCP status {status}")
@@ -312,10 +341,7 @@ def _polish(ctx, r0, v0, ref, prob, hist, stats):
     the solution stays where it is); its step is kept only if it is no worse. How far its
     solution moved is reported (ConvexPlan.polish_step_m): when it moved, its duals belong to
     another linearised solution and the dual primer is not that of the plan."""
-    status = prob.solve(ctx.deadline, **_params(ctx, r0, v0, ref, POLISH_KAPPA))
-    stats["socp"] += 1
-    if status == TIME_LIMIT:
-        raise _Budget()
+    status = _socp(ctx, prob, ctx.deadline, stats, POLISH_KAPPA, r0, v0, ref)
     if status in ("optimal", "optimal_inaccurate"):
         stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
         cand = _evaluate(ctx, r0, v0, ref.sbar + float(prob.ds.value), np.asarray(prob.u.value))
@@ -365,7 +391,7 @@ def _solve_bc(ctx, t_s, r0, v0, warm, deadline, stats, warm_mode="rotate"):
         res = _inner(ctx, r0, v0, sbar, u, deadline, stats, resume=warm_mode == "time")
         if not res[0]:
             return res
-    sbar, alpha, beta = cold_burn(ctx, r0, v0)
+    sbar, alpha, beta = cold_burn(ctx, r0, v0, lambda: _watch(deadline))
     n = _nodes_for(ctx, sbar)
     u = cold_controls(ctx, r0, v0, sbar, n, alpha, beta)
     if _evaluate(ctx, r0, v0, sbar, u) is None and (alpha or beta):
@@ -429,11 +455,21 @@ def warm_from_directions(t0_s, ignition_s, burn_time_s, direction_fn, r_ign_m, v
     return p
 
 
+def _failure(seq, status, stats, t_start):
+    """A failed solve's reason in the method's words: what stopped it, the last SOCP's status
+    (Clarabel's, as cvxpy names it), the SOCP solves and accepted iterations, the time."""
+    last = stats.get("status")
+    return (f"the convex {seq} solve did not converge: {status} (last SOCP status: "
+            f"{last.replace('_', ' ') if last else 'none solved'}; {stats['socp']} SOCP solves, "
+            f"{stats['iterations']} accepted iterations, {time.perf_counter() - t_start:.2f} s)")
+
+
 def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     """ConvexPlan from the last iterate (SI), with the slack and dual-primer checks."""
     cfg = ctx.config
     sc = ctx.sc
-    plan = ConvexPlan(converged=not status, reason=status, sequence=seq, targets=cfg.targets.name, t0_s=t_s)
+    plan = ConvexPlan(converged=not status, reason=_failure(seq, status, stats, t_start) if status else "",
+                      sequence=seq, targets=cfg.targets.name, t0_s=t_s)
     plan.iterations, plan.socp_solves = stats["iterations"], stats["socp"]
     plan.target_unit, plan.mass_kg = ctx.target_unit, ctx.mass_kg
     plan.position_change_m = hist
@@ -481,13 +517,17 @@ def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     if not status:
         lim = cfg.limits
         if not (lim.burn_time_min_s <= plan.burn_time_s <= lim.burn_time_max_s):
-            plan.converged, plan.reason = False, f"burn time {plan.burn_time_s:.1f} s outside the limits"
+            plan.converged, plan.reason = False, (
+                f"the convex {seq} plan's burn of {plan.burn_time_s:.1f} s is outside the burn-time limits "
+                f"[{lim.burn_time_min_s:g}, {lim.burn_time_max_s:g}] s ({stats['socp']} SOCP solves, "
+                f"{time.perf_counter() - t_start:.2f} s)")
     return plan
 
 
 def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=None, sequence="BC",
                  warm: ConvexPlan | None = None, budget_s: float = 30.0, coast_s: float | None = None,
-                 coast_bounds_s: tuple | None = None, gravity_form: str = "jacobian") -> ConvexPlan:
+                 coast_bounds_s: tuple | None = None, gravity_form: str = "jacobian",
+                 max_socp_solves: int = MAX_SOCP_SOLVES) -> ConvexPlan:
     """Convex (SOCP) deorbit plan from the ECI state (r_m, v_mps, mass_kg) at t_s.
 
     sequence 'BC': ignition at t_s, one burn, coast to EI. 'CBC': a leading coast first, of
@@ -498,8 +538,23 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
     history at the same absolute times). gravity_form 'jacobian' linearises the Kepler term
     about the previous iterate, 'pinson' keeps only its dominant −μ/|r̄|³ (Pinson Option 5).
     Never raises for a plan that fails: the ConvexPlan says why (converged False).
+
+    Budget: max_socp_solves SOCPs decide (the same request stops at the same point on any
+    machine); budget_s is the wall-clock watchdog, checked between the SOCPs, inside each
+    (Clarabel's time_limit is the time left) and in the cold start's scan. Either running out
+    is a failed plan whose reason starts "budget exceeded" (which limit, the SOCP solves, the
+    last SOCP status, the time), never a partial answer. No library warning is printed: the
+    statuses carry what they say.
     """
     t_start = time.perf_counter()
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        return _solve_convex(t_start, t_s, r_m, v_mps, mass_kg, config, target_unit, sequence, warm, budget_s,
+                             coast_s, coast_bounds_s, gravity_form, int(max_socp_solves))
+
+
+def _solve_convex(t_start, t_s, r_m, v_mps, mass_kg, config, target_unit, sequence, warm, budget_s, coast_s,
+                  coast_bounds_s, gravity_form, max_socp):
     deadline = t_start + budget_s
     if sequence not in SEQUENCES or not SEQUENCES[sequence].convex:
         raise PlanError(f"the convex method plans {' and '.join(n for n, s in SEQUENCES.items() if s.convex)}, "
@@ -510,20 +565,20 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
         # J2 is a perturbation: start from the Keplerian plan (a cold J2 start can settle on
         # another, far costlier local optimum)
         from dataclasses import replace
-        kep = solve_convex(t_s, r, v, mass_kg, replace(config, gravity="kepler"), target_unit, sequence,
-                           budget_s=budget_s, coast_s=coast_s, coast_bounds_s=coast_bounds_s,
-                           gravity_form=gravity_form)
+        kep = _solve_convex(t_start, t_s, r, v, mass_kg, replace(config, gravity="kepler"), target_unit, sequence,
+                            None, budget_s, coast_s, coast_bounds_s, gravity_form, max_socp)
+        if kep.reason.startswith("budget exceeded"):
+            return kep                  # one budget for both solves
         if kep.converged:
             warm = kep
             if coast_first and coast_s is None:
                 coast_s = kep.ignition_s
-        budget_s = max(budget_s - (time.perf_counter() - t_start), 1.0)
-        deadline = time.perf_counter() + budget_s
+        max_socp -= kep.socp_solves
     ctx = _Context(config, float(mass_kg), target_unit, gravity_form)
     ctx.deadline = deadline
     sc = ctx.sc
     r0, v0 = r / sc.length_m, v / sc.velocity_mps
-    stats = {"iterations": 0, "socp": 0}
+    stats = {"iterations": 0, "socp": 0, "max_socp": max_socp, "status": ""}
     try:
         if not coast_first or coast_s is not None:
             lead = float(coast_s) if coast_first and coast_s is not None else 0.0
@@ -533,9 +588,13 @@ def solve_convex(t_s, r_m, v_mps, mass_kg, config: GuidanceConfig, target_unit=N
             status, ref, prob, hist = _solve_bc(ctx, t_s + lead, rc, vc, warm, deadline, stats, mode)
             return _finish(ctx, t_s, lead, sequence, status, ref, prob, hist, stats, t_start)
         return _solve_cbc(ctx, t_s, r0, v0, warm, deadline, stats, t_start, coast_bounds_s)
-    except _Budget:
-        plan = ConvexPlan(False, f"budget exceeded: the convex {sequence} solve stopped at its {budget_s:.1f}-s "
-                          f"budget after {stats['socp']} SOCP solves ({time.perf_counter() - t_start:.1f} s)",
+    except _Budget as exc:
+        last = stats["status"].replace("_", " ") if stats["status"] else "none solved"
+        limit = (f"its {budget_s:.3g}-s wall-clock budget (watchdog)" if exc.kind == "watchdog" else
+                 f"its budget of {max_socp} SOCP solves")
+        plan = ConvexPlan(False, f"budget exceeded: the convex {sequence} solve stopped at {limit} after "
+                          f"{stats['socp']} SOCP solves, {stats['iterations']} accepted iterations (last SOCP "
+                          f"status: {last}; {time.perf_counter() - t_start:.2f} s)",
                           sequence, config.targets.name, t_s)
         plan.iterations, plan.socp_solves = stats["iterations"], stats["socp"]
         plan.solve_time_ms = (time.perf_counter() - t_start) * 1e3
