@@ -108,10 +108,36 @@ def test_pinson_option5_gravity_is_feasible_but_not_better(solved):
     assert cvx.propellant_kg - 0.5 <= p5.propellant_kg < cvx.propellant_kg * 1.002
 
 
-def test_compiled_problem_is_dpp_and_reused():
+def test_the_problem_is_built_once_per_size():
     a = get_problem(41, 2)
-    assert a.problem.is_dcp(dpp=True)
-    assert get_problem(41, 2) is a
+    assert get_problem(41, 2) is a and get_problem(43, 2) is not a
+
+
+def test_the_assembled_socp_is_the_cvxpy_model(set3_state, monkeypatch):
+    """BurnSOCP writes Clarabel's matrices itself; on the parameters of the first two
+    successive iterations it has the cvxpy model's optimum (CvxpyBurnSOCP, DPP): cost, controls,
+    the velocity rows' duals (the primer) agree to the solver's accuracy."""
+    import deorbit_guidance.convex.solver as solver
+    from deorbit_guidance.convex.socp import BurnSOCP, CvxpyBurnSOCP
+    cfg, ind, rc, vc, lead = set3_state
+    seen = []
+    params = solver._params
+    monkeypatch.setattr(solver, "_params", lambda *a, **k: seen.append(params(*a, **k)) or seen[-1])
+    solve_convex(ind.t0_s, rc, vc, cfg.vehicle.mass_kg, cfg, ind.target_unit, "CBC", coast_s=lead, max_socp_solves=2)
+    assert len(seen) == 2
+    for vals in seen:
+        n, k = len(vals["ubar"]), len(vals["b"])
+        a, c = BurnSOCP(n, k), CvxpyBurnSOCP(n, k)
+        assert a.solve(None, **dict(vals)) == c.solve(None, **dict(vals)) == "optimal"
+        w = solver.VIRTUAL_CONTROL_WEIGHT
+        # (Clarabel's accuracy floor: its feasibility tolerance 1e-8 on the state rows leaves
+        # ν ~ 1e-8, which costs W·1e-8 = 1e-5, 8 ms of burn; a wrong row costs far more)
+        assert abs((a.ds + w * np.abs(a.nu).sum()) - (c.ds + w * np.abs(c.nu).sum())) < 5e-5
+        assert abs(a.ds - c.ds) < 5e-5
+        assert np.max(np.abs(a.u - c.u)) < 5e-3 * np.max(np.linalg.norm(c.u, axis=1))     # (a flat optimum)
+        assert np.max(a.sigma - np.linalg.norm(a.u, axis=1)) < 1e-6
+        da, dc = a.duals / np.linalg.norm(a.duals), c.duals / np.linalg.norm(c.duals)
+        assert min(np.max(np.abs(da - dc)), np.max(np.abs(da + dc))) < 1e-3
 
 
 @pytest.mark.slow

@@ -259,7 +259,8 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats, resume=False):
     reference that already meets the EI conditions and that no step improves is final
     without an accepted step first (a cold start needs one), and after RESUME_SOCPS SOCPs
     a reference that meets them is final (the re-solve corrects a one-cycle deviation; the
-    steps after that trade noise at Clarabel's accuracy floor, 1e-3 s of burn)."""
+    steps after that trade noise at Clarabel's accuracy floor, 1e-3 s of burn); a resumed
+    solve ends without the polish (_final): its plan has no dual primer."""
     n = len(u)
     ref = _evaluate(ctx, r0, v0, sbar, u)
     if ref is None:
@@ -277,42 +278,42 @@ def _inner(ctx, r0, v0, sbar, u, deadline, stats, resume=False):
     for it in range(MAX_ITER):
         _watch(deadline)
         if resume and it >= RESUME_SOCPS and np.max(np.abs(ref.psi)) < PSI_TOL:
-            return _polish(ctx, r0, v0, ref, prob, hist, stats)     # a cycle's re-solve: its best so far
+            return _final(ctx, r0, v0, ref, prob, hist, stats, resume)     # a cycle's re-solve: its best so far
         sb = ref.sbar
         status = _socp(ctx, prob, deadline, stats, kappa, r0, v0, ref)
         if status not in ("optimal", "optimal_inaccurate"):
             if _DEBUG:
                 print(f"  it {it} kappa {kappa:.2e} SOCP status {status}")
             if (hist or feasible_start) and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
-                return _polish(ctx, r0, v0, ref, prob, hist, stats)
+                return _final(ctx, r0, v0, ref, prob, hist, stats, resume)
             kappa *= 0.25
             if kappa < TRUST_MIN:
                 return f"SOCP {status}", ref, prob, hist
             continue
-        ds = float(prob.ds.value)
-        cand = _evaluate(ctx, r0, v0, sb + ds, np.asarray(prob.u.value))
+        ds = prob.ds
+        cand = _evaluate(ctx, r0, v0, sb + ds, prob.u)
         if _DEBUG:
-            print(f"  it {it} kappa {kappa:.2e} ds {ds * ctx.sc.time_s:+.6f} s nu {np.max(np.abs(prob.nu.value)):.2e} "
+            print(f"  it {it} kappa {kappa:.2e} ds {ds * ctx.sc.time_s:+.6f} s nu {np.max(np.abs(prob.nu)):.2e} "
                   f"psi_ref {np.max(np.abs(ref.psi)):.2e} psi_new {np.max(np.abs(cand.psi)) if cand else float('nan'):.2e} "
                   f"dmerit {(cand.merit - ref.merit) if cand else float('nan'):+.3e}")
         if cand is None or cand.merit > ref.merit + 1e-13:
             if (hist or feasible_start) and np.max(np.abs(ref.psi)) < PSI_TOL and kappa < STOP_KAPPA:
-                return _polish(ctx, r0, v0, ref, prob, hist, stats)   # feasible, and no step improves it
+                return _final(ctx, r0, v0, ref, prob, hist, stats, resume)   # feasible, and no step improves it
             kappa *= 0.25
             if kappa < TRUST_MIN:
                 if np.max(np.abs(ref.psi)) < FLOOR_PSI_TOL:
-                    return _polish(ctx, r0, v0, ref, prob, hist, stats)   # no better step: a local optimum
+                    return _final(ctx, r0, v0, ref, prob, hist, stats, resume)   # no better step: a local optimum
                 return "trust region collapsed", ref, prob, hist
             continue
         dr = float(np.max(np.linalg.norm(cand.r - ref.r, axis=1))) * ctx.sc.length_m
         hist.append(dr)
         ref = cand
         stats["iterations"] += 1
-        stats["nu"] = float(np.max(np.abs(prob.nu.value))) if prob.nu.value is not None else 0.0
-        stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
+        stats["nu"] = float(np.max(np.abs(prob.nu))) if prob.nu is not None else 0.0
+        stats["slack"] = float(np.max(prob.sigma - np.linalg.norm(prob.u, axis=1)))
         kappa = min(1.0, 2.0 * kappa)
         if np.max(np.abs(ref.psi)) < PSI_TOL and (dr < POS_TOL_M or abs(ds) < COST_TOL):
-            return _polish(ctx, r0, v0, ref, prob, hist, stats)
+            return _final(ctx, r0, v0, ref, prob, hist, stats, resume)
     return f"no convergence in {MAX_ITER} iterations", ref, prob, hist
 
 
@@ -335,6 +336,17 @@ def _params(ctx, r0, v0, ref, kappa):
                 ubar=ref.u, delta_u=kappa * TRUST_U * ctx.T * math.sqrt(n))
 
 
+def _final(ctx, r0, v0, ref, prob, hist, stats, resume):
+    """The converged reference: polished for the duals (_polish), or as it is for a later
+    guidance cycle's re-solve (the guidance flies the directions, not the primer: one SOCP
+    less per cycle). Its relaxation slack is then that of its own controls."""
+    if not resume:
+        return _polish(ctx, r0, v0, ref, prob, hist, stats)
+    a, _ = full_thrust(ctx, ref.sbar * np.linspace(0.0, 1.0, len(ref.u)))
+    stats["slack"] = float(np.max(a - np.linalg.norm(ref.u, axis=1)))
+    return "", ref, None, hist
+
+
 def _polish(ctx, r0, v0, ref, prob, hist, stats):
     """One more SOCP about the converged reference with the trust region opened wide, so that
     no trust-region multiplier enters the duals the primer is read from (at a local optimum
@@ -343,8 +355,8 @@ def _polish(ctx, r0, v0, ref, prob, hist, stats):
     another linearised solution and the dual primer is not that of the plan."""
     status = _socp(ctx, prob, ctx.deadline, stats, POLISH_KAPPA, r0, v0, ref)
     if status in ("optimal", "optimal_inaccurate"):
-        stats["slack"] = float(np.max(np.asarray(prob.s.value) - np.linalg.norm(prob.u.value, axis=1)))
-        cand = _evaluate(ctx, r0, v0, ref.sbar + float(prob.ds.value), np.asarray(prob.u.value))
+        stats["slack"] = float(np.max(prob.sigma - np.linalg.norm(prob.u, axis=1)))
+        cand = _evaluate(ctx, r0, v0, ref.sbar + prob.ds, prob.u)
         stats["polish_step_m"] = (float(np.max(np.linalg.norm(cand.r - ref.r, axis=1))) * ctx.sc.length_m
                                   if cand is not None else float("nan"))
         if cand is not None and cand.merit <= ref.merit + 1e-12 and np.max(np.abs(cand.psi)) < FLOOR_PSI_TOL:
@@ -503,8 +515,8 @@ def _finish(ctx, t_s, lead_s, seq, status, ref, prob, hist, stats, t_start):
     arcs.append(ConvexArc("coast", plan.cutoff_s, t_ei_s - plan.burn_time_s))
     plan.arcs = arcs
     # primer vector from the duals of the velocity rows: u_j enters rows j-1 and j (trapezoid)
-    if prob is not None and prob.vel[0].dual_value is not None:
-        lam = prob.velocity_duals()
+    if prob is not None and prob.duals is not None:
+        lam = prob.duals
         p = np.zeros((n, 3))
         p[1:] += lam
         p[:-1] += lam
