@@ -9,7 +9,7 @@ from numba import njit
 
 from ..errors import PlanError
 from ..perturbed import j2_perturbation
-from .dynamics import full_thrust
+from .dynamics import coast_to_ei_batch, full_thrust
 
 
 def steer(r, v, alpha, beta):
@@ -87,6 +87,29 @@ def guess_residual(ctx, r, v):
     return psi[0, 1:] / np.linalg.norm(J, axis=1)
 
 
+def guess_residuals(ctx, R, V):
+    """guess_residual for a batch of states (B, 3) (Kepler: one batched coast and ψ; J2: row
+    by row), (B, k − 1)."""
+    if ctx.j2:
+        return np.array([guess_residual(ctx, r, v) for r, v in zip(R, V, strict=True)])
+    k1 = ctx.term.k - 1
+    hit, re, ve, D = coast_to_ei_batch(R, V, ctx.term.r_ei)
+    out = np.empty((len(R), k1))
+    if hit.any():
+        psi, G = ctx.term.psi_grad(re[hit], ve[hit])
+        J = np.swapaxes(G[:, :, 1:], 1, 2) @ D[hit]
+        out[hit] = psi[:, 1:] / np.linalg.norm(J, axis=2)
+    miss = ~hit
+    if miss.any():                          # the perigee penalty of guess_residual
+        r, v = R[miss], V[miss]
+        hh = np.linalg.norm(np.cross(r, v), axis=1)
+        energy = 0.5 * np.einsum("bi,bi->b", v, v) - 1.0 / np.linalg.norm(r, axis=1)
+        e = np.sqrt(np.maximum(0.0, 1.0 + 2.0 * energy * hh * hh))
+        rp = hh * hh / (1.0 + e)
+        out[miss] = (1.0 + 10.0 * np.maximum(rp - ctx.term.r_ei, 0.0))[:, None]
+    return out
+
+
 def cold_burn(ctx, r0, v0, check=None):
     """k = 0 reference: a full-thrust burn steered at fixed angles to the local velocity
     (pitch, and yaw when the set has a crossrange condition), its length and angles fitted
@@ -97,24 +120,34 @@ def cold_burn(ctx, r0, v0, check=None):
     from scipy.optimize import least_squares
     dt = 4.0 / ctx.sc.time_s
     t_max = ctx.config.limits.burn_time_max_s / ctx.sc.time_s
-    # scan: for each pitch, one march in 8-s steps, the EI error read at every step
-    scan = []
+    # scan: for each pitch, one march in 8-s steps, the EI error read at every step (all the
+    # pitches marched together, their errors in one batched evaluation)
     h = 8.0 / ctx.sc.time_s
-    for alpha in np.radians(np.arange(-80.0, 81.0, 10.0)):
-        r, v, t = np.array(r0, float), np.array(v0, float), 0.0
-        best_a, worse = (math.inf, 0.0), 0
-        while t < t_max:
-            r, v = burn_guess(ctx, r, v, h, alpha, 0.0, h, z0=full_thrust(ctx, np.array([t]))[1][0])
-            t += h
-            check()
-            err = float(np.linalg.norm(guess_residual(ctx, r, v)))
-            if err < best_a[0]:
-                best_a, worse = (err, t), 0
-            elif best_a[0] < 1.0:
-                worse += 1
-                if worse > 40:
-                    break
-        scan.append((best_a[0], best_a[1], alpha))
+    alphas = np.radians(np.arange(-80.0, 81.0, 10.0))
+    npitch = len(alphas)
+    R = np.tile(np.asarray(r0, float), (npitch, 1))
+    V = np.tile(np.asarray(v0, float), (npitch, 1))
+    best_err = np.full(npitch, math.inf)
+    best_t = np.zeros(npitch)
+    worse = np.zeros(npitch, int)
+    active = np.ones(npitch, bool)
+    t = 0.0
+    while t < t_max and active.any():
+        z0 = full_thrust(ctx, np.array([t]))[1][0]
+        idx = np.flatnonzero(active)
+        for i in idx:
+            R[i], V[i] = burn_guess(ctx, R[i], V[i], h, alphas[i], 0.0, h, z0=z0)
+        t += h
+        check()
+        errs = np.linalg.norm(guess_residuals(ctx, R[idx], V[idx]), axis=1)
+        for i, err in zip(idx, errs, strict=True):
+            if err < best_err[i]:
+                best_err[i], best_t[i], worse[i] = err, t, 0
+            elif best_err[i] < 1.0:
+                worse[i] += 1
+                if worse[i] > 40:
+                    active[i] = False
+    scan = [(float(best_err[i]), float(best_t[i]), float(alphas[i])) for i in range(npitch)]
     scan.sort()
     n_ang = 2 if ctx.term.k - 1 >= 3 else 1
     best = None

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..kepler import propagate, time_to_radius
+from ..kepler import mean_anomaly, propagate, time_to_radius
 from ..perturbed import coast_to_radius_j2, j2_acceleration, j2_perturbation
 
 
@@ -231,6 +231,47 @@ class CoastMap:
         if hit is None:
             return None
         return hit[0] / T, hit[1] / L, hit[2] / V
+
+
+def coast_to_ei_batch(r, v, r_ei):
+    """CoastMap.__call__ (Kepler, with the Jacobian) on a batch of burn-end states (B, 3):
+    (hit (B,) bool, r_EI, v_EI, D (B, 6, 6)), rows that do not reach the EI radius masked
+    out (their values are not used). kepler.time_to_radius written out on arrays; the cold
+    start's scan evaluates all its pitches at once with it."""
+    r = np.asarray(r, float)
+    v = np.asarray(v, float)
+    B = r.shape[0]
+    with np.errstate(all="ignore"):
+        h = np.cross(r, v)
+        hn = np.linalg.norm(h, axis=1)
+        r0n = np.linalg.norm(r, axis=1)
+        energy = 0.5 * np.einsum("bi,bi->b", v, v) - 1.0 / r0n
+        a = -0.5 / energy
+        p = hn * hn
+        e_vec = np.cross(v, h) - r / r0n[:, None]
+        e = np.linalg.norm(e_vec, axis=1)
+        rp = p / (1 + e)
+        ra = np.where(e < 1, p / (1 - e), np.inf)
+        hit = (r0n > r_ei) & (a > 0) & (rp <= r_ei) & (r_ei <= ra) & (e >= 1e-12)
+        cos_nu = np.clip((p / r_ei - 1) / e, -1, 1)
+        nu_t = -np.arccos(cos_nu)
+        cos_nu0 = np.clip((p / r0n - 1) / e, -1, 1)
+        nu0 = np.arccos(cos_nu0) * np.where(np.einsum("bi,bi->b", r, v) >= 0, 1.0, -1.0)
+        dM = (mean_anomaly(nu_t, e) - mean_anomaly(nu0, e)) % (2 * np.pi)
+        t = dM / a ** -1.5
+    hit &= np.isfinite(t)
+    re = np.zeros((B, 3))
+    ve = np.zeros((B, 3))
+    D = np.zeros((B, 6, 6))
+    if hit.any():
+        rr, vv, stm = propagate(r[hit], v[hit], t[hit], want_stm=True)
+        ren = np.linalg.norm(rr, axis=1)
+        rh = rr / ren[:, None]
+        xdot = np.concatenate([vv, -rr / ren[:, None] ** 3], axis=1)
+        row = np.concatenate([rh, np.zeros_like(rh)], axis=1)
+        proj = np.eye(6)[None] - xdot[:, :, None] * row[:, None, :] / np.einsum("bi,bi->b", rh, vv)[:, None, None]
+        re[hit], ve[hit], D[hit] = rr, vv, proj @ stm
+    return hit, re, ve, D
 
 
 def rtn_frame(r, v):

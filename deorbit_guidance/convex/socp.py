@@ -1,7 +1,6 @@
 """The burn SOCP of the convex method, built once per (nodes, terminal rows) as Clarabel's
 conic matrices (BurnSOCP: a fixed sparsity pattern, so a successive iteration or a guidance
-cycle only writes numbers and updates the solver's data; no cvxpy import or canonicalisation
-at run time). CvxpyBurnSOCP is the same problem modelled in cvxpy (DPP Parameters), the
+cycle only writes numbers into it; no cvxpy import or canonicalisation at run time). CvxpyBurnSOCP is the same problem modelled in cvxpy (DPP Parameters), the
 reference the assembly is tested against.
 
 The engine is not throttleable (thrust T or 0, as the plant flies it), so the burn is at full
@@ -175,8 +174,7 @@ def _clarabel():
 class BurnSOCP:
     """The burn SOCP of the module doc assembled as Clarabel's conic matrices directly, once per
     (N, k): the sparsity pattern is fixed, a solve writes the numbers into it (numpy, no
-    canonicalisation) and updates the solver's data in place (Clarabel's data update keeps its
-    allocations and symbolic factorisation). `solve(deadline, **values)` takes the values of
+    canonicalisation) and hands them to a new Clarabel solver (_run). `solve(deadline, **values)` takes the values of
     solver._params; afterwards ds, u (N, 3), sigma (N), nu (k) and duals (the velocity rows'
     multipliers, (N−1, 3)) hold the solution.
 
@@ -214,7 +212,6 @@ class BurnSOCP:
         self._q[self.oT:self.oT + k] = VIRTUAL_CONTROL_WEIGHT
         self._cones = [cl.ZeroConeT(6 * M), cl.NonnegativeConeT(2 * k + 3)] + \
             [cl.SecondOrderConeT(4)] * N + [cl.SecondOrderConeT(7), cl.SecondOrderConeT(3 * N + 1)]
-        self._solver = None
         self.ds: float = 0.0                    # the solution (after an optimal solve)
         self.u: np.ndarray | None = None
         self.sigma: np.ndarray | None = None
@@ -320,18 +317,11 @@ class BurnSOCP:
         return st
 
     def _run(self, A, b, time_limit, loose):
-        st = self._settings(time_limit, loose)
-        if self._solver is not None and not loose and self._solver.is_data_update_allowed():
-            try:
-                self._solver.update(A=A, b=b, settings=st)
-                return self._solver.solve()
-            except Exception:                   # (pattern and sizes are fixed: not expected)
-                self._solver = None
-        solver = self._cl.DefaultSolver(self._P, self._q, A, b, self._cones, st)
-        sol = solver.solve()
-        if not loose:
-            self._solver = solver
-        return sol
+        """One Clarabel solve from scratch: a solver made for these numbers (its equilibration
+        is theirs; a data update would keep the scaling of the problem solved before, which on
+        the cold start's widely varying trust regions ended in InsufficientProgress, and would
+        make a solve depend on the one before it: the same request, the same plan)."""
+        return self._cl.DefaultSolver(self._P, self._q, A, b, self._cones, self._settings(time_limit, loose)).solve()
 
     def solve(self, deadline: float | None = None, **values):
         """Write the values (solver._params) into the matrices and solve; returns the status in
@@ -377,7 +367,7 @@ class BurnSOCP:
 
 
 _CACHE: dict = {}
-_BUILD_S = [0.5]         # wall time of the last build (and first solve's compile): one more fits?
+_BUILD_S = [0.05]        # wall time of the last build (and first solve's compile): one more fits?
 
 
 def get_problem(n_nodes: int, n_terminal: int, deadline: float | None = None) -> BurnSOCP | None:
