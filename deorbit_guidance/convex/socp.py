@@ -178,9 +178,11 @@ class BurnSOCP:
     solver._params; afterwards ds, u (N, 3), sigma (N), nu (k) and duals (the velocity rows'
     multipliers, (N−1, 3)) hold the solution.
 
-    Variables x = (r_1..r_{N−1}, v_1..v_{N−1}, u_0..u_{N−1}, ds, t_1..t_k): r_0, v_0 are the
-    given state (moved to the right-hand side), σ_j = σ̄_j + ds σ'_j is substituted into the
-    cone rows, ν = J x_w − b is the epigraph |ν| ≤ t (cost ds + W Σ t)."""
+    Variables x = (r_1..r_{N−1}, v_1..v_{N−1}, u_0..u_{N−1}, ds, t_1..t_k, ν_1..ν_k): r_0, v_0
+    are the given state (moved to the right-hand side), σ_j = σ̄_j + ds σ'_j is substituted into
+    the cone rows, J x_w − ν = b are equality rows and |ν| ≤ t its epigraph (cost ds + W Σ t).
+    (With ν substituted, ±(J x_w − b) ≤ t, a third of the cycles' SOCPs ended in Clarabel's
+    InsufficientProgress.)"""
 
     def __init__(self, n_nodes: int, n_terminal: int):
         cl = _clarabel()
@@ -193,9 +195,11 @@ class BurnSOCP:
         self.oV, self.oU = 3 * M, 6 * M
         self.oD = self.oU + 3 * N
         self.oT = self.oD + 1
-        self.n_var = self.oT + k
+        self.oN = self.oT + k
+        self.n_var = self.oN + k
         self.Q0 = 3 * M                                  # velocity rows
-        self.NN0 = 6 * M                                 # nonnegative rows
+        self.E0 = 6 * M                                  # ν rows
+        self.NN0 = 6 * M + k                             # nonnegative rows
         self.S0 = self.NN0 + 2 * k + 3                   # node cones
         self.X0 = self.S0 + 4 * N                        # burn-end trust cone
         self.U0 = self.X0 + 7                            # control trust cone
@@ -210,7 +214,7 @@ class BurnSOCP:
         self._q = np.zeros(self.n_var)
         self._q[self.oD] = 1.0
         self._q[self.oT:self.oT + k] = VIRTUAL_CONTROL_WEIGHT
-        self._cones = [cl.ZeroConeT(6 * M), cl.NonnegativeConeT(2 * k + 3)] + \
+        self._cones = [cl.ZeroConeT(6 * M + k), cl.NonnegativeConeT(2 * k + 3)] + \
             [cl.SecondOrderConeT(4)] * N + [cl.SecondOrderConeT(7), cl.SecondOrderConeT(3 * N + 1)]
         self.ds: float = 0.0                    # the solution (after an optimal solve)
         self.u: np.ndarray | None = None
@@ -257,12 +261,14 @@ class BurnSOCP:
             add(vr, np.broadcast_to(self._r(j, mm), vr.shape))
             add(vr[1:], np.broadcast_to(self._r(j2 - 1, mm), vr[1:].shape))
         add(vr, np.full_like(vr, self.oD))
-        # terminal rows: ±(J x_w) − t
+        # ν rows J x_w − ν = b, then terminal rows ±ν − t ≤ 0
         xw = np.r_[[self._r(N - 1, c) for c in range(3)], [self._v(N - 1, c) for c in range(3)]]
+        add(self.E0 + np.arange(k)[:, None], xw[None, :])
+        add(self.E0 + np.arange(k), self.oN + np.arange(k))
         for sgn in range(2):
-            rr = self.NN0 + sgn * k + np.arange(k)[:, None]
-            add(rr, xw[None, :])
-            add(rr[:, 0], self.oT + np.arange(k))
+            rr = self.NN0 + sgn * k + np.arange(k)
+            add(rr, self.oN + np.arange(k))
+            add(rr, self.oT + np.arange(k))
         add(np.arange(3) + self.NN0 + 2 * k, np.full(3, self.oD))          # |ds| ≤ δ_s, ds ≥ ds_min
         # node cones (σ_j, u_j)
         jn = np.arange(N)
@@ -286,7 +292,7 @@ class BurnSOCP:
         for mm in range(3):
             D += [-hG[1:, :, mm].ravel(), -hG[1:-1, :, mm].ravel()]
         D += [(-h1 * np.asarray(v["fsum"], float)).ravel()]
-        D += [J.ravel(), -np.ones(k), -J.ravel(), -np.ones(k)]
+        D += [J.ravel(), -np.ones(k), np.ones(k), -np.ones(k), -np.ones(k), -np.ones(k)]
         D += [np.array([1.0, -1.0, -1.0])]
         D += [-np.asarray(v["sig_der"], float), -np.ones(3 * N), -np.ones(6), -np.ones(3 * N)]
         data = np.concatenate(D)
@@ -297,8 +303,7 @@ class BurnSOCP:
         b[self.Q0:self.Q0 + 3 * M] = (hc[1:] + hc[:-1]).ravel()
         b[self.Q0:self.Q0 + 3] += v0 + hG[0] @ r0
         bt = np.asarray(v["b"], float)
-        b[self.NN0:self.NN0 + k] = bt
-        b[self.NN0 + k:self.NN0 + 2 * k] = -bt
+        b[self.E0:self.E0 + k] = bt
         b[self.NN0 + 2 * k:self.NN0 + 2 * k + 3] = [float(v["delta_s"]), float(v["delta_s"]), -float(v["ds_min"])]
         b[self.S0 + 4 * np.arange(N)] = np.asarray(v["sig_bar"], float)
         b[self.X0] = float(v["delta"])
@@ -359,9 +364,7 @@ class BurnSOCP:
             self.ds = float(x[self.oD])
             self.u = x[self.oU:self.oD].reshape(self.N, 3)
             self.sigma = np.asarray(values["sig_bar"], float) + self.ds * np.asarray(values["sig_der"], float)
-            J = np.asarray(values["J"], float)
-            xw = np.r_[x[self._r(self.N - 1, 0):self._r(self.N - 1, 0) + 3], x[self._v(self.N - 1, 0):self._v(self.N - 1, 0) + 3]]
-            self.nu = J @ xw - np.asarray(values["b"], float)
+            self.nu = x[self.oN:self.oN + self.k]
             self.duals = np.asarray(sol.z, float)[self.Q0:self.Q0 + 3 * (self.N - 1)].reshape(self.N - 1, 3)
         return out
 
