@@ -193,7 +193,7 @@ def _plan_kepler(t_s, r, v, mass_kg, config, seq, t_start, budget, opp: Opportun
                     if circular:
                         plans = search_circular(solver, first, grid, t_s, r, v, mass_kg, mu)
                     else:
-                        plans = search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, stop_at_gap=seeded)
+                        plans = search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, seeded=seeded)
                     total_iters += sum(p.iterations for p in plans)
                     if pinnable(config):
                         # the window's active bound: plans near it re-solved with Θ_EI held there

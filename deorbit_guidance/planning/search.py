@@ -10,6 +10,7 @@ import numpy as np
 from ..kepler import coast_si, time_to_periapsis_s
 from ..sequences import sequence
 from ..site import site_crossrange_rad
+from ..solution import Plan
 from .warm_start import shifted
 
 
@@ -132,7 +133,7 @@ def search_circular(solver, first, grid, t_s, r, v, mass_kg, mu):
     # the first of equal burns, i.e. the earliest (a circle without a range window has many)
     return sorted(plans, key=lambda p: p.t0_s)
 
-def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=None, stop_at_gap=False):
+def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=None, seeded=False):
     """Plans across the grid on a non-circular orbit: continuation in the burn-start time
     outwards from the first plan in both directions (Solver.march), the leading coast of
     CBC optimised at each point, so that points a plan coasts past are the same plan and
@@ -142,10 +143,14 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
     a branch of solutions can live between two grid points (elliptic-15, Set 3, thesis
     profile: converged plans only for burn starts 24,150-24,540 s, the cheapest in the
     window, 753 s, between the grid points 23,978 and 24,710 s). Points where nothing
-    converges are left out. `stop_at_gap`: a direction ends at the first grid point where
-    nothing converges, neither there nor in the gap before it (the search started from an opportunity's
-    template, the optimum of its branch: beyond the branch's end a burn start has no plan to
-    this pass, and cold solves that find none there were most of an unseeded search's cost)."""
+    converges are left out. `seeded` (the first plan is the opportunity's template, the optimum
+    of its branch, search.seeded_first_plan): the seed's branch is followed by continuation
+    only, no cold solves, and a direction ends at the first grid point where the continuation
+    fails, there and in the gap before it. Beyond the branch's end a burn start has no plan to
+    this pass, and the cold solves that found none there were most of a seeded search's cost:
+    dropping them cut the shooting residuals of the J2-aware `auto` first plans of the seeded
+    catalogue cases by 1.3-4x with the same plans (one 0.013 % dearer, elliptic-4;
+    benchmarks/bench_first_plans.py, docs/first_plans.md)."""
     coast_first = sequence(seq).coast_first
     c_first = first.t0_s - t_s
     i0 = int(np.searchsorted(grid, c_first))
@@ -159,8 +164,11 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
         plan = None
         if warm is not None:
             plan = solver.solve(t_s + c, rc, vc, mass_kg, warm=warm, quick=True, coast_steps=15)
-        if plan is None or not plan.converged:
+        if (plan is None or not plan.converged) and not seeded:
             plan = solver.solve(t_s + c, rc, vc, mass_kg, cheap=True)
+        if plan is None:
+            plan = Plan(False, "the continuation did not reach this burn start", seq, solver.config.targets.name,
+                        t_s + c, mass_kg=mass_kg)
         plan.manual_coast_s = c
         return plan
 
@@ -188,7 +196,7 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
                         prev, filled = q, True
                 if filled:
                     plan = at(prev, c)
-                elif stop_at_gap:
+                elif seeded:
                     break
             c_prev = c
             if plan.converged:
