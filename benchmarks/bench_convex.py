@@ -4,13 +4,9 @@ closed loop with ConvexGuidance and the plant.
     nice -n 10 .venv/bin/python benchmarks/bench_convex.py [--case circular-15] [--targets set3]
         [--repeat 5] [--warm-cycles 50] [--closed-loop] [--json out.json]
 
-compile: the first solve_convex in the process (cvxpy builds and compiles the DPP problem once
-         per node count; later solves only update its Parameters)
-cold:    solve_convex from the indirect plan's ignition state, no warm start (fitted steered-burn
-         guess, then successive convexification)
-warm:    the re-solves of the burn's first --warm-cycles guidance cycles (1 s apart), each from
-         the state the last plan flies to, warm-started from that plan (what ConvexGuidance
-         does every second of the burn): median, p99 (the cli bench's rank rule) and max
+first, cold, warm: `deorbit bench`'s convex rows (cli/bench.py bench_convex): the first
+         solve_convex in the process, cold solves from the indirect plan's ignition state, and
+         the re-solves of the burn's first --warm-cycles guidance cycles (1 s apart)
 closed loop: ConvexGuidance + sim_node.plant.Plant via closed_loop.fly; the EI miss and the
          guidance cycle times (first update = target point + ignition search)
 dds:     `deorbit sim --method convex` over real DDS (sim and guidance nodes as processes, the
@@ -24,15 +20,11 @@ import json
 import statistics
 import time
 
-import numpy as np
-
 from deorbit_guidance.cases import get_case
+from deorbit_guidance.cli.bench import bench_convex
 from deorbit_guidance.config import GuidanceConfig
-from deorbit_guidance.convex import ConvexGuidance, solve_convex
-from deorbit_guidance.convex.dynamics import coast, propagate_burn
-from deorbit_guidance.planning import plan_deorbit
+from deorbit_guidance.convex import ConvexGuidance
 from deorbit_guidance.targets import TargetSpec
-from deorbit_guidance.units import Scales
 
 
 def stats(xs):
@@ -55,52 +47,7 @@ def main(argv=None):
     cfg = GuidanceConfig(targets=TargetSpec(name=a.targets))
     r, v = get_case(a.case).state(cfg.profile.mu_m3ps2)
     m0 = cfg.vehicle.mass_kg
-    ind = plan_deorbit(0.0, r, v, m0, cfg)
-    lead = [x for x in ind.arcs if x.kind == "burn"][0].start_s
-    sc = Scales(cfg.profile.mu_m3ps2, m0, cfg.profile.r_ref_m)
-    rc, vc = coast(r / sc.length_m, v / sc.velocity_mps, (ind.manual_coast_s + lead) / sc.time_s, 0.0)
-    rc, vc = rc * sc.length_m, vc * sc.velocity_mps
-    t_ig = ind.t0_s + lead
-    out = {"case": a.case, "targets": a.targets}
-
-    t = time.perf_counter()
-    first = solve_convex(t_ig, rc, vc, m0, cfg, ind.target_unit, "BC")
-    out["compile_and_cold_ms"] = (time.perf_counter() - t) * 1e3
-    cold = []
-    for _ in range(a.repeat):
-        t = time.perf_counter()
-        p = solve_convex(t_ig, rc, vc, m0, cfg, ind.target_unit, "BC")
-        cold.append((time.perf_counter() - t) * 1e3)
-    out["cold"] = stats(cold)
-    out["cold_socp_solves"] = p.socp_solves
-    out["propellant_kg"] = {"convex": p.propellant_kg, "indirect": ind.propellant_kg,
-                            "diff_pct": 100 * (p.propellant_kg / ind.propellant_kg - 1)}
-    # the burn's guidance cycles: fly 1 s exactly along the last plan, re-solve from there warm
-    c_nd = cfg.vehicle.thrust_n / cfg.vehicle.mass_flow_kgps / sc.velocity_mps
-    x = (rc / sc.length_m, vc / sc.velocity_mps)
-    plan, t_k, m_k = p, t_ig, m0
-    warm, socps, props = [], [], []
-    for _ in range(min(a.warm_cycles, int(p.burn_time_s) - 4)):
-        tt = np.linspace(0.0, 1.0, 3)
-        acc = cfg.vehicle.thrust_n / (m_k - cfg.vehicle.mass_flow_kgps * tt) / sc.accel_mps2
-        u = np.array([plan.direction_at(t_k - plan.t0_s + dt) for dt in tt]) * acc[:, None]
-        r1, v1, _ = propagate_burn(x[0], x[1], tt / sc.time_s, u, np.linalg.norm(u, axis=1), c_nd, 0.0)
-        x, t_k, m_k = (r1[-1], v1[-1]), t_k + 1.0, m_k - cfg.vehicle.mass_flow_kgps
-        t = time.perf_counter()
-        w = solve_convex(t_k, x[0] * sc.length_m, x[1] * sc.velocity_mps, m_k, cfg, ind.target_unit, "BC", warm=plan)
-        warm.append((time.perf_counter() - t) * 1e3)
-        socps.append(w.socp_solves)
-        if not w.converged:
-            break
-        plan = w
-        props.append(m0 - m_k + w.propellant_kg)
-    out["warm"] = stats(warm)
-    out["warm_socp_solves"] = {"median": statistics.median(socps), "max": max(socps)}
-    out["warm_converged"] = bool(w.converged)
-    out["warm_cutoff_change_s"] = (plan.t0_s + plan.burn_time_s) - (t_ig + p.burn_time_s)
-    out["warm_propellant_kg"] = {"first": props[0], "last": props[-1], "max_diff_pct": 100 * max(
-        abs(q / p.propellant_kg - 1) for q in props)}
-    assert first.converged and p.converged
+    out = {"case": a.case, **bench_convex(a.case, a.targets, a.repeat, a.warm_cycles)}
     if a.closed_loop:
         from deorbit_guidance.closed_loop import fly
         g = ConvexGuidance(cfg)

@@ -18,7 +18,11 @@ def test_bench_quick_json_reports_every_section(capsys, tmp_path):
         for key in ("first_plan", "cold", "warm"):
             assert math.isfinite(fig["kepler"][tg][key]["median_ms"])
     assert fig["j2"]["warm"]["n"] > 0 and fig["loop"]["kepler_cbc"]["reached"]
-    assert "x DOP853" in out.read_text()
+    c = fig["convex"]
+    assert c["converged"] and c["warm"]["n"] > 0 and "warm_reason" not in c, c
+    assert abs(c["propellant_kg"] / c["indirect_propellant_kg"] - 1) < 2e-3
+    text = out.read_text()
+    assert "x DOP853" in text and "convex (SOCP)" in text
 
 
 def test_bench_bad_case_exits_2(capsys):

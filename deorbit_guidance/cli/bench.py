@@ -42,6 +42,7 @@ GOALS = {
     "kepler.first_plan": ("dop853", 25.0), "j2.warm_median_ms": ("ms", 3.0),
     "j2.first_plan_s": ("s", 1.0), "j2.cold_median_ms": ("ms", 300.0),
     "loop.j2_auto_s": ("s", 5.0), "loop.dds_x_realtime": ("x", 2000.0),
+    "convex.cold_median_ms": ("ms", 1000.0), "convex.warm_p99_ms": ("ms", 100.0),     # issue 31
 }
 _SIM_LOG = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[sim_node\]: (.*)$")
 
@@ -160,6 +161,62 @@ def bench_j2(case, repeat, auto=True):
     return out
 
 
+def bench_convex(case, targets="set3", repeat=5, warm_cycles=50):
+    """The convex method's BC solves from the indirect plan's ignition state: the first (numba
+    kernels and Clarabel set up), cold ones, and the warm re-solves of the burn's first
+    `warm_cycles` guidance cycles (1 s apart, each from the state the last plan flies to, warm
+    from it: what ConvexGuidance does every second of the burn), beside the indirect plan's
+    propellant."""
+    from deorbit_guidance.convex import solve_convex
+    from deorbit_guidance.convex.dynamics import coast, propagate_burn
+    from deorbit_guidance.units import Scales
+    cfg = GuidanceConfig(targets=TargetSpec(name=targets))
+    r, v = get_case(case).state(cfg.profile.mu_m3ps2)
+    m0 = cfg.vehicle.mass_kg
+    ind = plan_deorbit(0.0, r, v, m0, cfg)
+    lead = next(x for x in ind.arcs if x.kind == "burn").start_s
+    sc = Scales(cfg.profile.mu_m3ps2, m0, cfg.profile.r_ref_m)
+    rc, vc = coast(r / sc.length_m, v / sc.velocity_mps, (ind.manual_coast_s + lead) / sc.time_s, 0.0)
+    rc, vc = rc * sc.length_m, vc * sc.velocity_mps
+    t_ig = ind.t0_s + lead
+    first_ms, _ = _ms(lambda: solve_convex(t_ig, rc, vc, m0, cfg, ind.target_unit, "BC"))
+    cold, p = [], None
+    for _ in range(repeat):
+        ms, p = _ms(lambda: solve_convex(t_ig, rc, vc, m0, cfg, ind.target_unit, "BC"))
+        cold.append(ms)
+    assert p is not None
+    out = {"targets": targets, "first_ms": first_ms, "cold": _stats(cold), "cold_socp_solves": p.socp_solves,
+           "converged": bool(p.converged), "propellant_kg": p.propellant_kg,
+           "indirect_propellant_kg": ind.propellant_kg}
+    if not p.converged:
+        out["reason"] = p.reason
+        return out
+    c_nd = cfg.vehicle.thrust_n / cfg.vehicle.mass_flow_kgps / sc.velocity_mps
+    x = (rc / sc.length_m, vc / sc.velocity_mps)
+    plan, t_k, m_k = p, t_ig, m0
+    warm, socps, props = [], [], []
+    for _ in range(min(warm_cycles, int(p.burn_time_s) - 4)):
+        tt = np.linspace(0.0, 1.0, 3)
+        acc = cfg.vehicle.thrust_n / (m_k - cfg.vehicle.mass_flow_kgps * tt) / sc.accel_mps2
+        u = np.array([plan.direction_at(t_k - plan.t0_s + dt) for dt in tt]) * acc[:, None]
+        r1, v1, _ = propagate_burn(x[0], x[1], tt / sc.time_s, u, np.linalg.norm(u, axis=1), c_nd, 0.0)
+        x, t_k, m_k = (r1[-1], v1[-1]), t_k + 1.0, m_k - cfg.vehicle.mass_flow_kgps
+        t = time.perf_counter()
+        w = solve_convex(t_k, x[0] * sc.length_m, x[1] * sc.velocity_mps, m_k, cfg, ind.target_unit, "BC", warm=plan)
+        warm.append((time.perf_counter() - t) * 1e3)
+        socps.append(w.socp_solves)
+        if not w.converged:
+            out["warm_reason"] = w.reason
+            break
+        plan = w
+        props.append(m0 - m_k + w.propellant_kg)
+    out.update(warm=_stats(warm), warm_socp_solves_max=max(socps, default=0),
+               warm_socp_solves_median=statistics.median(socps) if socps else 0,
+               warm_propellant_max_diff_pct=max((100 * abs(q / p.propellant_kg - 1) for q in props), default=None),
+               warm_cutoff_change_s=(plan.t0_s + plan.burn_time_s) - (t_ig + p.burn_time_s))
+    return out
+
+
 def bench_loop(case, auto=True):
     """Wall seconds of whole closed-loop flights in-process."""
     out = {}
@@ -250,6 +307,20 @@ def _lines(fig):
     row("cold solve, median", j["cold"]["median_ms"], "j2.cold_median_ms")
     row("warm re-solve, median", j["warm"]["median_ms"], "j2.warm_median_ms")
     row("warm re-solve, p99", j["warm"]["p99_ms"])
+    c = fig.get("convex")
+    if c is not None:
+        L.append(f"convex (SOCP) {fig['case']} {c['targets']} BC from the indirect plan's ignition state:")
+        if c["converged"]:
+            row("first solve (kernels, solver set up)", c["first_ms"])
+            row(f"cold solve, median ({c['cold_socp_solves']} SOCPs)", c["cold"]["median_ms"], "convex.cold_median_ms")
+            row("warm re-solve, median", c["warm"]["median_ms"])
+            row(f"warm re-solve, p99 (n {c['warm']['n']}, <= {c['warm_socp_solves_max']} SOCPs)",
+                c["warm"]["p99_ms"], "convex.warm_p99_ms")
+            L.append(f"  propellant {c['propellant_kg']:.2f} kg, indirect {c['indirect_propellant_kg']:.2f} kg "
+                     f"({100 * (c['propellant_kg'] / c['indirect_propellant_kg'] - 1):+.4f} %)"
+                     + (f"; a warm re-solve failed: {c['warm_reason']}" if "warm_reason" in c else ""))
+        else:
+            L.append(f"  cold solve did not converge: {c['reason']}")
     L.append("closed loop in-process (whole flight):")
     for name, d in fig["loop"].items():
         goal = "  goal <= 5 s: " + ("met" if d["wall_s"] <= 5.0 else "not met") if name == "j2_auto" else ""
@@ -281,6 +352,8 @@ def run(args):
            "reference": bench_reference(args.case, rep),
            "kepler": {tg: bench_kepler_solver(args.case, tg, rep) for tg in ("set3", "set5")},
            "j2": bench_j2(args.case, max(2, rep // 2), auto=not args.quick),
+           "convex": bench_convex(args.case, "set3", repeat=2 if args.quick else 5,
+                                  warm_cycles=5 if args.quick else 50),
            "loop": bench_loop(args.case, auto=not args.quick)}
     if not (args.quick or args.skip_dds):
         fig["dds_recorded"] = bench_dds(args.case, bag=True)
