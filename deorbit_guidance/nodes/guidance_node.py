@@ -195,6 +195,10 @@ class GuidanceNode(ManagedNode):
             return
         from deorbit_guidance.restart import save_checkpoint
         with self._checkpoint_lock:
+            # every answer comes here: the kept plan (a copy of the plan and the config's
+            # fingerprint) is built only when the plan changed
+            if self._saved_plan_id is not None and int(self.guidance.plan_id) == self._saved_plan_id:
+                return
             kept = self.guidance.kept()
             if kept is None or kept.plan_id == self._saved_plan_id:
                 return
