@@ -148,9 +148,9 @@ def search_marching(solver, first, grid, t_s, r, v, mass_kg, mu, seq, fill_s=Non
     only, no cold solves, and a direction ends at the first grid point where the continuation
     fails, there and in the gap before it. Beyond the branch's end a burn start has no plan to
     this pass, and the cold solves that found none there were most of a seeded search's cost:
-    dropping them cut the shooting residuals of the J2-aware `auto` first plans of the seeded
-    catalogue cases by 1.3-4x with the same plans (one 0.013 % dearer, elliptic-4;
-    benchmarks/bench_first_plans.py, docs/first_plans.md)."""
+    dropping them cut the shooting residuals of the J2-aware `auto` first plans on 26 of the 58
+    catalogue cases, by up to 4.1x, with the same plans but one (elliptic-4, 0.013 % dearer;
+    docs/first_plans.md at afa7996 against 7b2f168)."""
     coast_first = sequence(seq).coast_first
     c_first = first.t0_s - t_s
     i0 = int(np.searchsorted(grid, c_first))
