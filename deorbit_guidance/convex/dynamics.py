@@ -61,6 +61,17 @@ def _acc3(x, y, z, j2):
 
 
 @njit(cache=True, error_model="numpy")
+def _rk4_stage(r, v, rp, vp, ua, ub, f, step, j2, a, rn, vn):
+    """One RK4 stage from (r, v): a = g(rp) + u at the fraction f between the nodes' ua and ub,
+    then (rn, vn) = (r + step·vp, v + step·a)."""
+    g = _acc3(rp[0], rp[1], rp[2], j2)
+    for i in range(3):
+        a[i] = g[i] + ua[i] + (ub[i] - ua[i]) * f
+        rn[i] = r[i] + step * vp[i]
+        vn[i] = v[i] + step * a[i]
+
+
+@njit(cache=True, error_model="numpy")
 def _propagate_burn_kernel(r0, v0, times, u, sigma, c, j2, substeps, rs, vs, zs):
     n = times.shape[0]
     r = np.empty(3)
@@ -87,24 +98,9 @@ def _propagate_burn_kernel(r0, v0, times, u, sigma, c, j2, substeps, rs, vs, zs)
             f0 = k / substeps
             fm = (k + 0.5) / substeps
             f1 = (k + 1) / substeps
-            g = _acc3(r[0], r[1], r[2], j2)
-            for i in range(3):
-                ua, ub = u[j - 1, i], u[j, i]
-                a1[i] = g[i] + ua + (ub - ua) * f0
-                r2[i] = r[i] + 0.5 * h * v[i]
-                v2[i] = v[i] + 0.5 * h * a1[i]
-            g = _acc3(r2[0], r2[1], r2[2], j2)
-            for i in range(3):
-                ua, ub = u[j - 1, i], u[j, i]
-                a2[i] = g[i] + ua + (ub - ua) * fm
-                r3[i] = r[i] + 0.5 * h * v2[i]
-                v3[i] = v[i] + 0.5 * h * a2[i]
-            g = _acc3(r3[0], r3[1], r3[2], j2)
-            for i in range(3):
-                ua, ub = u[j - 1, i], u[j, i]
-                a3[i] = g[i] + ua + (ub - ua) * fm
-                r4[i] = r[i] + h * v3[i]
-                v4[i] = v[i] + h * a3[i]
+            _rk4_stage(r, v, r, v, u[j - 1], u[j], f0, 0.5 * h, j2, a1, r2, v2)
+            _rk4_stage(r, v, r2, v2, u[j - 1], u[j], fm, 0.5 * h, j2, a2, r3, v3)
+            _rk4_stage(r, v, r3, v3, u[j - 1], u[j], fm, h, j2, a3, r4, v4)
             g = _acc3(r4[0], r4[1], r4[2], j2)
             for i in range(3):
                 ua, ub = u[j - 1, i], u[j, i]
