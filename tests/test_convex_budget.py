@@ -12,7 +12,7 @@ from deorbit_guidance.cli.main import main
 
 pytestmark = pytest.mark.slow
 
-BUDGET_S = 0.5      # the first plan takes longer (about 3 s at 0e48854 on a loaded 2-core machine)
+BUDGET_S = 0.5      # well below the convex first plan of circular-15 (a 4-s budget no longer ran out)
 ARGS = ["solve", "--method", "convex", "--case", "circular-15", "--targets", "set3"]
 
 
